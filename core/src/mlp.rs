@@ -1,0 +1,522 @@
+//! Fixed-size dense networks (multi-layer perceptrons) with no heap.
+//!
+//! A network is a chain of 1 to [`MAX_LAYERS`] dense layers (so up to 4 hidden layers and an
+//! output layer), each `z = W x + b`, `a = act(z)`, with `W` stored row-major (`outputs x inputs`,
+//! PyTorch's `nn.Linear.weight` layout). All values are f32.
+//!
+//! Weights are borrowed, never owned, so they can live in flash (a `static` [`Dense`]) or in a
+//! buffer read at run time (the host's model importers). Both paths build the same [`Mlp`] view
+//! and run the same code: the firmware fixes sizes with const generics ([`Dense`]), the host
+//! learns them from the model file.
+//!
+//! ```
+//! use embex_core::mlp::{Activation, Dense, Mlp};
+//! static HIDDEN: Dense<2, 3> = Dense::new([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]], [0.0, 0.0, -1.0]);
+//! static OUTPUT: Dense<3, 1> = Dense::new([[1.0, 1.0, 1.0]], [0.5]);
+//! let net = Mlp::new(&[HIDDEN.layer(Activation::Relu)?, OUTPUT.layer(Activation::Identity)?])?;
+//! let mut out = [0.0f32; 1];
+//! let mut scratch = [0.0f32; 16];
+//! net.forward(&[2.0, -1.0], &mut out, &mut scratch)?;
+//! assert_eq!(out, [2.5]); // relu(2) + relu(-1) + relu(0) + 0.5
+//! # Ok::<(), embex_core::mlp::MlpError>(())
+//! ```
+
+use core::fmt;
+
+/// Most layers a network may have (4 hidden layers and the output layer).
+pub const MAX_LAYERS: usize = 5;
+
+/// An elementwise activation function.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Activation {
+    /// `a = z` (output layers of policies and Q-networks).
+    Identity,
+    /// `a = max(z, 0)`; its derivative at 0 is taken as 0, as PyTorch does.
+    Relu,
+    /// `a = tanh(z)` (stable-baselines3's PPO default).
+    Tanh,
+    /// `a = 1 / (1 + e^-z)`.
+    Sigmoid,
+}
+
+impl Activation {
+    /// Applies the activation to a pre-activation value.
+    #[inline]
+    pub fn apply(self, z: f32) -> f32 {
+        match self {
+            Activation::Identity => z,
+            Activation::Relu => {
+                if z > 0.0 {
+                    z
+                } else {
+                    0.0
+                }
+            }
+            Activation::Tanh => crate::math::tanh(z),
+            Activation::Sigmoid => crate::math::sigmoid(z),
+        }
+    }
+
+    /// The derivative at `z`, given `a = apply(z)` (so tanh and sigmoid need no second call).
+    #[inline]
+    pub fn derivative(self, z: f32, a: f32) -> f32 {
+        match self {
+            Activation::Identity => 1.0,
+            Activation::Relu => {
+                if z > 0.0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            Activation::Tanh => 1.0 - a * a,
+            Activation::Sigmoid => a * (1.0 - a),
+        }
+    }
+
+    /// The name used in model metadata and on the command line (`identity`, `relu`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            Activation::Identity => "identity",
+            Activation::Relu => "relu",
+            Activation::Tanh => "tanh",
+            Activation::Sigmoid => "sigmoid",
+        }
+    }
+
+    /// Parses a name as printed by [`Activation::name`] (ASCII case-insensitive).
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Self::Identity, Self::Relu, Self::Tanh, Self::Sigmoid]
+            .into_iter()
+            .find(|a| a.name().eq_ignore_ascii_case(name))
+    }
+}
+
+/// Why a network could not be built or run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum MlpError {
+    /// The network has no layers.
+    NoLayers,
+    /// The network has more than [`MAX_LAYERS`] layers.
+    TooManyLayers {
+        /// How many were given.
+        count: usize,
+    },
+    /// A layer has zero inputs or zero outputs.
+    EmptyLayer {
+        /// Index of the layer.
+        layer: usize,
+    },
+    /// A weight matrix does not have `inputs * outputs` entries.
+    WeightLength {
+        /// Index of the layer.
+        layer: usize,
+        /// `inputs * outputs`.
+        expected: usize,
+        /// Entries given.
+        found: usize,
+    },
+    /// A bias vector does not have `outputs` entries.
+    BiasLength {
+        /// Index of the layer.
+        layer: usize,
+        /// The layer's outputs.
+        expected: usize,
+        /// Entries given.
+        found: usize,
+    },
+    /// A layer's inputs differ from the previous layer's outputs.
+    LayerMismatch {
+        /// Index of the layer.
+        layer: usize,
+        /// The previous layer's outputs.
+        expected: usize,
+        /// This layer's inputs.
+        found: usize,
+    },
+    /// A weight or bias is NaN or infinite.
+    NonFiniteParameter {
+        /// Index of the layer.
+        layer: usize,
+    },
+    /// An input vector has the wrong length.
+    InputLength {
+        /// The network's inputs.
+        expected: usize,
+        /// Values given.
+        found: usize,
+    },
+    /// An input value is NaN or infinite.
+    NonFiniteInput {
+        /// Index of the offending feature.
+        feature: usize,
+    },
+    /// An output buffer has the wrong length.
+    OutputLength {
+        /// Values required.
+        expected: usize,
+        /// Values given.
+        found: usize,
+    },
+    /// A scratch buffer is too small.
+    ScratchTooSmall {
+        /// Values required.
+        needed: usize,
+        /// Values given.
+        found: usize,
+    },
+}
+
+impl fmt::Display for MlpError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            MlpError::NoLayers => write!(f, "network has no layers"),
+            MlpError::TooManyLayers { count } => {
+                write!(f, "network has {count} layers, at most {MAX_LAYERS} are supported")
+            }
+            MlpError::EmptyLayer { layer } => write!(f, "layer {layer} has no inputs or outputs"),
+            MlpError::WeightLength { layer, expected, found } => {
+                write!(f, "layer {layer}: weight has {found} values, expected {expected}")
+            }
+            MlpError::BiasLength { layer, expected, found } => {
+                write!(f, "layer {layer}: bias has {found} values, expected {expected}")
+            }
+            MlpError::LayerMismatch { layer, expected, found } => {
+                write!(f, "layer {layer} takes {found} inputs but the previous layer has {expected} outputs")
+            }
+            MlpError::NonFiniteParameter { layer } => {
+                write!(f, "layer {layer} has a NaN or infinite weight or bias")
+            }
+            MlpError::InputLength { expected, found } => {
+                write!(f, "input has {found} values, the network takes {expected}")
+            }
+            MlpError::NonFiniteInput { feature } => {
+                write!(f, "input feature {feature} is NaN or infinite")
+            }
+            MlpError::OutputLength { expected, found } => {
+                write!(f, "output buffer has {found} values, expected {expected}")
+            }
+            MlpError::ScratchTooSmall { needed, found } => {
+                write!(f, "scratch buffer has {found} values, needs {needed}")
+            }
+        }
+    }
+}
+
+impl core::error::Error for MlpError {}
+
+/// One validated dense layer borrowing its parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layer<'a> {
+    inputs: usize,
+    outputs: usize,
+    weights: &'a [f32],
+    bias: &'a [f32],
+    activation: Activation,
+}
+
+impl<'a> Layer<'a> {
+    /// Filler for unused slots of an [`Mlp`].
+    const EMPTY: Layer<'static> =
+        Layer { inputs: 0, outputs: 0, weights: &[], bias: &[], activation: Activation::Identity };
+
+    /// Checks and wraps a layer: `weights` row-major `outputs x inputs`, `bias` of `outputs`,
+    /// every value finite.
+    pub fn new(
+        inputs: usize,
+        outputs: usize,
+        weights: &'a [f32],
+        bias: &'a [f32],
+        activation: Activation,
+    ) -> Result<Self, MlpError> {
+        Self::checked(0, inputs, outputs, weights, bias, activation)
+    }
+
+    fn checked(
+        layer: usize,
+        inputs: usize,
+        outputs: usize,
+        weights: &'a [f32],
+        bias: &'a [f32],
+        activation: Activation,
+    ) -> Result<Self, MlpError> {
+        if inputs == 0 || outputs == 0 {
+            return Err(MlpError::EmptyLayer { layer });
+        }
+        let expected = inputs.checked_mul(outputs).ok_or(MlpError::EmptyLayer { layer })?;
+        if weights.len() != expected {
+            return Err(MlpError::WeightLength { layer, expected, found: weights.len() });
+        }
+        if bias.len() != outputs {
+            return Err(MlpError::BiasLength { layer, expected: outputs, found: bias.len() });
+        }
+        if !weights.iter().chain(bias).all(|v| v.is_finite()) {
+            return Err(MlpError::NonFiniteParameter { layer });
+        }
+        Ok(Layer { inputs, outputs, weights, bias, activation })
+    }
+
+    /// Number of inputs.
+    pub fn inputs(&self) -> usize {
+        self.inputs
+    }
+    /// Number of outputs (units).
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+    /// Row-major `outputs x inputs` weights.
+    pub fn weights(&self) -> &'a [f32] {
+        self.weights
+    }
+    /// Bias, one per output.
+    pub fn bias(&self) -> &'a [f32] {
+        self.bias
+    }
+    /// The activation after the affine map.
+    pub fn activation(&self) -> Activation {
+        self.activation
+    }
+
+    /// `z = W x + b`. `x` and `z` have the layer's sizes (checked by the callers in this crate).
+    #[inline]
+    fn affine(&self, x: &[f32], z: &mut [f32]) {
+        for ((zu, row), b) in z.iter_mut().zip(self.weights.chunks_exact(self.inputs)).zip(self.bias) {
+            let mut acc = *b;
+            for (w, xi) in row.iter().zip(x) {
+                acc += w * xi;
+            }
+            *zu = acc;
+        }
+    }
+
+    /// `g_in = W^T g_out`, skipping zero entries of `g_out` (ReLU makes many).
+    #[inline]
+    fn backward(&self, g_out: &[f32], g_in: &mut [f32]) {
+        g_in.fill(0.0);
+        for (g, row) in g_out.iter().zip(self.weights.chunks_exact(self.inputs)) {
+            if *g != 0.0 {
+                for (gi, w) in g_in.iter_mut().zip(row) {
+                    *gi += g * w;
+                }
+            }
+        }
+    }
+}
+
+/// A dense layer whose sizes are part of its type, for weights compiled into flash.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dense<const IN: usize, const OUT: usize> {
+    /// Row-major weights: `weights[o][i]` connects input `i` to output `o`.
+    pub weights: [[f32; IN]; OUT],
+    /// One bias per output.
+    pub bias: [f32; OUT],
+}
+
+impl<const IN: usize, const OUT: usize> Dense<IN, OUT> {
+    /// Wraps weights and bias (usable in a `static`).
+    pub const fn new(weights: [[f32; IN]; OUT], bias: [f32; OUT]) -> Self {
+        Dense { weights, bias }
+    }
+
+    /// The checked layer view of these parameters with the given activation.
+    pub fn layer(&self, activation: Activation) -> Result<Layer<'_>, MlpError> {
+        Layer::new(IN, OUT, self.weights.as_flattened(), &self.bias, activation)
+    }
+}
+
+/// A validated network: a chain of layers whose sizes match.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mlp<'a> {
+    layers: [Layer<'a>; MAX_LAYERS],
+    len: usize,
+}
+
+/// Scratch values [`Mlp::forward`] needs for a network with these layer output sizes.
+///
+/// A `const fn`, so firmware can size a stack array: `[0.0; trace_len(&[64, 64, 2])]`.
+pub const fn trace_len(layer_outputs: &[usize]) -> usize {
+    let mut total = 0;
+    let mut rest = layer_outputs;
+    while let [first, tail @ ..] = rest {
+        total += 2 * *first;
+        rest = tail;
+    }
+    total
+}
+
+impl<'a> Mlp<'a> {
+    /// Checks that `layers` form a chain (each layer's inputs equal the previous outputs).
+    pub fn new(layers: &[Layer<'a>]) -> Result<Self, MlpError> {
+        if layers.is_empty() {
+            return Err(MlpError::NoLayers);
+        }
+        if layers.len() > MAX_LAYERS {
+            return Err(MlpError::TooManyLayers { count: layers.len() });
+        }
+        let mut slots = [Layer::EMPTY; MAX_LAYERS];
+        let mut prev: Option<usize> = None;
+        for (index, (slot, layer)) in slots.iter_mut().zip(layers).enumerate() {
+            // Re-check so that errors name the layer's position in this network.
+            let layer = Layer::checked(
+                index,
+                layer.inputs,
+                layer.outputs,
+                layer.weights,
+                layer.bias,
+                layer.activation,
+            )?;
+            if let Some(expected) = prev
+                && layer.inputs != expected
+            {
+                return Err(MlpError::LayerMismatch { layer: index, expected, found: layer.inputs });
+            }
+            prev = Some(layer.outputs);
+            *slot = layer;
+        }
+        Ok(Mlp { layers: slots, len: layers.len() })
+    }
+
+    /// The layers, input side first.
+    pub fn layers(&self) -> &[Layer<'a>] {
+        self.layers.get(..self.len).unwrap_or(&[])
+    }
+
+    /// Number of layers.
+    pub fn depth(&self) -> usize {
+        self.len
+    }
+
+    /// Number of inputs.
+    pub fn inputs(&self) -> usize {
+        self.layers().iter().next().map_or(0, Layer::inputs)
+    }
+
+    /// Number of outputs.
+    pub fn outputs(&self) -> usize {
+        self.layers().iter().next_back().map_or(0, Layer::outputs)
+    }
+
+    /// The widest vector the network handles, inputs included.
+    pub fn max_width(&self) -> usize {
+        self.layers().iter().fold(self.inputs(), |w, l| w.max(l.outputs))
+    }
+
+    /// Number of parameters (weights and biases).
+    pub fn parameters(&self) -> usize {
+        self.layers().iter().map(|l| l.weights.len() + l.bias.len()).sum()
+    }
+
+    /// Scratch values a forward pass needs: pre- and post-activations of every layer.
+    pub fn trace_len(&self) -> usize {
+        self.layers().iter().map(|l| 2 * l.outputs).sum()
+    }
+
+    /// Checks that `x` has the network's width and finite values.
+    pub fn check_input(&self, x: &[f32]) -> Result<(), MlpError> {
+        if x.len() != self.inputs() {
+            return Err(MlpError::InputLength { expected: self.inputs(), found: x.len() });
+        }
+        match x.iter().position(|v| !v.is_finite()) {
+            Some(feature) => Err(MlpError::NonFiniteInput { feature }),
+            None => Ok(()),
+        }
+    }
+
+    /// Runs the network: `out` gets the raw outputs (logits, Q-values). `scratch` needs
+    /// [`Mlp::trace_len`] values. NaN or infinite inputs are rejected.
+    pub fn forward(&self, x: &[f32], out: &mut [f32], scratch: &mut [f32]) -> Result<(), MlpError> {
+        self.check_input(x)?;
+        if out.len() != self.outputs() {
+            return Err(MlpError::OutputLength { expected: self.outputs(), found: out.len() });
+        }
+        let trace = self.trace_mut(scratch)?;
+        self.trace(x, trace);
+        out.copy_from_slice(self.trace_output(trace));
+        Ok(())
+    }
+
+    /// The first `trace_len` values of `scratch`, or an error if it is too short.
+    pub(crate) fn trace_mut<'s>(&self, scratch: &'s mut [f32]) -> Result<&'s mut [f32], MlpError> {
+        let needed = self.trace_len();
+        let found = scratch.len();
+        scratch.get_mut(..needed).ok_or(MlpError::ScratchTooSmall { needed, found })
+    }
+
+    /// Forward pass recording `[z_0, a_0, z_1, a_1, ...]` in `trace` (of [`Mlp::trace_len`]).
+    /// `x` must have been checked.
+    pub(crate) fn trace(&self, x: &[f32], trace: &mut [f32]) {
+        let mut rest = trace;
+        let mut prev: Option<&[f32]> = None;
+        for layer in self.layers() {
+            let (z, tail) = rest.split_at_mut(layer.outputs.min(rest.len()));
+            let (a, tail) = tail.split_at_mut(layer.outputs.min(tail.len()));
+            layer.affine(prev.unwrap_or(x), z);
+            for (ai, zi) in a.iter_mut().zip(z.iter()) {
+                *ai = layer.activation.apply(*zi);
+            }
+            prev = Some(a);
+            rest = tail;
+        }
+    }
+
+    /// The output activations inside a trace.
+    pub(crate) fn trace_output<'t>(&self, trace: &'t [f32]) -> &'t [f32] {
+        let n = self.outputs();
+        trace.get(trace.len().saturating_sub(n)..).unwrap_or(&[])
+    }
+
+    /// `(z, a)` of the layer whose `z` starts at `offset` in a trace, `n` units wide.
+    pub(crate) fn trace_at(trace: &[f32], offset: usize, n: usize) -> (&[f32], &[f32]) {
+        let z = trace.get(offset..offset + n).unwrap_or(&[]);
+        let a = trace.get(offset + n..offset + 2 * n).unwrap_or(&[]);
+        (z, a)
+    }
+
+    /// Back-propagates every output at once.
+    ///
+    /// `grad` holds `outputs x max_width` values, one row per output; on return the first
+    /// `inputs` values of each row are the multipliers of the inputs for that output. Going down
+    /// the layers, `fill(layer, offset, m)` writes into `m` (one value per unit of the layer)
+    /// how the gradient scales through each unit's activation: the derivative for gradients,
+    /// DeepLIFT's rescale ratio for DeepSHAP. `offset` is where the layer's `z` starts in a
+    /// trace (its `a` follows). `tmp` has the size of `grad`; `m` holds `max_width` values.
+    pub(crate) fn backprop(
+        &self,
+        grad: &mut [f32],
+        tmp: &mut [f32],
+        m: &mut [f32],
+        mut fill: impl FnMut(&Layer<'a>, usize, &mut [f32]),
+    ) {
+        let width = self.max_width();
+        let outputs = self.outputs();
+        for (j, row) in grad.chunks_exact_mut(width).take(outputs).enumerate() {
+            row.fill(0.0);
+            if let Some(g) = row.get_mut(j) {
+                *g = 1.0;
+            }
+        }
+        let mut end = self.trace_len();
+        for layer in self.layers().iter().rev() {
+            let (n_in, n_out) = (layer.inputs, layer.outputs);
+            end = end.saturating_sub(2 * n_out);
+            let Some(m) = m.get_mut(..n_out) else { return };
+            fill(layer, end, m);
+            for (g_row, t_row) in grad.chunks_exact_mut(width).zip(tmp.chunks_exact_mut(width)).take(outputs)
+            {
+                if let (Some(g_out), Some(t_in)) = (g_row.get_mut(..n_out), t_row.get_mut(..n_in)) {
+                    for (g, s) in g_out.iter_mut().zip(m.iter()) {
+                        *g *= s;
+                    }
+                    layer.backward(g_out, t_in);
+                }
+                if let (Some(g), Some(t)) = (g_row.get_mut(..n_in), t_row.get(..n_in)) {
+                    g.copy_from_slice(t);
+                }
+            }
+        }
+    }
+}

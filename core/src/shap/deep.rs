@@ -1,0 +1,247 @@
+//! DeepSHAP for dense networks: DeepLIFT's rescale rule averaged over a reference set.
+//!
+//! For one reference `r`, every activation unit passes back the ratio
+//! `m = (f(z) - f(z_r)) / (z - z_r)` in place of its derivative (the derivative at `z_r` where
+//! `|z - z_r| < 1e-6`, as shap does); linear layers pass multipliers back unchanged. The
+//! attribution of input `i` for output `j` is the mean over references of
+//! `(x_i - r_i) * m_ij`, so that for every output
+//!
+//! `base + sum_i phi_i == f(x)`, with `base = mean_r f(r)`,
+//!
+//! up to f32 rounding (and the gradient fallback's `1e-6` window). Values are in raw output
+//! space (logits or Q-values).
+//!
+//! The references' forward passes do not depend on the explained input, so they are computed
+//! once and cached ([`References`]); an explanation then costs one forward pass of `x` and one
+//! backward pass per reference for all outputs together.
+//!
+//! ```
+//! use embex_core::mlp::{Activation, Dense, Mlp};
+//! use embex_core::shap::{Attribution, deep::{References, deep_shap, scratch_len}};
+//! let w = Dense::<2, 1>::new([[2.0, -1.0]], [0.5]);
+//! let net = Mlp::new(&[w.layer(Activation::Identity)?])?;
+//! let background = [0.0, 0.0, 2.0, 2.0]; // two references
+//! let mut traces = [0.0; 4];
+//! let refs = References::build(&net, &background, &mut traces)?;
+//! let (mut phi, mut base, mut pred) = ([0.0; 2], [0.0; 1], [0.0; 1]);
+//! let mut out = Attribution::new(1, 2, &mut phi, &mut base, &mut pred)?;
+//! let mut scratch = [0.0; 16];
+//! assert!(scratch.len() >= scratch_len(&net));
+//! deep_shap(&net, &refs, &[3.0, 1.0], &mut out, &mut scratch)?;
+//! // A linear model: phi = w * (x - mean(background)).
+//! assert_eq!(out.phi(0), &[4.0, 0.0]);
+//! assert_eq!(out.base(), &[1.5]);
+//! # Ok::<(), embex_core::shap::ShapError>(())
+//! ```
+
+use super::{Attribution, Scratch, ShapError, check_background};
+use crate::background::{Admission, Admitter};
+use crate::mlp::{Activation, Mlp};
+
+/// Below this `|z - z_ref|` a unit uses its derivative (shap's threshold).
+pub const RESCALE_EPSILON: f32 = 1e-6;
+
+/// A reference set with the cached forward passes of each reference.
+#[derive(Debug, Clone, Copy)]
+pub struct References<'a> {
+    inputs: &'a [f32],
+    traces: &'a [f32],
+    features: usize,
+    trace_len: usize,
+    count: usize,
+}
+
+impl<'a> References<'a> {
+    /// Validates `background` (`rows x model inputs`, finite, non-empty) and fills `traces`
+    /// (`rows * mlp.trace_len()` values) with its forward passes.
+    pub fn build(mlp: &Mlp<'_>, background: &'a [f32], traces: &'a mut [f32]) -> Result<Self, ShapError> {
+        let features = mlp.inputs();
+        let count = check_background(background, features)?;
+        let trace_len = mlp.trace_len();
+        let expected = count * trace_len;
+        let traces =
+            traces.get_mut(..expected).ok_or(ShapError::ScratchTooSmall { needed: expected, found: 0 })?;
+        for (row, trace) in background.chunks_exact(features).zip(traces.chunks_exact_mut(trace_len)) {
+            mlp.trace(row, trace);
+        }
+        Ok(References { inputs: background, traces, features, trace_len, count })
+    }
+
+    /// Number of references.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// Always false: an empty set is rejected when built.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// The reference states, row-major.
+    pub fn inputs(&self) -> &'a [f32] {
+        self.inputs
+    }
+
+    /// `mean_r f(r)` for every output: the base value of DeepSHAP and exact Shapley.
+    pub fn expected_value(&self, mlp: &Mlp<'_>, out: &mut [f32]) -> Result<(), ShapError> {
+        self.check(mlp)?;
+        expected_value(mlp, self.traces, self.trace_len, out)
+    }
+
+    fn check(&self, mlp: &Mlp<'_>) -> Result<(), ShapError> {
+        if mlp.inputs() != self.features || mlp.trace_len() != self.trace_len {
+            return Err(ShapError::StaleCache);
+        }
+        Ok(())
+    }
+}
+
+fn expected_value(mlp: &Mlp<'_>, traces: &[f32], trace_len: usize, out: &mut [f32]) -> Result<(), ShapError> {
+    if out.len() != mlp.outputs() {
+        return Err(ShapError::OutputLength { expected: mlp.outputs(), found: out.len() });
+    }
+    out.fill(0.0);
+    let mut count = 0usize;
+    for trace in traces.chunks_exact(trace_len.max(1)) {
+        for (o, y) in out.iter_mut().zip(mlp.trace_output(trace)) {
+            *o += *y;
+        }
+        count += 1;
+    }
+    let n = count.max(1) as f32;
+    out.iter_mut().for_each(|o| *o /= n);
+    Ok(())
+}
+
+/// Scratch values [`deep_shap`] needs for this network.
+pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
+    mlp.trace_len() + (2 * mlp.outputs() + 1) * mlp.max_width()
+}
+
+/// DeepSHAP attributions of `x` against `refs`, for every output. Rejects NaN/Inf in `x`.
+pub fn deep_shap(
+    mlp: &Mlp<'_>,
+    refs: &References<'_>,
+    x: &[f32],
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
+    refs.check(mlp)?;
+    explain(mlp, refs.inputs, refs.traces, refs.trace_len, x, out, scratch)
+}
+
+fn explain(
+    mlp: &Mlp<'_>,
+    inputs: &[f32],
+    traces: &[f32],
+    trace_len: usize,
+    x: &[f32],
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
+    mlp.check_input(x)?;
+    let (features, outputs, width) = (mlp.inputs(), mlp.outputs(), mlp.max_width());
+    out.check(outputs, features)?;
+    let mut scratch = Scratch::new(scratch, scratch_len(mlp))?;
+    let x_trace = scratch.take(mlp.trace_len());
+    let grad = scratch.take(outputs * width);
+    let tmp = scratch.take(outputs * width);
+    let m = scratch.take(width);
+    mlp.trace(x, x_trace);
+
+    let (phi, base, prediction) = out.parts();
+    phi.fill(0.0);
+    let mut count = 0usize;
+    for (r_in, r_trace) in inputs.chunks_exact(features).zip(traces.chunks_exact(trace_len.max(1))) {
+        mlp.backprop(grad, tmp, m, |layer, offset, m| {
+            let act = layer.activation();
+            if act == Activation::Identity {
+                m.fill(1.0);
+                return;
+            }
+            let n = layer.outputs();
+            let (z, a) = Mlp::trace_at(x_trace, offset, n);
+            let (zr, ar) = Mlp::trace_at(r_trace, offset, n);
+            for (mu, (((&z, &a), &zr), &ar)) in m.iter_mut().zip(z.iter().zip(a).zip(zr).zip(ar)) {
+                let dz = z - zr;
+                *mu = if crate::math::abs(dz) < RESCALE_EPSILON {
+                    act.derivative(zr, ar)
+                } else {
+                    (a - ar) / dz
+                };
+            }
+        });
+        for (phi_j, g_j) in phi.chunks_exact_mut(features).zip(grad.chunks_exact(width)) {
+            for ((p, g), (xi, ri)) in phi_j.iter_mut().zip(g_j).zip(x.iter().zip(r_in)) {
+                *p += (xi - ri) * g;
+            }
+        }
+        count += 1;
+    }
+    let n = count.max(1) as f32;
+    phi.iter_mut().for_each(|p| *p /= n);
+    expected_value(mlp, traces, trace_len, base)?;
+    prediction.copy_from_slice(mlp.trace_output(x_trace));
+    Ok(())
+}
+
+/// A bounded reference buffer with its cached traces, stored inline for the firmware:
+/// `N` references of `F` features, `T` trace values each (`mlp.trace_len()`, see
+/// [`crate::mlp::trace_len`]). This is the seed's Algorithm 1 on the device: states visited by
+/// the policy are offered with [`DeepBackground::observe`], the admission policy (ring or
+/// reservoir) picks the slot, and that slot's forward pass is refreshed at once, so the cache
+/// and the expected value are always current.
+#[derive(Debug, Clone)]
+pub struct DeepBackground<const N: usize, const F: usize, const T: usize> {
+    inputs: [[f32; F]; N],
+    traces: [[f32; T]; N],
+    admit: Admitter,
+}
+
+impl<const N: usize, const F: usize, const T: usize> DeepBackground<N, F, T> {
+    /// An empty buffer with the given admission policy and seed.
+    pub const fn new(policy: Admission, seed: u64) -> Self {
+        DeepBackground { inputs: [[0.0; F]; N], traces: [[0.0; T]; N], admit: Admitter::new(policy, N, seed) }
+    }
+
+    /// Offers a visited state. Returns the slot written, or `None` if the policy discarded it.
+    /// Non-finite states are rejected (they would poison every later explanation).
+    pub fn observe(&mut self, mlp: &Mlp<'_>, state: [f32; F]) -> Result<Option<usize>, ShapError> {
+        if mlp.inputs() != F || mlp.trace_len() != T {
+            return Err(ShapError::StaleCache);
+        }
+        mlp.check_input(&state)?;
+        let Some(slot) = self.admit.admit() else { return Ok(None) };
+        if let (Some(input), Some(trace)) = (self.inputs.get_mut(slot), self.traces.get_mut(slot)) {
+            *input = state;
+            mlp.trace(input, trace);
+        }
+        Ok(Some(slot))
+    }
+
+    /// Stored references.
+    pub fn len(&self) -> usize {
+        self.admit.len()
+    }
+
+    /// True while nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.admit.is_empty()
+    }
+
+    /// The admission state (policy, states seen).
+    pub fn admitter(&self) -> &Admitter {
+        &self.admit
+    }
+
+    /// The references with their traces, for [`deep_shap`] and [`crate::shap::exact`].
+    pub fn references(&self) -> Result<References<'_>, ShapError> {
+        let n = self.len();
+        if n == 0 {
+            return Err(ShapError::EmptyBackground);
+        }
+        let inputs = self.inputs.get(..n).unwrap_or(&[]).as_flattened();
+        let traces = self.traces.get(..n).unwrap_or(&[]).as_flattened();
+        Ok(References { inputs, traces, features: F, trace_len: T, count: n })
+    }
+}

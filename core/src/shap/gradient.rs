@@ -1,0 +1,124 @@
+//! Gradient attributions: integrated gradients, plain gradients and gradient x input.
+//!
+//! Integrated gradients (Sundararajan et al. 2017) along the straight path from a baseline `b`
+//! to `x`: `phi_i = (x_i - b_i) * integral_0^1 df/dx_i(b + t (x - b)) dt`, with the integral
+//! taken by an `n`-point Gauss-Legendre rule (captum's default `gausslegendre`; `n = 50` by
+//! default). Completeness, `sum(phi) == f(x) - f(b)`, holds up to the quadrature error, which
+//! vanishes for piecewise-linear networks only when no ReLU switches between nodes; the
+//! `base` written is `f(b)`, so `base + sum(phi)` differs from the prediction by exactly that
+//! error.
+//!
+//! Gradients and gradient x input are local and not additive: for them `base` is `f(b)` as
+//! well, for reference, and `base + sum(phi) != prediction` in general.
+//!
+//! The baseline is the caller's; the CLI uses the background mean unless told otherwise.
+
+use super::{Attribution, Scratch, ShapError};
+use crate::mlp::Mlp;
+use crate::quadrature::{MAX_POINTS, gauss_legendre_unit};
+
+/// Quadrature points used when no other count is asked for (captum's default).
+pub const DEFAULT_STEPS: usize = 50;
+
+/// Scratch values each function here needs for this network.
+pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
+    mlp.inputs() + 2 * mlp.trace_len() + (2 * mlp.outputs() + 1) * mlp.max_width()
+}
+
+/// Integrated gradients of `x` from `baseline` with `steps` Gauss-Legendre points.
+pub fn integrated_gradients(
+    mlp: &Mlp<'_>,
+    x: &[f32],
+    baseline: &[f32],
+    steps: usize,
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
+    if steps == 0 || steps > MAX_POINTS {
+        return Err(ShapError::InvalidSteps { steps });
+    }
+    mlp.check_input(x)?;
+    mlp.check_input(baseline)?;
+    let (features, outputs, width) = (mlp.inputs(), mlp.outputs(), mlp.max_width());
+    out.check(outputs, features)?;
+    let mut s = Scratch::new(scratch, scratch_len(mlp))?;
+    let (point, trace, ends) = (s.take(features), s.take(mlp.trace_len()), s.take(mlp.trace_len()));
+    let (grad, tmp, m) = (s.take(outputs * width), s.take(outputs * width), s.take(width));
+
+    let (phi, base, prediction) = out.parts();
+    phi.fill(0.0);
+    for i in 0..steps {
+        let (alpha, weight) = gauss_legendre_unit(steps, i);
+        let (alpha, weight) = (alpha as f32, weight as f32);
+        for ((p, xi), bi) in point.iter_mut().zip(x).zip(baseline) {
+            *p = bi + alpha * (xi - bi);
+        }
+        gradient_at(mlp, point, trace, grad, tmp, m);
+        for (phi_j, g_j) in phi.chunks_exact_mut(features).zip(grad.chunks_exact(width)) {
+            for (p, g) in phi_j.iter_mut().zip(g_j) {
+                *p += weight * g;
+            }
+        }
+    }
+    for phi_j in phi.chunks_exact_mut(features) {
+        for ((p, xi), bi) in phi_j.iter_mut().zip(x).zip(baseline) {
+            *p *= xi - bi;
+        }
+    }
+    mlp.trace(baseline, ends);
+    base.copy_from_slice(mlp.trace_output(ends));
+    mlp.trace(x, ends);
+    prediction.copy_from_slice(mlp.trace_output(ends));
+    Ok(())
+}
+
+/// Gradients `df_j/dx_i` at `x`; `times_input` multiplies them by `x_i` (gradient x input).
+/// `base` receives `f(baseline)`.
+pub fn gradients(
+    mlp: &Mlp<'_>,
+    x: &[f32],
+    baseline: &[f32],
+    times_input: bool,
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
+    mlp.check_input(x)?;
+    mlp.check_input(baseline)?;
+    let (features, outputs, width) = (mlp.inputs(), mlp.outputs(), mlp.max_width());
+    out.check(outputs, features)?;
+    let mut s = Scratch::new(scratch, scratch_len(mlp))?;
+    let (_, trace, ends) = (s.take(features), s.take(mlp.trace_len()), s.take(mlp.trace_len()));
+    let (grad, tmp, m) = (s.take(outputs * width), s.take(outputs * width), s.take(width));
+
+    let (phi, base, prediction) = out.parts();
+    gradient_at(mlp, x, trace, grad, tmp, m);
+    prediction.copy_from_slice(mlp.trace_output(trace));
+    for (phi_j, g_j) in phi.chunks_exact_mut(features).zip(grad.chunks_exact(width)) {
+        for ((p, g), xi) in phi_j.iter_mut().zip(g_j).zip(x) {
+            *p = if times_input { g * xi } else { *g };
+        }
+    }
+    mlp.trace(baseline, ends);
+    base.copy_from_slice(mlp.trace_output(ends));
+    Ok(())
+}
+
+/// Forward at `point` into `trace`, then the gradient of every output into `grad`.
+fn gradient_at(
+    mlp: &Mlp<'_>,
+    point: &[f32],
+    trace: &mut [f32],
+    grad: &mut [f32],
+    tmp: &mut [f32],
+    m: &mut [f32],
+) {
+    mlp.trace(point, trace);
+    let trace = &*trace;
+    mlp.backprop(grad, tmp, m, |layer, offset, m| {
+        let act = layer.activation();
+        let (z, a) = Mlp::trace_at(trace, offset, layer.outputs());
+        for (mu, (&z, &a)) in m.iter_mut().zip(z.iter().zip(a)) {
+            *mu = act.derivative(z, a);
+        }
+    });
+}
