@@ -1,1 +1,9 @@
+//! embex on a PC: model importers, the `embex` command line, simulated environments, plots and
+//! benchmarks, all running embex-core's code (never a second implementation).
+#![forbid(unsafe_code)]
 
+pub mod cmd;
+pub mod error;
+pub mod import;
+pub mod model;
+pub mod table;

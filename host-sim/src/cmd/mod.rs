@@ -1,0 +1,4 @@
+//! The `embex` subcommands, one module each.
+
+pub mod bench;
+pub mod explain_mlp;

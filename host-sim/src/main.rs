@@ -1,0 +1,37 @@
+//! The `embex` command line.
+
+use clap::{Parser, Subcommand};
+use embex_host_sim::cmd;
+use std::process::ExitCode;
+
+/// Explainable control on microcontrollers: run and explain policies and tree ensembles.
+#[derive(Debug, Parser)]
+#[command(name = "embex", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Explain a dense network (safetensors) on every row of a CSV.
+    ExplainMlp(cmd::explain_mlp::ExplainMlpArgs),
+    /// Time an explanation command (last line: us_per_row=<float>).
+    #[command(subcommand)]
+    Bench(cmd::bench::BenchCommand),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::ExplainMlp(args) => cmd::explain_mlp::run(args),
+        Command::Bench(b) => cmd::bench::run(b),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
