@@ -71,15 +71,13 @@ pub fn exact_shapley(
     let (phi, base, prediction) = out.parts();
     for (j, phi_j) in phi.chunks_exact_mut(features).enumerate() {
         for (i, p) in phi_j.iter_mut().enumerate() {
+            // Paired differences v(S + i) - v(S): a dummy feature gets exactly zero.
+            let bit = 1usize << i;
+            let value = |mask: usize| f64::from(values.get(mask * outputs + j).copied().unwrap_or(0.0));
             let mut acc = 0f64;
-            for (mask, v) in values.chunks_exact(outputs).enumerate() {
-                let vj = f64::from(v.get(j).copied().unwrap_or(0.0));
-                let size = mask.count_ones() as usize;
-                if mask & (1 << i) != 0 {
-                    acc += weights.get(size - 1).copied().unwrap_or(0.0) * vj;
-                } else {
-                    acc -= weights.get(size).copied().unwrap_or(0.0) * vj;
-                }
+            for mask in (0..coalitions).filter(|m| m & bit == 0) {
+                let w = weights.get(mask.count_ones() as usize).copied().unwrap_or(0.0);
+                acc += w * (value(mask | bit) - value(mask));
             }
             *p = acc as f32;
         }
