@@ -67,3 +67,22 @@ pub fn assert_close(what: &str, expected: &Expected, got: &Expected, rel: f64) -
     }
     worst
 }
+
+/// Our attribution rows in the same shape as a fixture file.
+pub fn from_rows(features: &[String], rows: &[embex_host_sim::table::AttributionRow]) -> Expected {
+    Expected {
+        features: features.to_vec(),
+        lines: rows
+            .iter()
+            .map(|r| {
+                (
+                    r.row,
+                    r.output,
+                    f64::from(r.base_value),
+                    f64::from(r.prediction),
+                    r.phi.iter().map(|&v| f64::from(v)).collect(),
+                )
+            })
+            .collect(),
+    }
+}

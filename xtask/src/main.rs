@@ -1,1 +1,77 @@
-fn main() {}
+//! `cargo xtask test`: every test of the project, with the set-up it needs.
+//!
+//! Installs what the toolchain can install itself (rustup targets), then runs the workspace
+//! tests, the core's doc build and its cross builds for the microcontroller targets with each
+//! feature set. Stops at the first failure with the command that failed.
+
+use std::process::{Command, ExitCode};
+
+const TARGETS: [&str; 2] = ["thumbv7em-none-eabihf", "thumbv6m-none-eabi"];
+/// Feature sets the core must build with on the device (none, each, all).
+const CORE_FEATURES: [&str; 5] = ["", "micromath", "defmt", "serde", "micromath,defmt,serde"];
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let result = match args.first().map(String::as_str) {
+        Some("test") => test(),
+        _ => {
+            eprintln!("usage: cargo xtask test");
+            return ExitCode::from(2);
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+}
+
+fn run(what: &str, cmd: &mut Command) -> Result<(), String> {
+    eprintln!("xtask: {what}");
+    let status = cmd.status().map_err(|e| format!("{what}: cannot start {cmd:?}: {e}"))?;
+    if status.success() { Ok(()) } else { Err(format!("{what} failed ({status}): {cmd:?}")) }
+}
+
+fn test() -> Result<(), String> {
+    install_targets()?;
+    run("workspace tests", cargo().args(["test", "--workspace", "--all-targets"]))?;
+    run("doc tests", cargo().args(["test", "--workspace", "--doc"]))?;
+    run(
+        "core docs (warnings are errors)",
+        cargo().args(["doc", "-p", "embex-core", "--no-deps"]).env("RUSTDOCFLAGS", "-D warnings"),
+    )?;
+    run(
+        "core tests with the micromath backend",
+        cargo().args(["test", "-p", "embex-core", "--features", "micromath"]),
+    )?;
+    for target in TARGETS {
+        for features in CORE_FEATURES {
+            let mut cmd = cargo();
+            cmd.args(["build", "-p", "embex-core", "--no-default-features", "--target", target]);
+            if !features.is_empty() {
+                cmd.args(["--features", features]);
+            }
+            run(&format!("embex-core for {target} [{features}]"), &mut cmd)?;
+        }
+    }
+    Ok(())
+}
+
+/// Adds the cross targets with rustup, or says exactly what to run if that is not possible.
+fn install_targets() -> Result<(), String> {
+    let installed = Command::new("rustup").args(["target", "list", "--installed"]).output().map_err(|e| {
+        format!("rustup not found ({e}); install the targets with: rustup target add {}", TARGETS.join(" "))
+    })?;
+    let have = String::from_utf8_lossy(&installed.stdout).to_string();
+    let missing: Vec<&str> = TARGETS.into_iter().filter(|t| !have.lines().any(|l| l.trim() == *t)).collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    run("rustup target add", Command::new("rustup").arg("target").arg("add").args(&missing))
+}
