@@ -282,14 +282,14 @@ impl<'a> Layer<'a> {
     }
 
     /// `z = W x + b`. `x` and `z` have the layer's sizes (checked by the callers in this crate).
+    ///
+    /// Each dot product runs in [`LANES`] interleaved partial sums, added pairwise at the end:
+    /// a fixed order (so every target computes the same bits) that the compiler can keep in
+    /// SIMD registers on the host and in FPU registers on a Cortex-M4F.
     #[inline]
     fn affine(&self, x: &[f32], z: &mut [f32]) {
         for ((zu, row), b) in z.iter_mut().zip(self.weights.chunks_exact(self.inputs)).zip(self.bias) {
-            let mut acc = *b;
-            for (w, xi) in row.iter().zip(x) {
-                acc += w * xi;
-            }
-            *zu = acc;
+            *zu = b + dot(row, x);
         }
     }
 
@@ -305,6 +305,27 @@ impl<'a> Layer<'a> {
             }
         }
     }
+}
+
+/// Partial sums per dot product in [`Layer`]'s affine map.
+pub const LANES: usize = 8;
+
+/// `sum_i a_i b_i` in [`LANES`] interleaved partial sums (fixed order, see `Layer::affine`).
+#[inline]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0f32; LANES];
+    let (a8, b8) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let (ra, rb) = (a8.remainder(), b8.remainder());
+    for (ca, cb) in a8.zip(b8) {
+        for ((s, x), y) in acc.iter_mut().zip(ca).zip(cb) {
+            *s += x * y;
+        }
+    }
+    for ((s, x), y) in acc.iter_mut().zip(ra).zip(rb) {
+        *s += x * y;
+    }
+    let [a0, a1, a2, a3, a4, a5, a6, a7] = acc;
+    ((a0 + a4) + (a2 + a6)) + ((a1 + a5) + (a3 + a7))
 }
 
 /// A dense layer whose sizes are part of its type, for weights compiled into flash.
