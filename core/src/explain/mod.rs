@@ -17,6 +17,8 @@
 //! # Ok::<(), embex_core::explain::ExplainError>(())
 //! ```
 
+#[cfg(feature = "serde")]
+pub mod frame;
 pub mod sentence;
 
 use core::fmt;
