@@ -293,19 +293,140 @@ impl<'a> Layer<'a> {
         }
     }
 
-    /// `g_in = W^T g_out`, skipping zero entries of `g_out` (ReLU makes many).
-    #[inline]
-    fn backward(&self, g_out: &[f32], g_in: &mut [f32]) {
-        g_in.fill(0.0);
-        for (g, row) in g_out.iter().zip(self.weights.chunks_exact(self.inputs)) {
-            if *g != 0.0 {
-                for (gi, w) in g_in.iter_mut().zip(row) {
-                    *gi += g * w;
+    /// `out_r = W^T g_r` for `rows` gradient rows at once: `g` holds the rows `stride` apart
+    /// (the first `outputs` values of each are used), `out` receives `inputs` values per row,
+    /// `stride` apart.
+    ///
+    /// A register-tiled product: blocks of [`TILE_ROWS`] rows by [`TILE_COLS`] inputs are
+    /// accumulated in registers over the layer's units. Every output value is the sum over the
+    /// units in ascending order from 0.0, whatever the tile, so every target and tile size
+    /// computes the same bits.
+    fn backward_rows(&self, g: &[f32], rows: usize, stride: usize, out: &mut [f32]) {
+        let (n_in, n_out) = (self.inputs, self.outputs);
+        let mut active = [0u16; MAX_ACTIVE];
+        let mut r0 = 0;
+        while r0 < rows {
+            let nr = (rows - r0).min(TILE_ROWS);
+            let g_rows: [&[f32]; TILE_ROWS] = core::array::from_fn(|r| {
+                if r < nr { g.get((r0 + r) * stride..(r0 + r) * stride + n_out).unwrap_or(&[]) } else { &[] }
+            });
+            // The units where any row of the block has a non-zero gradient (ReLU zeroes many):
+            // found once per block, shared by every column tile. Skipping zero products never
+            // changes a sum's bits (weights are finite; sums start at +0.0 and never become
+            // -0.0), so the result is the same as the full sum.
+            let mut n_active = 0;
+            if n_out <= MAX_ACTIVE {
+                for (u, slot) in (0..n_out).zip(0u16..) {
+                    let any = g_rows.iter().fold(false, |acc, r| acc | (at(r, u) != 0.0));
+                    // Branch-free compaction: always write, advance only when active.
+                    if let Some(a) = active.get_mut(n_active) {
+                        *a = slot;
+                    }
+                    n_active += usize::from(any);
                 }
             }
+            let units = if n_out <= MAX_ACTIVE {
+                Units::Active(active.get(..n_active).unwrap_or(&[]))
+            } else {
+                Units::All(n_out)
+            };
+            let mut i0 = 0;
+            while i0 < n_in {
+                let left = n_in - i0;
+                // Widest tile that fits; every width sums in the same order.
+                i0 += if left >= TILE_COLS {
+                    self.tile::<TILE_COLS>(&g_rows, &units, i0, nr, stride, r0, out)
+                } else if left >= 8 {
+                    self.tile::<8>(&g_rows, &units, i0, nr, stride, r0, out)
+                } else if left >= 4 {
+                    self.tile::<4>(&g_rows, &units, i0, nr, stride, r0, out)
+                } else {
+                    self.tile::<1>(&g_rows, &units, i0, nr, stride, r0, out)
+                };
+            }
+            r0 += nr;
         }
     }
+
+    /// One tile of `TILE_ROWS` rows by `C` inputs starting at `i0`, summed over `units`,
+    /// written to `out`; returns `C`. The four accumulators are separate locals so the compiler
+    /// keeps them in registers.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn tile<const C: usize>(
+        &self,
+        g_rows: &[&[f32]; TILE_ROWS],
+        units: &Units<'_>,
+        i0: usize,
+        nr: usize,
+        stride: usize,
+        r0: usize,
+        out: &mut [f32],
+    ) -> usize {
+        let [g0, g1, g2, g3] = *g_rows;
+        let (mut a0, mut a1, mut a2, mut a3) = ([0f32; C], [0f32; C], [0f32; C], [0f32; C]);
+        let all = match units {
+            Units::Active(_) => 0..0,
+            Units::All(n) => 0..*n,
+        };
+        let listed = match units {
+            Units::Active(list) => list.iter(),
+            Units::All(_) => [].iter(),
+        };
+        for u in listed.map(|&u| usize::from(u)).chain(all) {
+            let start = u * self.inputs + i0;
+            let Some(Ok(w)) = self.weights.get(start..start + C).map(<&[f32; C]>::try_from) else { continue };
+            let (x0, x1, x2, x3) = (at(g0, u), at(g1, u), at(g2, u), at(g3, u));
+            axpy(&mut a0, x0, w);
+            axpy(&mut a1, x1, w);
+            axpy(&mut a2, x2, w);
+            axpy(&mut a3, x3, w);
+        }
+        for (r, acc) in [a0, a1, a2, a3].iter().enumerate().take(nr) {
+            let start = (r0 + r) * stride + i0;
+            if let Some(dst) = out.get_mut(start..start + C) {
+                dst.copy_from_slice(acc);
+            }
+        }
+        C
+    }
 }
+
+/// Which units a tile sums over.
+enum Units<'a> {
+    /// These (ascending).
+    Active(&'a [u16]),
+    /// All of the first `n`.
+    All(usize),
+}
+
+/// Widest layer whose active units are listed (wider layers sum over every unit).
+const MAX_ACTIVE: usize = 512;
+
+/// `row[u]`, or 0 past its end (rows of a partial block are empty).
+#[inline(always)]
+fn at(row: &[f32], u: usize) -> f32 {
+    row.get(u).copied().unwrap_or(0.0)
+}
+
+/// `a += g * w`, lane by lane.
+#[inline(always)]
+fn axpy<const C: usize>(a: &mut [f32; C], g: f32, w: &[f32; C]) {
+    for (x, y) in a.iter_mut().zip(w) {
+        *x += g * y;
+    }
+}
+
+/// Gradient rows per tile of the backward product.
+pub const TILE_ROWS: usize = 4;
+/// Inputs per tile of the backward product: a vector register's worth on the host, what the
+/// Cortex-M4F's 32 single-precision registers hold without spilling on the device.
+#[cfg(target_arch = "arm")]
+pub const TILE_COLS: usize = 4;
+/// Inputs per tile of the backward product: a vector register's worth on the host, what the
+/// Cortex-M4F's 32 single-precision registers hold without spilling on the device.
+#[cfg(not(target_arch = "arm"))]
+pub const TILE_COLS: usize = 16;
 
 /// Partial sums per dot product in [`Layer`]'s affine map.
 pub const LANES: usize = 8;
@@ -497,45 +618,108 @@ impl<'a> Mlp<'a> {
         (z, a)
     }
 
-    /// Back-propagates every output at once.
+    /// Back-propagates every output for a batch of points at once.
     ///
-    /// `grad` holds `outputs x max_width` values, one row per output; on return the first
-    /// `inputs` values of each row are the multipliers of the inputs for that output. Going down
-    /// the layers, `fill(layer, offset, m)` writes into `m` (one value per unit of the layer)
-    /// how the gradient scales through each unit's activation: the derivative for gradients,
-    /// DeepLIFT's rescale ratio for DeepSHAP. `offset` is where the layer's `z` starts in a
-    /// trace (its `a` follows). `tmp` has the size of `grad`; `m` holds `max_width` values.
+    /// `grad` holds `batch * outputs` rows of `max_width` values (row `b * outputs + j` is
+    /// output `j` of point `b`); on return the first `inputs` values of each row are the
+    /// multipliers of the inputs. Going down the layers, `fill(layer, offset, b, m)` writes into
+    /// `m` (one value per unit of the layer) how the gradient of point `b` scales through each
+    /// unit's activation: the derivative for gradients, DeepLIFT's rescale ratio for DeepSHAP.
+    /// `offset` is where the layer's `z` starts in a trace (its `a` follows). `tmp` has the
+    /// size of `grad`; `m` holds `max_width` values.
     pub(crate) fn backprop(
         &self,
+        batch: usize,
         grad: &mut [f32],
         tmp: &mut [f32],
         m: &mut [f32],
-        mut fill: impl FnMut(&Layer<'a>, usize, &mut [f32]),
+        mut fill: impl FnMut(&Layer<'a>, usize, usize, &mut [f32]),
     ) {
         let width = self.max_width();
         let outputs = self.outputs();
-        for (j, row) in grad.chunks_exact_mut(width).take(outputs).enumerate() {
+        let rows = batch * outputs;
+        for (r, row) in grad.chunks_exact_mut(width).take(rows).enumerate() {
             row.fill(0.0);
-            if let Some(g) = row.get_mut(j) {
+            if let Some(g) = row.get_mut(r % outputs.max(1)) {
                 *g = 1.0;
             }
         }
+        let (mut cur, mut next) = (grad, tmp);
+        let mut in_grad = true;
         let mut end = self.trace_len();
         for layer in self.layers().iter().rev() {
-            let (n_in, n_out) = (layer.inputs, layer.outputs);
+            let n_out = layer.outputs;
             end = end.saturating_sub(2 * n_out);
             let Some(m) = m.get_mut(..n_out) else { return };
-            fill(layer, end, m);
-            for (g_row, t_row) in grad.chunks_exact_mut(width).zip(tmp.chunks_exact_mut(width)).take(outputs)
-            {
-                if let (Some(g_out), Some(t_in)) = (g_row.get_mut(..n_out), t_row.get_mut(..n_in)) {
-                    for (g, s) in g_out.iter_mut().zip(m.iter()) {
+            for (b, group) in cur.chunks_exact_mut(width * outputs.max(1)).take(batch).enumerate() {
+                fill(layer, end, b, m);
+                for row in group.chunks_exact_mut(width) {
+                    for (g, s) in row.iter_mut().zip(m.iter()) {
                         *g *= s;
                     }
-                    layer.backward(g_out, t_in);
                 }
-                if let (Some(g), Some(t)) = (g_row.get_mut(..n_in), t_row.get(..n_in)) {
-                    g.copy_from_slice(t);
+            }
+            layer.backward_rows(cur, rows, width, next);
+            core::mem::swap(&mut cur, &mut next);
+            in_grad = !in_grad;
+        }
+        if !in_grad {
+            // An odd number of layers left the result in `tmp`.
+            let n = rows * width;
+            if let (Some(dst), Some(src)) = (next.get_mut(..n), cur.get(..n)) {
+                dst.copy_from_slice(src);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::background::SplitMix64;
+    use std::vec;
+    use std::vec::Vec;
+
+    fn uniform(rng: &mut SplitMix64) -> f32 {
+        (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    }
+
+    /// The tiled backward product gives the same bits whatever the row grouping, tile width or
+    /// zero pattern (the device and the host group rows differently), and equals the plain
+    /// ascending-order sum.
+    #[test]
+    fn backward_rows_is_independent_of_tiling() {
+        let mut rng = SplitMix64::new(7);
+        for (n_in, n_out) in [(1, 1), (3, 5), (4, 64), (8, 128), (33, 17), (64, 64), (128, 8)] {
+            let w: Vec<f32> = (0..n_in * n_out).map(|_| uniform(&mut rng)).collect();
+            let b = vec![0.0; n_out];
+            let layer = Layer::new(n_in, n_out, &w, &b, Activation::Relu).unwrap();
+            let rows = 7;
+            let stride = n_in.max(n_out);
+            let g: Vec<f32> =
+                (0..rows * stride).map(|i| if i % 3 == 0 { 0.0 } else { uniform(&mut rng) }).collect();
+            let mut all = vec![0.0; rows * stride];
+            layer.backward_rows(&g, rows, stride, &mut all);
+            for r in 0..rows {
+                let mut one = vec![0.0; stride];
+                layer.backward_rows(&g[r * stride..(r + 1) * stride], 1, stride, &mut one);
+                let mut naive = vec![0f32; n_in];
+                for u in 0..n_out {
+                    for i in 0..n_in {
+                        naive[i] += g[r * stride + u] * w[u * n_in + i];
+                    }
+                }
+                for i in 0..n_in {
+                    assert_eq!(
+                        all[r * stride + i].to_bits(),
+                        one[i].to_bits(),
+                        "{n_in}x{n_out} row {r} input {i}"
+                    );
+                    assert_eq!(
+                        all[r * stride + i].to_bits(),
+                        naive[i].to_bits(),
+                        "{n_in}x{n_out} row {r} input {i}"
+                    );
                 }
             }
         }

@@ -84,6 +84,22 @@ impl<'a> SentenceTable<'a> {
     }
 }
 
+/// Writes `v` with two decimals using integer formatting only (no float formatting code on the
+/// device): rounded half away from zero; NaN as `nan`, magnitudes past 2^31/100 as `inf`.
+pub fn write_fixed2<W: Write>(v: f32, out: &mut W) -> fmt::Result {
+    if v.is_nan() {
+        return out.write_str("nan");
+    }
+    let scaled = v * 100.0;
+    if crate::math::abs(scaled) >= 2_147_483_000.0 {
+        return out.write_str(if v > 0.0 { "inf" } else { "-inf" });
+    }
+    let r = if scaled >= 0.0 { (scaled + 0.5) as i64 } else { (scaled - 0.5) as i64 };
+    let sign = if r < 0 { "-" } else { "" };
+    let m = r.unsigned_abs();
+    write!(out, "{sign}{}.{:02}", m / 100, m % 100)
+}
+
 /// Writes `template` with every `{value}` replaced.
 fn fill<W: Write>(template: &str, value: Option<f32>, out: &mut W) -> fmt::Result {
     let mut rest = template;
@@ -91,10 +107,34 @@ fn fill<W: Write>(template: &str, value: Option<f32>, out: &mut W) -> fmt::Resul
         let (before, after) = rest.split_at(pos);
         out.write_str(before)?;
         match value {
-            Some(v) => write!(out, "{v:.2}")?,
+            Some(v) => write_fixed2(v, out)?,
             None => out.write_str("?")?,
         }
         rest = after.get("{value}".len()..).unwrap_or("");
     }
     out.write_str(rest)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fixed_point_values() {
+        let cases = [
+            (0.25, "0.25"),
+            (-0.1, "-0.10"),
+            (0.005, "0.01"),
+            (-0.004, "0.00"),
+            (12.345, "12.35"),
+            (-3.0, "-3.00"),
+            (f32::NAN, "nan"),
+            (1e30, "inf"),
+        ];
+        for (v, want) in cases {
+            let mut s: heapless::String<16> = heapless::String::new();
+            write_fixed2(v, &mut s).unwrap();
+            assert_eq!(s.as_str(), want, "{v}");
+        }
+    }
 }

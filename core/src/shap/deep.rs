@@ -25,8 +25,7 @@
 //! let refs = References::build(&net, &background, &mut traces)?;
 //! let (mut phi, mut base, mut pred) = ([0.0; 2], [0.0; 1], [0.0; 1]);
 //! let mut out = Attribution::new(1, 2, &mut phi, &mut base, &mut pred)?;
-//! let mut scratch = [0.0; 16];
-//! assert!(scratch.len() >= scratch_len(&net));
+//! let mut scratch = vec![0.0; scratch_len(&net)];
 //! deep_shap(&net, &refs, &[3.0, 1.0], &mut out, &mut scratch)?;
 //! // A linear model: phi = w * (x - mean(background)).
 //! assert_eq!(out.phi(0), &[4.0, 0.0]);
@@ -113,9 +112,16 @@ fn expected_value(mlp: &Mlp<'_>, traces: &[f32], trace_len: usize, out: &mut [f3
     Ok(())
 }
 
+/// References back-propagated together (rows of the tiled backward product).
+#[cfg(target_arch = "arm")]
+pub const REF_BLOCK: usize = 2;
+/// References back-propagated together (rows of the tiled backward product).
+#[cfg(not(target_arch = "arm"))]
+pub const REF_BLOCK: usize = 8;
+
 /// Scratch values [`deep_shap`] needs for this network.
 pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
-    mlp.trace_len() + (2 * mlp.outputs() + 1) * mlp.max_width()
+    mlp.trace_len() + (2 * REF_BLOCK * mlp.outputs() + 1) * mlp.max_width()
 }
 
 /// DeepSHAP attributions of `x` against `refs`, for every output. Rejects NaN/Inf in `x`.
@@ -144,22 +150,25 @@ fn explain(
     out.check(outputs, features)?;
     let mut scratch = Scratch::new(scratch, scratch_len(mlp))?;
     let x_trace = scratch.take(mlp.trace_len());
-    let grad = scratch.take(outputs * width);
-    let tmp = scratch.take(outputs * width);
+    let grad = scratch.take(REF_BLOCK * outputs * width);
+    let tmp = scratch.take(REF_BLOCK * outputs * width);
     let m = scratch.take(width);
     mlp.trace(x, x_trace);
 
     let (phi, base, prediction) = out.parts();
     phi.fill(0.0);
     let mut count = 0usize;
-    for (r_in, r_trace) in inputs.chunks_exact(features).zip(traces.chunks_exact(trace_len.max(1))) {
-        mlp.backprop(grad, tmp, m, |layer, offset, m| {
+    let t = trace_len.max(1);
+    for (b_in, b_trace) in inputs.chunks(REF_BLOCK * features).zip(traces.chunks(REF_BLOCK * t)) {
+        let batch = b_in.len() / features.max(1);
+        mlp.backprop(batch, grad, tmp, m, |layer, offset, b, m| {
             let act = layer.activation();
             if act == Activation::Identity {
                 m.fill(1.0);
                 return;
             }
             let n = layer.outputs();
+            let r_trace = b_trace.get(b * t..(b + 1) * t).unwrap_or(&[]);
             let (z, a) = Mlp::trace_at(x_trace, offset, n);
             let (zr, ar) = Mlp::trace_at(r_trace, offset, n);
             for (mu, (((&z, &a), &zr), &ar)) in m.iter_mut().zip(z.iter().zip(a).zip(zr).zip(ar)) {
@@ -171,12 +180,14 @@ fn explain(
                 };
             }
         });
-        for (phi_j, g_j) in phi.chunks_exact_mut(features).zip(grad.chunks_exact(width)) {
-            for ((p, g), (xi, ri)) in phi_j.iter_mut().zip(g_j).zip(x.iter().zip(r_in)) {
-                *p += (xi - ri) * g;
+        for (r_in, g_ref) in b_in.chunks_exact(features).zip(grad.chunks_exact(outputs * width)) {
+            for (phi_j, g_j) in phi.chunks_exact_mut(features).zip(g_ref.chunks_exact(width)) {
+                for ((p, g), (xi, ri)) in phi_j.iter_mut().zip(g_j).zip(x.iter().zip(r_in)) {
+                    *p += (xi - ri) * g;
+                }
             }
+            count += 1;
         }
-        count += 1;
     }
     let n = count.max(1) as f32;
     phi.iter_mut().for_each(|p| *p /= n);

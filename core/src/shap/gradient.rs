@@ -114,7 +114,7 @@ fn gradient_at(
 ) {
     mlp.trace(point, trace);
     let trace = &*trace;
-    mlp.backprop(grad, tmp, m, |layer, offset, m| {
+    mlp.backprop(1, grad, tmp, m, |layer, offset, _, m| {
         let act = layer.activation();
         let (z, a) = Mlp::trace_at(trace, offset, layer.outputs());
         for (mu, (&z, &a)) in m.iter_mut().zip(z.iter().zip(a)) {

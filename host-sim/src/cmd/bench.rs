@@ -1,7 +1,7 @@
 //! `embex bench`: attribution time per row, for comparison with the reference tools.
 //!
-//! Only the attribution is timed (model and CSV loading, and the one-off background forward
-//! passes, are not). The rows are explained in passes until `--seconds` have elapsed (at least
+//! Only the attribution is timed (model and CSV loading, and the one-off forward passes of the
+//! background that fill the reference cache, are not). The rows are explained in passes until `--seconds` have elapsed (at least
 //! three passes after a warm-up); the last line printed is `us_per_row=<float>`, the mean time
 //! per row for all outputs.
 
@@ -49,12 +49,16 @@ fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
         .build()
         .map_err(|e| Error::usage(format!("cannot start {} threads: {e}", args.threads)))?;
     let parallel = args.threads > 1;
+    let mlp = job.model.view()?;
+    // The reference cache is built once, as on the device when states enter the buffer.
+    let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
+    let refs = job.references(&mlp, &mut traces)?;
     let (rows, passes, elapsed) = pool.install(|| -> Result<_> {
-        let mut rows = job.run(parallel)?; // warm-up
+        let mut rows = job.run_with(&mlp, &refs, parallel)?; // warm-up
         let start = Instant::now();
         let mut passes = 0u32;
         while passes < 3 || start.elapsed().as_secs_f64() < args.seconds {
-            rows = std::hint::black_box(job.run(parallel)?);
+            rows = std::hint::black_box(job.run_with(&mlp, &refs, parallel)?);
             passes += 1;
         }
         Ok((rows, passes, start.elapsed()))

@@ -112,20 +112,31 @@ impl Job {
         Ok(Job { model, background, data, baseline, method: args.method, steps: args.steps })
     }
 
-    /// The cached forward passes of the background (DeepSHAP), computed once per job.
-    pub fn traces(&self, mlp: &Mlp<'_>) -> Vec<f32> {
-        vec![0.0; self.background.rows() * mlp.trace_len()]
-    }
-
     /// Attributions of every data row, for every output, in row order. `parallel` spreads rows
     /// over the current rayon pool.
     pub fn run(&self, parallel: bool) -> Result<Vec<AttributionRow>> {
         let mlp = self.model.view()?;
-        let mut traces = self.traces(&mlp);
-        let refs = References::build(&mlp, &self.background.values, &mut traces)
-            .map_err(|e| Error::file(&self.background.path, e))?;
+        let mut traces = vec![0.0; self.background.rows() * mlp.trace_len()];
+        let refs = self.references(&mlp, &mut traces)?;
+        self.run_with(&mlp, &refs, parallel)
+    }
+
+    /// The background with its forward passes cached in `traces` (the reference cache of
+    /// DeepSHAP, built once and reused for every row).
+    pub fn references<'t>(&'t self, mlp: &Mlp<'_>, traces: &'t mut [f32]) -> Result<References<'t>> {
+        References::build(mlp, &self.background.values, traces)
+            .map_err(|e| Error::file(&self.background.path, e))
+    }
+
+    /// Attributions of every data row against already built references.
+    pub fn run_with(
+        &self,
+        mlp: &Mlp<'_>,
+        refs: &References<'_>,
+        parallel: bool,
+    ) -> Result<Vec<AttributionRow>> {
         let rows: Vec<usize> = (0..self.data.rows()).collect();
-        let explain = |&row: &usize| self.explain_row(&mlp, &refs, row);
+        let explain = |&row: &usize| self.explain_row(mlp, refs, row);
         let per_row: Vec<Result<Vec<AttributionRow>>> = if parallel {
             rows.par_iter().map(explain).collect()
         } else {
