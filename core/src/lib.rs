@@ -20,6 +20,7 @@
 extern crate std;
 
 pub mod background;
+pub mod env;
 pub mod explain;
 pub mod math;
 pub mod mlp;
