@@ -3,6 +3,7 @@
 #![forbid(unsafe_code)]
 
 pub mod cmd;
+pub mod env;
 pub mod error;
 pub mod import;
 pub mod model;

@@ -19,6 +19,8 @@ enum Command {
     /// Time an explanation command (last line: us_per_row=<float>).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
+    /// Replay a seeded episode from a file of actions and write its trace (CSV).
+    Replay(cmd::replay::ReplayArgs),
 }
 
 fn main() -> ExitCode {
@@ -26,6 +28,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::ExplainMlp(args) => cmd::explain_mlp::run(args),
         Command::Bench(b) => cmd::bench::run(b),
+        Command::Replay(args) => cmd::replay::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

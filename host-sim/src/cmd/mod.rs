@@ -2,3 +2,4 @@
 
 pub mod bench;
 pub mod explain_mlp;
+pub mod replay;

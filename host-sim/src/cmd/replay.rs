@@ -1,0 +1,180 @@
+//! `embex replay`: run a seeded episode open loop from a file of actions and write its trace.
+//!
+//! The actions file holds one integer action per line (CartPole: 0 push left, 1 push right).
+//! The whole file is checked before anything runs; a bad line is an error naming the file and
+//! the line, and nothing is written.
+//!
+//! The trace is a CSV with the header `step,action,reward,terminated,truncated,obs_0,...`:
+//!
+//! - row 0 is the reset observation; its `action` and `reward` cells are **empty** (no action
+//!   was taken; an empty cell cannot be mistaken for the reward 0.0 Gymnasium gives after
+//!   termination), and both flags are 0;
+//! - row `k` is the result of the `k`-th action: the reward, the flags as 0/1, and the
+//!   observation after the step;
+//! - rows stop at the first step that terminates or truncates the episode, or when the actions
+//!   run out (unused actions are reported on stderr).
+//!
+//! Observations are f32, written as the shortest decimal that reads back to the same f32
+//! (read them as f32 to compare bit for bit); rewards as f64 (`1.0`).
+//!
+//! `tools/gym_traces.py` writes Gymnasium's traces in this format, so the two can be compared
+//! cell by cell.
+
+use crate::env::{EnvId, LibcTrig};
+use crate::error::{Error, Result};
+use crate::table::write_atomic;
+use clap::{Args, ValueEnum};
+use embex_core::env::cartpole::{CartPole, Push};
+use embex_core::env::{Environment, LibmTrig, Trig};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Which sin/cos the dynamics use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TrigChoice {
+    /// The C library's (glibc on Linux), as Gymnasium: matches its traces to the bit.
+    Libc,
+    /// The libm crate's, as the firmware: identical on every target.
+    Libm,
+}
+
+/// Arguments of `embex replay`.
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// Environment: cartpole-v1 (lunarlander-v3 is not implemented yet).
+    #[arg(long)]
+    pub env: String,
+    /// Seed of the reset, as Gymnasium's `reset(seed=N)` (a non-negative integer below 2^128).
+    #[arg(long)]
+    pub seed: u128,
+    /// Actions, one integer per line.
+    #[arg(long)]
+    pub actions: PathBuf,
+    /// Output CSV: step,action,reward,terminated,truncated,obs_0,...
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Trigonometry of the dynamics.
+    #[arg(long, value_enum, default_value_t = TrigChoice::Libc)]
+    pub trig: TrigChoice,
+}
+
+/// A finished replay.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replay {
+    /// The CSV text.
+    pub csv: String,
+    /// Steps taken.
+    pub steps: usize,
+    /// Actions left unused because the episode ended first.
+    pub unused: usize,
+    /// How the episode ended: "terminated", "truncated", or "actions ran out".
+    pub ending: &'static str,
+}
+
+/// Reads an actions file: one integer per line, each checked by `convert`. Errors name the
+/// file and the 1-based line.
+pub fn read_actions<A>(
+    path: &Path,
+    convert: impl Fn(i64) -> std::result::Result<A, embex_core::env::EnvError>,
+) -> Result<Vec<A>> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| {
+        let line = bytes.get(..e.valid_up_to()).map_or(0, |b| b.iter().filter(|&&c| c == b'\n').count()) + 1;
+        Error::file(path, format!("line {line}: not valid UTF-8"))
+    })?;
+    text.lines()
+        .enumerate()
+        .map(|(i, line)| {
+            let cell = line.trim();
+            let n = i + 1;
+            let index: i64 = cell.parse().map_err(|_| {
+                let shown = if cell.is_empty() { "an empty line".to_string() } else { format!("'{cell}'") };
+                Error::file(path, format!("line {n}: {shown} is not an integer action"))
+            })?;
+            convert(index).map_err(|e| Error::file(path, format!("line {n}: {e}")))
+        })
+        .collect()
+}
+
+/// Runs `env` (already reset) through `actions`, rendering the trace.
+pub fn replay<E, const N: usize>(
+    env: &mut E,
+    actions: &[E::Action],
+    index: impl Fn(E::Action) -> usize,
+) -> Replay
+where
+    E: Environment<Observation = [f32; N]>,
+{
+    let mut csv = String::from("step,action,reward,terminated,truncated");
+    for i in 0..N {
+        let _ = write!(csv, ",obs_{i}");
+    }
+    csv.push('\n');
+    let push_obs = |csv: &mut String, obs: &[f32; N]| {
+        for v in obs {
+            let _ = write!(csv, ",{v}");
+        }
+        csv.push('\n');
+    };
+    csv.push_str("0,,,0,0");
+    push_obs(&mut csv, &env.observation());
+    let mut ending = "actions ran out";
+    let mut steps = 0;
+    for (k, &a) in actions.iter().enumerate() {
+        let s = env.step(a);
+        steps = k + 1;
+        let _ = write!(
+            csv,
+            "{},{},{:?},{},{}",
+            steps,
+            index(a),
+            s.reward,
+            u8::from(s.terminated),
+            u8::from(s.truncated)
+        );
+        push_obs(&mut csv, &s.observation);
+        if s.done() {
+            ending = if s.terminated { "terminated" } else { "truncated" };
+            break;
+        }
+    }
+    Replay { csv, steps, unused: actions.len() - steps, ending }
+}
+
+fn replay_cartpole<T: Trig>(seed: u128, actions: &[Push]) -> Replay {
+    let mut env = CartPole::<T>::new(seed);
+    replay(&mut env, actions, Push::index)
+}
+
+/// Loads the actions and replays them, without writing anything.
+pub fn trace(args: &ReplayArgs) -> Result<Replay> {
+    let env: EnvId = args.env.parse()?;
+    match env {
+        EnvId::CartPoleV1 => {
+            let actions = read_actions(&args.actions, Push::try_from)?;
+            Ok(match args.trig {
+                TrigChoice::Libc => replay_cartpole::<LibcTrig>(args.seed, &actions),
+                TrigChoice::Libm => replay_cartpole::<LibmTrig>(args.seed, &actions),
+            })
+        }
+        EnvId::LunarLanderV3 => {
+            Err(Error::usage("--env lunarlander-v3: not implemented yet (only cartpole-v1 can be replayed)"))
+        }
+    }
+}
+
+/// Runs `embex replay`.
+pub fn run(args: &ReplayArgs) -> Result<()> {
+    let r = trace(args)?;
+    write_atomic(&args.out, r.csv.as_bytes())?;
+    let unused = if r.unused > 0 { format!(", {} actions unused", r.unused) } else { String::new() };
+    eprintln!(
+        "replayed {} seed {}: {} steps ({}{unused}) -> {}",
+        args.env,
+        args.seed,
+        r.steps,
+        r.ending,
+        args.out.display()
+    );
+    Ok(())
+}
