@@ -174,6 +174,18 @@ def seeding_vectors():
     return len(out)
 
 
+def repr_vectors():
+    """repr() of float32 values widened to float64 (how traces print observations), and of some
+    float64 values: the reference for embex's Python-style number printing."""
+    rng = np.random.default_rng(2718)
+    f32 = rng.standard_normal(3000).astype(np.float32) * np.float32(10.0) ** rng.integers(-8, 9, 3000).astype(np.float32)
+    f64 = rng.standard_normal(1000) * 10.0 ** rng.integers(-20, 21, 1000)
+    values = [float(v) for v in f32] + [float(v) for v in f64] + [0.0, -0.0, 1.0, 1e16, 1e-5, 5e-324]
+    out = [{"bits": f"{np.float64(v).view(np.uint64):016x}", "repr": repr(v)} for v in values]
+    (OUT / "py_repr.json").write_text(json.dumps(out, indent=0) + "\n")
+    return len(out)
+
+
 def trig_check():
     """Gymnasium calls np.sin/np.cos on float64 scalars; check they are the C library's here."""
     rng = np.random.default_rng(99)
@@ -186,6 +198,7 @@ def main():
     gym.logger.min_level = 40  # beyond_seed11 steps past termination on purpose
     summary = cartpole_traces()
     n = seeding_vectors()
+    n_repr = repr_vectors()
     meta = {
         "made_by": "tools/gym_traces.py",
         "python": sys.version.split()[0],
@@ -196,6 +209,7 @@ def main():
         "np_sin_cos_equal_math_sin_cos": trig_check(),
         "cartpole_traces": {name: steps for name, steps in summary},
         "seeding_vectors": n,
+        "repr_vectors": n_repr,
     }
     (OUT / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
     for name, steps in summary:

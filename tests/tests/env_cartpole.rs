@@ -126,6 +126,12 @@ fn replay_matches_gymnasium_traces() {
         let expected = read_trace(&dir().join(format!("{name}.csv")));
         let got = read_trace(&out);
         worst = worst.max(compare(name, &expected, &got));
+        // With glibc's sin/cos (Gymnasium's here) the file is Gymnasium's, byte for byte.
+        if cfg!(all(target_os = "linux", target_env = "gnu")) {
+            let (a, b) =
+                (std::fs::read(dir().join(format!("{name}.csv"))).unwrap(), std::fs::read(&out).unwrap());
+            assert!(a == b, "{name}: trace is not byte-identical to Gymnasium's");
+        }
         steps += expected.len() - 1;
         truncated += usize::from(expected.last().unwrap().truncated);
     }
@@ -324,6 +330,18 @@ fn libm_trig_divergence_is_measured() {
         at(500)
     );
     assert!(at(100) <= 1e-9, "libm drifted {:e} within 100 steps", at(100));
+}
+
+/// Traces print numbers as Python's `repr` does (so they are byte-comparable with Gymnasium's).
+#[test]
+fn numbers_print_as_python_repr() {
+    let vectors = json(&fixtures().join("env").join("py_repr.json"));
+    let vectors = vectors.as_array().unwrap();
+    assert!(vectors.len() > 4000);
+    for v in vectors {
+        let x = f64::from_bits(u64::from_str_radix(v["bits"].as_str().unwrap(), 16).unwrap());
+        assert_eq!(replay::py_repr(x), v["repr"].as_str().unwrap(), "bits {}", v["bits"]);
+    }
 }
 
 #[test]

@@ -14,11 +14,11 @@
 //! - rows stop at the first step that terminates or truncates the episode, or when the actions
 //!   run out (unused actions are reported on stderr).
 //!
-//! Observations are f32, written as the shortest decimal that reads back to the same f32
-//! (read them as f32 to compare bit for bit); rewards as f64 (`1.0`).
-//!
-//! `tools/gym_traces.py` writes Gymnasium's traces in this format, so the two can be compared
-//! cell by cell.
+//! Numbers are written as Python's `repr(float(v))` writes them (shortest round-trip digits,
+//! Python's exponent rules): observations are the f32 values widened to f64, so they read back
+//! to the exact f32; rewards are `1.0` or `0.0`. `tools/gym_traces.py` writes Gymnasium's
+//! traces the same way, so a trace that agrees with Gymnasium is byte-identical to its file
+//! (`cmp` or `diff` compares them).
 
 use crate::env::{EnvId, LibcTrig};
 use crate::error::{Error, Result};
@@ -112,7 +112,8 @@ where
     csv.push('\n');
     let push_obs = |csv: &mut String, obs: &[f32; N]| {
         for v in obs {
-            let _ = write!(csv, ",{v}");
+            csv.push(',');
+            csv.push_str(&py_repr(f64::from(*v)));
         }
         csv.push('\n');
     };
@@ -125,10 +126,10 @@ where
         steps = k + 1;
         let _ = write!(
             csv,
-            "{},{},{:?},{},{}",
+            "{},{},{},{},{}",
             steps,
             index(a),
-            s.reward,
+            py_repr(s.reward),
             u8::from(s.terminated),
             u8::from(s.truncated)
         );
@@ -139,6 +140,45 @@ where
         }
     }
     Replay { csv, steps, unused: actions.len() - steps, ending }
+}
+
+/// `repr(x)` of a Python float: the shortest digits that round-trip, in fixed notation for
+/// decimal exponents -4 to 15 (with `.0` on whole numbers), else `d.ddde+XX` / `de-XX`.
+pub fn py_repr(x: f64) -> String {
+    if x.is_nan() {
+        return "nan".into();
+    }
+    if x.is_infinite() {
+        return if x > 0.0 { "inf".into() } else { "-inf".into() };
+    }
+    // Rust's `{:e}` finds how many digits the shortest round-trip needs; when two strings of
+    // that length round-trip equally well, Python keeps the one nearest the exact value (ties
+    // to even), which is what Rust's exact `{:.Ne}` rounding gives.
+    let shortest = format!("{:e}", x.abs());
+    let n_digits = shortest.split('e').next().map_or(1, |m| m.chars().filter(char::is_ascii_digit).count());
+    let sci = format!("{:.*e}", n_digits.saturating_sub(1), x.abs());
+    let (mantissa, exp) = sci.split_once('e').unwrap_or((&sci, "0"));
+    let exp: i32 = exp.parse().unwrap_or(0);
+    let digits: String = mantissa.chars().filter(char::is_ascii_digit).collect();
+    let sign = if x.is_sign_negative() { "-" } else { "" };
+    let n = digits.len() as i32;
+    let body = if (-4..16).contains(&exp) {
+        let point = exp + 1; // digits before the decimal point
+        if point <= 0 {
+            format!("0.{}{digits}", "0".repeat((-point) as usize))
+        } else if point < n {
+            let (int, frac) = digits.split_at(point as usize);
+            format!("{int}.{frac}")
+        } else {
+            format!("{digits}{}.0", "0".repeat((point - n) as usize))
+        }
+    } else {
+        let (first, rest) = digits.split_at(1.min(digits.len()));
+        let frac = if rest.is_empty() { String::new() } else { format!(".{rest}") };
+        let esign = if exp < 0 { '-' } else { '+' };
+        format!("{first}{frac}e{esign}{:02}", exp.abs())
+    };
+    format!("{sign}{body}")
 }
 
 fn replay_cartpole<T: Trig>(seed: u128, actions: &[Push]) -> Replay {
@@ -177,4 +217,39 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::py_repr;
+
+    /// Expected strings printed by Python 3.11's `repr`.
+    #[test]
+    fn py_repr_matches_python() {
+        let cases = [
+            (1.0, "1.0"),
+            (0.0, "0.0"),
+            (-0.0, "-0.0"),
+            (1e-05, "1e-05"),
+            (1.5e-05, "1.5e-05"),
+            (0.0001, "0.0001"),
+            (0.00012345, "0.00012345"),
+            (1e16, "1e+16"),
+            (1.2345e16, "1.2345e+16"),
+            (123456789012345.6, "123456789012345.6"),
+            (9999999999999998.0, "9999999999999998.0"),
+            (-2.5e-300, "-2.5e-300"),
+            (5e-324, "5e-324"),
+            (1.7976931348623157e308, "1.7976931348623157e+308"),
+            (0.1, "0.1"),
+            (-1.515_785_217_285_156_2, "-1.5157852172851562"), // an exact tie at 17 digits,
+            (2.5, "2.5"),
+            (100.0, "100.0"),
+            (f64::INFINITY, "inf"),
+            (f64::NAN, "nan"),
+        ];
+        for (x, s) in cases {
+            assert_eq!(py_repr(x), s, "{x:e}");
+        }
+    }
 }
