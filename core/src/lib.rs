@@ -20,6 +20,8 @@
 extern crate std;
 
 pub mod background;
+#[cfg(feature = "hal")]
+pub mod control;
 pub mod env;
 pub mod explain;
 pub mod math;

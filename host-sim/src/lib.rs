@@ -3,6 +3,7 @@
 #![forbid(unsafe_code)]
 
 pub mod cmd;
+pub mod codegen;
 pub mod env;
 pub mod error;
 pub mod import;

@@ -19,6 +19,8 @@ enum Command {
     /// Time an explanation command (last line: us_per_row=<float>).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
+    /// Write a validated model as Rust source for the firmware.
+    Convert(cmd::convert::ConvertArgs),
     /// Replay a seeded episode from a file of actions and write its trace (CSV).
     Replay(cmd::replay::ReplayArgs),
 }
@@ -29,6 +31,7 @@ fn main() -> ExitCode {
         Command::ExplainMlp(args) => cmd::explain_mlp::run(args),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Replay(args) => cmd::replay::run(args),
+        Command::Convert(args) => cmd::convert::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

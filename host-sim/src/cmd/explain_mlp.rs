@@ -55,7 +55,7 @@ pub struct ExplainMlpArgs {
     pub out: PathBuf,
 }
 
-fn parse_activation(s: &str) -> std::result::Result<Activation, String> {
+pub fn parse_activation(s: &str) -> std::result::Result<Activation, String> {
     Activation::from_name(s).ok_or_else(|| format!("'{s}' is not one of identity, relu, tanh, sigmoid"))
 }
 

@@ -1,5 +1,6 @@
 //! The `embex` subcommands, one module each.
 
 pub mod bench;
+pub mod convert;
 pub mod explain_mlp;
 pub mod replay;

@@ -1,0 +1,456 @@
+//! The control loop: sense, act, explain, log, over embedded-hal 1.0 traits.
+//!
+//! Every control step reads the plant's state from a sensor on an I2C bus, runs the policy,
+//! drives the actuator (a PWM duty cycle for the force and an output pin for its direction),
+//! explains the decision, hands the records to a sink, and waits for the next period.
+//!
+//! The loop is generic over the traits, so the same code closes the loop on a board, on the
+//! Cortex-M4F in QEMU against a simulated plant ([`sim`]), and on the host in the firmware
+//! check, which is how the host reproduces the device's records bit for bit.
+//!
+//! The sensor protocol: at [`SENSOR_ADDRESS`], a write of register [`REG_STATE`] followed by a
+//! read returns the observation as little-endian f32 values, then one status byte (bit 0:
+//! episode terminated, bit 1: truncated).
+
+pub mod sim;
+
+use crate::explain::{ExplainError, Method, Record};
+use crate::mlp::{Mlp, MlpError};
+use crate::shap::deep::{self, DeepBackground};
+use crate::shap::{Attribution, ShapError, exact};
+use core::fmt;
+use embedded_hal::delay::DelayNs;
+use embedded_hal::digital::OutputPin;
+use embedded_hal::i2c::I2c;
+use embedded_hal::pwm::SetDutyCycle;
+
+/// I2C address of the state sensor.
+pub const SENSOR_ADDRESS: u8 = 0x2C;
+/// Register holding the state, then the status byte.
+pub const REG_STATE: u8 = 0x00;
+/// The control period (50 Hz, CartPole's `tau = 0.02 s`).
+pub const PERIOD_MS: u32 = 20;
+/// Most state values the sensor protocol carries.
+pub const MAX_STATE: usize = 16;
+
+/// Why a control step failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ControlError {
+    /// The sensor did not answer.
+    Sensor,
+    /// The actuator refused a command.
+    Actuator,
+    /// The policy or its explanation failed.
+    Explain(ShapError),
+    /// A record could not be built.
+    Record(ExplainError),
+    /// The state has more values than [`MAX_STATE`].
+    StateTooLarge,
+}
+
+impl From<ShapError> for ControlError {
+    fn from(e: ShapError) -> Self {
+        ControlError::Explain(e)
+    }
+}
+impl From<MlpError> for ControlError {
+    fn from(e: MlpError) -> Self {
+        ControlError::Explain(ShapError::Model(e))
+    }
+}
+impl From<ExplainError> for ControlError {
+    fn from(e: ExplainError) -> Self {
+        ControlError::Record(e)
+    }
+}
+
+impl fmt::Display for ControlError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ControlError::Sensor => f.write_str("sensor did not answer"),
+            ControlError::Actuator => f.write_str("actuator refused the command"),
+            ControlError::Explain(e) => write!(f, "explanation failed: {e}"),
+            ControlError::Record(e) => write!(f, "record: {e}"),
+            ControlError::StateTooLarge => write!(f, "state has more than {MAX_STATE} values"),
+        }
+    }
+}
+
+impl core::error::Error for ControlError {}
+
+/// The episode flags from the sensor's status byte.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Status {
+    /// The plant reached a terminal state.
+    pub terminated: bool,
+    /// The episode hit its time limit.
+    pub truncated: bool,
+}
+
+impl Status {
+    /// True when the episode is over either way.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// Reads the state into `state` (F values) and returns the status.
+pub fn read_state<I: I2c, const F: usize>(i2c: &mut I, state: &mut [f32; F]) -> Result<Status, ControlError> {
+    if F > MAX_STATE {
+        return Err(ControlError::StateTooLarge);
+    }
+    let mut buf = [0u8; 4 * MAX_STATE + 1];
+    let buf = buf.get_mut(..4 * F + 1).ok_or(ControlError::StateTooLarge)?;
+    i2c.write_read(SENSOR_ADDRESS, &[REG_STATE], buf).map_err(|_| ControlError::Sensor)?;
+    let (values, status) = buf.split_at(4 * F);
+    for (s, b) in state.iter_mut().zip(values.chunks_exact(4)) {
+        *s = f32::from_le_bytes([
+            b.first().copied().unwrap_or(0),
+            b.get(1).copied().unwrap_or(0),
+            b.get(2).copied().unwrap_or(0),
+            b.get(3).copied().unwrap_or(0),
+        ]);
+    }
+    let flags = status.first().copied().unwrap_or(0);
+    Ok(Status { terminated: flags & 1 != 0, truncated: flags & 2 != 0 })
+}
+
+/// Drives a two-action force actuator: action 1 pushes right (pin high), 0 pushes left (pin
+/// low), at full duty.
+pub fn actuate<P: SetDutyCycle, D: OutputPin>(
+    pwm: &mut P,
+    dir: &mut D,
+    action: usize,
+) -> Result<(), ControlError> {
+    if action == 1 { dir.set_high() } else { dir.set_low() }.map_err(|_| ControlError::Actuator)?;
+    pwm.set_duty_cycle_fully_on().map_err(|_| ControlError::Actuator)
+}
+
+/// Index of the largest value (the first on ties; NaN never wins).
+pub fn argmax(values: &[f32]) -> usize {
+    let mut best = 0;
+    let mut best_v = f32::NEG_INFINITY;
+    for (i, &v) in values.iter().enumerate() {
+        if v > best_v {
+            best = i;
+            best_v = v;
+        }
+    }
+    best
+}
+
+/// The devices the loop drives.
+#[derive(Debug)]
+pub struct Devices<I, P, D, L> {
+    /// The state sensor.
+    pub sensor: I,
+    /// The force actuator's PWM channel.
+    pub motor: P,
+    /// The force direction pin.
+    pub direction: D,
+    /// Paces the loop.
+    pub delay: L,
+}
+
+/// Points inside a step where an instrumentation hook is called (the firmware reads its
+/// instruction counter there).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Phase {
+    /// After the state is read, before the policy runs.
+    Start,
+    /// The action is chosen and sent to the actuator.
+    Acted,
+    /// DeepSHAP is done.
+    DeepShap,
+    /// Exact Shapley is done.
+    Exact,
+}
+
+/// What one explained step produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepReport<const F: usize> {
+    /// The state the policy saw.
+    pub state: [f32; F],
+    /// DeepSHAP against the reference buffer.
+    pub deep: Record,
+    /// Exact interventional Shapley against the same buffer.
+    pub exact: Record,
+}
+
+/// A policy with its on-device reference buffer (Algorithm 1) and working memory, both
+/// borrowed (the firmware keeps them in `static`s, off the stack): `N` references of `F`
+/// features, `T = mlp.trace_len()`, and at least [`Controller::scratch_needed`] scratch values.
+#[derive(Debug)]
+pub struct Controller<'m, 'b, const N: usize, const F: usize, const T: usize> {
+    policy: Mlp<'m>,
+    background: &'b mut DeepBackground<N, F, T>,
+    scratch: &'b mut [f32],
+}
+
+impl<'m, 'b, const N: usize, const F: usize, const T: usize> Controller<'m, 'b, N, F, T> {
+    /// Checks that the buffer and scratch fit `policy`.
+    pub fn new(
+        policy: Mlp<'m>,
+        background: &'b mut DeepBackground<N, F, T>,
+        scratch: &'b mut [f32],
+    ) -> Result<Self, ControlError> {
+        if policy.inputs() != F || policy.trace_len() != T {
+            return Err(ControlError::Explain(ShapError::StaleCache));
+        }
+        let needed = Self::scratch_needed(&policy);
+        if scratch.len() < needed {
+            return Err(ControlError::Explain(ShapError::ScratchTooSmall { needed, found: scratch.len() }));
+        }
+        Ok(Controller { policy, background, scratch })
+    }
+
+    /// Scratch values the explanations need for this policy.
+    pub fn scratch_needed(policy: &Mlp<'_>) -> usize {
+        deep::scratch_len(policy).max(exact::scratch_len(policy))
+    }
+
+    /// The policy.
+    pub fn policy(&self) -> &Mlp<'m> {
+        &self.policy
+    }
+
+    /// The reference buffer.
+    pub fn background(&self) -> &DeepBackground<N, F, T> {
+        self.background
+    }
+
+    /// The policy's outputs and greedy action for `state`.
+    pub fn act(&mut self, state: &[f32; F], outputs: &mut [f32]) -> Result<usize, ControlError> {
+        self.policy.forward(state, outputs, self.scratch)?;
+        Ok(argmax(outputs))
+    }
+
+    /// Offers a visited state to the reference buffer.
+    pub fn observe(&mut self, state: [f32; F]) -> Result<Option<usize>, ControlError> {
+        Ok(self.background.observe(&self.policy, state)?)
+    }
+
+    /// Explains `action` at `state` with DeepSHAP and exact Shapley; `hook` sees the phases.
+    pub fn explain(
+        &mut self,
+        step: u32,
+        state: &[f32; F],
+        action: usize,
+        outputs: &[f32],
+        hook: &mut impl FnMut(Phase),
+    ) -> Result<(Record, Record), ControlError> {
+        const MAX_O: usize = crate::explain::MAX_OUTPUTS;
+        let o = self.policy.outputs();
+        let mut phi = [0f32; crate::explain::MAX_FEATURES * MAX_O];
+        let mut base = [0f32; MAX_O];
+        let mut pred = [0f32; MAX_O];
+        let (phi, base, pred) = (
+            phi.get_mut(..o * F).ok_or(ExplainError::TooManyFeatures { found: F })?,
+            base.get_mut(..o).ok_or(ExplainError::TooManyOutputs { found: o })?,
+            pred.get_mut(..o).ok_or(ExplainError::TooManyOutputs { found: o })?,
+        );
+        let refs = self.background.references()?;
+        let action16 = u16::try_from(action).unwrap_or(u16::MAX);
+
+        let mut out = Attribution::new(o, F, phi, base, pred)?;
+        deep::deep_shap(&self.policy, &refs, state, &mut out, self.scratch)?;
+        let deep_rec = Record::new(
+            step,
+            Method::DeepShap,
+            action16,
+            outputs,
+            out.base().get(action).copied().unwrap_or(f32::NAN),
+            out.phi(action),
+        )?;
+        hook(Phase::DeepShap);
+
+        exact::exact_shapley(&self.policy, refs.inputs(), state, &mut out, self.scratch)?;
+        let exact_rec = Record::new(
+            step,
+            Method::ExactShapley,
+            action16,
+            outputs,
+            out.base().get(action).copied().unwrap_or(f32::NAN),
+            out.phi(action),
+        )?;
+        hook(Phase::Exact);
+        Ok((deep_rec, exact_rec))
+    }
+}
+
+/// Whether an episode fills the reference buffer or is explained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Mode {
+    /// Act and offer every state to the buffer (Algorithm 1's rollouts).
+    WarmUp,
+    /// Act and explain every step against the (fixed) buffer.
+    Explain,
+}
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Summary {
+    /// Steps taken (the episode's return for CartPole).
+    pub steps: u32,
+    /// The final status.
+    pub status: Status,
+}
+
+/// Runs one episode of at most `max_steps` steps. In [`Mode::Explain`] every step's report goes
+/// to `sink`; `hook` sees the phases of each step.
+pub fn run_episode<I, P, D, L, const N: usize, const F: usize, const T: usize>(
+    devices: &mut Devices<I, P, D, L>,
+    controller: &mut Controller<'_, '_, N, F, T>,
+    mode: Mode,
+    max_steps: u32,
+    hook: &mut impl FnMut(Phase),
+    sink: &mut impl FnMut(&StepReport<F>),
+) -> Result<Summary, ControlError>
+where
+    I: I2c,
+    P: SetDutyCycle,
+    D: OutputPin,
+    L: DelayNs,
+{
+    let mut state = [0f32; F];
+    let mut outputs = [0f32; crate::explain::MAX_OUTPUTS];
+    let o = controller.policy().outputs();
+    let outputs = outputs.get_mut(..o).ok_or(ExplainError::TooManyOutputs { found: o })?;
+    let mut steps = 0;
+    let mut status = read_state(&mut devices.sensor, &mut state)?;
+    while !status.done() && steps < max_steps {
+        hook(Phase::Start);
+        let action = controller.act(&state, outputs)?;
+        actuate(&mut devices.motor, &mut devices.direction, action)?;
+        hook(Phase::Acted);
+        match mode {
+            Mode::WarmUp => {
+                controller.observe(state)?;
+            }
+            Mode::Explain => {
+                let (deep, exact) = controller.explain(steps, &state, action, outputs, hook)?;
+                sink(&StepReport { state, deep, exact });
+            }
+        }
+        devices.delay.delay_ms(PERIOD_MS);
+        steps += 1;
+        status = read_state(&mut devices.sensor, &mut state)?;
+    }
+    Ok(Summary { steps, status })
+}
+
+/// The run both the firmware and the host's `embex firmware check` perform, so that they can
+/// be compared record for record: warm-up episodes fill a reservoir buffer (Algorithm 1 on the
+/// device), then one episode is explained at every step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CheckRun {
+    /// Warm-up episodes.
+    pub warmup_episodes: u32,
+    /// Gymnasium seed of warm-up episode `i` is `warmup_seed + i`.
+    pub warmup_seed: u32,
+    /// Seed of the explained episode.
+    pub explain_seed: u32,
+    /// Seed of the reservoir's choices.
+    pub reservoir_seed: u64,
+    /// Steps per episode at most (CartPole-v1 truncates at 500).
+    pub max_steps: u32,
+}
+
+/// The CartPole check run.
+pub const CARTPOLE_CHECK: CheckRun =
+    CheckRun { warmup_episodes: 3, warmup_seed: 1000, explain_seed: 2000, reservoir_seed: 7, max_steps: 500 };
+
+/// [`Controller::scratch_needed`] as a `const fn` of the network's shape, to size a `static`.
+pub const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {
+    let trace = crate::mlp::trace_len(layer_outputs);
+    let mut width = inputs;
+    let mut outputs = 0;
+    let mut rest = layer_outputs;
+    while let [first, tail @ ..] = rest {
+        if *first > width {
+            width = *first;
+        }
+        outputs = *first;
+        rest = tail;
+    }
+    let deep = trace + (2 * deep::REF_BLOCK * outputs + 1) * width;
+    let coalitions = if inputs <= exact::MAX_FEATURES { 1usize << inputs } else { 0 };
+    let exact = inputs + trace + coalitions * outputs;
+    if deep > exact { deep } else { exact }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sim::{CartPolePlant, Plant, Rig};
+    use super::*;
+    use crate::background::Admission;
+    use crate::env::Environment;
+    use crate::env::cartpole::{CartPole, Push};
+    use crate::mlp::{Activation, Layer};
+    use std::vec;
+    use std::vec::Vec;
+
+    /// A fixed 4-8-2 tanh policy with a clear preference (push towards the pole's lean).
+    fn weights() -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let w1: Vec<f32> = (0..32).map(|i| ((i * 7 % 11) as f32 - 5.0) / 10.0).collect();
+        let b1 = vec![0.0; 8];
+        let mut w2: Vec<f32> = (0..16).map(|i| ((i * 5 % 7) as f32 - 3.0) / 10.0).collect();
+        // Make the pole angle dominate through unit 0.
+        w2[8] = 2.0;
+        (w1, b1, w2, vec![0.0, 0.0])
+    }
+
+    #[test]
+    fn the_simulated_devices_reproduce_the_environment() {
+        let (w1, b1, w2, b2) = weights();
+        let layers = [
+            Layer::new(4, 8, &w1, &b1, Activation::Tanh).unwrap(),
+            Layer::new(8, 2, &w2, &b2, Activation::Identity).unwrap(),
+        ];
+        let mlp = Mlp::new(&layers).unwrap();
+        const T: usize = crate::mlp::trace_len(&[8, 2]);
+        let mut background: DeepBackground<8, 4, T> = DeepBackground::new(Admission::Reservoir, 1);
+        let mut scratch = vec![0.0; scratch_len(4, &[8, 2])];
+        assert_eq!(scratch.len(), Controller::<8, 4, T>::scratch_needed(&mlp));
+        let mut ctl = Controller::new(mlp, &mut background, &mut scratch).unwrap();
+
+        let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(5));
+        let mut dev = rig.devices::<4>();
+        let warm = run_episode(&mut dev, &mut ctl, Mode::WarmUp, 500, &mut |_| {}, &mut |_| {}).unwrap();
+        assert!(warm.steps > 0);
+        assert_eq!(ctl.background().admitter().seen(), u64::from(warm.steps));
+
+        rig.replace(CartPolePlant::new(6));
+        let mut reports = Vec::new();
+        let mut phases = Vec::new();
+        let run = run_episode(&mut dev, &mut ctl, Mode::Explain, 500, &mut |p| phases.push(p), &mut |r| {
+            reports.push(r.clone())
+        })
+        .unwrap();
+        assert_eq!(reports.len() as u32, run.steps);
+        assert_eq!(phases.len() as u32, 4 * run.steps);
+
+        // Driving the environment directly with the logged actions gives the logged states.
+        let mut env: CartPole = CartPole::new(6);
+        for r in &reports {
+            assert_eq!(env.observation(), r.state);
+            let push = if r.deep.action == 1 { Push::Right } else { Push::Left };
+            env.step(push);
+        }
+        assert_eq!(rig.with_plant(|p| p.observation()).unwrap(), env.observation());
+
+        // Every record is additive: base + sum(phi) == the chosen output.
+        for r in &reports {
+            for rec in [&r.deep, &r.exact] {
+                let sum: f32 = rec.attributions.iter().sum();
+                assert!((rec.base_value + sum - rec.prediction()).abs() < 1e-4, "{rec:?}");
+            }
+        }
+    }
+}
