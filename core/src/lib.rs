@@ -28,3 +28,4 @@ pub mod math;
 pub mod mlp;
 pub mod quadrature;
 pub mod shap;
+mod slices;

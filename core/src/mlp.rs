@@ -288,7 +288,8 @@ impl<'a> Layer<'a> {
     /// SIMD registers on the host and in FPU registers on a Cortex-M4F.
     #[inline]
     fn affine(&self, x: &[f32], z: &mut [f32]) {
-        for ((zu, row), b) in z.iter_mut().zip(self.weights.chunks_exact(self.inputs)).zip(self.bias) {
+        for ((zu, row), b) in z.iter_mut().zip(crate::slices::rows(self.weights, self.inputs)).zip(self.bias)
+        {
             *zu = b + dot(row, x);
         }
     }
@@ -385,7 +386,7 @@ impl<'a> Layer<'a> {
         for (r, acc) in [a0, a1, a2, a3].iter().enumerate().take(nr) {
             let start = (r0 + r) * stride + i0;
             if let Some(dst) = out.get_mut(start..start + C) {
-                dst.copy_from_slice(acc);
+                crate::slices::copy(dst, acc);
             }
         }
         C
@@ -577,7 +578,7 @@ impl<'a> Mlp<'a> {
         }
         let trace = self.trace_mut(scratch)?;
         self.trace(x, trace);
-        out.copy_from_slice(self.trace_output(trace));
+        crate::slices::copy(out, self.trace_output(trace));
         Ok(())
     }
 
@@ -638,7 +639,7 @@ impl<'a> Mlp<'a> {
         let width = self.max_width();
         let outputs = self.outputs();
         let rows = batch * outputs;
-        for (r, row) in grad.chunks_exact_mut(width).take(rows).enumerate() {
+        for (r, row) in crate::slices::rows_mut(grad, width).take(rows).enumerate() {
             row.fill(0.0);
             if let Some(g) = row.get_mut(r % outputs.max(1)) {
                 *g = 1.0;
@@ -651,9 +652,9 @@ impl<'a> Mlp<'a> {
             let n_out = layer.outputs;
             end = end.saturating_sub(2 * n_out);
             let Some(m) = m.get_mut(..n_out) else { return };
-            for (b, group) in cur.chunks_exact_mut(width * outputs.max(1)).take(batch).enumerate() {
+            for (b, group) in crate::slices::rows_mut(cur, width * outputs).take(batch).enumerate() {
                 fill(layer, end, b, m);
-                for row in group.chunks_exact_mut(width) {
+                for row in crate::slices::rows_mut(group, width) {
                     for (g, s) in row.iter_mut().zip(m.iter()) {
                         *g *= s;
                     }
@@ -667,7 +668,7 @@ impl<'a> Mlp<'a> {
             // An odd number of layers left the result in `tmp`.
             let n = rows * width;
             if let (Some(dst), Some(src)) = (next.get_mut(..n), cur.get(..n)) {
-                dst.copy_from_slice(src);
+                crate::slices::copy(dst, src);
             }
         }
     }

@@ -19,6 +19,8 @@ pub fn mlp_to_rust(model: &MlpModel, source: &str) -> String {
         model.layers.iter().map(|l| l.weights.len() + l.bias.len()).sum::<usize>()
     );
     let _ = writeln!(s);
+    let _ = writeln!(s, "#![allow(dead_code)]");
+    let _ = writeln!(s);
     let _ = writeln!(s, "use embex_core::mlp::{{Activation, Dense, Mlp, MlpError}};");
     let _ = writeln!(s);
     let _ = writeln!(s, "/// Number of inputs.");

@@ -105,7 +105,7 @@ pub fn read_state<I: I2c, const F: usize>(i2c: &mut I, state: &mut [f32; F]) -> 
     let mut buf = [0u8; 4 * MAX_STATE + 1];
     let buf = buf.get_mut(..4 * F + 1).ok_or(ControlError::StateTooLarge)?;
     i2c.write_read(SENSOR_ADDRESS, &[REG_STATE], buf).map_err(|_| ControlError::Sensor)?;
-    let (values, status) = buf.split_at(4 * F);
+    let (values, status) = buf.split_at_checked(4 * F).ok_or(ControlError::StateTooLarge)?;
     for (s, b) in state.iter_mut().zip(values.chunks_exact(4)) {
         *s = f32::from_le_bytes([
             b.first().copied().unwrap_or(0),
@@ -187,7 +187,7 @@ pub struct StepReport<const F: usize> {
 #[derive(Debug)]
 pub struct Controller<'m, 'b, const N: usize, const F: usize, const T: usize> {
     policy: Mlp<'m>,
-    background: &'b mut DeepBackground<N, F, T>,
+    background: DeepBackground<'b, N, F, T>,
     scratch: &'b mut [f32],
 }
 
@@ -195,7 +195,7 @@ impl<'m, 'b, const N: usize, const F: usize, const T: usize> Controller<'m, 'b, 
     /// Checks that the buffer and scratch fit `policy`.
     pub fn new(
         policy: Mlp<'m>,
-        background: &'b mut DeepBackground<N, F, T>,
+        background: DeepBackground<'b, N, F, T>,
         scratch: &'b mut [f32],
     ) -> Result<Self, ControlError> {
         if policy.inputs() != F || policy.trace_len() != T {
@@ -219,8 +219,8 @@ impl<'m, 'b, const N: usize, const F: usize, const T: usize> Controller<'m, 'b, 
     }
 
     /// The reference buffer.
-    pub fn background(&self) -> &DeepBackground<N, F, T> {
-        self.background
+    pub fn background(&self) -> &DeepBackground<'b, N, F, T> {
+        &self.background
     }
 
     /// The policy's outputs and greedy action for `state`.
@@ -393,6 +393,7 @@ mod tests {
     use crate::env::Environment;
     use crate::env::cartpole::{CartPole, Push};
     use crate::mlp::{Activation, Layer};
+    use crate::shap::deep::ReferenceStore;
     use std::vec;
     use std::vec::Vec;
 
@@ -415,10 +416,11 @@ mod tests {
         ];
         let mlp = Mlp::new(&layers).unwrap();
         const T: usize = crate::mlp::trace_len(&[8, 2]);
-        let mut background: DeepBackground<8, 4, T> = DeepBackground::new(Admission::Reservoir, 1);
+        let mut store: ReferenceStore<8, 4, T> = ReferenceStore::new();
+        let background = DeepBackground::new(&mut store, Admission::Reservoir, 1);
         let mut scratch = vec![0.0; scratch_len(4, &[8, 2])];
         assert_eq!(scratch.len(), Controller::<8, 4, T>::scratch_needed(&mlp));
-        let mut ctl = Controller::new(mlp, &mut background, &mut scratch).unwrap();
+        let mut ctl = Controller::new(mlp, background, &mut scratch).unwrap();
 
         let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(5));
         let mut dev = rig.devices::<4>();

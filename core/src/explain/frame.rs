@@ -68,7 +68,7 @@ pub fn encode<'b>(seq: u32, record: &Record, buf: &'b mut [u8]) -> Result<&'b [u
         .map_err(|_| FrameError::BufferTooSmall)?
         .len();
     let crc = CRC32.checksum(body.get(..used).unwrap_or(&[]));
-    body.get_mut(used..used + 4).ok_or(FrameError::BufferTooSmall)?.copy_from_slice(&crc.to_le_bytes());
+    crate::slices::copy(body.get_mut(used..used + 4).ok_or(FrameError::BufferTooSmall)?, &crc.to_le_bytes());
     let body = body.get(..used + 4).ok_or(FrameError::BufferTooSmall)?;
     let n = cobs::try_encode(body, buf).map_err(|_| FrameError::BufferTooSmall)?;
     *buf.get_mut(n).ok_or(FrameError::BufferTooSmall)? = 0;
@@ -87,7 +87,7 @@ pub fn decode(encoded: &[u8], scratch: &mut [u8]) -> Result<(u32, Record), Frame
     if body.len() < 5 {
         return Err(FrameError::TooShort);
     }
-    let (payload, crc) = body.split_at(body.len() - 4);
+    let (payload, crc) = body.split_at_checked(body.len() - 4).ok_or(FrameError::TooShort)?;
     let stored = u32::from_le_bytes([
         crc.first().copied().unwrap_or(0),
         crc.get(1).copied().unwrap_or(0),

@@ -182,11 +182,18 @@ pub fn top_k(attributions: &[f32], out: &mut [Contribution]) -> usize {
             continue;
         }
         let end = (n + 1).min(out.len());
-        if let Some(window) = out.get_mut(pos..end) {
-            window.rotate_right(1);
-            if let Some(first) = window.first_mut() {
-                *first = c;
+        // Shift the tail right by one and insert (by hand: `rotate_right` has a panic path).
+        let mut i = end;
+        while i > pos + 1 {
+            i -= 1;
+            if let Some(prev) = out.get(i - 1).copied()
+                && let Some(slot) = out.get_mut(i)
+            {
+                *slot = prev;
             }
+        }
+        if let Some(slot) = out.get_mut(pos) {
+            *slot = c;
         }
         n = end;
     }

@@ -103,14 +103,16 @@ pub fn write_fixed2<W: Write>(v: f32, out: &mut W) -> fmt::Result {
 /// Writes `template` with every `{value}` replaced.
 fn fill<W: Write>(template: &str, value: Option<f32>, out: &mut W) -> fmt::Result {
     let mut rest = template;
-    while let Some(pos) = rest.find("{value}") {
-        let (before, after) = rest.split_at(pos);
+    // A byte scan rather than `str::find`, whose searcher has panicking paths on the device.
+    const PLACEHOLDER: &[u8] = b"{value}";
+    while let Some(pos) = rest.as_bytes().windows(PLACEHOLDER.len()).position(|w| w == PLACEHOLDER) {
+        let Some((before, after)) = rest.split_at_checked(pos) else { break };
         out.write_str(before)?;
         match value {
             Some(v) => write_fixed2(v, out)?,
             None => out.write_str("?")?,
         }
-        rest = after.get("{value}".len()..).unwrap_or("");
+        rest = after.get(PLACEHOLDER.len()..).unwrap_or("");
     }
     out.write_str(rest)
 }

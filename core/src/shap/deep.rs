@@ -36,6 +36,7 @@
 use super::{Attribution, Scratch, ShapError, check_background};
 use crate::background::{Admission, Admitter};
 use crate::mlp::{Activation, Mlp};
+use crate::slices::{blocks, copy, rows, rows_mut};
 
 /// Below this `|z - z_ref|` a unit uses its derivative (shap's threshold).
 pub const RESCALE_EPSILON: f32 = 1e-6;
@@ -60,7 +61,7 @@ impl<'a> References<'a> {
         let expected = count * trace_len;
         let traces =
             traces.get_mut(..expected).ok_or(ShapError::ScratchTooSmall { needed: expected, found: 0 })?;
-        for (row, trace) in background.chunks_exact(features).zip(traces.chunks_exact_mut(trace_len)) {
+        for (row, trace) in rows(background, features).zip(rows_mut(traces, trace_len)) {
             mlp.trace(row, trace);
         }
         Ok(References { inputs: background, traces, features, trace_len, count })
@@ -101,7 +102,7 @@ fn expected_value(mlp: &Mlp<'_>, traces: &[f32], trace_len: usize, out: &mut [f3
     }
     out.fill(0.0);
     let mut count = 0usize;
-    for trace in traces.chunks_exact(trace_len.max(1)) {
+    for trace in rows(traces, trace_len) {
         for (o, y) in out.iter_mut().zip(mlp.trace_output(trace)) {
             *o += *y;
         }
@@ -159,7 +160,7 @@ fn explain(
     phi.fill(0.0);
     let mut count = 0usize;
     let t = trace_len.max(1);
-    for (b_in, b_trace) in inputs.chunks(REF_BLOCK * features).zip(traces.chunks(REF_BLOCK * t)) {
+    for (b_in, b_trace) in blocks(inputs, REF_BLOCK * features).zip(blocks(traces, REF_BLOCK * t)) {
         let batch = b_in.len() / features.max(1);
         mlp.backprop(batch, grad, tmp, m, |layer, offset, b, m| {
             let act = layer.activation();
@@ -180,8 +181,8 @@ fn explain(
                 };
             }
         });
-        for (r_in, g_ref) in b_in.chunks_exact(features).zip(grad.chunks_exact(outputs * width)) {
-            for (phi_j, g_j) in phi.chunks_exact_mut(features).zip(g_ref.chunks_exact(width)) {
+        for (r_in, g_ref) in rows(b_in, features).zip(rows(grad, outputs * width)) {
+            for (phi_j, g_j) in rows_mut(phi, features).zip(rows(g_ref, width)) {
                 for ((p, g), (xi, ri)) in phi_j.iter_mut().zip(g_j).zip(x.iter().zip(r_in)) {
                     *p += (xi - ri) * g;
                 }
@@ -192,27 +193,47 @@ fn explain(
     let n = count.max(1) as f32;
     phi.iter_mut().for_each(|p| *p /= n);
     expected_value(mlp, traces, trace_len, base)?;
-    prediction.copy_from_slice(mlp.trace_output(x_trace));
+    copy(prediction, mlp.trace_output(x_trace));
     Ok(())
 }
 
-/// A bounded reference buffer with its cached traces, stored inline for the firmware:
+/// Storage of a [`DeepBackground`]: `N` references of `F` features and their `T` trace values
+/// each. All zeros until used, so a `static` of it costs RAM (`.bss`) but no flash.
+#[derive(Debug, Clone)]
+pub struct ReferenceStore<const N: usize, const F: usize, const T: usize> {
+    inputs: [[f32; F]; N],
+    traces: [[f32; T]; N],
+}
+
+impl<const N: usize, const F: usize, const T: usize> ReferenceStore<N, F, T> {
+    /// Empty (zeroed) storage.
+    pub const fn new() -> Self {
+        ReferenceStore { inputs: [[0.0; F]; N], traces: [[0.0; T]; N] }
+    }
+}
+
+impl<const N: usize, const F: usize, const T: usize> Default for ReferenceStore<N, F, T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A bounded reference buffer with its cached traces, over borrowed [`ReferenceStore`]:
 /// `N` references of `F` features, `T` trace values each (`mlp.trace_len()`, see
 /// [`crate::mlp::trace_len`]). This is the seed's Algorithm 1 on the device: states visited by
 /// the policy are offered with [`DeepBackground::observe`], the admission policy (ring or
 /// reservoir) picks the slot, and that slot's forward pass is refreshed at once, so the cache
 /// and the expected value are always current.
-#[derive(Debug, Clone)]
-pub struct DeepBackground<const N: usize, const F: usize, const T: usize> {
-    inputs: [[f32; F]; N],
-    traces: [[f32; T]; N],
+#[derive(Debug)]
+pub struct DeepBackground<'s, const N: usize, const F: usize, const T: usize> {
+    store: &'s mut ReferenceStore<N, F, T>,
     admit: Admitter,
 }
 
-impl<const N: usize, const F: usize, const T: usize> DeepBackground<N, F, T> {
-    /// An empty buffer with the given admission policy and seed.
-    pub const fn new(policy: Admission, seed: u64) -> Self {
-        DeepBackground { inputs: [[0.0; F]; N], traces: [[0.0; T]; N], admit: Admitter::new(policy, N, seed) }
+impl<'s, const N: usize, const F: usize, const T: usize> DeepBackground<'s, N, F, T> {
+    /// An empty buffer over `store` with the given admission policy and seed.
+    pub fn new(store: &'s mut ReferenceStore<N, F, T>, policy: Admission, seed: u64) -> Self {
+        DeepBackground { store, admit: Admitter::new(policy, N, seed) }
     }
 
     /// Offers a visited state. Returns the slot written, or `None` if the policy discarded it.
@@ -223,7 +244,8 @@ impl<const N: usize, const F: usize, const T: usize> DeepBackground<N, F, T> {
         }
         mlp.check_input(&state)?;
         let Some(slot) = self.admit.admit() else { return Ok(None) };
-        if let (Some(input), Some(trace)) = (self.inputs.get_mut(slot), self.traces.get_mut(slot)) {
+        if let (Some(input), Some(trace)) = (self.store.inputs.get_mut(slot), self.store.traces.get_mut(slot))
+        {
             *input = state;
             mlp.trace(input, trace);
         }
@@ -251,8 +273,8 @@ impl<const N: usize, const F: usize, const T: usize> DeepBackground<N, F, T> {
         if n == 0 {
             return Err(ShapError::EmptyBackground);
         }
-        let inputs = self.inputs.get(..n).unwrap_or(&[]).as_flattened();
-        let traces = self.traces.get(..n).unwrap_or(&[]).as_flattened();
+        let inputs = self.store.inputs.get(..n).unwrap_or(&[]).as_flattened();
+        let traces = self.store.traces.get(..n).unwrap_or(&[]).as_flattened();
         Ok(References { inputs, traces, features: F, trace_len: T, count: n })
     }
 }

@@ -11,6 +11,7 @@
 
 use super::{Attribution, Scratch, ShapError, check_background};
 use crate::mlp::Mlp;
+use crate::slices::{copy, rows, rows_mut};
 
 /// Most features exact enumeration accepts (4096 coalitions).
 pub const MAX_FEATURES: usize = 12;
@@ -35,7 +36,7 @@ pub fn exact_shapley(
         return Err(ShapError::TooManyFeatures { features, max: MAX_FEATURES });
     }
     mlp.check_input(x)?;
-    let rows = check_background(background, features)?;
+    let n_refs = check_background(background, features)?;
     let outputs = mlp.outputs();
     out.check(outputs, features)?;
     let mut s = Scratch::new(scratch, scratch_len(mlp))?;
@@ -44,9 +45,9 @@ pub fn exact_shapley(
     let values = s.take(coalitions * outputs);
 
     // v(S) for every coalition, one row of `outputs` values per mask.
-    for (mask, v) in values.chunks_exact_mut(outputs).enumerate() {
+    for (mask, v) in rows_mut(values, outputs).enumerate() {
         v.fill(0.0);
-        for r in background.chunks_exact(features) {
+        for r in rows(background, features) {
             for (i, (p, (xi, ri))) in point.iter_mut().zip(x.iter().zip(r)).enumerate() {
                 *p = if mask & (1 << i) != 0 { *xi } else { *ri };
             }
@@ -55,7 +56,7 @@ pub fn exact_shapley(
                 *vj += *y;
             }
         }
-        v.iter_mut().for_each(|vj| *vj /= rows as f32);
+        v.iter_mut().for_each(|vj| *vj /= n_refs as f32);
     }
 
     // Shapley weights w[s] = s! (F - 1 - s)! / F!.
@@ -69,7 +70,7 @@ pub fn exact_shapley(
     }
 
     let (phi, base, prediction) = out.parts();
-    for (j, phi_j) in phi.chunks_exact_mut(features).enumerate() {
+    for (j, phi_j) in rows_mut(phi, features).enumerate() {
         for (i, p) in phi_j.iter_mut().enumerate() {
             // Paired differences v(S + i) - v(S): a dummy feature gets exactly zero.
             let bit = 1usize << i;
@@ -83,9 +84,9 @@ pub fn exact_shapley(
         }
     }
     let first = values.get(..outputs).unwrap_or(&[]);
-    base.copy_from_slice(first);
+    copy(base, first);
     // f(x) itself, not v(all) (they agree up to the mean's rounding).
     mlp.trace(x, trace);
-    prediction.copy_from_slice(mlp.trace_output(trace));
+    copy(prediction, mlp.trace_output(trace));
     Ok(())
 }

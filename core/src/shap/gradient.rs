@@ -16,6 +16,7 @@
 use super::{Attribution, Scratch, ShapError};
 use crate::mlp::Mlp;
 use crate::quadrature::{MAX_POINTS, gauss_legendre_unit};
+use crate::slices::{copy, rows, rows_mut};
 
 /// Quadrature points used when no other count is asked for (captum's default).
 pub const DEFAULT_STEPS: usize = 50;
@@ -54,21 +55,21 @@ pub fn integrated_gradients(
             *p = bi + alpha * (xi - bi);
         }
         gradient_at(mlp, point, trace, grad, tmp, m);
-        for (phi_j, g_j) in phi.chunks_exact_mut(features).zip(grad.chunks_exact(width)) {
+        for (phi_j, g_j) in rows_mut(phi, features).zip(rows(grad, width)) {
             for (p, g) in phi_j.iter_mut().zip(g_j) {
                 *p += weight * g;
             }
         }
     }
-    for phi_j in phi.chunks_exact_mut(features) {
+    for phi_j in rows_mut(phi, features) {
         for ((p, xi), bi) in phi_j.iter_mut().zip(x).zip(baseline) {
             *p *= xi - bi;
         }
     }
     mlp.trace(baseline, ends);
-    base.copy_from_slice(mlp.trace_output(ends));
+    copy(base, mlp.trace_output(ends));
     mlp.trace(x, ends);
-    prediction.copy_from_slice(mlp.trace_output(ends));
+    copy(prediction, mlp.trace_output(ends));
     Ok(())
 }
 
@@ -92,14 +93,14 @@ pub fn gradients(
 
     let (phi, base, prediction) = out.parts();
     gradient_at(mlp, x, trace, grad, tmp, m);
-    prediction.copy_from_slice(mlp.trace_output(trace));
-    for (phi_j, g_j) in phi.chunks_exact_mut(features).zip(grad.chunks_exact(width)) {
+    copy(prediction, mlp.trace_output(trace));
+    for (phi_j, g_j) in rows_mut(phi, features).zip(rows(grad, width)) {
         for ((p, g), xi) in phi_j.iter_mut().zip(g_j).zip(x) {
             *p = if times_input { g * xi } else { *g };
         }
     }
     mlp.trace(baseline, ends);
-    base.copy_from_slice(mlp.trace_output(ends));
+    copy(base, mlp.trace_output(ends));
     Ok(())
 }
 

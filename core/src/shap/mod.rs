@@ -144,7 +144,7 @@ impl<'a> Attribution<'a> {
 
     /// Attributions of output `j` (one per feature).
     pub fn phi(&self, output: usize) -> &[f32] {
-        self.phi.chunks_exact(self.features.max(1)).nth(output).unwrap_or(&[])
+        crate::slices::rows(self.phi, self.features).nth(output).unwrap_or(&[])
     }
 
     /// All attributions, row-major `outputs x features`.
