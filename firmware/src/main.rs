@@ -33,7 +33,7 @@ use embex_core::explain::sentence::SentenceTable;
 use embex_core::shap::deep::{DeepBackground, ReferenceStore};
 
 /// References in the on-device buffer.
-const REFS: usize = 32;
+const REFS: usize = CARTPOLE_CHECK.refs;
 const F: usize = model::INPUTS;
 const T: usize = model::TRACE_LEN;
 const SCRATCH: usize = control::scratch_len(F, &model::LAYER_OUTPUTS);
@@ -92,8 +92,15 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
         }
     };
     let check = CARTPOLE_CHECK;
-    let background = DeepBackground::new(store, Admission::Reservoir, check.reservoir_seed);
-    let mut ctl = match Controller::new(policy, background, scratch) {
+    let (inputs, traces) = store.slices();
+    let background = match DeepBackground::new(&policy, inputs, traces, Admission::Reservoir, check.reservoir_seed) {
+        Ok(b) => b,
+        Err(e) => {
+            defmt::error!("reference buffer: {}", e);
+            return false;
+        }
+    };
+    let mut ctl: Controller<'_, '_, F> = match Controller::new(policy, background, scratch) {
         Ok(c) => c,
         Err(e) => {
             defmt::error!("controller: {}", e);

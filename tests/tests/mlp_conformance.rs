@@ -38,6 +38,10 @@ conformance! {
     cartpole_ppo_ig: "cartpole_ppo", Ig, "ig.csv";
     cartpole_ppo_grad: "cartpole_ppo", Grad, "grad.csv";
     cartpole_ppo_exact: "cartpole_ppo", Exact, "exact.csv";
+    cartpole_ppo_small_deepshap: "cartpole_ppo_small", Deepshap, "deepshap.csv";
+    cartpole_ppo_small_ig: "cartpole_ppo_small", Ig, "ig.csv";
+    cartpole_ppo_small_grad: "cartpole_ppo_small", Grad, "grad.csv";
+    cartpole_ppo_small_exact: "cartpole_ppo_small", Exact, "exact.csv";
     lunarlander_dqn_deepshap: "lunarlander_dqn", Deepshap, "deepshap.csv";
     lunarlander_dqn_ig: "lunarlander_dqn", Ig, "ig.csv";
     lunarlander_dqn_grad: "lunarlander_dqn", Grad, "grad.csv";

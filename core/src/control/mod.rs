@@ -181,24 +181,24 @@ pub struct StepReport<const F: usize> {
     pub exact: Record,
 }
 
-/// A policy with its on-device reference buffer (Algorithm 1) and working memory, both
-/// borrowed (the firmware keeps them in `static`s, off the stack): `N` references of `F`
-/// features, `T = mlp.trace_len()`, and at least [`Controller::scratch_needed`] scratch values.
+/// A policy of `F` inputs with its reference buffer (Algorithm 1) and working memory, both
+/// borrowed (the firmware keeps them in `static`s, off the stack), and at least
+/// [`Controller::scratch_needed`] scratch values.
 #[derive(Debug)]
-pub struct Controller<'m, 'b, const N: usize, const F: usize, const T: usize> {
+pub struct Controller<'m, 'b, const F: usize> {
     policy: Mlp<'m>,
-    background: DeepBackground<'b, N, F, T>,
+    background: DeepBackground<'b>,
     scratch: &'b mut [f32],
 }
 
-impl<'m, 'b, const N: usize, const F: usize, const T: usize> Controller<'m, 'b, N, F, T> {
+impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
     /// Checks that the buffer and scratch fit `policy`.
     pub fn new(
         policy: Mlp<'m>,
-        background: DeepBackground<'b, N, F, T>,
+        background: DeepBackground<'b>,
         scratch: &'b mut [f32],
     ) -> Result<Self, ControlError> {
-        if policy.inputs() != F || policy.trace_len() != T {
+        if policy.inputs() != F {
             return Err(ControlError::Explain(ShapError::StaleCache));
         }
         let needed = Self::scratch_needed(&policy);
@@ -219,7 +219,7 @@ impl<'m, 'b, const N: usize, const F: usize, const T: usize> Controller<'m, 'b, 
     }
 
     /// The reference buffer.
-    pub fn background(&self) -> &DeepBackground<'b, N, F, T> {
+    pub fn background(&self) -> &DeepBackground<'b> {
         &self.background
     }
 
@@ -231,7 +231,7 @@ impl<'m, 'b, const N: usize, const F: usize, const T: usize> Controller<'m, 'b, 
 
     /// Offers a visited state to the reference buffer.
     pub fn observe(&mut self, state: [f32; F]) -> Result<Option<usize>, ControlError> {
-        Ok(self.background.observe(&self.policy, state)?)
+        Ok(self.background.observe(&self.policy, &state)?)
     }
 
     /// Explains `action` at `state` with DeepSHAP and exact Shapley; `hook` sees the phases.
@@ -304,9 +304,9 @@ pub struct Summary {
 
 /// Runs one episode of at most `max_steps` steps. In [`Mode::Explain`] every step's report goes
 /// to `sink`; `hook` sees the phases of each step.
-pub fn run_episode<I, P, D, L, const N: usize, const F: usize, const T: usize>(
+pub fn run_episode<I, P, D, L, const F: usize>(
     devices: &mut Devices<I, P, D, L>,
-    controller: &mut Controller<'_, '_, N, F, T>,
+    controller: &mut Controller<'_, '_, F>,
     mode: Mode,
     max_steps: u32,
     hook: &mut impl FnMut(Phase),
@@ -360,11 +360,19 @@ pub struct CheckRun {
     pub reservoir_seed: u64,
     /// Steps per episode at most (CartPole-v1 truncates at 500).
     pub max_steps: u32,
+    /// Capacity of the reference buffer.
+    pub refs: usize,
 }
 
 /// The CartPole check run.
-pub const CARTPOLE_CHECK: CheckRun =
-    CheckRun { warmup_episodes: 3, warmup_seed: 1000, explain_seed: 2000, reservoir_seed: 7, max_steps: 500 };
+pub const CARTPOLE_CHECK: CheckRun = CheckRun {
+    warmup_episodes: 3,
+    warmup_seed: 1000,
+    explain_seed: 2000,
+    reservoir_seed: 7,
+    max_steps: 500,
+    refs: 32,
+};
 
 /// [`Controller::scratch_needed`] as a `const fn` of the network's shape, to size a `static`.
 pub const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {
@@ -417,9 +425,10 @@ mod tests {
         let mlp = Mlp::new(&layers).unwrap();
         const T: usize = crate::mlp::trace_len(&[8, 2]);
         let mut store: ReferenceStore<8, 4, T> = ReferenceStore::new();
-        let background = DeepBackground::new(&mut store, Admission::Reservoir, 1);
+        let (inputs, traces) = store.slices();
+        let background = DeepBackground::new(&mlp, inputs, traces, Admission::Reservoir, 1).unwrap();
         let mut scratch = vec![0.0; scratch_len(4, &[8, 2])];
-        assert_eq!(scratch.len(), Controller::<8, 4, T>::scratch_needed(&mlp));
+        assert_eq!(scratch.len(), Controller::<4>::scratch_needed(&mlp));
         let mut ctl = Controller::new(mlp, background, &mut scratch).unwrap();
 
         let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(5));

@@ -218,35 +218,68 @@ impl<const N: usize, const F: usize, const T: usize> Default for ReferenceStore<
     }
 }
 
-/// A bounded reference buffer with its cached traces, over borrowed [`ReferenceStore`]:
-/// `N` references of `F` features, `T` trace values each (`mlp.trace_len()`, see
-/// [`crate::mlp::trace_len`]). This is the seed's Algorithm 1 on the device: states visited by
-/// the policy are offered with [`DeepBackground::observe`], the admission policy (ring or
-/// reservoir) picks the slot, and that slot's forward pass is refreshed at once, so the cache
-/// and the expected value are always current.
+impl<const N: usize, const F: usize, const T: usize> ReferenceStore<N, F, T> {
+    /// The storage as the flat slices [`DeepBackground::new`] takes.
+    pub fn slices(&mut self) -> (&mut [f32], &mut [f32]) {
+        (self.inputs.as_flattened_mut(), self.traces.as_flattened_mut())
+    }
+}
+
+/// A bounded reference buffer with its cached traces, over borrowed storage (a `static`
+/// [`ReferenceStore`] on the device, `Vec`s on the host: the same code either way). This is the
+/// seed's Algorithm 1 on the device: states visited by the policy are offered with
+/// [`DeepBackground::observe`], the admission policy (ring or reservoir) picks the slot, and
+/// that slot's forward pass is refreshed at once, so the cache and the expected value are
+/// always current.
 #[derive(Debug)]
-pub struct DeepBackground<'s, const N: usize, const F: usize, const T: usize> {
-    store: &'s mut ReferenceStore<N, F, T>,
+pub struct DeepBackground<'s> {
+    inputs: &'s mut [f32],
+    traces: &'s mut [f32],
+    features: usize,
+    trace_len: usize,
     admit: Admitter,
 }
 
-impl<'s, const N: usize, const F: usize, const T: usize> DeepBackground<'s, N, F, T> {
-    /// An empty buffer over `store` with the given admission policy and seed.
-    pub fn new(store: &'s mut ReferenceStore<N, F, T>, policy: Admission, seed: u64) -> Self {
-        DeepBackground { store, admit: Admitter::new(policy, N, seed) }
+impl<'s> DeepBackground<'s> {
+    /// An empty buffer for `mlp` over `inputs` (`capacity x mlp.inputs()` values) and `traces`
+    /// (`capacity x mlp.trace_len()` values), with the given admission policy and seed.
+    pub fn new(
+        mlp: &Mlp<'_>,
+        inputs: &'s mut [f32],
+        traces: &'s mut [f32],
+        policy: Admission,
+        seed: u64,
+    ) -> Result<Self, ShapError> {
+        let (features, trace_len) = (mlp.inputs(), mlp.trace_len());
+        let capacity = inputs.len().checked_div(features).unwrap_or(0);
+        if capacity == 0 || capacity * features != inputs.len() {
+            return Err(ShapError::BackgroundShape { features, found: inputs.len() });
+        }
+        if traces.len() != capacity * trace_len {
+            return Err(ShapError::ScratchTooSmall { needed: capacity * trace_len, found: traces.len() });
+        }
+        Ok(DeepBackground {
+            inputs,
+            traces,
+            features,
+            trace_len,
+            admit: Admitter::new(policy, capacity, seed),
+        })
     }
 
     /// Offers a visited state. Returns the slot written, or `None` if the policy discarded it.
     /// Non-finite states are rejected (they would poison every later explanation).
-    pub fn observe(&mut self, mlp: &Mlp<'_>, state: [f32; F]) -> Result<Option<usize>, ShapError> {
-        if mlp.inputs() != F || mlp.trace_len() != T {
+    pub fn observe(&mut self, mlp: &Mlp<'_>, state: &[f32]) -> Result<Option<usize>, ShapError> {
+        if mlp.inputs() != self.features || mlp.trace_len() != self.trace_len {
             return Err(ShapError::StaleCache);
         }
-        mlp.check_input(&state)?;
+        mlp.check_input(state)?;
         let Some(slot) = self.admit.admit() else { return Ok(None) };
-        if let (Some(input), Some(trace)) = (self.store.inputs.get_mut(slot), self.store.traces.get_mut(slot))
+        let (f, t) = (self.features, self.trace_len);
+        if let (Some(input), Some(trace)) =
+            (self.inputs.get_mut(slot * f..(slot + 1) * f), self.traces.get_mut(slot * t..(slot + 1) * t))
         {
-            *input = state;
+            crate::slices::copy(input, state);
             mlp.trace(input, trace);
         }
         Ok(Some(slot))
@@ -273,8 +306,8 @@ impl<'s, const N: usize, const F: usize, const T: usize> DeepBackground<'s, N, F
         if n == 0 {
             return Err(ShapError::EmptyBackground);
         }
-        let inputs = self.store.inputs.get(..n).unwrap_or(&[]).as_flattened();
-        let traces = self.store.traces.get(..n).unwrap_or(&[]).as_flattened();
-        Ok(References { inputs, traces, features: F, trace_len: T, count: n })
+        let inputs = self.inputs.get(..n * self.features).unwrap_or(&[]);
+        let traces = self.traces.get(..n * self.trace_len).unwrap_or(&[]);
+        Ok(References { inputs, traces, features: self.features, trace_len: self.trace_len, count: n })
     }
 }
