@@ -565,13 +565,11 @@ CARTPOLE_FEATURES = ["cart_position", "cart_velocity", "pole_angle", "pole_angul
 LUNAR_FEATURES = ["x", "y", "vx", "vy", "angle", "angular_velocity", "left_leg_contact", "right_leg_contact"]
 
 
-def case_cartpole_ppo(out_root: Path):
-    timesteps = 60_000
-    t0 = time.time()
-    model = PPO("MlpPolicy", "CartPole-v1", seed=0, device="cpu", verbose=0)
-    model.learn(total_timesteps=timesteps)
-    train_s = time.time() - t0
-    log(f"  PPO trained {model.num_timesteps} steps in {train_s:.0f}s")
+def ppo_actor(model: PPO, probe_seed: int = 5):
+    """Actor of a two-hidden-layer tanh SB3 PPO MlpPolicy as an nn.Sequential
+    (policy_net[0], Tanh, policy_net[2], Tanh, action_net), checked bit-for-bit
+    against SB3's own forward and argmax against model.predict.
+    Returns (policy, seq, act) with act(obs) -> deterministic action."""
     pol = model.policy.eval()
     pn = pol.mlp_extractor.policy_net
     seq = nn.Sequential(
@@ -584,7 +582,7 @@ def case_cartpole_ppo(out_root: Path):
             return int(seq(torch.as_tensor(obs, dtype=torch.float32)[None]).argmax(1).item())
 
     # the extracted actor must match SB3's own forward
-    probe = np.random.default_rng(5).normal(size=(64, 4)).astype(np.float32)
+    probe = np.random.default_rng(probe_seed).normal(size=(64, 4)).astype(np.float32)
     with torch.no_grad():
         pt = torch.tensor(probe)
         lat = pol.mlp_extractor.forward_actor(pol.extract_features(pt, pol.pi_features_extractor))
@@ -594,7 +592,17 @@ def case_cartpole_ppo(out_root: Path):
     sb3_act = model.predict(probe, deterministic=True)[0]
     if not np.array_equal(sb3_act, seq(pt).argmax(1).numpy()):
         raise FixtureError("extracted actor argmax differs from model.predict")
+    return pol, seq, act
 
+
+def case_cartpole_ppo(out_root: Path):
+    timesteps = 60_000
+    t0 = time.time()
+    model = PPO("MlpPolicy", "CartPole-v1", seed=0, device="cpu", verbose=0)
+    model.learn(total_timesteps=timesteps)
+    train_s = time.time() - t0
+    log(f"  PPO trained {model.num_timesteps} steps in {train_s:.0f}s")
+    pol, seq, act = ppo_actor(model)
     mean_ret, std_ret, rets = evaluate("CartPole-v1", act)
     log(f"  PPO mean return over 20 episodes: {mean_ret:.1f} +- {std_ret:.1f}")
     bg, bg_info = collect_background("CartPole-v1", act, 100)
@@ -621,6 +629,93 @@ def case_cartpole_ppo(out_root: Path):
                 "constructor": 'PPO("MlpPolicy", "CartPole-v1", seed=0, device="cpu")',
                 "requested_timesteps": timesteps,
                 "num_timesteps": int(model.num_timesteps),
+                "eval_episodes": 20,
+                "eval_seeds": "3000..3019",
+                "eval_policy": "deterministic (argmax logits)",
+                "mean_return": mean_ret,
+                "std_return": std_ret,
+                "returns": rets,
+            },
+            "background_source": {"env": "CartPole-v1", "policy": "deterministic", **bg_info},
+            "inputs_source": {"env": "CartPole-v1", "policy": "deterministic", **x_info},
+        },
+    )
+
+
+SMALL_PPO_NET_ARCH = dict(pi=[32, 32], vf=[64, 64])
+SMALL_PPO_TARGET_RETURN = 475.0
+SMALL_PPO_CHUNK = 20_000
+SMALL_PPO_MAX_TIMESTEPS = 200_000
+
+
+def case_cartpole_ppo_small(out_root: Path):
+    """PPO with a 4-32-32-2 actor (for a 32-row microcontroller background
+    buffer). Trained in chunks of SMALL_PPO_CHUNK steps, evaluated after each
+    chunk (20 deterministic episodes, seeds 3000..3019); stops at the first
+    chunk with mean return >= SMALL_PPO_TARGET_RETURN, else after
+    SMALL_PPO_MAX_TIMESTEPS keeping the best evaluated policy."""
+    t0 = time.time()
+    model = PPO(
+        "MlpPolicy", "CartPole-v1", seed=0, device="cpu", verbose=0, policy_kwargs=dict(net_arch=SMALL_PPO_NET_ARCH)
+    )
+    history = []
+    best = None  # (mean_return, num_timesteps, policy state dict)
+    while model.num_timesteps < SMALL_PPO_MAX_TIMESTEPS:
+        model.learn(total_timesteps=SMALL_PPO_CHUNK, reset_num_timesteps=False)
+        _, _, act = ppo_actor(model)
+        mean_ret, std_ret, _ = evaluate("CartPole-v1", act)
+        history.append({"num_timesteps": int(model.num_timesteps), "mean_return": mean_ret, "std_return": std_ret})
+        log(f"  PPO-small {model.num_timesteps} steps ({time.time() - t0:.0f}s): mean return {mean_ret:.1f} +- {std_ret:.1f}")
+        if best is None or mean_ret > best[0]:
+            best = (mean_ret, int(model.num_timesteps), copy.deepcopy(model.policy.state_dict()))
+        if mean_ret >= SMALL_PPO_TARGET_RETURN:
+            break
+    train_s = time.time() - t0
+    reached = best[0] >= SMALL_PPO_TARGET_RETURN
+    if best[1] != model.num_timesteps:
+        model.policy.load_state_dict(best[2])
+    if not reached:
+        log(f"  WARNING: PPO-small did not reach {SMALL_PPO_TARGET_RETURN}; keeping best ({best[0]:.1f} at {best[1]} steps)")
+    pol, seq, act = ppo_actor(model)
+    sizes = [seq[0].in_features, seq[0].out_features, seq[2].out_features, seq[4].out_features]
+    if sizes != [4, 32, 32, 2]:
+        raise FixtureError(f"unexpected actor sizes {sizes}")
+
+    mean_ret, std_ret, rets = evaluate("CartPole-v1", act)
+    if mean_ret != best[0]:
+        raise FixtureError(f"re-evaluation of the kept policy gives {mean_ret}, recorded {best[0]}")
+    log(f"  PPO-small mean return over 20 episodes: {mean_ret:.1f} +- {std_ret:.1f} ({train_s:.0f}s training)")
+    bg, bg_info = collect_background("CartPole-v1", act, 32)
+    x, x_info = collect_inputs("CartPole-v1", act, 16)
+    return write_case(
+        out_root,
+        "cartpole_ppo_small",
+        description="Actor of a stable-baselines3 PPO MlpPolicy (net_arch pi=[32, 32], vf=[64, 64]) trained on "
+        "CartPole-v1; explained network = Sequential(policy_net[0], Tanh, policy_net[2], Tanh, action_net) "
+        "(4-32-32-2), outputs are the action logits. Background of 32 rollout states, sized for a "
+        "microcontroller background buffer of 32 rows.",
+        state_dict=pol.state_dict(),
+        st_metadata={"format": "stable-baselines3", "algo": "ppo", "activation": "tanh"},
+        seq=seq,
+        activation="tanh",
+        dtype="float32",
+        bg=bg,
+        x=x,
+        feature_names=CARTPOLE_FEATURES,
+        output_names=["push_left", "push_right"],
+        extra_meta={
+            "explained_layers": ["mlp_extractor.policy_net.0", "mlp_extractor.policy_net.2", "action_net"],
+            "training": {
+                "algo": "PPO",
+                "constructor": 'PPO("MlpPolicy", "CartPole-v1", seed=0, device="cpu", '
+                "policy_kwargs=dict(net_arch=dict(pi=[32, 32], vf=[64, 64])))",
+                "schedule": f"model.learn(total_timesteps={SMALL_PPO_CHUNK}, reset_num_timesteps=False) repeated; "
+                f"evaluated after each chunk; stop at the first mean return >= {SMALL_PPO_TARGET_RETURN} or at "
+                f"{SMALL_PPO_MAX_TIMESTEPS} steps, keeping the best evaluated policy",
+                "target_mean_return": SMALL_PPO_TARGET_RETURN,
+                "target_reached": bool(reached),
+                "num_timesteps": best[1],
+                "history": history,
                 "eval_episodes": 20,
                 "eval_seeds": "3000..3019",
                 "eval_policy": "deterministic (argmax logits)",
@@ -805,7 +900,7 @@ def case_dtype_variant(out_root: Path, name: str):
 
 
 ALL_CASES = (
-    ["cartpole_ppo", "lunarlander_dqn"] + list(RANDOM_CASES) + list(DTYPE_VARIANTS)
+    ["cartpole_ppo", "cartpole_ppo_small", "lunarlander_dqn"] + list(RANDOM_CASES) + list(DTYPE_VARIANTS)
 )
 
 
@@ -822,6 +917,8 @@ def main(argv=None):
         log(f"[{c}]")
         if c == "cartpole_ppo":
             case_cartpole_ppo(args.out)
+        elif c == "cartpole_ppo_small":
+            case_cartpole_ppo_small(args.out)
         elif c == "lunarlander_dqn":
             case_lunarlander_dqn(args.out)
         elif c in RANDOM_CASES:
