@@ -3,6 +3,7 @@
 
 use crate::model::MlpModel;
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
 /// Rust source declaring `model`'s layers as `static` [`embex_core::mlp::Dense`] values and a
 /// `policy()` constructor. `source` names the file it came from, in the header comment.
@@ -57,6 +58,23 @@ pub fn mlp_to_rust(model: &MlpModel, source: &str) -> String {
     let _ = writeln!(s, "    Mlp::new(&[{}])", layers.join(", "));
     let _ = writeln!(s, "}}");
     s
+}
+
+/// The repository this binary was built from.
+pub fn repo_root() -> PathBuf {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    here.canonicalize().unwrap_or(here)
+}
+
+/// How a generated file names its source: relative to the repository when inside it (so the
+/// text does not depend on where the command ran), else as given.
+pub fn source_label(path: &Path) -> String {
+    match path.canonicalize() {
+        Ok(full) => full
+            .strip_prefix(repo_root())
+            .map_or_else(|_| path.display().to_string(), |r| r.display().to_string()),
+        Err(_) => path.display().to_string(),
+    }
 }
 
 /// An f32 literal that parses back to the same bits (`{:?}` is the shortest round-trip form).

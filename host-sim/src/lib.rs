@@ -6,6 +6,7 @@ pub mod cmd;
 pub mod codegen;
 pub mod env;
 pub mod error;
+pub mod frames;
 pub mod import;
 pub mod model;
 pub mod table;

@@ -21,6 +21,11 @@ enum Command {
     Bench(cmd::bench::BenchCommand),
     /// Write a validated model as Rust source for the firmware.
     Convert(cmd::convert::ConvertArgs),
+    /// Decode record frames (firmware or demo output) to JSON lines.
+    Decode(cmd::decode::DecodeArgs),
+    /// Firmware tools: `embex firmware check` runs it in QEMU and compares with the host.
+    #[command(subcommand)]
+    Firmware(cmd::firmware::FirmwareCommand),
     /// Replay a seeded episode from a file of actions and write its trace (CSV).
     Replay(cmd::replay::ReplayArgs),
 }
@@ -32,6 +37,8 @@ fn main() -> ExitCode {
         Command::Bench(b) => cmd::bench::run(b),
         Command::Replay(args) => cmd::replay::run(args),
         Command::Convert(args) => cmd::convert::run(args),
+        Command::Decode(args) => cmd::decode::run(args),
+        Command::Firmware(c) => cmd::firmware::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -29,10 +29,7 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
         return Err(Error::file(&args.model, "expected a .safetensors network"));
     }
     let model = load_mlp(&args.model, args.activation)?;
-    let source = args
-        .model
-        .file_name()
-        .map_or_else(|| args.model.display().to_string(), |n| n.to_string_lossy().to_string());
+    let source = crate::codegen::source_label(&args.model);
     write_atomic(&args.rust, mlp_to_rust(&model, &source).as_bytes())?;
     eprintln!(
         "wrote {} ({} layers, {} inputs, {} outputs)",

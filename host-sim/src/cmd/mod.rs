@@ -2,5 +2,7 @@
 
 pub mod bench;
 pub mod convert;
+pub mod decode;
 pub mod explain_mlp;
+pub mod firmware;
 pub mod replay;

@@ -1,0 +1,50 @@
+//! `embex decode`: record frames (from the firmware or `embex demo`) to JSON lines.
+
+use crate::error::{Error, Result};
+use crate::frames::{decode_stream, record_json};
+use crate::table::write_atomic;
+use clap::Args;
+use std::path::PathBuf;
+
+/// Arguments of `embex decode`.
+#[derive(Debug, Clone, Args)]
+pub struct DecodeArgs {
+    /// A file of COBS-framed records.
+    pub file: PathBuf,
+    /// Write the JSON lines here instead of standard output.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Runs `embex decode`. Damaged frames and missing sequence numbers are reported on standard
+/// error; the exit status is non-zero if any were found.
+pub fn run(args: &DecodeArgs) -> Result<()> {
+    let bytes =
+        std::fs::read(&args.file).map_err(|e| Error::file(&args.file, format!("cannot read: {e}")))?;
+    let d = decode_stream(&bytes);
+    let mut text = String::new();
+    for (seq, r) in &d.records {
+        text.push_str(&record_json(*seq, r).to_string());
+        text.push('\n');
+    }
+    match &args.out {
+        Some(p) => write_atomic(p, text.as_bytes())?,
+        None => print!("{text}"),
+    }
+    eprintln!(
+        "{} records, {} damaged frames, {} missing, {} duplicates, {} trailing bytes",
+        d.records.len(),
+        d.damaged,
+        d.missing.len(),
+        d.duplicates.len(),
+        d.trailing
+    );
+    if d.damaged > 0 || !d.missing.is_empty() || d.trailing > 0 {
+        let shown: Vec<String> = d.missing.iter().take(20).map(u32::to_string).collect();
+        return Err(Error::file(
+            &args.file,
+            format!("{} damaged frames; missing sequence numbers: [{}]", d.damaged, shown.join(", ")),
+        ));
+    }
+    Ok(())
+}

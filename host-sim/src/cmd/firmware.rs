@@ -1,0 +1,310 @@
+//! `embex firmware check`: build the firmware, run it in QEMU, and compare every record it
+//! wrote with the same run on the host, bit for bit.
+//!
+//! The host runs the very loop the firmware runs (`embex_core::control::run_episode` over the
+//! simulated devices, libm trigonometry, the same reservoir seed), with the policy loaded from
+//! the safetensors file the firmware's compiled-in model was generated from; the generated
+//! source is regenerated and compared first, so a stale `model.rs` is caught.
+//!
+//! Printed: `records=<n> identical=<m> flash=<b> ram=<b> stack=<b> insn_per_step=<n>`, where
+//! flash = .vector_table + .text + .rodata + .data and ram = .data + .bss + .uninit from the ELF,
+//! stack is the high-water mark the device measured (painted stack), and insn_per_step the mean
+//! guest instructions per explained step (act + DeepSHAP + exact Shapley + sentence) under
+//! `qemu -icount shift=0`, counted with SysTick (40 instructions per tick).
+
+use crate::codegen::mlp_to_rust;
+use crate::error::{Error, Result};
+use crate::frames::decode_stream;
+use crate::import::safetensors::load_mlp;
+use clap::{Args, Subcommand};
+use embex_core::background::Admission;
+use embex_core::control::sim::{CartPolePlant, Rig};
+use embex_core::control::{self, CARTPOLE_CHECK, Controller, Mode};
+use embex_core::explain::Record;
+use embex_core::shap::deep::DeepBackground;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+use wait_timeout::ChildExt;
+
+/// `embex firmware ...`.
+#[derive(Debug, Clone, Subcommand)]
+pub enum FirmwareCommand {
+    /// Build, run in QEMU, compare with the host, report sizes and costs.
+    Check(CheckArgs),
+}
+
+/// Arguments of `embex firmware check`.
+#[derive(Debug, Clone, Args)]
+pub struct CheckArgs {
+    /// The firmware workspace.
+    #[arg(long, default_value_os_t = repo().join("firmware"))]
+    pub firmware: PathBuf,
+    /// The policy the firmware's `src/model.rs` was generated from.
+    #[arg(long, default_value_os_t = repo().join("fixtures/mlp/cartpole_ppo_small/model.safetensors"))]
+    pub policy: PathBuf,
+    /// Give up on QEMU after this many seconds.
+    #[arg(long, default_value_t = 600)]
+    pub timeout: u64,
+    /// Keep QEMU's outputs (defmt log, frames) in this folder.
+    #[arg(long)]
+    pub keep: Option<PathBuf>,
+}
+
+fn repo() -> PathBuf {
+    crate::codegen::repo_root()
+}
+
+/// Runs a firmware command.
+pub fn run(cmd: &FirmwareCommand) -> Result<()> {
+    match cmd {
+        FirmwareCommand::Check(args) => check(args),
+    }
+}
+
+/// What the device reported.
+#[derive(Debug, Default)]
+struct DeviceStats {
+    stack: u64,
+    insn_per_step: u64,
+    insn_act_deepshap_max: u64,
+    insn_deepshap_max: u64,
+    dropped: u64,
+}
+
+fn check(args: &CheckArgs) -> Result<()> {
+    for (tool, install) in [
+        ("qemu-system-arm", "apt-get install qemu-system-arm"),
+        ("defmt-print", "cargo install defmt-print --locked"),
+    ] {
+        if which(tool).is_none() {
+            return Err(Error::usage(format!("{tool} not found; install it with: {install}")));
+        }
+    }
+    // The compiled-in model must be the policy file's.
+    let model = load_mlp(&args.policy, None)?;
+    let model_rs = args.firmware.join("src/model.rs");
+    let expected = mlp_to_rust(&model, &crate::codegen::source_label(&args.policy));
+    let actual = std::fs::read_to_string(&model_rs)
+        .map_err(|e| Error::file(&model_rs, format!("cannot read: {e}")))?;
+    if actual != expected {
+        return Err(Error::file(
+            &model_rs,
+            format!(
+                "not generated from {}: run embex convert --model {} --rust {}",
+                args.policy.display(),
+                crate::codegen::source_label(&args.policy),
+                model_rs.display()
+            ),
+        ));
+    }
+
+    eprintln!("building the firmware ({})", args.firmware.display());
+    let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+        .args(["build", "--release", "--quiet"])
+        .current_dir(&args.firmware)
+        .env_remove("CARGO_TARGET_DIR")
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .status()
+        .map_err(|e| Error::usage(format!("cannot run cargo: {e}")))?;
+    if !status.success() {
+        return Err(Error::file(
+            &args.firmware,
+            "firmware build failed (a panic path left in the image fails the link)",
+        ));
+    }
+    let elf = args.firmware.join("target/thumbv7em-none-eabihf/release/embex-firmware");
+    let (flash, ram) = elf_sizes(&elf)?;
+
+    let tmp =
+        tempfile::tempdir().map_err(|e| Error::usage(format!("cannot make a temporary folder: {e}")))?;
+    let work = args.keep.clone().unwrap_or_else(|| tmp.path().to_path_buf());
+    std::fs::create_dir_all(&work).map_err(|e| Error::file(&work, e))?;
+    eprintln!("running it in qemu-system-arm (mps2-an386, -icount shift=0)");
+    let log = run_qemu(&elf, &work, args.timeout)?;
+    let text = defmt_text(&elf, &log)?;
+    std::fs::write(work.join("defmt.log"), &text).map_err(|e| Error::file(work.join("defmt.log"), e))?;
+    let stats = parse_stats(&text).ok_or_else(|| {
+        let last: Vec<&str> = text.lines().rev().take(3).collect();
+        Error::file(&elf, format!("the firmware did not report its stats; last lines: {}", last.join(" | ")))
+    })?;
+    let frames_path = work.join("embex-frames.bin");
+    let bytes =
+        std::fs::read(&frames_path).map_err(|e| Error::file(&frames_path, format!("cannot read: {e}")))?;
+    let device = decode_stream(&bytes);
+
+    eprintln!("running the same episode on the host");
+    let host = host_run(&model)?;
+    let records = host.len();
+    let identical = host
+        .iter()
+        .enumerate()
+        .filter(|(i, h)| {
+            device.records.get(*i).is_some_and(|(seq, d)| *seq as usize == *i && same_bits(d, h))
+        })
+        .count();
+    println!(
+        "records={records} identical={identical} flash={flash} ram={ram} stack={} insn_per_step={}",
+        stats.stack, stats.insn_per_step
+    );
+    eprintln!(
+        "device: {} records ({} damaged frames, {} missing, {} dropped on the device); act+DeepSHAP max {} insn, DeepSHAP max {} insn over {} references",
+        device.records.len(),
+        device.damaged,
+        device.missing.len(),
+        stats.dropped,
+        stats.insn_act_deepshap_max,
+        stats.insn_deepshap_max,
+        CARTPOLE_CHECK.refs
+    );
+    if identical != records || device.records.len() != records {
+        let first = host
+            .iter()
+            .enumerate()
+            .find(|(i, h)| !device.records.get(*i).is_some_and(|(_, d)| same_bits(d, h)))
+            .map_or(records, |(i, _)| i);
+        return Err(Error::file(
+            &frames_path,
+            format!("record {first} differs between the device and the host"),
+        ));
+    }
+    Ok(())
+}
+
+fn same_bits(a: &Record, b: &Record) -> bool {
+    match (postcard::to_allocvec(a), postcard::to_allocvec(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
+fn which(tool: &str) -> Option<PathBuf> {
+    std::env::var_os("PATH")
+        .into_iter()
+        .flat_map(|p| std::env::split_paths(&p).collect::<Vec<_>>())
+        .map(|d| d.join(tool))
+        .find(|p| p.is_file())
+}
+
+/// Flash and static RAM from the ELF's section sizes.
+fn elf_sizes(elf: &Path) -> Result<(u64, u64)> {
+    use object::{Object, ObjectSection};
+    let data = std::fs::read(elf).map_err(|e| Error::file(elf, format!("cannot read: {e}")))?;
+    let file = object::File::parse(&*data).map_err(|e| Error::file(elf, format!("not an ELF file: {e}")))?;
+    let size = |name: &str| file.section_by_name(name).map_or(0, |s| s.size());
+    let flash = size(".vector_table") + size(".text") + size(".rodata") + size(".data");
+    let ram = size(".data") + size(".bss") + size(".uninit");
+    Ok((flash, ram))
+}
+
+/// Runs the image; returns the raw defmt bytes it wrote to the console.
+fn run_qemu(elf: &Path, work: &Path, timeout: u64) -> Result<Vec<u8>> {
+    let mut child = Command::new("qemu-system-arm")
+        .args([
+            "-machine",
+            "mps2-an386",
+            "-cpu",
+            "cortex-m4",
+            "-nographic",
+            "-monitor",
+            "none",
+            "-serial",
+            "none",
+        ])
+        .args(["-icount", "shift=0", "-semihosting-config", "enable=on,target=native", "-kernel"])
+        .arg(elf)
+        .current_dir(work)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| Error::usage(format!("cannot start qemu-system-arm: {e}")))?;
+    let mut stdout = child.stdout.take().ok_or_else(|| Error::usage("qemu has no stdout"))?;
+    let reader = std::thread::spawn(move || {
+        let mut buf = Vec::new();
+        let _ = std::io::Read::read_to_end(&mut stdout, &mut buf);
+        buf
+    });
+    let status = match child.wait_timeout(Duration::from_secs(timeout)).map_err(|e| Error::usage(e))? {
+        Some(s) => s,
+        None => {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(Error::file(elf, format!("QEMU did not finish within {timeout} s")));
+        }
+    };
+    let log = reader.join().unwrap_or_default();
+    if !status.success() {
+        let mut err = String::new();
+        if let Some(mut e) = child.stderr.take() {
+            let _ = std::io::Read::read_to_string(&mut e, &mut err);
+        }
+        return Err(Error::file(elf, format!("the firmware exited with {status}: {}", err.trim())));
+    }
+    Ok(log)
+}
+
+/// The defmt log as text, decoded by defmt-print with the ELF's string table.
+fn defmt_text(elf: &Path, log: &[u8]) -> Result<String> {
+    use std::io::Write;
+    let mut child = Command::new("defmt-print")
+        .arg("-e")
+        .arg(elf)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .map_err(|e| Error::usage(format!("cannot start defmt-print: {e}")))?;
+    if let Some(mut stdin) = child.stdin.take() {
+        let _ = stdin.write_all(log);
+    }
+    let out = child.wait_with_output().map_err(|e| Error::usage(format!("defmt-print failed: {e}")))?;
+    Ok(String::from_utf8_lossy(&out.stdout).to_string())
+}
+
+fn parse_stats(text: &str) -> Option<DeviceStats> {
+    let line = text.lines().find(|l| l.contains("stats records="))?;
+    let get = |key: &str| -> Option<u64> {
+        let rest = line.split(&format!("{key}=")).nth(1)?;
+        rest.split_whitespace().next()?.parse().ok()
+    };
+    Some(DeviceStats {
+        stack: get("stack")?,
+        insn_per_step: get("insn_per_step")?,
+        insn_act_deepshap_max: get("insn_act_deepshap_max")?,
+        insn_deepshap_max: get("insn_deepshap_max")?,
+        dropped: get("dropped")?,
+    })
+}
+
+/// The firmware's run, on the host: every record, in the order the device numbers them.
+pub fn host_run(model: &crate::model::MlpModel) -> Result<Vec<Record>> {
+    const F: usize = 4;
+    let policy = model.view()?;
+    let check = CARTPOLE_CHECK;
+    let mut inputs = vec![0.0; check.refs * F];
+    let mut traces = vec![0.0; check.refs * policy.trace_len()];
+    let background =
+        DeepBackground::new(&policy, &mut inputs, &mut traces, Admission::Reservoir, check.reservoir_seed)
+            .map_err(|e| Error::file(&model.path, e))?;
+    let mut scratch = vec![0.0; Controller::<F>::scratch_needed(&policy)];
+    let mut ctl: Controller<'_, '_, F> =
+        Controller::new(policy, background, &mut scratch).map_err(|e| Error::file(&model.path, e))?;
+    let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(u128::from(check.warmup_seed)));
+    let mut devices = rig.devices::<F>();
+    for i in 0..check.warmup_episodes {
+        rig.replace(CartPolePlant::new(u128::from(check.warmup_seed + i)));
+        control::run_episode(&mut devices, &mut ctl, Mode::WarmUp, check.max_steps, &mut |_| {}, &mut |_| {})
+            .map_err(|e| Error::file(&model.path, e))?;
+    }
+    rig.replace(CartPolePlant::new(u128::from(check.explain_seed)));
+    let mut records = Vec::new();
+    control::run_episode(&mut devices, &mut ctl, Mode::Explain, check.max_steps, &mut |_| {}, &mut |r| {
+        records.push(r.deep.clone());
+        records.push(r.exact.clone());
+    })
+    .map_err(|e| Error::file(&model.path, e))?;
+    Ok(records)
+}
