@@ -227,7 +227,7 @@ fn run_qemu(elf: &Path, work: &Path, timeout: u64) -> Result<Vec<u8>> {
         let _ = std::io::Read::read_to_end(&mut stdout, &mut buf);
         buf
     });
-    let status = match child.wait_timeout(Duration::from_secs(timeout)).map_err(|e| Error::usage(e))? {
+    let status = match child.wait_timeout(Duration::from_secs(timeout)).map_err(Error::usage)? {
         Some(s) => s,
         None => {
             let _ = child.kill();
