@@ -40,6 +40,7 @@ fn run(what: &str, cmd: &mut Command) -> Result<(), String> {
 
 fn test() -> Result<(), String> {
     install_targets()?;
+    firmware_tools()?;
     run("workspace tests", cargo().args(["test", "--workspace", "--all-targets"]))?;
     run("doc tests", cargo().args(["test", "--workspace", "--doc"]))?;
     run(
@@ -60,7 +61,26 @@ fn test() -> Result<(), String> {
             run(&format!("embex-core for {target} [{features}]"), &mut cmd)?;
         }
     }
+    run(
+        "firmware in QEMU, compared with the host record for record",
+        cargo().args(["run", "--quiet", "-p", "embex-host-sim", "--", "firmware", "check"]),
+    )?;
     Ok(())
+}
+
+/// QEMU cannot be installed by the toolchain: say how. defmt-print can: install it.
+fn firmware_tools() -> Result<(), String> {
+    if !on_path("qemu-system-arm") {
+        return Err("qemu-system-arm not found: install it with `sudo apt-get install qemu-system-arm` (Debian/Ubuntu)".into());
+    }
+    if !on_path("defmt-print") {
+        run("cargo install defmt-print", cargo().args(["install", "defmt-print", "--locked"]))?;
+    }
+    Ok(())
+}
+
+fn on_path(tool: &str) -> bool {
+    std::env::var_os("PATH").is_some_and(|p| std::env::split_paths(&p).any(|d| d.join(tool).is_file()))
 }
 
 /// Adds the cross targets with rustup, or says exactly what to run if that is not possible.
