@@ -149,7 +149,7 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
     };
     let mut sink = |r: &StepReport<F>| {
         let mut sentence: heapless::String<160> = heapless::String::new();
-        let _ = table.write(&r.deep.attributions, &r.state, 1, &mut sentence);
+        let _ = table.write_because(&r.deep.attributions, &r.state, &mut sentence);
         let m = marks.get();
         let step_insn = insn_since(m[0]);
         let act_deep = m[0].wrapping_sub(m[2]) & 0x00FF_FFFF;

@@ -195,24 +195,22 @@ impl<T: Trig> Environment for CartPole<T> {
 /// Action names, by index.
 pub const ACTION_NAMES: [&str; 2] = ["push left", "push right"];
 
-/// Sentences for the feature that pushed the chosen action's logit (`up`: towards the action
-/// taken, `down`: against it), in [`OBSERVATION_NAMES`] order.
+/// Sentences for a feature that pushed the chosen action's logit up (towards the action taken)
+/// or down (against it), in [`OBSERVATION_NAMES`] order; `SentenceTable::write_because` adds
+/// the connectives ("because ...; although ...").
 pub static SENTENCES: [crate::explain::sentence::Sentence<'static>; 4] = [
-    crate::explain::sentence::Sentence {
-        up: "the cart is at {value} m",
-        down: "although the cart is at {value} m",
-    },
+    crate::explain::sentence::Sentence { up: "the cart is at {value} m", down: "the cart is at {value} m" },
     crate::explain::sentence::Sentence {
         up: "the cart moves at {value} m/s",
-        down: "although the cart moves at {value} m/s",
+        down: "the cart moves at {value} m/s",
     },
     crate::explain::sentence::Sentence {
         up: "the pole leans {value} rad",
-        down: "although the pole leans {value} rad",
+        down: "the pole leans {value} rad",
     },
     crate::explain::sentence::Sentence {
         up: "the pole turns at {value} rad/s",
-        down: "although the pole turns at {value} rad/s",
+        down: "the pole turns at {value} rad/s",
     },
 ];
 

@@ -2,7 +2,8 @@
 //!
 //! A [`SentenceTable`] holds, per feature, one sentence for when the feature pushes the explained
 //! output up and one for when it pushes it down (the seed's `explanations.csv`). Sentences may
-//! contain `{value}`, replaced by the feature's value with two decimals. [`SentenceTable::write`]
+//! contain `{value}`, replaced by the feature's value (three decimals at most, see
+//! [`write_value`]). [`SentenceTable::write`]
 //! writes the sentences of the `k` strongest features, strongest first, joined by `"; "`.
 //!
 //! The table is `'static` data on the device (no heap); the host builds one from a CSV.
@@ -17,6 +18,9 @@
 //! let mut s: heapless::String<96> = heapless::String::new();
 //! table.write(&[0.1, -0.8], &[0.25, -0.1], 2, &mut s)?;
 //! assert_eq!(s.as_str(), "the pole leans left; the cart is right of centre (0.25 m)");
+//! s.clear();
+//! table.write_because(&[0.1, -0.8], &[0.25, -0.1], &mut s)?;
+//! assert_eq!(s.as_str(), "the cart is right of centre (0.25 m); although the pole leans left");
 //! # Ok::<(), core::fmt::Error>(())
 //! ```
 
@@ -82,22 +86,62 @@ impl<'a> SentenceTable<'a> {
         }
         Ok(written)
     }
+
+    /// Writes why the explained output is where it is, for a person: the sentence of the
+    /// feature that pushed it up most, then `"; although "` and the sentence of the one that
+    /// pushed it down most (each only if there is one). Returns how many sentences were written.
+    pub fn write_because<W: Write>(
+        &self,
+        attributions: &[f32],
+        values: &[f32],
+        out: &mut W,
+    ) -> Result<usize, fmt::Error> {
+        let strongest = |sign: f32| {
+            attributions.iter().enumerate().filter(|(_, a)| **a * sign > 0.0).fold(
+                None,
+                |best: Option<(usize, f32)>, (i, a)| match best {
+                    Some((_, b)) if crate::math::abs(b) >= crate::math::abs(*a) => best,
+                    _ => Some((i, *a)),
+                },
+            )
+        };
+        let mut written = 0;
+        for (sign, joint) in [(1.0f32, ""), (-1.0, "; although ")] {
+            let Some((feature, a)) = strongest(sign) else { continue };
+            let Some(text) = self.sentence(feature, a) else { continue };
+            out.write_str(if written > 0 { joint } else { "" })?;
+            fill(text, values.get(feature).copied(), out)?;
+            written += 1;
+        }
+        Ok(written)
+    }
 }
 
-/// Writes `v` with two decimals using integer formatting only (no float formatting code on the
-/// device): rounded half away from zero; NaN as `nan`, magnitudes past 2^31/100 as `inf`.
-pub fn write_fixed2<W: Write>(v: f32, out: &mut W) -> fmt::Result {
+/// Writes `v` rounded to three decimals, trailing zeros dropped (`12`, `0.29`, `-0.004`), with
+/// integer formatting only (no float formatting code on the device): rounded half away from
+/// zero; NaN as `nan`, magnitudes past 2^31/1000 as `inf`.
+pub fn write_value<W: Write>(v: f32, out: &mut W) -> fmt::Result {
     if v.is_nan() {
         return out.write_str("nan");
     }
-    let scaled = v * 100.0;
+    let scaled = v * 1000.0;
     if crate::math::abs(scaled) >= 2_147_483_000.0 {
         return out.write_str(if v > 0.0 { "inf" } else { "-inf" });
     }
     let r = if scaled >= 0.0 { (scaled + 0.5) as i64 } else { (scaled - 0.5) as i64 };
     let sign = if r < 0 { "-" } else { "" };
     let m = r.unsigned_abs();
-    write!(out, "{sign}{}.{:02}", m / 100, m % 100)
+    let (int, mut frac, mut digits) = (m / 1000, m % 1000, 3usize);
+    while digits > 0 && frac % 10 == 0 {
+        frac /= 10;
+        digits -= 1;
+    }
+    match digits {
+        0 => write!(out, "{sign}{int}"),
+        1 => write!(out, "{sign}{int}.{frac}"),
+        2 => write!(out, "{sign}{int}.{frac:02}"),
+        _ => write!(out, "{sign}{int}.{frac:03}"),
+    }
 }
 
 /// Writes `template` with every `{value}` replaced.
@@ -109,7 +153,7 @@ fn fill<W: Write>(template: &str, value: Option<f32>, out: &mut W) -> fmt::Resul
         let Some((before, after)) = rest.split_at_checked(pos) else { break };
         out.write_str(before)?;
         match value {
-            Some(v) => write_fixed2(v, out)?,
+            Some(v) => write_value(v, out)?,
             None => out.write_str("?")?,
         }
         rest = after.get(PLACEHOLDER.len()..).unwrap_or("");
@@ -125,17 +169,18 @@ mod tests {
     fn fixed_point_values() {
         let cases = [
             (0.25, "0.25"),
-            (-0.1, "-0.10"),
-            (0.005, "0.01"),
-            (-0.004, "0.00"),
-            (12.345, "12.35"),
-            (-3.0, "-3.00"),
+            (-0.1, "-0.1"),
+            (0.0005, "0.001"),
+            (-0.0004, "0"),
+            (12.0, "12"),
+            (-3.5, "-3.5"),
+            (0.29, "0.29"),
             (f32::NAN, "nan"),
             (1e30, "inf"),
         ];
         for (v, want) in cases {
             let mut s: heapless::String<16> = heapless::String::new();
-            write_fixed2(v, &mut s).unwrap();
+            write_value(v, &mut s).unwrap();
             assert_eq!(s.as_str(), want, "{v}");
         }
     }
