@@ -32,8 +32,9 @@ use embex_core::explain::frame;
 use embex_core::explain::sentence::SentenceTable;
 use embex_core::shap::deep::{DeepBackground, ReferenceStore};
 
-/// References in the on-device buffer.
-const REFS: usize = CARTPOLE_CHECK.refs;
+/// References in the on-device buffer (64 in the `refs-sweep` build, which measures DeepSHAP's
+/// cost per buffer size instead of being compared with the host).
+const REFS: usize = if cfg!(feature = "refs-sweep") { 64 } else { CARTPOLE_CHECK.refs };
 const F: usize = model::INPUTS;
 const T: usize = model::TRACE_LEN;
 const SCRATCH: usize = control::scratch_len(F, &model::LAYER_OUTPUTS);
@@ -182,6 +183,9 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
             return false;
         }
     };
+    if cfg!(feature = "refs-sweep") {
+        refs_sweep(&mut ctl);
+    }
     let mean = stats.step_sum / u64::from(stats.steps.max(1));
     defmt::info!("explained episode: return {=u32}, {=u32} records, {=u32} dropped", summary.steps, stats.records, stats.dropped);
     defmt::info!(
@@ -196,6 +200,25 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
         REFS
     );
     stats.dropped == 0
+}
+
+/// DeepSHAP alone over the first 8, 16, 32 and 64 references, mean instructions over a few
+/// states, logged as `sweep refs=<n> insn_deepshap=<n>`.
+fn refs_sweep(ctl: &mut Controller<'_, '_, F>) {
+    const STATES: [[f32; F]; 4] =
+        [[0.0, 0.0, 0.0, 0.0], [0.1, -0.2, 0.03, 0.1], [-0.5, 0.3, -0.05, -0.2], [1.0, 0.5, 0.1, 0.4]];
+    let mut phi = [0f32; 2 * F];
+    for n in [8usize, 16, 32, 64] {
+        let start = SYST::get_current();
+        for s in &STATES {
+            if ctl.deep_shap_first(n, s, &mut phi).is_err() {
+                defmt::error!("sweep over {=usize} references failed", n);
+                return;
+            }
+        }
+        let per = insn_since(start) / STATES.len() as u32;
+        defmt::info!("sweep refs={=usize} insn_deepshap={=u32}", n.min(ctl.background().len()), per);
+    }
 }
 
 /// Release builds: a panic handler that calls a function that does not exist, so the image

@@ -234,6 +234,27 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         Ok(self.background.observe(&self.policy, &state)?)
     }
 
+    /// DeepSHAP alone at `state` against the first `refs` references, all outputs into `phi`
+    /// (outputs x features): the cost the firmware reports per buffer size.
+    pub fn deep_shap_first(
+        &mut self,
+        refs: usize,
+        state: &[f32; F],
+        phi: &mut [f32],
+    ) -> Result<(), ControlError> {
+        const MAX_O: usize = crate::explain::MAX_OUTPUTS;
+        let o = self.policy.outputs();
+        let (mut base, mut pred) = ([0f32; MAX_O], [0f32; MAX_O]);
+        let (base, pred) = (
+            base.get_mut(..o).ok_or(ExplainError::TooManyOutputs { found: o })?,
+            pred.get_mut(..o).ok_or(ExplainError::TooManyOutputs { found: o })?,
+        );
+        let refs = self.background.references()?.first(refs);
+        let mut out = Attribution::new(o, F, phi, base, pred)?;
+        deep::deep_shap(&self.policy, &refs, state, &mut out, self.scratch)?;
+        Ok(())
+    }
+
     /// Explains `action` at `state` with DeepSHAP and exact Shapley; `hook` sees the phases.
     pub fn explain(
         &mut self,

@@ -82,6 +82,18 @@ impl<'a> References<'a> {
         self.inputs
     }
 
+    /// The first `n` references (at least one, at most all): for measuring how the cost of an
+    /// explanation grows with the buffer.
+    pub fn first(&self, n: usize) -> References<'a> {
+        let n = n.clamp(1, self.count.max(1));
+        References {
+            inputs: self.inputs.get(..n * self.features).unwrap_or(self.inputs),
+            traces: self.traces.get(..n * self.trace_len).unwrap_or(self.traces),
+            count: n.min(self.count),
+            ..*self
+        }
+    }
+
     /// `mean_r f(r)` for every output: the base value of DeepSHAP and exact Shapley.
     pub fn expected_value(&self, mlp: &Mlp<'_>, out: &mut [f32]) -> Result<(), ShapError> {
         self.check(mlp)?;

@@ -159,6 +159,22 @@ fn check(args: &CheckArgs) -> Result<()> {
         stats.insn_deepshap_max,
         CARTPOLE_CHECK.refs
     );
+    // DeepSHAP's cost per buffer size, from the 64-reference build.
+    let sweep_elf = build_firmware(&args.firmware, &["--features", "refs-sweep"])?;
+    let sweep_dir = work.join("refs-sweep");
+    std::fs::create_dir_all(&sweep_dir).map_err(|e| Error::file(&sweep_dir, e))?;
+    let sweep_log = defmt_text(&sweep_elf, &run_qemu(&sweep_elf, &sweep_dir, args.timeout)?)?;
+    let sweep: Vec<String> = sweep_log
+        .lines()
+        .filter_map(|l| {
+            let rest = l.split("sweep refs=").nth(1)?;
+            let (n, insn) = rest.split_once(" insn_deepshap=")?;
+            Some(format!("refs{}={}", n.trim(), insn.trim()))
+        })
+        .collect();
+    eprintln!("DeepSHAP alone, instructions per explanation: {}", sweep.join(" "));
+    // Leave the main image in place (the sweep build replaced it).
+    build_firmware(&args.firmware, &[])?;
     if identical != records || device.records.len() != records {
         let first = host
             .iter()
@@ -171,6 +187,27 @@ fn check(args: &CheckArgs) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// `cargo build --release` in the firmware workspace; returns the ELF's path.
+fn build_firmware(dir: &Path, extra: &[&str]) -> Result<PathBuf> {
+    let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+        .args(["build", "--release", "--quiet"])
+        .args(extra)
+        .current_dir(dir)
+        .env_remove("CARGO_TARGET_DIR")
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .status()
+        .map_err(|e| Error::usage(format!("cannot run cargo: {e}")))?;
+    if !status.success() {
+        return Err(Error::file(
+            dir,
+            "firmware build failed (a panic path left in the image fails the link)",
+        ));
+    }
+    Ok(dir.join("target/thumbv7em-none-eabihf/release/embex-firmware"))
 }
 
 fn same_bits(a: &Record, b: &Record) -> bool {
