@@ -8,6 +8,7 @@
 //! - [`mlp`]: dense networks over borrowed weights (flash or a validated runtime buffer).
 //! - [`background`]: bounded reference buffers (ring, reservoir).
 //! - [`shap`]: DeepSHAP, integrated gradients, gradients, exact Shapley values.
+//! - [`trees`]: tree ensembles (XGBoost, LightGBM, scikit-learn) and TreeSHAP.
 //! - [`explain`]: explanation records and sentence selection.
 //! - [`math`], [`quadrature`]: the numeric backend.
 //!
@@ -25,3 +26,4 @@ pub mod math;
 pub mod mlp;
 pub mod quadrature;
 pub mod shap;
+pub mod trees;
