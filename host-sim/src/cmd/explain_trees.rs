@@ -1,0 +1,131 @@
+//! `embex explain-trees`: TreeSHAP of a tree ensemble for every row of a CSV.
+//!
+//! Path-dependent TreeSHAP by default (what XGBoost's `pred_contribs`, LightGBM's
+//! `pred_contrib` and `shap.TreeExplainer` compute); with `--background`, interventional
+//! TreeSHAP against those rows. Output per the CLI contract: `row,output,base_value,prediction,
+//! <features>` in margin space, `base_value + sum(features) == prediction`.
+
+use crate::error::{Error, Result};
+use crate::import::forest::{self, TreeFormat, TreeModel};
+use crate::table::{AttributionRow, Table, render_attributions, write_atomic};
+use clap::Args;
+use embex_core::shap::Attribution;
+use embex_core::trees::Ensemble;
+use embex_core::trees::shap::{TreeShap, interventional};
+use rayon::prelude::*;
+use std::path::PathBuf;
+
+/// Arguments of `embex explain-trees`.
+#[derive(Debug, Clone, Args)]
+pub struct ExplainTreesArgs {
+    /// The model file (XGBoost JSON, LightGBM text, exported scikit-learn JSON, embex blob).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// The model's format (detected from the file when omitted).
+    #[arg(long, value_enum)]
+    pub format: Option<TreeFormat>,
+    /// Rows to explain (CSV with a header of feature names; empty or `nan` = missing).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Reference rows: explain with interventional TreeSHAP against them.
+    #[arg(long)]
+    pub background: Option<PathBuf>,
+    /// Output CSV: row,output,base_value,prediction,<features>.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// A loaded and checked explanation job.
+pub struct Job {
+    /// The model.
+    pub model: TreeModel,
+    /// Rows to explain.
+    pub data: Table,
+    /// Interventional background, if any.
+    pub background: Option<Table>,
+    shap: TreeShap,
+}
+
+/// Loads the data table and checks it against `model`.
+pub fn load_data(model: &TreeModel, path: &std::path::Path) -> Result<Table> {
+    let data = Table::read(path)?;
+    data.expect_width(model.features, &format!("the model ({})", model.path.display()))?;
+    Ok(data)
+}
+
+impl Job {
+    /// Loads and checks the files named by `args`.
+    pub fn load(args: &ExplainTreesArgs) -> Result<Job> {
+        let model = forest::load(&args.model, args.format)?;
+        let data = load_data(&model, &args.data)?;
+        let background = match &args.background {
+            Some(p) => {
+                let b = load_data(&model, p)?;
+                if b.rows() == 0 {
+                    return Err(Error::file(p, "no rows"));
+                }
+                Some(b)
+            }
+            None => None,
+        };
+        Ok(Job { model, data, background, shap: TreeShap::new() })
+    }
+
+    /// Attributions for every row and output, in row order (`parallel`: over the rayon pool).
+    pub fn run(&self, parallel: bool) -> Result<Vec<AttributionRow>> {
+        let m = self.model.view()?;
+        let rows: Vec<usize> = (0..self.data.rows()).collect();
+        let explain = |&r: &usize| self.explain_row(&m, r);
+        let per_row: Vec<Result<Vec<AttributionRow>>> = if parallel {
+            rows.par_iter().map(explain).collect()
+        } else {
+            rows.iter().map(explain).collect()
+        };
+        let mut out = Vec::with_capacity(rows.len() * m.groups());
+        for r in per_row {
+            out.extend(r?);
+        }
+        Ok(out)
+    }
+
+    /// Attributions of one row for every output.
+    pub fn explain_row(&self, m: &Ensemble<'_>, row: usize) -> Result<Vec<AttributionRow>> {
+        let (f, g) = (m.features(), m.groups());
+        let (mut phi, mut base, mut pred) = (vec![0.0; f * g], vec![0.0; g], vec![0.0; g]);
+        let mut out = Attribution::new(g, f, &mut phi, &mut base, &mut pred).map_err(Error::usage)?;
+        let x = self.data.row(row);
+        let r = match &self.background {
+            None => self.shap.explain(m, x, &mut out),
+            Some(b) => interventional(m, x, &b.values, &mut out),
+        };
+        r.map_err(|e| Error::file(&self.data.path, format!("row {row}: {e}")))?;
+        Ok((0..g)
+            .map(|j| AttributionRow {
+                row,
+                output: j,
+                base_value: out.base()[j],
+                prediction: out.prediction()[j],
+                phi: out.phi(j).to_vec(),
+            })
+            .collect())
+    }
+}
+
+/// Runs `embex explain-trees`.
+pub fn run(args: &ExplainTreesArgs) -> Result<()> {
+    let job = Job::load(args)?;
+    let rows = job.run(true)?;
+    write_atomic(&args.out, render_attributions(&job.data.names, &rows).as_bytes())?;
+    let m = job.model.view()?;
+    eprintln!(
+        "explained {} rows x {} outputs of {} ({}, {} trees, depth {}) -> {}",
+        job.data.rows(),
+        m.groups(),
+        args.model.display(),
+        job.model.description,
+        m.trees(),
+        m.max_depth(),
+        args.out.display()
+    );
+    Ok(())
+}

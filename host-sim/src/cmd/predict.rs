@@ -1,0 +1,49 @@
+//! `embex predict`: margins and probabilities of a tree ensemble for every row of a CSV.
+//!
+//! Output: `row,output,margin,probability`, one line per (row, output); `probability` is the
+//! model's link applied to the margins (logistic, softmax over outputs, exp, or identity).
+
+use crate::cmd::explain_trees::load_data;
+use crate::error::{Error, Result};
+use crate::import::forest::{self, TreeFormat};
+use crate::table::write_atomic;
+use clap::Args;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+/// Arguments of `embex predict`.
+#[derive(Debug, Clone, Args)]
+pub struct PredictArgs {
+    /// The model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// The model's format (detected when omitted).
+    #[arg(long, value_enum)]
+    pub format: Option<TreeFormat>,
+    /// Rows (CSV with a header; empty or `nan` = missing).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Output CSV: row,output,margin,probability.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Runs `embex predict`.
+pub fn run(args: &PredictArgs) -> Result<()> {
+    let model = forest::load(&args.model, args.format)?;
+    let data = load_data(&model, &args.data)?;
+    let m = model.view()?;
+    let g = m.groups();
+    let mut s = String::from("row,output,margin,probability\n");
+    let (mut margin, mut prob) = (vec![0.0; g], vec![0.0; g]);
+    for r in 0..data.rows() {
+        m.predict_margin(data.row(r), &mut margin)
+            .map_err(|e| Error::file(&args.data, format!("row {r}: {e}")))?;
+        prob.copy_from_slice(&margin);
+        m.apply_link(&mut prob);
+        for j in 0..g {
+            let _ = writeln!(s, "{r},{j},{},{}", margin[j], prob[j]);
+        }
+    }
+    write_atomic(&args.out, s.as_bytes())
+}

@@ -1,0 +1,428 @@
+//! Tree ensembles loaded at run time: the importers' common form ([`RawModel`]), its checked
+//! conversion into the core's pre-order arrays ([`TreeModel`]), format detection, and the
+//! compact postcard blob `embex convert` writes.
+//!
+//! Every importer parses its file into [`RawModel`] (nodes numbered as in the file), then
+//! [`TreeModel::build`] walks each tree from its root with an explicit stack, rejecting child
+//! indices out of range, nodes reached twice (cycles, shared children), paths deeper than
+//! [`MAX_DEPTH`], feature ids outside `0..num_feature` and non-finite thresholds or values, each
+//! with the file, the tree and the node (file numbering) in a one-line message. The result is
+//! then validated again by [`Ensemble::new_checked`], the very check the firmware runs.
+
+use crate::error::{Error, Result};
+use embex_core::trees::{Ensemble, Link, MAX_DEPTH, Parts, Source, flags};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A split as the file describes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawSplit {
+    /// Feature id (checked against the model's feature count).
+    pub feature: i64,
+    /// Threshold in the file's precision (unused for categorical splits).
+    pub threshold: f64,
+    /// Left child (file numbering).
+    pub left: i64,
+    /// Right child (file numbering).
+    pub right: i64,
+    /// Missing values go left.
+    pub default_left: bool,
+    /// [`flags::MISSING_ZERO`] or [`flags::MISSING_NONE`] for LightGBM, else 0 (NaN).
+    pub missing: u8,
+    /// Category bitset words for a categorical split.
+    pub categories: Option<Vec<u32>>,
+}
+
+/// A node as the file describes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawNode {
+    /// The split, or `None` for a leaf.
+    pub split: Option<RawSplit>,
+    /// Leaf value (unused at splits).
+    pub value: f64,
+    /// Cover (hessian sum, count, weight).
+    pub cover: f64,
+}
+
+/// A tree as the file describes it; node 0 is the root.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawTree {
+    /// Output group.
+    pub group: usize,
+    /// Nodes in file numbering.
+    pub nodes: Vec<RawNode>,
+}
+
+/// How a format numbers nodes in messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Numbering {
+    /// `node N` as in the file.
+    Plain,
+    /// LightGBM: splits `0..splits` are `node N`, the rest `leaf N - splits`.
+    Lightgbm,
+}
+
+/// An ensemble as an importer read it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawModel {
+    /// Features the model reads.
+    pub features: usize,
+    /// Output groups.
+    pub groups: usize,
+    /// Split rule.
+    pub source: Source,
+    /// Link.
+    pub link: Link,
+    /// Margin offset per group.
+    pub base: Vec<f64>,
+    /// Factor on the sum of the trees.
+    pub tree_scale: f64,
+    /// The trees.
+    pub trees: Vec<RawTree>,
+    /// Feature names, if the file has them.
+    pub feature_names: Option<Vec<String>>,
+    /// Node numbering for messages.
+    pub numbering: Numbering,
+    /// A short description (format, objective) for logs.
+    pub description: String,
+}
+
+/// A validated ensemble owning its arrays (the layout of [`Parts`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TreeModel {
+    /// Where it was loaded from (not serialized).
+    #[serde(skip)]
+    pub path: PathBuf,
+    /// What it is (format, objective).
+    pub description: String,
+    /// Feature names from the model file, if any.
+    pub feature_names: Option<Vec<String>>,
+    /// See [`Parts::features`].
+    pub features: usize,
+    /// See [`Parts::groups`].
+    pub groups: usize,
+    /// See [`Parts::source`].
+    pub source: Source,
+    /// See [`Parts::link`].
+    pub link: Link,
+    /// See [`Parts::base`].
+    pub base: Vec<f32>,
+    /// See [`Parts::tree_scale`].
+    pub tree_scale: f32,
+    /// See [`Parts::tree_start`].
+    pub tree_start: Vec<u32>,
+    /// See [`Parts::tree_group`].
+    pub tree_group: Vec<u32>,
+    /// See [`Parts::tree_depth`].
+    pub tree_depth: Vec<u8>,
+    /// See [`Parts::feature`].
+    pub feature: Vec<u32>,
+    /// See [`Parts::value`].
+    pub value: Vec<f32>,
+    /// See [`Parts::cover`].
+    pub cover: Vec<f32>,
+    /// See [`Parts::right`].
+    pub right: Vec<u32>,
+    /// See [`Parts::flags`].
+    pub flags: Vec<u8>,
+    /// See [`Parts::cat_nodes`].
+    pub cat_nodes: Vec<u32>,
+    /// See [`Parts::cat_bounds`].
+    pub cat_bounds: Vec<u32>,
+    /// See [`Parts::cat_words`].
+    pub cat_words: Vec<u32>,
+}
+
+/// The model file formats `embex` reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TreeFormat {
+    /// XGBoost `save_model("m.json")` (1.x to 3.x).
+    Xgboost,
+    /// LightGBM `save_model("m.txt")`.
+    Lightgbm,
+    /// scikit-learn through `tools/export_sklearn.py`.
+    Sklearn,
+    /// The postcard blob `embex convert --blob` writes.
+    Embex,
+}
+
+/// Magic bytes at the start of an `embex convert` blob (then a little-endian u16 version).
+pub const BLOB_MAGIC: &[u8; 8] = b"EMBXTREE";
+/// Blob layout version.
+pub const BLOB_VERSION: u16 = 1;
+
+/// `f64 -> f32` rounded down, so `x <= t` over f32 inputs is unchanged. `None` if no finite
+/// f32 works (the threshold is below every finite f32 or NaN).
+fn round_down_f32(t: f64) -> Option<f32> {
+    if t.is_nan() {
+        return None;
+    }
+    if t >= f64::from(f32::MAX) {
+        return Some(f32::MAX);
+    }
+    let mut f = t as f32;
+    if f64::from(f) > t {
+        f = f.next_down();
+    }
+    f.is_finite().then_some(f)
+}
+
+impl RawModel {
+    fn label(&self, tree: &RawTree, id: usize) -> String {
+        match self.numbering {
+            Numbering::Plain => format!("node {id}"),
+            Numbering::Lightgbm => {
+                let splits = tree.nodes.iter().take_while(|n| n.split.is_some()).count();
+                if id < splits { format!("node {id}") } else { format!("leaf {}", id - splits) }
+            }
+        }
+    }
+}
+
+impl TreeModel {
+    /// Checks and converts what an importer read from `path`.
+    pub fn build(path: &Path, raw: &RawModel) -> Result<TreeModel> {
+        let err = |t: usize, tree: &RawTree, id: usize, msg: String| {
+            Error::file(path, format!("tree {t} {}: {msg}", raw.label(tree, id)))
+        };
+        if raw.features == 0 || raw.groups == 0 {
+            return Err(Error::file(path, "model has no features or no outputs"));
+        }
+        if raw.base.len() != raw.groups {
+            return Err(Error::file(
+                path,
+                format!("base score has {} values for {} outputs", raw.base.len(), raw.groups),
+            ));
+        }
+        let mut m = TreeModel {
+            path: path.to_path_buf(),
+            description: raw.description.clone(),
+            feature_names: raw.feature_names.clone(),
+            features: raw.features,
+            groups: raw.groups,
+            source: raw.source,
+            link: raw.link,
+            base: raw.base.iter().map(|&b| b as f32).collect(),
+            tree_scale: raw.tree_scale as f32,
+            tree_start: vec![0],
+            tree_group: Vec::with_capacity(raw.trees.len()),
+            tree_depth: Vec::with_capacity(raw.trees.len()),
+            feature: Vec::new(),
+            value: Vec::new(),
+            cover: Vec::new(),
+            right: Vec::new(),
+            flags: Vec::new(),
+            cat_nodes: Vec::new(),
+            cat_bounds: vec![0],
+            cat_words: Vec::new(),
+        };
+        if m.base.iter().any(|b| !b.is_finite()) || !m.tree_scale.is_finite() {
+            return Err(Error::file(path, "base score or tree scale is NaN or infinite"));
+        }
+        for (t, tree) in raw.trees.iter().enumerate() {
+            if tree.group >= raw.groups {
+                return Err(Error::file(
+                    path,
+                    format!("tree {t}: output group {} of {}", tree.group, raw.groups),
+                ));
+            }
+            if tree.nodes.is_empty() {
+                return Err(Error::file(path, format!("tree {t}: has no nodes")));
+            }
+            let n = tree.nodes.len();
+            let mut seen = vec![false; n];
+            // (file id, depth, global index of the parent whose right child this is)
+            let mut stack: Vec<(usize, usize, Option<usize>)> = vec![(0, 0, None)];
+            let mut depth = 0;
+            while let Some((id, d, patch)) = stack.pop() {
+                let global = m.feature.len();
+                if let Some(p) = patch {
+                    m.right[p] =
+                        u32::try_from(global).map_err(|_| Error::file(path, "more than 2^32 nodes"))?;
+                }
+                if std::mem::replace(&mut seen[id], true) {
+                    return Err(err(t, tree, id, "reached twice (a cycle or a shared child)".into()));
+                }
+                depth = depth.max(d);
+                let node = &tree.nodes[id];
+                if !(node.cover.is_finite() && node.cover >= 0.0) {
+                    return Err(err(t, tree, id, format!("cover {} is negative or not finite", node.cover)));
+                }
+                m.cover.push(node.cover as f32);
+                match &node.split {
+                    None => {
+                        let v = node.value as f32;
+                        if !v.is_finite() {
+                            return Err(err(
+                                t,
+                                tree,
+                                id,
+                                format!("leaf value {} is not a finite f32", node.value),
+                            ));
+                        }
+                        m.feature.push(0);
+                        m.value.push(v);
+                        m.right.push(0);
+                        m.flags.push(0);
+                    }
+                    Some(s) => {
+                        if d + 1 > MAX_DEPTH {
+                            return Err(err(t, tree, id, format!("depth exceeds the limit of {MAX_DEPTH}")));
+                        }
+                        if s.feature < 0 || s.feature as u64 >= raw.features as u64 {
+                            return Err(err(
+                                t,
+                                tree,
+                                id,
+                                format!("feature index {} out of range 0..{}", s.feature, raw.features),
+                            ));
+                        }
+                        for (side, c) in [("left", s.left), ("right", s.right)] {
+                            if c < 0 || c as u64 >= n as u64 {
+                                return Err(err(
+                                    t,
+                                    tree,
+                                    id,
+                                    format!("{side} child {c} out of range 0..{n}"),
+                                ));
+                            }
+                        }
+                        let mut fl = s.missing;
+                        if s.default_left {
+                            fl |= flags::DEFAULT_LEFT;
+                        }
+                        let threshold = match &s.categories {
+                            Some(words) => {
+                                fl |= flags::CATEGORICAL;
+                                m.cat_nodes.push(global as u32);
+                                m.cat_words.extend_from_slice(words);
+                                m.cat_bounds.push(m.cat_words.len() as u32);
+                                0.0
+                            }
+                            None => {
+                                let t32 = match raw.source {
+                                    Source::Xgboost => Some(s.threshold as f32).filter(|v| v.is_finite()),
+                                    _ => round_down_f32(s.threshold),
+                                };
+                                t32.ok_or_else(|| {
+                                    err(t, tree, id, format!("threshold {} is NaN or infinite", s.threshold))
+                                })?
+                            }
+                        };
+                        m.feature.push(s.feature as u32);
+                        m.value.push(threshold);
+                        m.right.push(0); // patched when the right child is emitted
+                        m.flags.push(fl);
+                        stack.push((s.right as usize, d + 1, Some(global)));
+                        stack.push((s.left as usize, d + 1, None));
+                    }
+                }
+            }
+            m.tree_start.push(m.feature.len() as u32);
+            m.tree_group.push(tree.group as u32);
+            m.tree_depth.push(depth as u8);
+        }
+        m.view()?;
+        Ok(m)
+    }
+
+    /// The core view over the arrays (validated again, as on the device).
+    pub fn view(&self) -> Result<Ensemble<'_>> {
+        Ensemble::new_checked(Parts {
+            features: self.features,
+            groups: self.groups,
+            source: self.source,
+            link: self.link,
+            base: &self.base,
+            tree_scale: self.tree_scale,
+            tree_start: &self.tree_start,
+            tree_group: &self.tree_group,
+            tree_depth: &self.tree_depth,
+            feature: &self.feature,
+            value: &self.value,
+            cover: &self.cover,
+            right: &self.right,
+            flags: &self.flags,
+            cat_nodes: &self.cat_nodes,
+            cat_bounds: &self.cat_bounds,
+            cat_words: &self.cat_words,
+        })
+        .map_err(|e| Error::file(&self.path, e))
+    }
+
+    /// The compact blob: [`BLOB_MAGIC`], [`BLOB_VERSION`], then postcard.
+    pub fn to_blob(&self) -> Result<Vec<u8>> {
+        let mut out = BLOB_MAGIC.to_vec();
+        out.extend_from_slice(&BLOB_VERSION.to_le_bytes());
+        let body = postcard::to_allocvec(self)
+            .map_err(|e| Error::file(&self.path, format!("cannot encode: {e}")))?;
+        out.extend_from_slice(&body);
+        Ok(out)
+    }
+
+    /// Reads a blob written by [`TreeModel::to_blob`], validating it.
+    pub fn from_blob(path: &Path, bytes: &[u8]) -> Result<TreeModel> {
+        let rest = bytes
+            .strip_prefix(BLOB_MAGIC.as_slice())
+            .ok_or_else(|| Error::file(path, "not an embex tree blob (bad magic)"))?;
+        let (version, body) = rest.split_at_checked(2).ok_or_else(|| Error::file(path, "truncated blob"))?;
+        if version != BLOB_VERSION.to_le_bytes() {
+            return Err(Error::file(path, format!("blob version {version:?}, expected {BLOB_VERSION}")));
+        }
+        let mut m: TreeModel =
+            postcard::from_bytes(body).map_err(|e| Error::file(path, format!("invalid blob: {e}")))?;
+        m.path = path.to_path_buf();
+        m.view()?;
+        Ok(m)
+    }
+}
+
+/// Guesses the format from the file name and first bytes.
+pub fn detect(path: &Path, bytes: &[u8]) -> Result<TreeFormat> {
+    if bytes.starts_with(BLOB_MAGIC) {
+        return Ok(TreeFormat::Embex);
+    }
+    let head = String::from_utf8_lossy(bytes.get(..bytes.len().min(4096)).unwrap_or(bytes));
+    let trimmed = head.trim_start();
+    if trimmed.starts_with('{') {
+        if head.contains("\"embex-sklearn-trees\"") {
+            return Ok(TreeFormat::Sklearn);
+        }
+        return Ok(TreeFormat::Xgboost);
+    }
+    if trimmed.starts_with("tree") || head.contains("\nTree=") || head.contains("num_tree_per_iteration") {
+        return Ok(TreeFormat::Lightgbm);
+    }
+    Err(Error::file(path, "cannot tell the model format; pass --format xgboost|lightgbm|sklearn|embex"))
+}
+
+/// Loads a tree model in `format` (detected when `None`).
+pub fn load(path: &Path, format: Option<TreeFormat>) -> Result<TreeModel> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let format = match format {
+        Some(f) => f,
+        None => detect(path, &bytes)?,
+    };
+    let raw = match format {
+        TreeFormat::Embex => return TreeModel::from_blob(path, &bytes),
+        TreeFormat::Xgboost => super::xgboost::parse(path, &bytes)?,
+        TreeFormat::Lightgbm => super::lightgbm::parse(path, &bytes)?,
+        TreeFormat::Sklearn => super::sklearn::parse(path, &bytes)?,
+    };
+    TreeModel::build(path, &raw)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_down_keeps_less_or_equal() {
+        // 0.1 is not an f32: the rounded-down threshold must not admit the f32 just above 0.1.
+        let t = round_down_f32(0.1).unwrap();
+        assert!(f64::from(t) <= 0.1 && f64::from(t.next_up()) > 0.1);
+        assert_eq!(round_down_f32(0.5), Some(0.5));
+        assert_eq!(round_down_f32(1e300), Some(f32::MAX));
+        assert_eq!(round_down_f32(f64::NAN), None);
+    }
+}
