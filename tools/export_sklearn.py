@@ -1,0 +1,112 @@
+"""Export scikit-learn trees and forests as the JSON `embex` reads (`--format sklearn`).
+
+Schema (version 1), one object:
+
+    format         "embex-sklearn-trees"
+    version        1
+    sklearn        scikit-learn version that wrote it
+    estimator      class name (DecisionTree*, RandomForest*, ExtraTrees*, GradientBoosting*)
+    n_features     number of input columns
+    n_outputs      output groups (1 for regression / binary GB, n_classes for classifier forests
+                   and multi-class GB)
+    link           "identity" | "logistic" | "softmax" (how margins become probabilities)
+    base_score     list of n_outputs raw (margin-space) offsets added to every prediction
+    tree_scale     factor applied to the sum of the trees (1/n_trees for forests, the learning
+                   rate for gradient boosting)
+    trees          list of trees, each with the arrays of sklearn's `tree_` object:
+        group                    output group the tree adds to
+        children_left/right      child node ids, -1 at leaves
+        feature                  split feature per node (-2 at leaves)
+        threshold                split threshold per node (float64; rule is x <= t)
+        missing_go_to_left       1 if NaN goes left (sklearn >= 1.3), per node
+        value                    leaf value per node for this group (class fraction for
+                                 classifier forests, raw value for regression/GB)
+        weighted_n_node_samples  cover per node (what shap's TreeExplainer weighs paths by)
+
+Values are in the space shap.TreeExplainer explains with model_output="raw": class
+probabilities for classifier forests, log-odds / raw scores for gradient boosting.
+"""
+
+import json
+import sys
+
+import numpy as np
+import sklearn
+from sklearn import ensemble, tree
+
+
+def _tree_arrays(t, group, column):
+    tr = t.tree_
+    v = tr.value[:, :, :]  # (nodes, n_outputs, n_classes)
+    if column == "fraction":
+        s = v[:, 0, :].sum(axis=1, keepdims=True)
+        vals = (v[:, 0, :] / np.where(s == 0, 1, s))[:, group]
+    else:
+        vals = v[:, 0, 0]
+    mgl = getattr(tr, "missing_go_to_left", None)
+    if mgl is None:
+        mgl = np.zeros(tr.node_count, dtype=np.uint8)
+    return {
+        "group": int(group),
+        "children_left": tr.children_left.tolist(),
+        "children_right": tr.children_right.tolist(),
+        "feature": tr.feature.tolist(),
+        "threshold": [float(x) for x in tr.threshold],
+        "missing_go_to_left": [int(x) for x in mgl],
+        "value": [float(x) for x in vals],
+        "weighted_n_node_samples": [float(x) for x in tr.weighted_n_node_samples],
+    }
+
+
+def export(model):
+    name = type(model).__name__
+    out = {"format": "embex-sklearn-trees", "version": 1, "sklearn": sklearn.__version__,
+           "estimator": name, "n_features": int(model.n_features_in_)}
+    trees = []
+    if isinstance(model, (tree.DecisionTreeClassifier, tree.DecisionTreeRegressor)):
+        members, scale = [model], 1.0
+    elif isinstance(model, (ensemble.RandomForestClassifier, ensemble.RandomForestRegressor,
+                            ensemble.ExtraTreesClassifier, ensemble.ExtraTreesRegressor)):
+        members, scale = list(model.estimators_), 1.0 / len(model.estimators_)
+    else:
+        members, scale = None, None
+    if members is not None:
+        if hasattr(model, "classes_"):
+            k = len(model.classes_)
+            for m in members:
+                for g in range(k):
+                    trees.append(_tree_arrays(m, g, "fraction"))
+            out.update(n_outputs=k, link="identity", base_score=[0.0] * k)
+        else:
+            for m in members:
+                trees.append(_tree_arrays(m, 0, "raw"))
+            out.update(n_outputs=1, link="identity", base_score=[0.0])
+        out["tree_scale"] = scale
+    elif isinstance(model, (ensemble.GradientBoostingClassifier, ensemble.GradientBoostingRegressor)):
+        est = model.estimators_  # (n_stages, K)
+        k = est.shape[1]
+        for stage in est:
+            for g, m in enumerate(stage):
+                trees.append(_tree_arrays(m, g, "raw"))
+        x0 = np.zeros((1, model.n_features_in_))
+        base = model._raw_predict_init(x0)[0]
+        link = "identity"
+        if isinstance(model, ensemble.GradientBoostingClassifier):
+            link = "logistic" if k == 1 else "softmax"
+        out.update(n_outputs=k, link=link, base_score=[float(b) for b in base],
+                   tree_scale=float(model.learning_rate))
+    else:
+        raise TypeError(f"unsupported estimator {name}")
+    out["trees"] = trees
+    return out
+
+
+def save(model, path):
+    with open(path, "w") as f:
+        json.dump(export(model), f, separators=(",", ":"))
+
+
+if __name__ == "__main__":
+    import pickle
+    with open(sys.argv[1], "rb") as f:
+        save(pickle.load(f), sys.argv[2])
