@@ -432,9 +432,10 @@ impl<'a> Ensemble<'a> {
         self.p.feature.get(node).map_or(0, |&f| f as usize)
     }
 
-    /// Whether `x` (the whole input row) goes to the left child at split `node`.
+    /// Whether `x` (the whole input row) goes to the left child at split `node` (a global node
+    /// id of a split; for any other id the answer is meaningless but still panic-free).
     #[inline]
-    pub(crate) fn goes_left(&self, node: usize, x: &[f32]) -> bool {
+    pub fn goes_left(&self, node: usize, x: &[f32]) -> bool {
         let v = x.get(self.feature(node)).copied().unwrap_or(f32::NAN);
         self.goes_left_value(node, v)
     }

@@ -1,0 +1,156 @@
+//! embex's TreeSHAP and predictions against the libraries' own, on the fixtures written by
+//! `tools/tree_fixtures.py` (xgboost pred_contribs, lightgbm pred_contrib, shap.TreeExplainer).
+
+use embex_host_sim::cmd::{convert, explain_trees, predict};
+use embex_host_sim::import::forest::TreeFormat;
+use embex_tests::{assert_close, fixtures, read_attributions};
+use std::path::{Path, PathBuf};
+
+/// Attribution tolerance relative to the case's largest |attribution| (the issue's contract).
+const PHI_TOL: f64 = 1e-4;
+/// Prediction tolerance: `1e-5 * max(1, |value|)`.
+const PRED_TOL: f64 = 1e-5;
+
+fn case_dir(case: &str) -> PathBuf {
+    fixtures().join("trees").join(case)
+}
+
+fn model_file(dir: &Path) -> PathBuf {
+    ["model.json", "model.txt"].iter().map(|f| dir.join(f)).find(|p| p.exists()).expect("model file")
+}
+
+fn explain(case: &str, model: Option<&Path>, format: Option<TreeFormat>) -> embex_tests::Expected {
+    let dir = case_dir(case);
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("phi.csv");
+    let background = dir.join("background.csv");
+    let args = explain_trees::ExplainTreesArgs {
+        model: model.map(Path::to_path_buf).unwrap_or_else(|| model_file(&dir)),
+        format,
+        data: dir.join("data.csv"),
+        background: background.exists().then_some(background),
+        out: out.clone(),
+    };
+    explain_trees::run(&args).unwrap_or_else(|e| panic!("{case}: {e}"));
+    read_attributions(&out)
+}
+
+fn check_attributions(case: &str) {
+    let expected = read_attributions(&case_dir(case).join("expected.csv"));
+    let got = explain(case, None, None);
+    let worst = assert_close(case, &expected, &got, PHI_TOL);
+    // Efficiency in our own output: base + sum(phi) == prediction (f32 rounding).
+    for l in &got.lines {
+        let sum: f64 = l.2 + l.4.iter().sum::<f64>();
+        assert!((sum - l.3).abs() <= 1e-4 * l.3.abs().max(1.0), "{case}: row {} not additive", l.0);
+    }
+    eprintln!("{case}: worst phi error {worst:.2e} of scale");
+}
+
+fn check_predictions(case: &str) {
+    let dir = case_dir(case);
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("pred.csv");
+    predict::run(&predict::PredictArgs {
+        model: model_file(&dir),
+        format: None,
+        data: dir.join("data.csv"),
+        out: out.clone(),
+    })
+    .unwrap_or_else(|e| panic!("{case}: {e}"));
+    let read = |p: &Path| -> Vec<Vec<f64>> {
+        let mut r = csv::Reader::from_path(p).unwrap();
+        r.records().map(|rec| rec.unwrap().iter().map(|v| v.parse().unwrap()).collect()).collect()
+    };
+    let (want, got) = (read(&dir.join("predictions.csv")), read(&out));
+    assert_eq!(want.len(), got.len(), "{case}: prediction count");
+    for (w, g) in want.iter().zip(&got) {
+        assert_eq!((w[0], w[1]), (g[0], g[1]), "{case}: order");
+        for (name, a, b) in [("margin", w[2], g[2]), ("probability", w[3], g[3])] {
+            assert!(
+                (a - b).abs() <= PRED_TOL * a.abs().max(1.0),
+                "{case}: row {} output {} {name}: library {a}, embex {b}",
+                w[0],
+                w[1]
+            );
+        }
+    }
+}
+
+macro_rules! cases {
+    ($($name:ident),* $(,)?) => {
+        $(
+            #[test]
+            fn $name() {
+                check_attributions(stringify!($name));
+                check_predictions(stringify!($name));
+            }
+        )*
+    };
+}
+
+cases!(
+    xgb_binary_missing,
+    xgb_multiclass,
+    xgb_softmax_wine,
+    xgb_reg_logistic,
+    xgb_regression_deep,
+    xgb_forest,
+    xgb_categorical,
+    xgb_interventional,
+    lgb_binary_missing,
+    lgb_multiclass,
+    lgb_categorical,
+    lgb_zero_missing,
+    lgb_rf,
+    sk_rf_iris,
+    sk_gbr_diabetes,
+    sk_gbc_binary,
+    sk_extratrees,
+    sk_decision_tree,
+);
+
+/// The fixtures cover what the issue asks for: depth >= 10, a 500-tree depth-7 forest.
+#[test]
+fn fixtures_cover_depth_and_forest() {
+    let meta = |case: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(case_dir(case).join("meta.json")).unwrap()).unwrap()
+    };
+    assert!(meta("xgb_regression_deep")["max_depth_reached"].as_u64().unwrap() >= 10);
+    let forest = meta("xgb_forest");
+    assert_eq!(forest["max_depth_reached"].as_u64(), Some(7));
+    assert_eq!(forest["params"]["num_parallel_tree"].as_u64(), Some(500));
+}
+
+/// A feature no split uses gets exactly zero (column `unused` of the categorical cases).
+#[test]
+fn unused_feature_is_exactly_zero() {
+    for case in ["xgb_categorical", "lgb_categorical"] {
+        let got = explain(case, None, None);
+        let i = got.features.iter().position(|f| f == "unused").unwrap();
+        assert!(got.lines.iter().all(|l| l.4[i] == 0.0), "{case}");
+    }
+}
+
+/// `embex convert --blob` round-trips: the blob explains to the same bytes as the source file.
+#[test]
+fn blob_round_trip_is_identical() {
+    for case in ["xgb_categorical", "lgb_binary_missing", "sk_rf_iris"] {
+        let dir = case_dir(case);
+        let tmp = tempfile::tempdir().unwrap();
+        let blob = tmp.path().join("m.embex");
+        let rust = tmp.path().join("m.rs");
+        convert::run(&convert::ConvertArgs {
+            model: model_file(&dir),
+            format: None,
+            blob: Some(blob.clone()),
+            rust: Some(rust.clone()),
+        })
+        .unwrap();
+        let a = explain(case, None, None);
+        let b = explain(case, Some(&blob), Some(TreeFormat::Embex));
+        assert_eq!(a, b, "{case}");
+        let src = std::fs::read_to_string(&rust).unwrap();
+        assert!(src.contains("pub fn model() -> Result<Ensemble<'static>, TreeError>"), "{case}");
+    }
+}
