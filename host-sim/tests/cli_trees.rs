@@ -1,0 +1,103 @@
+//! The `embex` binary's tree commands: exit codes, one-line errors, no partial output, and the
+//! bench's last line.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn fixture(case: &str, file: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/trees").join(case).join(file)
+}
+
+fn embex(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_embex")).args(args).output().expect("run embex")
+}
+
+#[test]
+fn explain_trees_writes_the_contract_header() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("phi.csv");
+    let o = embex(&[
+        "explain-trees",
+        "--model",
+        fixture("lgb_multiclass", "model.txt").to_str().unwrap(),
+        "--format",
+        "lightgbm",
+        "--data",
+        fixture("lgb_multiclass", "data.csv").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.starts_with("row,output,base_value,prediction,alcohol,malic_acid"), "{header}");
+    assert_eq!(text.lines().count(), 1 + 12 * 3);
+}
+
+#[test]
+fn bad_model_exits_non_zero_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m.json");
+    let good = std::fs::read(fixture("xgb_binary_missing", "model.json")).unwrap();
+    std::fs::write(&model, &good[..good.len() / 3]).unwrap();
+    let out = dir.path().join("phi.csv");
+    let o = embex(&[
+        "explain-trees",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        fixture("xgb_binary_missing", "data.csv").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with(&format!("error: {}: invalid JSON", model.display())), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn bench_prints_us_per_row_last() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("phi.csv");
+    let o = embex(&[
+        "bench",
+        "explain-trees",
+        "--model",
+        fixture("xgb_categorical", "model.json").to_str().unwrap(),
+        "--data",
+        fixture("xgb_categorical", "data.csv").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--threads",
+        "2",
+        "--seconds",
+        "0.05",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let last = stdout.lines().last().unwrap();
+    let v: f64 = last.strip_prefix("us_per_row=").unwrap().parse().unwrap();
+    assert!(v > 0.0);
+    assert!(out.exists());
+}
+
+#[test]
+fn predict_and_convert() {
+    let dir = tempfile::tempdir().unwrap();
+    let pred = dir.path().join("pred.csv");
+    let model = fixture("xgb_binary_missing", "model.json");
+    let data = fixture("xgb_binary_missing", "data.csv");
+    let m = model.to_str().unwrap();
+    let o =
+        embex(&["predict", "--model", m, "--data", data.to_str().unwrap(), "--out", pred.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read_to_string(&pred).unwrap().starts_with("row,output,margin,probability\n"));
+    let blob = dir.path().join("m.embex");
+    let o = embex(&["convert", "--model", m, "--blob", blob.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(&blob).unwrap().starts_with(b"EMBXTREE\x01\x00"));
+    let o = embex(&["convert", "--model", m]);
+    assert_eq!(o.status.code(), Some(1));
+}

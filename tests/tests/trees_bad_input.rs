@@ -1,0 +1,185 @@
+//! Bad model files and data: a one-line error naming the file and the tree/node, an `Err`
+//! (the binary turns it into a non-zero exit; see host-sim/tests/cli_trees.rs), no panic, and
+//! no output file.
+
+use embex_host_sim::cmd::explain_trees::{ExplainTreesArgs, run};
+use embex_tests::fixtures;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+
+fn case(c: &str) -> PathBuf {
+    fixtures().join("trees").join(c)
+}
+
+/// Runs explain-trees on `model_bytes` (saved as `name`) and returns the error message,
+/// checking it is one line naming the model file and that nothing was written.
+fn fails(name: &str, model_bytes: &[u8], data: &Path) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join(name);
+    std::fs::write(&model, model_bytes).unwrap();
+    let out = dir.path().join("phi.csv");
+    let args = ExplainTreesArgs {
+        model: model.clone(),
+        format: None,
+        data: data.to_path_buf(),
+        background: None,
+        out: out.clone(),
+    };
+    let err = run(&args).expect_err("bad input must be an error").to_string();
+    assert!(!err.contains('\n'), "not one line: {err}");
+    assert!(!out.exists(), "partial output written for: {err}");
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(left.len(), 1, "stray files {left:?}");
+    err.replace(&dir.path().display().to_string(), "DIR")
+}
+
+fn xgb_model(c: &str) -> Value {
+    serde_json::from_slice(&std::fs::read(case(c).join("model.json")).unwrap()).unwrap()
+}
+
+fn tree0(m: &mut Value) -> &mut Value {
+    &mut m["learner"]["gradient_booster"]["model"]["trees"][0]
+}
+
+fn xgb_fails(m: &Value) -> String {
+    fails("m.json", &serde_json::to_vec(m).unwrap(), &case("xgb_binary_missing").join("data.csv"))
+}
+
+fn lgb_text() -> String {
+    std::fs::read_to_string(case("lgb_binary_missing").join("model.txt")).unwrap()
+}
+
+fn lgb_fails(text: &str) -> String {
+    fails("m.txt", text.as_bytes(), &case("lgb_binary_missing").join("data.csv"))
+}
+
+#[test]
+fn truncated_and_invalid_files() {
+    let json = std::fs::read(case("xgb_binary_missing").join("model.json")).unwrap();
+    let e = fails("m.json", &json[..json.len() / 2], &case("xgb_binary_missing").join("data.csv"));
+    assert!(e.starts_with("DIR/m.json: invalid JSON"), "{e}");
+    let text = lgb_text();
+    let e = lgb_fails(&text[..text.len() / 2]);
+    assert!(e.starts_with("DIR/m.txt: truncated"), "{e}");
+    let e = fails("m.bin", b"\x00\x01garbage", &case("xgb_binary_missing").join("data.csv"));
+    assert!(e.starts_with("DIR/m.bin: cannot tell the model format"), "{e}");
+    let e = fails("m.embex", b"EMBXTREE\x01\x00\xff\xff", &case("xgb_binary_missing").join("data.csv"));
+    assert!(e.starts_with("DIR/m.embex: invalid blob"), "{e}");
+}
+
+/// The unmodified fixture must load, or the other tests prove nothing.
+#[test]
+fn good_file_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("phi.csv");
+    let c = case("xgb_binary_missing");
+    run(&ExplainTreesArgs {
+        model: c.join("model.json"),
+        format: None,
+        data: c.join("data.csv"),
+        background: None,
+        out: out.clone(),
+    })
+    .unwrap();
+    assert!(out.exists());
+}
+
+#[test]
+fn feature_count_differs_from_csv() {
+    let c = case("xgb_binary_missing");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("phi.csv");
+    let data = case("xgb_multiclass").join("data.csv");
+    let err = run(&ExplainTreesArgs {
+        model: c.join("model.json"),
+        format: None,
+        data: data.clone(),
+        background: None,
+        out: out.clone(),
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(err.starts_with(&data.display().to_string()), "{err}");
+    assert!(err.contains("30") && err.contains("model.json"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn node_index_out_of_range() {
+    let mut m = xgb_model("xgb_binary_missing");
+    tree0(&mut m)["left_children"][1] = json!(999);
+    let e = xgb_fails(&m);
+    assert_eq!(e, "DIR/m.json: tree 0 node 1: left child 999 out of range 0..13");
+    let e = lgb_fails(&lgb_text().replacen("right_child=2 3 -4", "right_child=2 3 -40", 1));
+    assert_eq!(e, "DIR/m.txt: tree 0 node 2: right child 46 out of range 0..15");
+}
+
+#[test]
+fn cycles() {
+    let mut m = xgb_model("xgb_binary_missing");
+    tree0(&mut m)["left_children"][2] = json!(0);
+    assert_eq!(xgb_fails(&m), "DIR/m.json: tree 0 node 0: reached twice (a cycle or a shared child)");
+    let e = lgb_fails(&lgb_text().replacen("left_child=1 4 6", "left_child=1 4 0", 1));
+    assert_eq!(e, "DIR/m.txt: tree 0 node 0: reached twice (a cycle or a shared child)");
+}
+
+#[test]
+fn negative_or_huge_feature_index() {
+    let mut m = xgb_model("xgb_binary_missing");
+    tree0(&mut m)["split_indices"][0] = json!(-3);
+    assert_eq!(xgb_fails(&m), "DIR/m.json: tree 0 node 0: feature index -3 out of range 0..30");
+    let mut m = xgb_model("xgb_binary_missing");
+    tree0(&mut m)["split_indices"][0] = json!(1_000_000_000_000i64);
+    assert_eq!(xgb_fails(&m), "DIR/m.json: tree 0 node 0: feature index 1000000000000 out of range 0..30");
+    let e = lgb_fails(&lgb_text().replacen("split_feature=22 27", "split_feature=22 -27", 1));
+    assert_eq!(e, "DIR/m.txt: tree 0 node 1: feature index -27 out of range 0..30");
+}
+
+#[test]
+fn absurd_depth() {
+    // A chain of 40 splits: node i has children 2i+1 (split or the last leaf) and 2i+2 (leaf).
+    let splits = 40usize;
+    let n = 2 * splits + 1;
+    let mut left = vec![-1i64; n];
+    let mut right = vec![-1i64; n];
+    let mut node = 0usize;
+    for _ in 0..splits {
+        left[node] = node as i64 + 1;
+        right[node] = node as i64 + 2;
+        node += 2;
+    }
+    let mut m = xgb_model("xgb_binary_missing");
+    *tree0(&mut m) = json!({
+        "left_children": left, "right_children": right,
+        "split_indices": vec![0; n], "split_conditions": vec![0.5; n], "default_left": vec![0; n],
+        "sum_hessian": vec![1.0; n], "split_type": vec![0; n], "categories": [], "categories_nodes": [],
+        "categories_segments": [], "categories_sizes": [], "id": 0,
+        "tree_param": {"num_feature": "30", "num_nodes": n.to_string(), "size_leaf_vector": "1"}
+    });
+    assert_eq!(xgb_fails(&m), "DIR/m.json: tree 0 node 64: depth exceeds the limit of 32");
+}
+
+#[test]
+fn nan_or_infinite_threshold() {
+    let e = lgb_fails(&lgb_text().replacen("threshold=113.14999771118165", "threshold=nan", 1));
+    assert_eq!(e, "DIR/m.txt: tree 0 node 0: threshold NaN is NaN or infinite");
+    let mut m = xgb_model("xgb_binary_missing");
+    tree0(&mut m)["split_conditions"][0] = json!(1e39);
+    assert_eq!(
+        xgb_fails(&m),
+        "DIR/m.json: tree 0 node 0: threshold 1000000000000000000000000000000000000000 is NaN or infinite"
+    );
+}
+
+#[test]
+fn bad_leaf_value_and_cover() {
+    let mut m = xgb_model("xgb_binary_missing");
+    tree0(&mut m)["split_conditions"][12] = json!(1e39);
+    assert_eq!(
+        xgb_fails(&m),
+        "DIR/m.json: tree 0 node 12: leaf value 1000000000000000000000000000000000000000 is not a finite f32"
+    );
+    let mut m = xgb_model("xgb_binary_missing");
+    tree0(&mut m)["sum_hessian"][3] = json!(-1.0);
+    assert_eq!(xgb_fails(&m), "DIR/m.json: tree 0 node 3: cover -1 is negative or not finite");
+}
