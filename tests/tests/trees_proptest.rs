@@ -176,6 +176,26 @@ proptest! {
     }
 
     #[test]
+    fn batched_rows_equal_single_rows(seed in any::<u64>(), xseed in any::<u64>()) {
+        let a = ensemble(seed);
+        let m = a.view();
+        let mut rng = SplitMix64::new(xseed);
+        let (f, g, n) = (a.features, a.groups, 7);
+        let xs: Vec<f32> = (0..n).flat_map(|_| input(&mut rng, f)).collect();
+        let (mut phi, mut base, mut pred) = (vec![0.0; n * g * f], vec![0.0; g], vec![0.0; n * g]);
+        let shap = TreeShap::new();
+        shap.explain_rows(&m, &xs, &mut phi, &mut base, &mut pred).unwrap();
+        for (r, x) in xs.chunks(f).enumerate() {
+            let (mut p1, mut b1, mut y1) = (vec![0.0; f * g], vec![0.0; g], vec![0.0; g]);
+            let mut out = Attribution::new(g, f, &mut p1, &mut b1, &mut y1).unwrap();
+            shap.explain(&m, x, &mut out).unwrap();
+            prop_assert_eq!(out.phi_all(), &phi[r * g * f..(r + 1) * g * f]);
+            prop_assert_eq!(out.base(), &base[..]);
+            prop_assert_eq!(out.prediction(), &pred[r * g..(r + 1) * g]);
+        }
+    }
+
+    #[test]
     fn interventional_equals_brute_force(seed in any::<u64>(), xseed in any::<u64>()) {
         let a = ensemble(seed);
         let m = a.view();

@@ -26,11 +26,13 @@
 //! NaN in `x` or the background is a missing value, routed as in prediction.
 //!
 //! Working memory is on the stack, no recursion: the path-dependent walk keeps one frame per
-//! level, `Q = ceil(D/2)` pairs of f64 per frame, monomorphized per `Q` with `2Q + 1` frames;
-//! [`stack_bytes`] gives the exact figure: for trees of depth 16 (`Q = 8`) **3264 bytes**, for
-//! the bound of 32 (`Q = 16`) **10 560 bytes** (plus the quadrature rule copied to the stack,
-//! `2Q` f64, and a few scalars). The interventional walk uses `(MAX_DEPTH + 2)` frames of
-//! 24 bytes plus a 32-entry path (under 1.2 KiB) whatever the depth.
+//! level, four arrays of `Q = ceil(D/2)` f64 per frame, monomorphized per `Q` with `2Q + 1` frames;
+//! [`stack_bytes`] gives the exact figure for one row: for trees of depth 16 (`Q = 8`)
+//! **5032 bytes**, for the bound of 32 (`Q = 16`) **18 216 bytes** (plus the quadrature rule
+//! copied to the stack, `3Q` f64, and a few scalars). [`TreeShap::explain_rows`] walks
+//! [`BATCH`] rows per tree at once (shared node reads, cover fractions and reciprocals), which
+//! is what the host uses. The interventional walk keeps `MAX_DEPTH + 2` pending nodes and a
+//! `MAX_DEPTH`-entry path, under 2 KiB whatever the depth.
 //!
 //! ```
 //! use embex_core::shap::Attribution;
@@ -104,10 +106,11 @@ impl From<ShapError> for TreeShapError {
     }
 }
 
-/// Stack bytes the path-dependent walk of one tree of `depth` uses for its frames.
+/// Stack bytes the path-dependent walk of one tree of `depth` uses for its frames (one row;
+/// [`TreeShap::explain_rows`] keeps [`BATCH`] rows' `g` and `h` arrays per frame).
 pub const fn stack_bytes(depth: usize) -> usize {
     let q = if depth == 0 { 1 } else { depth.div_ceil(2) };
-    (2 * q + 1) * core::mem::size_of::<Frame<1>>() + (2 * q + 1) * (q - 1) * 2 * 8
+    (2 * q + 1) * (core::mem::size_of::<Frame<1, 1>>() + (q - 1) * 4 * 8)
 }
 
 /// Gauss-Legendre rules on `[0, 1]` for `1..=MAX_POINTS` points, computed once.
@@ -123,39 +126,54 @@ impl Default for TreeShap {
     }
 }
 
-/// One level of the path-dependent walk.
+/// Rows [`TreeShap::explain_rows`] walks each tree with at once: the node data, cover fractions
+/// and reciprocals are shared, only the path products differ per row.
+pub const BATCH: usize = 4;
+
+/// One level of the path-dependent walk for `R` rows at once.
 #[derive(Debug, Clone, Copy)]
-struct Frame<const Q: usize> {
-    node: usize,
+struct Frame<const Q: usize, const R: usize> {
+    node: u32,
     /// 0: no child visited yet, 1: left visited, 2: both.
     state: u8,
+    /// Level of the previous edge with the same feature, or `NONE`.
+    prev: u8,
+    /// Bit `r`: row `r` goes left at this node (set when the first child is entered).
+    x_left: u32,
+    /// Bit `r`: row `r` followed every edge of `feature` on the path (its one fraction `o`).
+    one: u32,
     /// Feature of the edge into this node (unused at the root).
-    feature: usize,
-    /// Cumulative one/zero fractions of `feature` up to this edge, and before it.
-    one: f64,
+    feature: u32,
+    /// Cumulative zero fraction `p` of `feature` up to this edge (the same for every row).
     zero: f64,
-    prev_one: f64,
-    prev_zero: f64,
     /// Product of all cover fractions to here (for the tree's mean).
     cover_product: f64,
-    /// `prod_j (p_j + (o_j - p_j) t_q)` over the distinct features of the path.
-    g: [f64; Q],
-    /// Sum over the leaves below of `v * g_leaf(t_q)`.
-    h: [f64; Q],
+    /// `1 / (p + (1 - p) t_q)` and `1 / (p (1 - t_q))`: the reciprocal of this edge's cumulative
+    /// factor for rows with `o = 1` and `o = 0` (0 where the factor is 0).
+    inv_hot: [f64; Q],
+    inv_cold: [f64; Q],
+    /// Per row, `prod_j (p_j + (o_j - p_j) t_q)` over the distinct features of the path.
+    g: [[f64; Q]; R],
+    /// Per row, the sum over the leaves below of `v * g_leaf(t_q)`.
+    h: [[f64; Q]; R],
 }
 
-impl<const Q: usize> Frame<Q> {
+const NONE: u8 = u8::MAX;
+
+impl<const Q: usize, const R: usize> Frame<Q, R> {
     const EMPTY: Self = Frame {
         node: 0,
         state: 0,
-        feature: usize::MAX,
-        one: 1.0,
+        prev: NONE,
+        x_left: 0,
+        one: u32::MAX,
+        feature: u32::MAX,
         zero: 1.0,
-        prev_one: 1.0,
-        prev_zero: 1.0,
         cover_product: 1.0,
-        g: [1.0; Q],
-        h: [0.0; Q],
+        inv_hot: [1.0; Q],
+        inv_cold: [1.0; Q],
+        g: [[1.0; Q]; R],
+        h: [[0.0; Q]; R],
     };
 }
 
@@ -184,6 +202,51 @@ impl TreeShap {
         out.check(g, f)?;
         let (phi, base, prediction) = out.parts();
         model.predict_margin(x, prediction)?;
+        self.rows::<1>(model, x, phi, base);
+        Ok(())
+    }
+
+    /// Path-dependent TreeSHAP of many rows: `xs` is `rows x features`, `phi` receives
+    /// `rows x groups x features`, `prediction` `rows x groups` margins, `base` the `groups`
+    /// base values (the same for every row). Rows are walked [`BATCH`] at a time, which shares
+    /// the tree walk between them (the frames take `BATCH` times the stack of [`stack_bytes`]);
+    /// the values are those of [`TreeShap::explain`] for each row.
+    pub fn explain_rows(
+        &self,
+        model: &Ensemble<'_>,
+        xs: &[f32],
+        phi: &mut [f32],
+        base: &mut [f32],
+        prediction: &mut [f32],
+    ) -> Result<(), TreeShapError> {
+        let (f, g) = (model.features(), model.groups());
+        if !xs.len().is_multiple_of(f) {
+            return Err(TreeError::InputLength { expected: f, found: xs.len() % f }.into());
+        }
+        let rows = xs.len() / f;
+        for (buf, want) in [(&*phi, rows * g * f), (&*prediction, rows * g), (&*base, g)] {
+            if buf.len() != want {
+                return Err(ShapError::OutputLength { expected: want, found: buf.len() }.into());
+            }
+        }
+        for (x, p) in xs.chunks_exact(f).zip(prediction.chunks_exact_mut(g)) {
+            model.predict_margin(x, p)?;
+        }
+        for (x, ph) in xs.chunks(f * BATCH).zip(phi.chunks_mut(g * f * BATCH)) {
+            if x.len() == f * BATCH {
+                self.rows::<BATCH>(model, x, ph, base);
+            } else {
+                for (xr, pr) in x.chunks_exact(f).zip(ph.chunks_exact_mut(g * f)) {
+                    self.rows::<1>(model, xr, pr, base);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Attributions of `R` rows (`xs`: `R x features`) into `phi` (`R x groups x features`),
+    /// base values into `base`. Buffer sizes were checked by the callers.
+    fn rows<const R: usize>(&self, model: &Ensemble<'_>, xs: &[f32], phi: &mut [f32], base: &mut [f32]) {
         phi.fill(0.0);
         for (b, mb) in base.iter_mut().zip(model.parts().base) {
             *b = *mb;
@@ -191,30 +254,30 @@ impl TreeShap {
         let scale = f64::from(model.parts().tree_scale);
         for t in 0..model.trees() {
             let Some((start, _, group, depth)) = model.tree(t) else { continue };
-            let Some(row) = phi.chunks_exact_mut(f).nth(group) else { continue };
-            let mean = self.tree(model, start, depth, x, scale, row);
+            let mean = self.tree::<R>(model, start, depth, xs, scale, group, phi);
             if let Some(b) = base.get_mut(group) {
                 *b += (scale * mean) as f32;
             }
         }
-        Ok(())
     }
 
-    /// Adds one tree's attributions to `phi` (scaled); returns its cover-weighted mean.
-    fn tree(
+    /// Adds one tree's attributions (scaled) for `R` rows; returns its cover-weighted mean.
+    #[allow(clippy::too_many_arguments)]
+    fn tree<const R: usize>(
         &self,
         m: &Ensemble<'_>,
         start: usize,
         depth: usize,
-        x: &[f32],
+        xs: &[f32],
         scale: f64,
+        group: usize,
         phi: &mut [f32],
     ) -> f64 {
         macro_rules! dispatch {
             ($($q:literal => $l:literal),*) => {
                 match depth.div_ceil(2) {
                     0 => f64::from(m.value(start)),
-                    $($q => self.walk::<$q, $l>(m, start, x, scale, phi),)*
+                    $($q => self.walk::<$q, $l, R>(m, start, xs, scale, group, phi),)*
                     _ => 0.0, // deeper than MAX_DEPTH: rejected by validation
                 }
             };
@@ -223,110 +286,155 @@ impl TreeShap {
                   9 => 19, 10 => 21, 11 => 23, 12 => 25, 13 => 27, 14 => 29, 15 => 31, 16 => 33)
     }
 
-    /// The walk with a `Q`-point rule over `L = 2Q + 1` levels (trees of depth up to `2Q`).
-    fn walk<const Q: usize, const L: usize>(
+    /// The walk with a `Q`-point rule over `L = 2Q + 1` levels (trees of depth up to `2Q`) for
+    /// `R` rows. Not inlined: one tight function per order keeps the frames in registers.
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    fn walk<const Q: usize, const L: usize, const R: usize>(
         &self,
         m: &Ensemble<'_>,
         start: usize,
-        x: &[f32],
+        xs: &[f32],
         scale: f64,
+        group: usize,
         phi: &mut [f32],
     ) -> f64 {
+        let f = m.features();
+        let g_len = m.groups() * f;
         let mut t = [0.0; Q];
         let mut w = [0.0; Q];
         if let (Some(nodes), Some(weights)) = (self.nodes.get(Q - 1), self.weights.get(Q - 1)) {
             t.iter_mut().zip(nodes).for_each(|(a, b)| *a = *b);
             w.iter_mut().zip(weights).for_each(|(a, b)| *a = *b);
         }
-        let mut levels = [Frame::<Q>::EMPTY; L];
+        // 1 / (1 - t_q): a cold edge's factor is p (1 - t), so its reciprocal needs one division.
+        let inv_1mt = t.map(|tq| 1.0 / (1.0 - tq));
+        let mut levels = [Frame::<Q, R>::EMPTY; L];
+        // Edge features per level, apart from the frames so the repeat search stays in one line.
+        let mut feats = [u32::MAX; L];
         let mut mean = 0.0;
         let mut d = 0usize;
         if let Some(root) = levels.first_mut() {
-            root.node = start;
+            root.node = start as u32;
         }
-        while let Some(&cur) = levels.get(d) {
-            let node = cur.node;
+        while let Some(cur) = levels.get_mut(d) {
+            let node = cur.node as usize;
             let child = match m.right(node) {
                 None => {
                     let v = f64::from(m.value(node));
                     mean += v * cur.cover_product;
-                    if let Some(l) = levels.get_mut(d) {
-                        l.h = cur.g.map(|gq| v * gq);
+                    for (hr, gr) in cur.h.iter_mut().zip(&cur.g) {
+                        *hr = gr.map(|gq| v * gq);
                     }
                     None
                 }
-                Some(r) if cur.state < 2 => Some(if cur.state == 0 { node + 1 } else { r }),
+                Some(r) if cur.state < 2 => {
+                    cur.state += 1;
+                    if cur.state == 1 {
+                        let mut mask = 0u32;
+                        for (i, x) in xs.chunks_exact(f).take(R).enumerate() {
+                            if m.goes_left(node, x) {
+                                mask |= 1 << i;
+                            }
+                        }
+                        cur.x_left = mask;
+                        Some((node + 1, mask))
+                    } else {
+                        Some((r, !cur.x_left))
+                    }
+                }
                 Some(_) => None,
             };
-            match child {
-                Some(c) => {
-                    let going_left = cur.state == 0;
-                    if let Some(l) = levels.get_mut(d) {
-                        l.state += 1;
-                    }
-                    let feature = m.feature(node);
-                    let hot = if m.goes_left(node, x) == going_left { 1.0 } else { 0.0 };
-                    let ratio = f64::from(m.cover(c)) / f64::from(m.cover(node));
-                    // The previous edge of the same feature on the path, if any, holds its
-                    // cumulative fractions.
-                    let (prev_one, prev_zero) = levels
-                        .get(1..=d)
-                        .unwrap_or(&[])
-                        .iter()
-                        .rev()
-                        .find(|l| l.feature == feature)
-                        .map_or((1.0, 1.0), |l| (l.one, l.zero));
-                    let (one, zero) = (prev_one * hot, prev_zero * ratio);
-                    let mut g = cur.g;
-                    for ((gq, tq), _) in g.iter_mut().zip(&t).zip(0..Q) {
-                        let f_new = zero + (one - zero) * tq;
-                        let f_old = prev_zero + (prev_one - prev_zero) * tq;
-                        *gq = if f_old == 0.0 { 0.0 } else { *gq * f_new / f_old };
-                    }
-                    if let Some(next) = levels.get_mut(d + 1) {
-                        *next = Frame {
-                            node: c,
-                            state: 0,
-                            feature,
-                            one,
-                            zero,
-                            prev_one,
-                            prev_zero,
-                            cover_product: cur.cover_product * ratio,
-                            g,
-                            h: [0.0; Q],
-                        };
-                        d += 1;
+            if let Some((c, hot)) = child {
+                let feature = m.feature(node) as u32;
+                let ratio = f64::from(m.cover(c)) / f64::from(m.cover(node));
+                let (head, tail) = levels.split_at_mut(d + 1);
+                let (Some(parent), Some(next)) = (head.last(), tail.first_mut()) else { break };
+                // The previous edge of the same feature on the path holds its cumulative factor.
+                let prev = feats
+                    .get(1..=d)
+                    .and_then(|fs| fs.iter().rposition(|&pf| pf == feature))
+                    .and_then(|i| head.get(i + 1).map(|l| (i + 1, l)));
+                let (prev_one, prev_zero) = prev.map_or((u32::MAX, 1.0), |(_, l)| (l.one, l.zero));
+                if let Some(slot) = feats.get_mut(d + 1) {
+                    *slot = feature;
+                }
+                let zero = prev_zero * ratio;
+                let one = prev_one & hot;
+                next.node = c as u32;
+                next.state = 0;
+                next.prev = prev.map_or(NONE, |(i, _)| i as u8);
+                next.feature = feature;
+                next.one = one;
+                next.zero = zero;
+                next.cover_product = parent.cover_product * ratio;
+                let inv_zero = if zero == 0.0 { 0.0 } else { 1.0 / zero };
+                for ((ih, ic), (tq, iq)) in
+                    next.inv_hot.iter_mut().zip(&mut next.inv_cold).zip(t.iter().zip(&inv_1mt))
+                {
+                    *ih = 1.0 / (zero + (1.0 - zero) * tq);
+                    *ic = inv_zero * iq;
+                }
+                // This edge's factor per row: hot p + (1 - p) t, cold p (1 - t).
+                let f_hot = t.map(|tq| zero + (1.0 - zero) * tq);
+                let f_cold = t.map(|tq| zero * (1.0 - tq));
+                for (r, (gr, pg)) in next.g.iter_mut().zip(&parent.g).enumerate() {
+                    let fr = if one & (1 << r) != 0 { &f_hot } else { &f_cold };
+                    match prev {
+                        None => {
+                            for ((gq, pq), fq) in gr.iter_mut().zip(pg).zip(fr) {
+                                *gq = pq * fq;
+                            }
+                        }
+                        Some((_, pl)) => {
+                            let pinv = if pl.one & (1 << r) != 0 { &pl.inv_hot } else { &pl.inv_cold };
+                            for (((gq, pq), fq), piq) in gr.iter_mut().zip(pg).zip(fr).zip(pinv) {
+                                *gq = pq * fq * piq;
+                            }
+                        }
                     }
                 }
-                None => {
-                    // This subtree is done: credit its edge's feature and hand `h` up.
-                    let Some(&done) = levels.get(d) else { break };
-                    if d == 0 {
-                        break;
-                    }
-                    let mut acc = 0.0;
-                    for ((hq, tq), wq) in done.h.iter().zip(&t).zip(&w) {
-                        let f_new = done.zero + (done.one - done.zero) * tq;
-                        let f_old = done.prev_zero + (done.prev_one - done.prev_zero) * tq;
-                        let mut c = 0.0;
-                        if f_new != 0.0 {
-                            c += (done.one - done.zero) / f_new;
+                next.h = [[0.0; Q]; R];
+                d += 1;
+                continue;
+            }
+            // This subtree is done: credit its edge's feature and hand `h` up.
+            if d == 0 {
+                break;
+            }
+            let (head, tail) = levels.split_at_mut(d);
+            let Some(done) = tail.first() else { break };
+            let pl = head.get(usize::from(done.prev));
+            for (r, (hr, ph)) in done.h.iter().zip(phi.chunks_exact_mut(g_len)).enumerate() {
+                let hot = done.one & (1 << r) != 0;
+                let (diff, inv) =
+                    if hot { (1.0 - done.zero, &done.inv_hot) } else { (-done.zero, &done.inv_cold) };
+                let mut acc = 0.0;
+                match pl {
+                    None => {
+                        for ((hq, iq), wq) in hr.iter().zip(inv).zip(&w) {
+                            acc += wq * hq * (diff * iq);
                         }
-                        if f_old != 0.0 {
-                            c -= (done.prev_one - done.prev_zero) / f_old;
+                    }
+                    Some(pl) => {
+                        let phot = pl.one & (1 << r) != 0;
+                        let (pdiff, pinv) =
+                            if phot { (1.0 - pl.zero, &pl.inv_hot) } else { (-pl.zero, &pl.inv_cold) };
+                        for (((hq, iq), wq), piq) in hr.iter().zip(inv).zip(&w).zip(pinv) {
+                            acc += wq * hq * (diff * iq - pdiff * piq);
                         }
-                        acc += wq * hq * c;
                     }
-                    if let Some(p) = phi.get_mut(done.feature) {
-                        *p += (scale * acc) as f32;
-                    }
-                    d -= 1;
-                    if let Some(parent) = levels.get_mut(d) {
-                        parent.h.iter_mut().zip(&done.h).for_each(|(a, b)| *a += b);
-                    }
+                }
+                if let Some(p) = ph.get_mut(group * f + done.feature as usize) {
+                    *p += (scale * acc) as f32;
                 }
             }
+            if let Some(parent) = head.last_mut() {
+                for (pr, dr) in parent.h.iter_mut().zip(&done.h) {
+                    pr.iter_mut().zip(dr).for_each(|(a, b)| *a += b);
+                }
+            }
+            d -= 1;
         }
         mean
     }
@@ -457,10 +565,12 @@ mod tests {
     #[test]
     fn documented_stack_use() {
         std::println!("depth 16: {} B, depth 32: {} B", stack_bytes(16), stack_bytes(32));
-        assert_eq!(core::mem::size_of::<Frame<8>>() * 17, stack_bytes(16));
-        assert_eq!(core::mem::size_of::<Frame<16>>() * 33, stack_bytes(32));
-        assert!(stack_bytes(16) <= 3 * 1024 + 300);
-        assert!(stack_bytes(32) <= 10 * 1024 + 400);
+        assert_eq!(core::mem::size_of::<Frame<8, 1>>() * 17, stack_bytes(16));
+        assert_eq!(core::mem::size_of::<Frame<16, 1>>() * 33, stack_bytes(32));
+        assert_eq!((stack_bytes(16), stack_bytes(32)), (5032, 18_216));
+        let interventional = (MAX_DEPTH + 2) * core::mem::size_of::<Pending>()
+            + MAX_DEPTH * core::mem::size_of::<(usize, bool)>();
+        assert!(interventional < 2048, "{interventional}");
     }
 
     #[test]

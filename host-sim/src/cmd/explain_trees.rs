@@ -72,18 +72,51 @@ impl Job {
     }
 
     /// Attributions for every row and output, in row order (`parallel`: over the rayon pool).
+    /// Path-dependent rows go through [`TreeShap::explain_rows`] in blocks.
     pub fn run(&self, parallel: bool) -> Result<Vec<AttributionRow>> {
         let m = self.model.view()?;
         let rows: Vec<usize> = (0..self.data.rows()).collect();
-        let explain = |&r: &usize| self.explain_row(&m, r);
-        let per_row: Vec<Result<Vec<AttributionRow>>> = if parallel {
-            rows.par_iter().map(explain).collect()
+        let block = |chunk: &[usize]| -> Result<Vec<AttributionRow>> {
+            match &self.background {
+                Some(_) => {
+                    Ok(chunk.iter().map(|&r| self.explain_row(&m, r)).collect::<Result<Vec<_>>>()?.concat())
+                }
+                None => self.explain_block(&m, chunk),
+            }
+        };
+        const CHUNK: usize = 4 * embex_core::trees::shap::BATCH;
+        let per_block: Vec<Result<Vec<AttributionRow>>> = if parallel {
+            rows.par_chunks(CHUNK).map(block).collect()
         } else {
-            rows.iter().map(explain).collect()
+            rows.chunks(CHUNK).map(block).collect()
         };
         let mut out = Vec::with_capacity(rows.len() * m.groups());
-        for r in per_row {
+        for r in per_block {
             out.extend(r?);
+        }
+        Ok(out)
+    }
+
+    /// Path-dependent attributions of consecutive rows `chunk`.
+    fn explain_block(&self, m: &Ensemble<'_>, chunk: &[usize]) -> Result<Vec<AttributionRow>> {
+        let (f, g) = (m.features(), m.groups());
+        let (Some(&first), n) = (chunk.first(), chunk.len()) else { return Ok(Vec::new()) };
+        let xs = &self.data.values[first * f..(first + n) * f];
+        let (mut phi, mut base, mut pred) = (vec![0.0; n * g * f], vec![0.0; g], vec![0.0; n * g]);
+        self.shap
+            .explain_rows(m, xs, &mut phi, &mut base, &mut pred)
+            .map_err(|e| Error::file(&self.data.path, format!("rows {first}..{}: {e}", first + n)))?;
+        let mut out = Vec::with_capacity(n * g);
+        for (i, &row) in chunk.iter().enumerate() {
+            for j in 0..g {
+                out.push(AttributionRow {
+                    row,
+                    output: j,
+                    base_value: base[j],
+                    prediction: pred[i * g + j],
+                    phi: phi[(i * g + j) * f..(i * g + j + 1) * f].to_vec(),
+                });
+            }
         }
         Ok(out)
     }
