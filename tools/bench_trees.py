@@ -106,7 +106,7 @@ def main():
         phi = read_phi(out, 1, f)[:, 0, :]
         e2 = embex_bench(args.embex, mpath, data, out, 2, args.seconds)
         ntrees = len(bst.get_dump())
-        label = f"XGBoost {name} ({ntrees} trees, depth {depth + 1})"
+        label = f"XGBoost {name} ({ntrees} trees, depth {depth})"
         lines.append(f"| {label} | embex (1 thread) | {e1:.1f} | 1.0x | |")
         lines.append(f"| {label} | embex (2 threads, rayon) | {e2:.1f} | {e1 / e2:.1f}x vs 1 thread | |")
         lines.append(f"| {label} | xgboost {xgb.__version__} pred_contribs nthread=1 | {t_xgb / rows * 1e6:.1f} | "
