@@ -2,7 +2,7 @@
 //! (the binary turns it into a non-zero exit; see host-sim/tests/cli_trees.rs), no panic, and
 //! no output file.
 
-use embex_host_sim::cmd::explain_trees::{ExplainTreesArgs, run};
+use embex_host_sim::cmd::explain_trees::{Algorithm, ExplainTreesArgs, run};
 use embex_tests::fixtures;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -23,6 +23,7 @@ fn fails(name: &str, model_bytes: &[u8], data: &Path) -> String {
         format: None,
         data: data.to_path_buf(),
         background: None,
+        algorithm: Algorithm::Fast,
         out: out.clone(),
     };
     let err = run(&args).expect_err("bad input must be an error").to_string();
@@ -78,6 +79,7 @@ fn good_file_loads() {
         format: None,
         data: c.join("data.csv"),
         background: None,
+        algorithm: Algorithm::Fast,
         out: out.clone(),
     })
     .unwrap();
@@ -95,6 +97,7 @@ fn feature_count_differs_from_csv() {
         format: None,
         data: data.clone(),
         background: None,
+        algorithm: Algorithm::Fast,
         out: out.clone(),
     })
     .unwrap_err()

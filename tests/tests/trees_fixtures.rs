@@ -19,7 +19,12 @@ fn model_file(dir: &Path) -> PathBuf {
     ["model.json", "model.txt"].iter().map(|f| dir.join(f)).find(|p| p.exists()).expect("model file")
 }
 
-fn explain(case: &str, model: Option<&Path>, format: Option<TreeFormat>) -> embex_tests::Expected {
+fn explain_with(
+    case: &str,
+    model: Option<&Path>,
+    format: Option<TreeFormat>,
+    algorithm: explain_trees::Algorithm,
+) -> embex_tests::Expected {
     let dir = case_dir(case);
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("phi.csv");
@@ -29,16 +34,24 @@ fn explain(case: &str, model: Option<&Path>, format: Option<TreeFormat>) -> embe
         format,
         data: dir.join("data.csv"),
         background: background.exists().then_some(background),
+        algorithm,
         out: out.clone(),
     };
     explain_trees::run(&args).unwrap_or_else(|e| panic!("{case}: {e}"));
     read_attributions(&out)
 }
 
+fn explain(case: &str, model: Option<&Path>, format: Option<TreeFormat>) -> embex_tests::Expected {
+    explain_with(case, model, format, explain_trees::Algorithm::Fast)
+}
+
 fn check_attributions(case: &str) {
     let expected = read_attributions(&case_dir(case).join("expected.csv"));
     let got = explain(case, None, None);
     let worst = assert_close(case, &expected, &got, PHI_TOL);
+    // The classic algorithm meets the same tolerance (interventional cases ignore it).
+    let classic = explain_with(case, None, None, explain_trees::Algorithm::Classic);
+    assert_close(&format!("{case} (classic)"), &expected, &classic, PHI_TOL);
     // Efficiency in our own output: base + sum(phi) == prediction (f32 rounding).
     for l in &got.lines {
         let sum: f64 = l.2 + l.4.iter().sum::<f64>();

@@ -7,7 +7,7 @@
 
 use embex_core::background::SplitMix64;
 use embex_core::shap::Attribution;
-use embex_core::trees::shap::{TreeShap, interventional};
+use embex_core::trees::shap::{TreeShap, explain_classic, interventional};
 use embex_core::trees::{Ensemble, Link, Parts, Source, flags};
 use proptest::prelude::*;
 
@@ -172,6 +172,21 @@ proptest! {
             prop_assert!((v((1 << f) - 1) - f64::from(out.prediction()[j])).abs() < 1e-5, "prediction");
             // The last feature is never split on: exactly zero.
             prop_assert_eq!(out.phi(j)[f - 1], 0.0);
+        }
+        // The classic algorithm agrees with the brute force as well.
+        let (mut phi2, mut base2, mut pred2) = (vec![0.0; f * g], vec![0.0; g], vec![0.0; g]);
+        let mut classic = Attribution::new(g, f, &mut phi2, &mut base2, &mut pred2).unwrap();
+        explain_classic(&m, &x, &mut classic).unwrap();
+        for j in 0..g {
+            let v = |s: u32| -> f64 {
+                let trees = (0..a.tree_group.len()).filter(|&t| a.tree_group[t] as usize == j);
+                f64::from(a.base[j]) + 0.5 * trees.map(|t| cond_exp(&a, &m, a.tree_start[t] as usize, &x, s)).sum::<f64>()
+            };
+            for (i, (w, got)) in shapley(f, v).iter().zip(classic.phi(j)).enumerate() {
+                prop_assert!((w - f64::from(*got)).abs() < 1e-5, "classic: group {j} feature {i}: brute force {w}, got {got}");
+            }
+            prop_assert!((v(0) - f64::from(classic.base()[j])).abs() < 1e-5, "classic base");
+            prop_assert_eq!(classic.phi(j)[f - 1], 0.0);
         }
     }
 

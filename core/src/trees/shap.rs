@@ -1,7 +1,8 @@
 //! TreeSHAP for [`Ensemble`]s: exact path-dependent Shapley values (fast, by Gauss-Legendre
 //! quadrature of the path polynomial) and interventional Shapley values against a background.
 //!
-//! **Path-dependent** ([`TreeShap::explain`], what XGBoost's `pred_contribs`, LightGBM's
+//! **Path-dependent** ([`TreeShap::explain`]; [`classic`] has the textbook `O(leaves D^2)`
+//! algorithm as a reference, what XGBoost's `pred_contribs`, LightGBM's
 //! `pred_contrib` and `shap.TreeExplainer` compute by default): the value of a coalition `S` is
 //! the tree's output with the features outside `S` integrated out by the covers along the path.
 //! For a leaf of value `v` whose path holds the distinct features `j` with cover fraction `p_j`
@@ -53,6 +54,10 @@
 //! assert_eq!(out.phi(0), &[0.75, 0.0]); // feature 1 is never used: exactly zero
 //! # Ok::<(), Box<dyn core::error::Error>>(())
 //! ```
+
+pub mod classic;
+
+pub use classic::explain_classic;
 
 use super::{Ensemble, MAX_DEPTH, TreeError};
 use crate::quadrature::gauss_legendre_unit;

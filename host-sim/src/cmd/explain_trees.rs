@@ -11,7 +11,7 @@ use crate::table::{AttributionRow, Table, render_attributions, write_atomic};
 use clap::Args;
 use embex_core::shap::Attribution;
 use embex_core::trees::Ensemble;
-use embex_core::trees::shap::{TreeShap, interventional};
+use embex_core::trees::shap::{TreeShap, explain_classic, interventional};
 use rayon::prelude::*;
 use std::path::PathBuf;
 
@@ -30,9 +30,22 @@ pub struct ExplainTreesArgs {
     /// Reference rows: explain with interventional TreeSHAP against them.
     #[arg(long)]
     pub background: Option<PathBuf>,
+    /// Path-dependent algorithm: the fast exact quadrature walk, or the classic O(L D^2) one
+    /// (the same values; for comparison).
+    #[arg(long, value_enum, default_value_t = Algorithm::Fast)]
+    pub algorithm: Algorithm,
     /// Output CSV: row,output,base_value,prediction,<features>.
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// Path-dependent TreeSHAP algorithms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Algorithm {
+    /// Gauss-Legendre quadrature of the path polynomial, order from each tree's depth (exact).
+    Fast,
+    /// Lundberg et al.'s Algorithm 2 (what XGBoost's pred_contribs runs).
+    Classic,
 }
 
 /// A loaded and checked explanation job.
@@ -43,6 +56,8 @@ pub struct Job {
     pub data: Table,
     /// Interventional background, if any.
     pub background: Option<Table>,
+    /// Path-dependent algorithm.
+    pub algorithm: Algorithm,
     shap: TreeShap,
 }
 
@@ -68,7 +83,7 @@ impl Job {
             }
             None => None,
         };
-        Ok(Job { model, data, background, shap: TreeShap::new() })
+        Ok(Job { model, data, background, algorithm: args.algorithm, shap: TreeShap::new() })
     }
 
     /// Attributions for every row and output, in row order (`parallel`: over the rayon pool).
@@ -77,11 +92,9 @@ impl Job {
         let m = self.model.view()?;
         let rows: Vec<usize> = (0..self.data.rows()).collect();
         let block = |chunk: &[usize]| -> Result<Vec<AttributionRow>> {
-            match &self.background {
-                Some(_) => {
-                    Ok(chunk.iter().map(|&r| self.explain_row(&m, r)).collect::<Result<Vec<_>>>()?.concat())
-                }
-                None => self.explain_block(&m, chunk),
+            match (&self.background, self.algorithm) {
+                (None, Algorithm::Fast) => self.explain_block(&m, chunk),
+                _ => Ok(chunk.iter().map(|&r| self.explain_row(&m, r)).collect::<Result<Vec<_>>>()?.concat()),
             }
         };
         const CHUNK: usize = 4 * embex_core::trees::shap::BATCH;
@@ -127,9 +140,10 @@ impl Job {
         let (mut phi, mut base, mut pred) = (vec![0.0; f * g], vec![0.0; g], vec![0.0; g]);
         let mut out = Attribution::new(g, f, &mut phi, &mut base, &mut pred).map_err(Error::usage)?;
         let x = self.data.row(row);
-        let r = match &self.background {
-            None => self.shap.explain(m, x, &mut out),
-            Some(b) => interventional(m, x, &b.values, &mut out),
+        let r = match (&self.background, self.algorithm) {
+            (None, Algorithm::Fast) => self.shap.explain(m, x, &mut out),
+            (None, Algorithm::Classic) => explain_classic(m, x, &mut out),
+            (Some(b), _) => interventional(m, x, &b.values, &mut out),
         };
         r.map_err(|e| Error::file(&self.data.path, format!("row {row}: {e}")))?;
         Ok((0..g)
