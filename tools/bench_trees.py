@@ -42,9 +42,9 @@ def write_csv(path, X):
             f.write(",".join(repr(float(v)) for v in row) + "\n")
 
 
-def embex_bench(embex, model, data, out, threads, seconds):
+def embex_bench(embex, model, data, out, threads, seconds, algorithm="fast"):
     r = subprocess.run([embex, "bench", "explain-trees", "--model", model, "--data", data, "--out", out,
-                        "--threads", str(threads), "--seconds", str(seconds)],
+                        "--threads", str(threads), "--seconds", str(seconds), "--algorithm", algorithm],
                        capture_output=True, text=True, check=True)
     last = r.stdout.strip().splitlines()[-1]
     assert last.startswith("us_per_row="), r.stdout
@@ -105,10 +105,14 @@ def main():
         e1 = embex_bench(args.embex, mpath, data, out, 1, args.seconds)
         phi = read_phi(out, 1, f)[:, 0, :]
         e2 = embex_bench(args.embex, mpath, data, out, 2, args.seconds)
+        ec = embex_bench(args.embex, mpath, data, out, 1, args.seconds, "classic")
+        cphi = read_phi(out, 1, f)[:, 0, :]
         ntrees = len(bst.get_dump())
         label = f"XGBoost {name} ({ntrees} trees, depth {depth})"
         lines.append(f"| {label} | embex (1 thread) | {e1:.1f} | 1.0x | |")
         lines.append(f"| {label} | embex (2 threads, rayon) | {e2:.1f} | {e1 / e2:.1f}x vs 1 thread | |")
+        lines.append(f"| {label} | embex --algorithm classic (1 thread) | {ec:.1f} | {ec / e1:.1f}x | "
+                     f"{rel_err(cphi, c[:, :-1]):.1e} |")
         lines.append(f"| {label} | xgboost {xgb.__version__} pred_contribs nthread=1 | {t_xgb / rows * 1e6:.1f} | "
                      f"{t_xgb / rows * 1e6 / e1:.1f}x | {rel_err(phi, c[:, :-1]):.1e} |")
         lines.append(f"| {label} | shap {shap.__version__} TreeExplainer | {t_shap / rows * 1e6:.1f} | "

@@ -279,3 +279,16 @@ fn parse_tree(path: &Path, t: usize, tj: &Value, group: usize) -> Result<RawTree
 fn index(v: f64) -> i64 {
     if v.fract() == 0.0 { v as i64 } else { i64::MIN }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::parse_base_score;
+
+    #[test]
+    fn base_score_forms_of_1x_to_3x() {
+        assert_eq!(parse_base_score("5E-1"), Some(vec![0.5]));
+        assert_eq!(parse_base_score("[5E-1]"), Some(vec![0.5]));
+        assert_eq!(parse_base_score("[1E0,-2.5E-1,0E0]"), Some(vec![1.0, -0.25, 0.0]));
+        assert_eq!(parse_base_score("[oops]"), None);
+    }
+}
