@@ -380,23 +380,25 @@ impl TreeShap {
                     *ih = 1.0 / (zero + (1.0 - zero) * tq);
                     *ic = inv_zero * iq;
                 }
-                // This edge's factor per row: hot p + (1 - p) t, cold p (1 - t).
-                let f_hot = t.map(|tq| zero + (1.0 - zero) * tq);
-                let f_cold = t.map(|tq| zero * (1.0 - tq));
+                // This edge's factor per row: hot p + (1 - p) t, cold p (1 - t), divided by the
+                // factor the previous edge of the feature (if any) put into g. Only four cases
+                // (this edge hot/cold x previous hot/cold), so they are computed once for all rows.
+                let f_sel = [t.map(|tq| zero * (1.0 - tq)), t.map(|tq| zero + (1.0 - zero) * tq)];
+                let mut mult = [f_sel, f_sel];
+                if let Some((_, pl)) = prev {
+                    for (m2, pinv) in mult.iter_mut().zip([&pl.inv_cold, &pl.inv_hot]) {
+                        for mv in m2.iter_mut() {
+                            mv.iter_mut().zip(pinv).for_each(|(a, b)| *a *= b);
+                        }
+                    }
+                }
+                let prev_one_bits = prev.map_or(0, |(_, pl)| pl.one);
                 for (r, (gr, pg)) in next.g.iter_mut().zip(&parent.g).enumerate() {
-                    let fr = if one & (1 << r) != 0 { &f_hot } else { &f_cold };
-                    match prev {
-                        None => {
-                            for ((gq, pq), fq) in gr.iter_mut().zip(pg).zip(fr) {
-                                *gq = pq * fq;
-                            }
-                        }
-                        Some((_, pl)) => {
-                            let pinv = if pl.one & (1 << r) != 0 { &pl.inv_hot } else { &pl.inv_cold };
-                            for (((gq, pq), fq), piq) in gr.iter_mut().zip(pg).zip(fr).zip(pinv) {
-                                *gq = pq * fq * piq;
-                            }
-                        }
+                    let b = ((one >> r) & 1) as usize;
+                    let pb = ((prev_one_bits >> r) & 1) as usize;
+                    let Some(mv) = mult.get(pb).and_then(|m2| m2.get(b)) else { continue };
+                    for ((gq, pq), fq) in gr.iter_mut().zip(pg).zip(mv) {
+                        *gq = pq * fq;
                     }
                 }
                 next.h = [[0.0; Q]; R];
@@ -410,26 +412,27 @@ impl TreeShap {
             let (head, tail) = levels.split_at_mut(d);
             let Some(done) = tail.first() else { break };
             let pl = head.get(usize::from(done.prev));
-            for (r, (hr, ph)) in done.h.iter().zip(phi.chunks_exact_mut(g_len)).enumerate() {
-                let hot = done.one & (1 << r) != 0;
-                let (diff, inv) =
-                    if hot { (1.0 - done.zero, &done.inv_hot) } else { (-done.zero, &done.inv_cold) };
-                let mut acc = 0.0;
-                match pl {
-                    None => {
-                        for ((hq, iq), wq) in hr.iter().zip(inv).zip(&w) {
-                            acc += wq * hq * (diff * iq);
-                        }
-                    }
-                    Some(pl) => {
-                        let phot = pl.one & (1 << r) != 0;
-                        let (pdiff, pinv) =
-                            if phot { (1.0 - pl.zero, &pl.inv_hot) } else { (-pl.zero, &pl.inv_cold) };
-                        for (((hq, iq), wq), piq) in hr.iter().zip(inv).zip(&w).zip(pinv) {
-                            acc += wq * hq * (diff * iq - pdiff * piq);
-                        }
+            // w_q (diff / f - prev_diff / prev_f) at the nodes, for the four hot/cold cases.
+            let this = [(-done.zero, &done.inv_cold), (1.0 - done.zero, &done.inv_hot)];
+            let mut coef = [[[0.0; Q]; 2]; 2];
+            for (pb, c2) in coef.iter_mut().enumerate() {
+                let (pdiff, pinv) = match (pl, pb) {
+                    (None, _) => (0.0, &done.inv_hot),
+                    (Some(pl), 0) => (-pl.zero, &pl.inv_cold),
+                    (Some(pl), _) => (1.0 - pl.zero, &pl.inv_hot),
+                };
+                for (c, (diff, inv)) in c2.iter_mut().zip(this) {
+                    for (((cq, wq), iq), piq) in c.iter_mut().zip(&w).zip(inv).zip(pinv) {
+                        *cq = wq * (diff * iq - pdiff * piq);
                     }
                 }
+            }
+            let prev_one_bits = pl.map_or(0, |pl| pl.one);
+            for (r, (hr, ph)) in done.h.iter().zip(phi.chunks_exact_mut(g_len)).enumerate() {
+                let b = ((done.one >> r) & 1) as usize;
+                let pb = ((prev_one_bits >> r) & 1) as usize;
+                let Some(c) = coef.get(pb).and_then(|c2| c2.get(b)) else { continue };
+                let acc: f64 = hr.iter().zip(c).map(|(hq, cq)| hq * cq).sum();
                 if let Some(p) = ph.get_mut(group * f + done.feature as usize) {
                     *p += (scale * acc) as f32;
                 }
@@ -447,6 +450,31 @@ impl TreeShap {
 
 /// Interventional TreeSHAP of `x` against `background` (`rows x features`, row-major), for
 /// every output group, into `out`. `base` is the mean margin over the background rows.
+///
+/// ```
+/// use embex_core::background::Background;
+/// use embex_core::shap::Attribution;
+/// use embex_core::trees::{flags, shap::interventional, Ensemble, Link, Parts, Source};
+/// // x0 < 0.5 ? -1 : 2.
+/// let model = Ensemble::new_checked(Parts {
+///     features: 2, groups: 1, source: Source::Xgboost, link: Link::Identity,
+///     base: &[0.0], tree_scale: 1.0,
+///     tree_start: &[0, 3], tree_group: &[0], tree_depth: &[1],
+///     feature: &[0, 0, 0], value: &[0.5, -1.0, 2.0], cover: &[4.0, 1.0, 3.0],
+///     right: &[2, 0, 0], flags: &[flags::DEFAULT_LEFT, 0, 0],
+///     cat_nodes: &[], cat_bounds: &[0], cat_words: &[],
+/// })?;
+/// // The same bounded buffer the MLP explainers use, filled from a rollout.
+/// let mut background: Background<8, 2> = Background::reservoir(1);
+/// background.observe([0.1, 3.0]);
+/// background.observe([0.9, 1.0]);
+/// let (mut phi, mut base, mut pred) = ([0.0; 2], [0.0], [0.0]);
+/// let mut out = Attribution::new(1, 2, &mut phi, &mut base, &mut pred)?;
+/// interventional(&model, &[0.9, 7.0], background.flat(), &mut out)?;
+/// assert_eq!(out.base(), &[0.5]); // mean of -1 and 2
+/// assert_eq!(out.phi(0), &[1.5, 0.0]);
+/// # Ok::<(), Box<dyn core::error::Error>>(())
+/// ```
 pub fn interventional(
     model: &Ensemble<'_>,
     x: &[f32],
