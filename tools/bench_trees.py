@@ -85,7 +85,7 @@ def main():
          dict(objective="regression", num_leaves=1024, max_depth=10, learning_rate=0.1, min_data_in_leaf=2,
               num_threads=1, verbose=-1, seed=0), 200),
     ]
-    lines = ["| model | tool | us/row (1 thread) | embex speed-up | max error vs tool |",
+    lines = ["| model | tool | us/row | tool time / embex time | max error vs tool |",
              "|---|---|---:|---:|---:|"]
     for name, X, y, xp, rounds, lp, lrounds in configs:
         Xe = X[-rows:]
@@ -110,7 +110,7 @@ def main():
         ntrees = len(bst.get_dump())
         label = f"XGBoost {name} ({ntrees} trees, depth {depth})"
         lines.append(f"| {label} | embex (1 thread) | {e1:.1f} | 1.0x | |")
-        lines.append(f"| {label} | embex (2 threads, rayon) | {e2:.1f} | {e1 / e2:.1f}x vs 1 thread | |")
+        lines.append(f"| {label} | embex (2 threads, rayon) | {e2:.1f} | {e1 / e2:.2f}x = 1-thread / 2-thread | |")
         lines.append(f"| {label} | embex --algorithm classic (1 thread) | {ec:.1f} | {ec / e1:.1f}x | "
                      f"{rel_err(cphi, c[:, :-1]):.1e} |")
         lines.append(f"| {label} | xgboost {xgb.__version__} pred_contribs nthread=1 | {t_xgb / rows * 1e6:.1f} | "
