@@ -34,7 +34,7 @@ pub struct ExplainTreesArgs {
     /// (the same values; for comparison).
     #[arg(long, value_enum, default_value_t = Algorithm::Fast)]
     pub algorithm: Algorithm,
-    /// Output CSV: row,output,base_value,prediction,<features>.
+    /// Output CSV: `row,output,base_value,prediction,<features>`.
     #[arg(long)]
     pub out: PathBuf,
 }
