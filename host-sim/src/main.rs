@@ -16,11 +16,15 @@ struct Cli {
 enum Command {
     /// Explain a dense network (safetensors) on every row of a CSV.
     ExplainMlp(cmd::explain_mlp::ExplainMlpArgs),
+    /// Explain a tree ensemble (XGBoost, LightGBM, scikit-learn) with TreeSHAP on every row.
+    ExplainTrees(cmd::explain_trees::ExplainTreesArgs),
+    /// Margins and probabilities of a tree ensemble on every row.
+    Predict(cmd::predict::PredictArgs),
+    /// Write a validated model as Rust source for the firmware (and trees as a postcard blob).
+    Convert(cmd::convert::ConvertArgs),
     /// Time an explanation command (last line: us_per_row=<float>).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
-    /// Write a validated model as Rust source for the firmware.
-    Convert(cmd::convert::ConvertArgs),
     /// Decode record frames (firmware or demo output) to JSON lines.
     Decode(cmd::decode::DecodeArgs),
     /// Firmware tools: `embex firmware check` runs it in QEMU and compares with the host.
@@ -34,9 +38,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::ExplainMlp(args) => cmd::explain_mlp::run(args),
+        Command::ExplainTrees(args) => cmd::explain_trees::run(args),
+        Command::Predict(args) => cmd::predict::run(args),
+        Command::Convert(args) => cmd::convert::run(args),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Replay(args) => cmd::replay::run(args),
-        Command::Convert(args) => cmd::convert::run(args),
         Command::Decode(args) => cmd::decode::run(args),
         Command::Firmware(c) => cmd::firmware::run(c),
     };

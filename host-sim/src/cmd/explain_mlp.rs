@@ -50,7 +50,7 @@ pub struct ExplainMlpArgs {
     /// Integrated-gradients baseline: the first row of this CSV instead of the background mean.
     #[arg(long)]
     pub baseline: Option<PathBuf>,
-    /// Output CSV: row,output,base_value,prediction,<features>.
+    /// Output CSV: `row,output,base_value,prediction,<features>`.
     #[arg(long)]
     pub out: PathBuf,
 }

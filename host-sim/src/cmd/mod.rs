@@ -4,5 +4,7 @@ pub mod bench;
 pub mod convert;
 pub mod decode;
 pub mod explain_mlp;
+pub mod explain_trees;
 pub mod firmware;
+pub mod predict;
 pub mod replay;
