@@ -35,3 +35,10 @@ pub(crate) fn copy<T: Copy>(dst: &mut [T], src: &[T]) {
         *d = *s;
     }
 }
+
+/// Mutable blocks of at most `n` values (the last may be shorter; none when `n == 0`).
+#[inline(always)]
+pub(crate) fn blocks_mut<T>(s: &mut [T], n: usize) -> core::slice::ChunksMut<'_, T> {
+    let s = if n == 0 { s.get_mut(..0).unwrap_or(&mut []) } else { s };
+    s.chunks_mut(n.max(1))
+}

@@ -14,6 +14,7 @@
 #![no_main]
 #![deny(unsafe_code)]
 
+mod danger;
 mod hostfile;
 mod logger;
 mod model;
@@ -31,6 +32,7 @@ use embex_core::env::cartpole::{ACTION_NAMES, SENTENCES};
 use embex_core::explain::frame;
 use embex_core::explain::sentence::SentenceTable;
 use embex_core::shap::deep::{DeepBackground, ReferenceStore};
+use embex_core::trees::shap::TreeShap;
 
 /// References in the on-device buffer (64 in the `refs-sweep` build, which measures DeepSHAP's
 /// cost per buffer size instead of being compared with the host).
@@ -45,14 +47,23 @@ const INSN_PER_TICK: u32 = 40;
 /// The reference buffer's storage: zeroed, so it lives in `.bss` and costs no flash.
 static STORE: Mutex<RefCell<ReferenceStore<REFS, F, T>>> = Mutex::new(RefCell::new(ReferenceStore::new()));
 static SCRATCH_BUF: Mutex<RefCell<[f32; SCRATCH]>> = Mutex::new(RefCell::new([0.0; SCRATCH]));
+/// TreeSHAP's quadrature rules, computed in place at start-up.
+static TREE_SHAP: Mutex<RefCell<TreeShap>> = Mutex::new(RefCell::new(TreeShap::empty()));
 
 #[entry]
 fn main() -> ! {
     // One critical section for the whole run: nothing else runs on this core (no interrupts
     // are used); on a board with interrupts, hand the buffers to the task that owns the loop.
     let ok = critical_section::with(|cs| {
-        match (STORE.borrow(cs).try_borrow_mut(), SCRATCH_BUF.borrow(cs).try_borrow_mut()) {
-            (Ok(mut store), Ok(mut scratch)) => run(&mut store, &mut scratch[..]),
+        match (
+            STORE.borrow(cs).try_borrow_mut(),
+            SCRATCH_BUF.borrow(cs).try_borrow_mut(),
+            TREE_SHAP.borrow(cs).try_borrow_mut(),
+        ) {
+            (Ok(mut store), Ok(mut scratch), Ok(mut tree_shap)) => {
+                tree_shap.compute();
+                run(&mut store, &mut scratch[..], &tree_shap)
+            }
             _ => false,
         }
     });
@@ -78,7 +89,7 @@ struct Stats {
     steps: u32,
 }
 
-fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
+fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32], tree_shap: &TreeShap) -> bool {
     let Some(mut core) = cortex_m::Peripherals::take() else { return false };
     core.SYST.set_clock_source(SystClkSource::Core);
     core.SYST.set_reload(0x00FF_FFFF);
@@ -89,6 +100,13 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
         Ok(p) => p,
         Err(e) => {
             defmt::error!("policy rejected: {}", e);
+            return false;
+        }
+    };
+    let danger = match danger::model() {
+        Ok(m) => m,
+        Err(e) => {
+            defmt::error!("danger model rejected: {}", e);
             return false;
         }
     };
@@ -162,8 +180,23 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
         stats.deep_max = stats.deep_max.max(deep * INSN_PER_TICK);
         let action = ACTION_NAMES.get(usize::from(r.deep.action)).copied().unwrap_or("?");
         defmt::info!("step {=u32}: {=str} because {=str}", r.deep.step, action, sentence.as_str());
-        defmt::debug!("deep {} exact {}", r.deep, r.exact);
-        for rec in [&r.deep, &r.exact] {
+        // The tree model: will the pole pass 0.1 rad within 10 steps? TreeSHAP on the state.
+        let tree = control::explain_tree(r.deep.step, &danger, tree_shap, &r.state);
+        let tree = match tree {
+            Ok(t) => t,
+            Err(e) => {
+                defmt::error!("tree explanation failed: {}", e);
+                stats.dropped += 1;
+                return;
+            }
+        };
+        let mut p = [0f32; 1];
+        let _ = danger.predict(&r.state, &mut p);
+        sentence.clear();
+        let _ = table.write_because(&tree.attributions, &r.state, &mut sentence);
+        defmt::info!("  danger p={=f32} because {=str}", p[0], sentence.as_str());
+        defmt::debug!("deep {} exact {} tree {}", r.deep, r.exact, tree);
+        for rec in [&r.deep, &r.exact, &tree] {
             let mut buf = [0u8; frame::MAX_FRAME];
             let written = match (frame::encode(stats.records, rec, &mut buf), frames.as_mut()) {
                 (Ok(bytes), Some(f)) => f.write_all(bytes),

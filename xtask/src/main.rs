@@ -8,7 +8,8 @@ use std::process::{Command, ExitCode};
 
 const TARGETS: [&str; 2] = ["thumbv7em-none-eabihf", "thumbv6m-none-eabi"];
 /// Feature sets the core must build with on the device (none, each, all).
-const CORE_FEATURES: [&str; 6] = ["", "micromath", "defmt", "serde", "hal", "micromath,defmt,serde,hal"];
+const CORE_FEATURES: [&str; 7] =
+    ["", "micromath", "defmt", "serde", "hal", "small-trees", "micromath,defmt,serde,hal,small-trees"];
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();

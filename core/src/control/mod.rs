@@ -48,6 +48,8 @@ pub enum ControlError {
     Record(ExplainError),
     /// The state has more values than [`MAX_STATE`].
     StateTooLarge,
+    /// A tree model's explanation failed.
+    Tree(crate::trees::shap::TreeShapError),
 }
 
 impl From<ShapError> for ControlError {
@@ -74,6 +76,7 @@ impl fmt::Display for ControlError {
             ControlError::Explain(e) => write!(f, "explanation failed: {e}"),
             ControlError::Record(e) => write!(f, "record: {e}"),
             ControlError::StateTooLarge => write!(f, "state has more than {MAX_STATE} values"),
+            ControlError::Tree(e) => write!(f, "tree explanation failed: {e}"),
         }
     }
 }
@@ -301,6 +304,31 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         hook(Phase::Exact);
         Ok((deep_rec, exact_rec))
     }
+}
+
+/// TreeSHAP of a tree model at `state` as a record: for one output group (binary or
+/// regression) the margin itself (`action` 0); for several, the group with the largest margin.
+/// Values are margins; `step` numbers the record.
+pub fn explain_tree(
+    step: u32,
+    model: &crate::trees::Ensemble<'_>,
+    shap: &crate::trees::shap::TreeShap,
+    state: &[f32],
+) -> Result<Record, ControlError> {
+    const MAX_O: usize = crate::explain::MAX_OUTPUTS;
+    const MAX_F: usize = crate::explain::MAX_FEATURES;
+    let (g, f) = (model.groups(), model.features());
+    let mut phi = [0f32; MAX_F * MAX_O];
+    let (mut base, mut margin) = ([0f32; MAX_O], [0f32; MAX_O]);
+    let phi = phi.get_mut(..g * f).ok_or(ExplainError::TooManyFeatures { found: f })?;
+    let base = base.get_mut(..g).ok_or(ExplainError::TooManyOutputs { found: g })?;
+    let margin = margin.get_mut(..g).ok_or(ExplainError::TooManyOutputs { found: g })?;
+    let mut out = Attribution::new(g, f, phi, base, margin)?;
+    shap.explain(model, state, &mut out).map_err(ControlError::Tree)?;
+    let group = argmax(out.prediction());
+    let action = u16::try_from(group).unwrap_or(u16::MAX);
+    let base_value = out.base().get(group).copied().unwrap_or(f32::NAN);
+    Ok(Record::new(step, Method::TreeShap, action, out.prediction(), base_value, out.phi(group))?)
 }
 
 /// Whether an episode fills the reference buffer or is explained.

@@ -62,10 +62,16 @@ pub use classic::explain_classic;
 use super::{Ensemble, MAX_DEPTH, TreeError};
 use crate::quadrature::gauss_legendre_unit;
 use crate::shap::{Attribution, ShapError};
+use crate::slices::{blocks, blocks_mut, rows, rows_mut};
 use core::fmt;
 
 /// Most quadrature points a tree needs (`MAX_DEPTH / 2`).
 pub const MAX_POINTS: usize = MAX_DEPTH.div_ceil(2);
+
+/// Deepest tree this build explains: [`MAX_DEPTH`], or 6 (XGBoost's default `max_depth`) with
+/// the `small-trees` feature, which compiles one walk per quadrature order only up to that depth
+/// (a firmware's flash budget).
+pub const SUPPORTED_DEPTH: usize = if cfg!(feature = "small-trees") { 6 } else { MAX_DEPTH };
 
 /// Why an attribution could not be computed (the model itself was validated already).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,6 +82,16 @@ pub enum TreeShapError {
     Model(TreeError),
     /// The attribution buffers do not fit the model.
     Output(ShapError),
+    /// The model has trees deeper than [`SUPPORTED_DEPTH`] (a `small-trees` build).
+    TooDeep {
+        /// The model's deepest tree.
+        depth: usize,
+        /// What this build explains.
+        supported: usize,
+    },
+    /// The quadrature rules were never computed ([`TreeShap::empty`] without
+    /// [`TreeShap::compute`]).
+    NotReady,
     /// The background is empty or not whole rows of the model's features.
     Background {
         /// The model's features.
@@ -90,6 +106,10 @@ impl fmt::Display for TreeShapError {
         match self {
             TreeShapError::Model(e) => e.fmt(f),
             TreeShapError::Output(e) => e.fmt(f),
+            TreeShapError::NotReady => f.write_str("TreeSHAP's quadrature rules were not computed"),
+            TreeShapError::TooDeep { depth, supported } => {
+                write!(f, "trees of depth {depth}; this build explains depth {supported} at most")
+            }
             TreeShapError::Background { features, found } => {
                 write!(f, "background has {found} values, not one or more rows of {features} features")
             }
@@ -183,16 +203,37 @@ impl<const Q: usize, const R: usize> Frame<Q, R> {
 }
 
 impl TreeShap {
-    /// Computes the quadrature rules (once; about 2 KiB).
+    /// Computes the quadrature rules (once; about 4 KiB).
     pub fn new() -> Self {
-        let mut nodes = [[0.0; MAX_POINTS]; MAX_POINTS];
-        let mut weights = [[0.0; MAX_POINTS]; MAX_POINTS];
-        for (q, (n, w)) in nodes.iter_mut().zip(weights.iter_mut()).enumerate() {
+        let mut t = Self::empty();
+        t.compute();
+        t
+    }
+
+    /// Rules not computed yet, all zeros: a `static` placeholder that costs no flash and that
+    /// [`TreeShap::compute`] fills in place (no 4 KiB copy through the stack).
+    pub const fn empty() -> Self {
+        TreeShap { nodes: [[0.0; MAX_POINTS]; MAX_POINTS], weights: [[0.0; MAX_POINTS]; MAX_POINTS] }
+    }
+
+    /// Computes the rules in place.
+    pub fn compute(&mut self) {
+        for (q, (n, w)) in self.nodes.iter_mut().zip(self.weights.iter_mut()).enumerate() {
             for (i, (ni, wi)) in n.iter_mut().zip(w.iter_mut()).enumerate().take(q + 1) {
                 (*ni, *wi) = gauss_legendre_unit(q + 1, i);
             }
         }
-        TreeShap { nodes, weights }
+    }
+
+    /// The one-point rule's weight is 1 once computed.
+    fn ready(&self, model: &Ensemble<'_>) -> Result<(), TreeShapError> {
+        if model.max_depth() > SUPPORTED_DEPTH {
+            return Err(TreeShapError::TooDeep { depth: model.max_depth(), supported: SUPPORTED_DEPTH });
+        }
+        match self.weights.first().and_then(|w| w.first()) {
+            Some(w) if *w == 1.0 => Ok(()),
+            _ => Err(TreeShapError::NotReady),
+        }
     }
 
     /// Path-dependent TreeSHAP of `x` for every output group, into `out` (`groups x features`).
@@ -203,6 +244,7 @@ impl TreeShap {
         x: &[f32],
         out: &mut Attribution<'_>,
     ) -> Result<(), TreeShapError> {
+        self.ready(model)?;
         let (f, g) = (model.features(), model.groups());
         out.check(g, f)?;
         let (phi, base, prediction) = out.parts();
@@ -224,24 +266,25 @@ impl TreeShap {
         base: &mut [f32],
         prediction: &mut [f32],
     ) -> Result<(), TreeShapError> {
+        self.ready(model)?;
         let (f, g) = (model.features(), model.groups());
         if !xs.len().is_multiple_of(f) {
             return Err(TreeError::InputLength { expected: f, found: xs.len() % f }.into());
         }
-        let rows = xs.len() / f;
-        for (buf, want) in [(&*phi, rows * g * f), (&*prediction, rows * g), (&*base, g)] {
+        let n_rows = xs.len() / f;
+        for (buf, want) in [(&*phi, n_rows * g * f), (&*prediction, n_rows * g), (&*base, g)] {
             if buf.len() != want {
                 return Err(ShapError::OutputLength { expected: want, found: buf.len() }.into());
             }
         }
-        for (x, p) in xs.chunks_exact(f).zip(prediction.chunks_exact_mut(g)) {
+        for (x, p) in rows(xs, f).zip(rows_mut(prediction, g)) {
             model.predict_margin(x, p)?;
         }
-        for (x, ph) in xs.chunks(f * BATCH).zip(phi.chunks_mut(g * f * BATCH)) {
+        for (x, ph) in blocks(xs, f * BATCH).zip(blocks_mut(phi, g * f * BATCH)) {
             if x.len() == f * BATCH {
                 self.rows::<BATCH>(model, x, ph, base);
             } else {
-                for (xr, pr) in x.chunks_exact(f).zip(ph.chunks_exact_mut(g * f)) {
+                for (xr, pr) in rows(x, f).zip(rows_mut(ph, g * f)) {
                     self.rows::<1>(model, xr, pr, base);
                 }
             }
@@ -282,8 +325,10 @@ impl TreeShap {
             ($($q:literal => $l:literal),*) => {
                 match depth.div_ceil(2) {
                     0 => f64::from(m.value(start)),
-                    $($q => self.walk::<$q, $l, R>(m, start, xs, scale, group, phi),)*
-                    _ => 0.0, // deeper than MAX_DEPTH: rejected by validation
+                    // The constant guard lets the optimizer drop the walks a `small-trees`
+                    // build never runs (`explain` rejected deeper models up front).
+                    $($q if 2 * $q <= SUPPORTED_DEPTH + 1 => self.walk::<$q, $l, R>(m, start, xs, scale, group, phi),)*
+                    _ => 0.0, // deeper than SUPPORTED_DEPTH: rejected before the walk
                 }
             };
         }
@@ -337,7 +382,7 @@ impl TreeShap {
                     cur.state += 1;
                     if cur.state == 1 {
                         let mut mask = 0u32;
-                        for (i, x) in xs.chunks_exact(f).take(R).enumerate() {
+                        for (i, x) in crate::slices::rows(xs, f).take(R).enumerate() {
                             if m.goes_left(node, x) {
                                 mask |= 1 << i;
                             }
@@ -353,7 +398,9 @@ impl TreeShap {
             if let Some((c, hot)) = child {
                 let feature = m.feature(node) as u32;
                 let ratio = f64::from(m.cover(c)) / f64::from(m.cover(node));
-                let (head, tail) = levels.split_at_mut(d + 1);
+                // `split_at_mut_checked`: the depth bound was validated, but the optimizer cannot
+                // see it, and a plain split would leave a panic path in the firmware.
+                let Some((head, tail)) = levels.split_at_mut_checked(d + 1) else { break };
                 let (Some(parent), Some(next)) = (head.last(), tail.first_mut()) else { break };
                 // The previous edge of the same feature on the path holds its cumulative factor.
                 let prev = feats
@@ -409,7 +456,7 @@ impl TreeShap {
             if d == 0 {
                 break;
             }
-            let (head, tail) = levels.split_at_mut(d);
+            let Some((head, tail)) = levels.split_at_mut_checked(d) else { break };
             let Some(done) = tail.first() else { break };
             let pl = head.get(usize::from(done.prev));
             // w_q (diff / f - prev_diff / prev_f) at the nodes, for the four hot/cold cases.
@@ -428,7 +475,7 @@ impl TreeShap {
                 }
             }
             let prev_one_bits = pl.map_or(0, |pl| pl.one);
-            for (r, (hr, ph)) in done.h.iter().zip(phi.chunks_exact_mut(g_len)).enumerate() {
+            for (r, (hr, ph)) in done.h.iter().zip(rows_mut(phi, g_len)).enumerate() {
                 let b = ((done.one >> r) & 1) as usize;
                 let pb = ((prev_one_bits >> r) & 1) as usize;
                 let Some(c) = coef.get(pb).and_then(|c2| c2.get(b)) else { continue };
@@ -486,16 +533,16 @@ pub fn interventional(
     if background.is_empty() || !background.len().is_multiple_of(f) {
         return Err(TreeShapError::Background { features: f, found: background.len() });
     }
-    let rows = background.len() / f;
+    let n_refs = background.len() / f;
     let (phi, base, prediction) = out.parts();
     model.predict_margin(x, prediction)?;
     phi.fill(0.0);
     base.fill(0.0);
-    let scale = f64::from(model.parts().tree_scale) / rows as f64;
-    for z in background.chunks_exact(f) {
+    let scale = f64::from(model.parts().tree_scale) / n_refs as f64;
+    for z in rows(background, f) {
         for t in 0..model.trees() {
             let Some((start, _, group, _)) = model.tree(t) else { continue };
-            if let Some(row) = phi.chunks_exact_mut(f).nth(group) {
+            if let Some(row) = rows_mut(phi, f).nth(group) {
                 interventional_tree(model, start, x, z, scale, row);
             }
             if let Some(b) = base.get_mut(group) {

@@ -43,6 +43,9 @@ pub struct CheckArgs {
     /// The policy the firmware's `src/model.rs` was generated from.
     #[arg(long, default_value_os_t = repo().join("fixtures/mlp/cartpole_ppo_small/model.safetensors"))]
     pub policy: PathBuf,
+    /// The tree model the firmware's `src/danger.rs` was generated from.
+    #[arg(long, default_value_os_t = repo().join("fixtures/trees/cartpole_xgb/model.json"))]
+    pub tree: PathBuf,
     /// Give up on QEMU after this many seconds.
     #[arg(long, default_value_t = 600)]
     pub timeout: u64,
@@ -99,6 +102,23 @@ fn check(args: &CheckArgs) -> Result<()> {
         ));
     }
 
+    let tree = crate::import::forest::load(&args.tree, None)?;
+    let danger_rs = args.firmware.join("src/danger.rs");
+    let expected = crate::cmd::convert::rust_source(&tree);
+    let actual = std::fs::read_to_string(&danger_rs)
+        .map_err(|e| Error::file(&danger_rs, format!("cannot read: {e}")))?;
+    if actual != expected {
+        return Err(Error::file(
+            &danger_rs,
+            format!(
+                "not generated from {}: run embex convert --model {} --rust {}",
+                args.tree.display(),
+                crate::codegen::source_label(&args.tree),
+                danger_rs.display()
+            ),
+        ));
+    }
+
     eprintln!("building the firmware ({})", args.firmware.display());
     let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
         .args(["build", "--release", "--quiet"])
@@ -136,7 +156,7 @@ fn check(args: &CheckArgs) -> Result<()> {
     let device = decode_stream(&bytes);
 
     eprintln!("running the same episode on the host");
-    let host = host_run(&model)?;
+    let host = host_run(&model, &tree)?;
     let records = host.len();
     let identical = host
         .iter()
@@ -316,8 +336,14 @@ fn parse_stats(text: &str) -> Option<DeviceStats> {
     })
 }
 
-/// The firmware's run, on the host: every record, in the order the device numbers them.
-pub fn host_run(model: &crate::model::MlpModel) -> Result<Vec<Record>> {
+/// The firmware's run, on the host: every record, in the order the device numbers them
+/// (per step: DeepSHAP, exact Shapley, then TreeSHAP of the tree model).
+pub fn host_run(
+    model: &crate::model::MlpModel,
+    tree: &crate::import::forest::TreeModel,
+) -> Result<Vec<Record>> {
+    let danger = tree.view()?;
+    let tree_shap = embex_core::trees::shap::TreeShap::new();
     const F: usize = 4;
     let policy = model.view()?;
     let check = CARTPOLE_CHECK;
@@ -338,10 +364,18 @@ pub fn host_run(model: &crate::model::MlpModel) -> Result<Vec<Record>> {
     }
     rig.replace(CartPolePlant::new(u128::from(check.explain_seed)));
     let mut records = Vec::new();
+    let mut tree_error = None;
     control::run_episode(&mut devices, &mut ctl, Mode::Explain, check.max_steps, &mut |_| {}, &mut |r| {
         records.push(r.deep.clone());
         records.push(r.exact.clone());
+        match control::explain_tree(r.deep.step, &danger, &tree_shap, &r.state) {
+            Ok(t) => records.push(t),
+            Err(e) => tree_error = Some(e),
+        }
     })
     .map_err(|e| Error::file(&model.path, e))?;
+    if let Some(e) = tree_error {
+        return Err(Error::file(&tree.path, e));
+    }
     Ok(records)
 }

@@ -121,7 +121,7 @@ pub fn explain_classic(
     let scale = f64::from(model.parts().tree_scale);
     for t in 0..model.trees() {
         let Some((start, _, group, depth)) = model.tree(t) else { continue };
-        let Some(row) = phi.chunks_exact_mut(f).nth(group) else { continue };
+        let Some(row) = crate::slices::rows_mut(phi, f).nth(group) else { continue };
         let mean = if depth <= 16 {
             tree::<{ offset(17) }, 17>(model, start, x, scale, row)
         } else {
@@ -213,7 +213,7 @@ fn tree<const P: usize, const L: usize>(
         let ratio = f64::from(m.cover(child)) / f64::from(m.cover(node));
         let (zero, one) = (ratio * lv.incoming_zero, if hot_edge { lv.incoming_one } else { 0.0 });
         // The child's path: a copy of this level's (unwound) path, extended by the edge.
-        let (head, tail) = paths.split_at_mut(offset(l + 1));
+        let Some((head, tail)) = paths.split_at_mut_checked(offset(l + 1)) else { return mean };
         let src = head.get(offset(l)..offset(l) + lv.depth + 1).unwrap_or(&[]);
         let dst = tail.get_mut(..offset(l + 2) - offset(l + 1)).unwrap_or(&mut []);
         for (d, s) in dst.iter_mut().zip(src) {
