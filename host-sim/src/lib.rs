@@ -10,3 +10,5 @@ pub mod frames;
 pub mod import;
 pub mod model;
 pub mod table;
+pub mod task;
+pub mod train;

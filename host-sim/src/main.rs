@@ -28,6 +28,8 @@ enum Command {
     Firmware(cmd::firmware::FirmwareCommand),
     /// Replay a seeded episode from a file of actions and write its trace (CSV).
     Replay(cmd::replay::ReplayArgs),
+    /// Train a dense policy for an environment (cross-entropy method) and write it (safetensors).
+    Train(cmd::train::TrainArgs),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => cmd::convert::run(args),
         Command::Decode(args) => cmd::decode::run(args),
         Command::Firmware(c) => cmd::firmware::run(c),
+        Command::Train(args) => cmd::train::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

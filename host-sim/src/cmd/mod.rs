@@ -6,3 +6,4 @@ pub mod decode;
 pub mod explain_mlp;
 pub mod firmware;
 pub mod replay;
+pub mod train;

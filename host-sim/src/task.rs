@@ -1,0 +1,151 @@
+//! Discrete-action control tasks for training and the demo: an environment, its names, and
+//! greedy rollouts of a dense policy in it.
+//!
+//! Every task runs a core [`Environment`] (the code the firmware runs), with the C library's
+//! trigonometry on the host ([`crate::env`]). The policy is greedy: the action is the index of
+//! the largest output (logit or Q-value), as `embex_core::control::argmax` picks it on the device.
+//!
+//! Rollouts are generic over any environment whose observation is a slice of f32 and whose action
+//! converts from an index, so a new environment needs one arm in [`Task::episode`] and its names.
+
+use crate::env::{EnvId, GymCartPole};
+use crate::error::{Error, Result};
+use embex_core::control::argmax;
+use embex_core::env::Environment;
+use embex_core::env::cartpole;
+use embex_core::mlp::Mlp;
+
+/// A control task the host can train on and explain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Task {
+    /// The environment.
+    pub env: EnvId,
+}
+
+impl Task {
+    /// The task for `env`; an error naming what is missing when the environment is not built in.
+    pub fn new(env: EnvId) -> Result<Task> {
+        match env {
+            EnvId::CartPoleV1 => Ok(Task { env }),
+            EnvId::LunarLanderV3 => Err(unavailable(env)),
+        }
+    }
+
+    /// Observation names, in input order.
+    pub fn observation_names(&self) -> &'static [&'static str] {
+        match self.env {
+            EnvId::CartPoleV1 => &cartpole::OBSERVATION_NAMES,
+            EnvId::LunarLanderV3 => &[],
+        }
+    }
+
+    /// Action names, by index.
+    pub fn action_names(&self) -> &'static [&'static str] {
+        match self.env {
+            EnvId::CartPoleV1 => &cartpole::ACTION_NAMES,
+            EnvId::LunarLanderV3 => &[],
+        }
+    }
+
+    /// The mean return over 100 episodes that counts as solved (Gymnasium's `reward_threshold`).
+    pub fn target_return(&self) -> f64 {
+        match self.env {
+            EnvId::CartPoleV1 => 475.0,
+            EnvId::LunarLanderV3 => 200.0,
+        }
+    }
+
+    /// The validation mean return at which training stops: the target plus a margin, so that
+    /// the separate test episodes clear the target too.
+    pub fn stop_return(&self) -> f64 {
+        match self.env {
+            EnvId::CartPoleV1 => 495.0,
+            EnvId::LunarLanderV3 => 220.0,
+        }
+    }
+
+    /// Checks that `policy` maps this task's observations to its actions.
+    pub fn check_policy(&self, policy: &Mlp<'_>, path: &std::path::Path) -> Result<()> {
+        let (f, a) = (self.observation_names().len(), self.action_names().len());
+        if policy.inputs() != f || policy.outputs() != a {
+            return Err(Error::file(
+                path,
+                format!(
+                    "the policy has {} inputs and {} outputs; {} needs {f} inputs and {a} outputs",
+                    policy.inputs(),
+                    policy.outputs(),
+                    self.env
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Runs one greedy episode from `reset(seed)`; `visit(observation, outputs, action)` is called
+    /// before every step. Returns the undiscounted return.
+    pub fn episode(
+        &self,
+        policy: &Mlp<'_>,
+        seed: u64,
+        visit: impl FnMut(&[f32], &[f32], usize),
+    ) -> Result<Episode> {
+        match self.env {
+            EnvId::CartPoleV1 => {
+                let mut env = GymCartPole::new(u128::from(seed));
+                greedy_episode(&mut env, policy, visit)
+            }
+            EnvId::LunarLanderV3 => Err(unavailable(self.env)),
+        }
+    }
+}
+
+fn unavailable(env: EnvId) -> Error {
+    Error::usage(format!(
+        "{env}: the environment is not implemented in this build yet (LunarLander is being \
+         written on its own branch); only cartpole-v1 is available"
+    ))
+}
+
+/// What an episode gave.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Episode {
+    /// Sum of rewards.
+    pub ret: f64,
+    /// Steps taken.
+    pub steps: usize,
+}
+
+/// Most steps an episode may take before the rollout gives up (every built-in environment
+/// truncates well before).
+pub const MAX_STEPS: usize = 100_000;
+
+/// A greedy episode of `policy` in `env` as it was reset.
+pub fn greedy_episode<E>(
+    env: &mut E,
+    policy: &Mlp<'_>,
+    mut visit: impl FnMut(&[f32], &[f32], usize),
+) -> Result<Episode>
+where
+    E: Environment,
+    E::Observation: AsRef<[f32]>,
+    E::Action: TryFrom<i64>,
+{
+    let mut out = vec![0.0; policy.outputs()];
+    let mut scratch = vec![0.0; policy.trace_len()];
+    let mut obs = env.observation();
+    let mut ret = 0.0;
+    for steps in 0..MAX_STEPS {
+        policy.forward(obs.as_ref(), &mut out, &mut scratch).map_err(Error::usage)?;
+        let action = argmax(&out);
+        visit(obs.as_ref(), &out, action);
+        let a = E::Action::try_from(action as i64)
+            .map_err(|_| Error::usage(format!("action {action} out of range")))?;
+        let step = env.step(a);
+        ret += step.reward;
+        obs = step.observation;
+        if step.done() {
+            return Ok(Episode { ret, steps: steps + 1 });
+        }
+    }
+    Ok(Episode { ret, steps: MAX_STEPS })
+}

@@ -1,0 +1,64 @@
+//! `embex train`: a short seeded run improves the policy, and its file loads as an MLP.
+
+use embex_core::mlp::Activation;
+use embex_host_sim::env::EnvId;
+use embex_host_sim::import::safetensors::load_mlp;
+use embex_host_sim::task::Task;
+use embex_host_sim::train::{Config, train};
+use std::process::Command;
+
+#[test]
+fn a_short_seeded_run_improves_the_mean_return() {
+    let task = Task::new(EnvId::CartPoleV1).unwrap();
+    let mut config = Config::new(vec![16, 16], Activation::Tanh, 7);
+    config.generations = 4;
+    config.population = 24;
+    let mut seen = Vec::new();
+    let trained = train(&task, &config, |g| seen.push(g.validation)).unwrap();
+    assert_eq!(seen.len(), trained.generations);
+    assert!(
+        trained.validation > trained.initial_validation + 10.0,
+        "validation return {} from {} ({seen:?})",
+        trained.validation,
+        trained.initial_validation
+    );
+    // Reproducible for a seed.
+    let again = train(&task, &config, |_| {}).unwrap();
+    assert_eq!(again.model, trained.model);
+}
+
+#[test]
+fn train_writes_a_sequential_safetensors_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("policy.safetensors");
+    let run = Command::new(env!("CARGO_BIN_EXE_embex"))
+        .args(["train", "--env", "cartpole-v1", "--hidden", "8,8", "--generations", "2", "--population", "8"])
+        .args(["--seed", "3", "--threads", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let line = stdout.lines().last().unwrap();
+    assert!(line.starts_with("mean return: ") && line.ends_with(" over 100 episodes"), "{line}");
+    let model = load_mlp(&out, None).unwrap();
+    assert_eq!(model.layout, "nn.Sequential");
+    let shapes: Vec<(usize, usize, Activation)> =
+        model.layers.iter().map(|l| (l.inputs, l.outputs, l.activation)).collect();
+    assert_eq!(shapes, [(4, 8, Activation::Tanh), (8, 8, Activation::Tanh), (8, 2, Activation::Identity)]);
+}
+
+#[test]
+fn lunarlander_says_it_is_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("policy.safetensors");
+    let run = Command::new(env!("CARGO_BIN_EXE_embex"))
+        .args(["train", "--env", "lunarlander-v3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("lunarlander-v3") && err.contains("not implemented"), "{err}");
+    assert!(!out.exists());
+}
