@@ -4,11 +4,13 @@
 
 pub mod cmd;
 pub mod codegen;
+pub mod demo;
 pub mod env;
 pub mod error;
 pub mod frames;
 pub mod import;
 pub mod model;
+pub mod plot;
 pub mod table;
 pub mod task;
 pub mod train;

@@ -28,6 +28,8 @@ enum Command {
     Firmware(cmd::firmware::FirmwareCommand),
     /// Replay a seeded episode from a file of actions and write its trace (CSV).
     Replay(cmd::replay::ReplayArgs),
+    /// Roll a policy out into the reference buffer, explain a new episode, write logs and plots.
+    Demo(cmd::demo::DemoArgs),
     /// Train a dense policy for an environment (cross-entropy method) and write it (safetensors).
     Train(cmd::train::TrainArgs),
 }
@@ -42,6 +44,7 @@ fn main() -> ExitCode {
         Command::Decode(args) => cmd::decode::run(args),
         Command::Firmware(c) => cmd::firmware::run(c),
         Command::Train(args) => cmd::train::run(args),
+        Command::Demo(args) => cmd::demo::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

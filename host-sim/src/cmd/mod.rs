@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod convert;
 pub mod decode;
+pub mod demo;
 pub mod explain_mlp;
 pub mod firmware;
 pub mod replay;

@@ -1,0 +1,257 @@
+//! `embex demo`: the seed's Algorithm 1 end to end (see [`crate::demo`]): fill the bounded
+//! reference buffer from policy rollouts, explain every step of a new episode with DeepSHAP and
+//! exact Shapley values, compare references, and write the logs and plots to `--out`.
+//!
+//! Files: `explanations.jsonl` (one JSON object per step and method: the `embex decode` fields
+//! plus `observation` and `action_name`), `explanations.frames` (the same records as COBS/CRC
+//! postcard frames, as the firmware writes them), `baselines.json`, `run.json`, and SVG + PNG
+//! plots (`summary`, `force_stepNNN`, `trajectory_<feature>`, `baselines`).
+
+use crate::demo::{self, BASELINES, Config, Demo};
+use crate::env::EnvId;
+use crate::error::{Error, Result};
+use crate::frames::record_json;
+use crate::import::safetensors::{load_mlp, parse_mlp};
+use crate::model::MlpModel;
+use crate::plot::{self, Decision, Names};
+use crate::table::write_atomic;
+use crate::task::Task;
+use clap::{Args, ValueEnum};
+use embex_core::background::Admission;
+use embex_core::explain::frame;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The shipped CartPole policy (stable-baselines3 PPO, 4-64-64-2 tanh), so the demo runs
+/// anywhere without training first.
+static CARTPOLE_PPO: &[u8] = include_bytes!("../../../fixtures/mlp/cartpole_ppo/model.safetensors");
+const CARTPOLE_PPO_LABEL: &str = "fixtures/mlp/cartpole_ppo/model.safetensors (built in)";
+
+/// Environments the demo knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DemoEnv {
+    /// CartPole-v1 with the shipped PPO policy.
+    Cartpole,
+    /// LunarLander-v3 with a Q-network (needs the LunarLander environment).
+    Lunarlander,
+}
+
+/// Reference-buffer admission on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AdmissionArg {
+    /// A uniform sample of every state seen (Algorithm R).
+    Reservoir,
+    /// The last states seen.
+    Ring,
+}
+
+/// Arguments of `embex demo`.
+#[derive(Debug, Clone, Args)]
+pub struct DemoArgs {
+    /// The environment.
+    #[arg(value_enum, default_value_t = DemoEnv::Cartpole)]
+    pub env: DemoEnv,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Rollout episodes that fill the reference buffer.
+    #[arg(long, default_value_t = 10)]
+    pub episodes: usize,
+    /// Seed of the episodes and the reservoir; the explained episode uses seed + episodes.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The policy (safetensors); default: the shipped CartPole PPO policy.
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// Reference buffer capacity (states).
+    #[arg(long, default_value_t = 100)]
+    pub buffer: usize,
+    /// How the full buffer admits new states.
+    #[arg(long, value_enum, default_value_t = AdmissionArg::Reservoir)]
+    pub admission: AdmissionArg,
+    /// Explain at most this many steps of the new episode (default: all).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+fn env_id(env: DemoEnv) -> EnvId {
+    match env {
+        DemoEnv::Cartpole => EnvId::CartPoleV1,
+        DemoEnv::Lunarlander => EnvId::LunarLanderV3,
+    }
+}
+
+fn load_policy(args: &DemoArgs) -> Result<MlpModel> {
+    match (&args.policy, args.env) {
+        (Some(p), _) => load_mlp(p, None),
+        (None, DemoEnv::Cartpole) => parse_mlp(Path::new(CARTPOLE_PPO_LABEL), CARTPOLE_PPO, None),
+        (None, DemoEnv::Lunarlander) => {
+            Err(Error::usage("demo lunarlander: no policy is shipped yet; pass --policy FILE (a Q-network)"))
+        }
+    }
+}
+
+/// Runs `embex demo`.
+pub fn run(args: &DemoArgs) -> Result<()> {
+    let task = Task::new(env_id(args.env))?;
+    let model = load_policy(args)?;
+    let pool = crate::cmd::train::thread_pool(args.threads)?;
+    std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, format!("cannot create: {e}")))?;
+    let config = Config {
+        episodes: args.episodes,
+        seed: args.seed,
+        buffer: args.buffer,
+        admission: match args.admission {
+            AdmissionArg::Reservoir => Admission::Reservoir,
+            AdmissionArg::Ring => Admission::Ring,
+        },
+        max_steps: args.steps,
+    };
+    let start = Instant::now();
+    let bar = if std::io::stderr().is_terminal() {
+        let bar = ProgressBar::new(args.steps.unwrap_or(500) as u64);
+        bar.set_style(
+            ProgressStyle::with_template("{elapsed_precise} [{bar:30}] explained {pos} steps {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        bar.set_message("(DeepSHAP, exact Shapley, 4 references)");
+        Some(bar)
+    } else {
+        None
+    };
+    let result = pool.install(|| {
+        demo::run(&task, &model, &config, |n| {
+            if let Some(b) = &bar {
+                b.inc(n);
+            }
+        })
+    })?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let names =
+        Names { env: task.env.name(), features: task.observation_names(), actions: task.action_names() };
+    write_logs(&result, &task, &model, args, &config)?;
+    let plots = pool.install(|| plot::write_all(&result, names, &args.out))?;
+    eprintln!(
+        "explained {} steps of episode seed {} (return {}) against {} references in {:.1} s; wrote {} plots to {}",
+        result.steps.len(),
+        result.explained_seed,
+        result.explained_return,
+        result.reference.len() / names.features.len().max(1),
+        start.elapsed().as_secs_f64(),
+        plots.len(),
+        args.out.display()
+    );
+    println!("mean return: {:.2} over {} episodes", result.mean_return(), result.returns.len());
+    let top: Vec<String> = importance(&result, names)
+        .iter()
+        .take(3)
+        .map(|(i, v)| format!("{} (mean|phi|={v:.3})", names.features[*i]))
+        .collect();
+    println!("top features: {}", top.join(", "));
+    println!("{}", baseline_line(&result, config.admission));
+    Ok(())
+}
+
+/// Mean |phi| of the plotted decision quantity per feature (DeepSHAP), largest first.
+fn importance(demo: &Demo, names: Names<'_>) -> Vec<(usize, f64)> {
+    let f = names.features.len();
+    let decision = Decision::for_outputs(names.actions.len());
+    let mut imp = vec![0.0; f];
+    for s in &demo.steps {
+        let (_, phi, _) = decision.of(&s.deep, s.action, f);
+        for (m, p) in imp.iter_mut().zip(phi) {
+            *m += p.abs();
+        }
+    }
+    let n = demo.steps.len().max(1) as f64;
+    let mut out: Vec<(usize, f64)> = imp.into_iter().map(|v| v / n).enumerate().collect();
+    out.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    out
+}
+
+fn main_reference(admission: Admission) -> &'static str {
+    match admission {
+        Admission::Ring => BASELINES[2],
+        Admission::Reservoir => BASELINES[3],
+    }
+}
+
+fn baseline_line(demo: &Demo, admission: Admission) -> String {
+    let main = main_reference(admission);
+    let others: Vec<String> = demo
+        .agreement
+        .iter()
+        .filter_map(|g| {
+            let other = if g.a == main {
+                &g.b
+            } else if g.b == main {
+                &g.a
+            } else {
+                return None;
+            };
+            Some(format!("{other} top-1 {:.0}% tau {:.2}", 100.0 * g.top1, g.kendall_tau))
+        })
+        .collect();
+    format!("baselines vs {main}: {}", others.join(", "))
+}
+
+fn write_logs(demo: &Demo, task: &Task, model: &MlpModel, args: &DemoArgs, config: &Config) -> Result<()> {
+    let records = demo.records()?;
+    let mut jsonl = String::new();
+    let mut frames = Vec::new();
+    let mut buf = [0u8; frame::MAX_FRAME];
+    for (seq, r) in records.iter().enumerate() {
+        let step = &demo.steps[r.step as usize];
+        let mut j = record_json(seq as u32, r);
+        j["observation"] = serde_json::json!(step.state);
+        j["action_name"] = serde_json::json!(task.action_names().get(step.action).copied().unwrap_or("?"));
+        jsonl.push_str(&j.to_string());
+        jsonl.push('\n');
+        let bytes =
+            frame::encode(seq as u32, r, &mut buf).map_err(|e| Error::usage(format!("record {seq}: {e}")))?;
+        frames.extend_from_slice(bytes);
+    }
+    write_atomic(&args.out.join("explanations.jsonl"), jsonl.as_bytes())?;
+    write_atomic(&args.out.join("explanations.frames"), &frames)?;
+
+    let f = task.observation_names().len();
+    let baselines = serde_json::json!({
+        "method": "deepshap",
+        "explained_output": "chosen action",
+        "steps": demo.steps.len(),
+        "reference": main_reference(config.admission),
+        "references": BASELINES,
+        "mean_abs_attribution": BASELINES.iter().zip(&demo.baseline_importance).map(|(b, imp)| {
+            (b.to_string(), serde_json::json!(task.observation_names().iter().zip(imp).map(|(n, v)| (n.to_string(), serde_json::json!(*v))).collect::<serde_json::Map<String, serde_json::Value>>()))
+        }).collect::<serde_json::Map<String, serde_json::Value>>(),
+        "agreement": demo.agreement,
+    });
+    let text = serde_json::to_string_pretty(&baselines).map_err(Error::usage)? + "\n";
+    write_atomic(&args.out.join("baselines.json"), text.as_bytes())?;
+
+    let names =
+        Names { env: task.env.name(), features: task.observation_names(), actions: task.action_names() };
+    let run = serde_json::json!({
+        "env": task.env.name(),
+        "policy": model.path.display().to_string(),
+        "layout": model.layout,
+        "seed": args.seed,
+        "episodes": demo.returns.len(),
+        "returns": demo.returns,
+        "mean_return": demo.mean_return(),
+        "buffer": { "capacity": config.buffer, "admission": format!("{:?}", config.admission).to_lowercase(), "states_seen": demo.states_seen, "stored": demo.reference.len() / f.max(1) },
+        "explained_episode": { "seed": demo.explained_seed, "return": demo.explained_return, "steps_explained": demo.steps.len() },
+        "top_features": importance(demo, names).iter().map(|(i, v)| serde_json::json!({"feature": names.features[*i], "mean_abs_phi": v})).collect::<Vec<_>>(),
+        "explained_quantity": Decision::for_outputs(names.actions.len()).label(names.actions),
+    });
+    let text = serde_json::to_string_pretty(&run).map_err(Error::usage)? + "\n";
+    write_atomic(&args.out.join("run.json"), text.as_bytes())
+}

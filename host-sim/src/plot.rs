@@ -1,0 +1,805 @@
+//! Plots of explanations, for people: a summary (mean |attribution| per feature and a beeswarm
+//! coloured by feature value), force plots of single decisions, trajectories of every feature
+//! over an episode, and the baseline-sensitivity figure.
+//!
+//! Every figure is drawn once, generically over the plotters backend, and saved as SVG and as
+//! PNG. The PNG text uses the DejaVu Sans font shipped in `host-sim/assets` (compiled in), so no
+//! system font is needed.
+//!
+//! Plots show the decision quantity [`Decision`]: for two actions the margin of the second
+//! output over the first (CartPole: logit(push right) - logit(push left), positive pushes
+//! right), otherwise the chosen action's output. Both are additive: base + sum(phi) = value.
+
+use crate::demo::{BASELINES, Demo, Explained};
+use crate::error::{Error, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+const FAMILY: &str = "sans-serif";
+/// Pushes towards the second action (SHAP's red).
+const RED: RGBColor = RGBColor(230, 35, 80);
+/// Pushes towards the first action (SHAP's blue).
+const BLUE: RGBColor = RGBColor(20, 130, 230);
+const GREY: RGBColor = RGBColor(120, 120, 120);
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        for style in [FontStyle::Normal, FontStyle::Bold] {
+            // The font is compiled in and known to parse (tested); nothing to do on failure.
+            let _ = plotters::style::register_font(FAMILY, style, FONT);
+        }
+    });
+}
+
+/// The explained quantity of a decision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decision {
+    /// Output 1 minus output 0.
+    Margin,
+    /// The chosen action's output.
+    Chosen,
+}
+
+impl Decision {
+    /// The quantity for a policy with `outputs` outputs.
+    pub fn for_outputs(outputs: usize) -> Decision {
+        if outputs == 2 { Decision::Margin } else { Decision::Chosen }
+    }
+
+    /// `(base, phi, value)` of the quantity.
+    pub fn of(self, e: &Explained, action: usize, features: usize) -> (f64, Vec<f64>, f64) {
+        let (j0, j1) = match self {
+            Decision::Margin => (Some(0), 1),
+            Decision::Chosen => (None, action),
+        };
+        let pick = |v: &[f32], j: usize| f64::from(v[j]);
+        let row1 = e.row(j1, features);
+        match j0 {
+            Some(j0) => {
+                let row0 = e.row(j0, features);
+                (
+                    pick(&e.base, j1) - pick(&e.base, j0),
+                    row1.iter().zip(row0).map(|(a, b)| f64::from(*a) - f64::from(*b)).collect(),
+                    pick(&e.prediction, j1) - pick(&e.prediction, j0),
+                )
+            }
+            None => {
+                (pick(&e.base, j1), row1.iter().map(|v| f64::from(*v)).collect(), pick(&e.prediction, j1))
+            }
+        }
+    }
+
+    /// Axis label of the quantity.
+    pub fn label(self, actions: &[&str]) -> String {
+        match self {
+            Decision::Margin => format!(
+                "logit({}) - logit({})",
+                actions.get(1).copied().unwrap_or("1"),
+                actions.first().copied().unwrap_or("0")
+            ),
+            Decision::Chosen => "output of the chosen action".to_string(),
+        }
+    }
+}
+
+/// Names the plots need.
+#[derive(Debug, Clone, Copy)]
+pub struct Names<'a> {
+    /// Environment name (titles).
+    pub env: &'a str,
+    /// Features, in input order.
+    pub features: &'a [&'a str],
+    /// Actions, by index.
+    pub actions: &'a [&'a str],
+}
+
+type DrawResult = std::result::Result<(), String>;
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+/// A figure that can be drawn on any backend.
+trait Figure {
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult;
+}
+
+/// Saves `fig` as `<dir>/<stem>.svg` and `<dir>/<stem>.png`; returns the two paths.
+fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<std::path::PathBuf>> {
+    register_font();
+    let (w, h) = fig.size();
+    let svg_path = dir.join(format!("{stem}.svg"));
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        fig.draw(&root).map_err(|e| Error::file(&svg_path, e))?;
+        root.present().map_err(|e| Error::file(&svg_path, e))?;
+    }
+    crate::table::write_atomic(&svg_path, svg.as_bytes())?;
+
+    let png_path = dir.join(format!("{stem}.png"));
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+        fig.draw(&root).map_err(|e| Error::file(&png_path, e))?;
+        root.present().map_err(|e| Error::file(&png_path, e))?;
+    }
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut writer = enc.write_header().map_err(|e| Error::file(&png_path, e))?;
+        writer.write_image_data(&rgb).map_err(|e| Error::file(&png_path, e))?;
+    }
+    crate::table::write_atomic(&png_path, &bytes)?;
+    Ok(vec![svg_path, png_path])
+}
+
+fn font(size: u32) -> TextStyle<'static> {
+    (FAMILY, size).into_font().color(&BLACK)
+}
+
+/// Pads a range so points do not sit on the frame.
+fn padded(lo: f64, hi: f64) -> std::ops::Range<f64> {
+    let (lo, hi) = if lo.is_finite() && hi.is_finite() { (lo, hi) } else { (0.0, 1.0) };
+    let span = (hi - lo).abs().max(1e-6);
+    (lo - 0.06 * span)..(hi + 0.06 * span)
+}
+
+/// SHAP's colour map from blue (low feature value) to red (high), `t` in `[0, 1]`.
+fn value_colour(t: f64) -> RGBColor {
+    let t = t.clamp(0.0, 1.0);
+    let mix = |a: u8, b: u8| (f64::from(a) + (f64::from(b) - f64::from(a)) * t).round() as u8;
+    RGBColor(mix(0, 255), mix(138, 0), mix(255, 82))
+}
+
+/// Draws feature names right-aligned left of the plot, one per row `0..n` (row 0 at the top).
+fn row_labels<DB: DrawingBackend, X: plotters::coord::ranged1d::Ranged<ValueType = f64>>(
+    root: &DrawingArea<DB, Shift>,
+    chart: &ChartContext<'_, DB, Cartesian2d<X, plotters::coord::types::RangedCoordf64>>,
+    x_left: f64,
+    labels: &[String],
+) -> DrawResult {
+    let style = font(15).pos(plotters::style::text_anchor::Pos::new(
+        plotters::style::text_anchor::HPos::Right,
+        plotters::style::text_anchor::VPos::Center,
+    ));
+    for (i, name) in labels.iter().enumerate() {
+        let (px, py) = chart.backend_coord(&(x_left, i as f64));
+        root.draw(&Text::new(name.clone(), (px - 8, py), style.clone())).map_err(err)?;
+    }
+    Ok(())
+}
+
+/// The summary plot: mean |phi| per feature (bars) and every step's phi (beeswarm).
+pub struct Summary<'a> {
+    /// Names.
+    pub names: Names<'a>,
+    /// Method name for the title.
+    pub method: &'a str,
+    /// Quantity label.
+    pub quantity: String,
+    /// `phi[step][feature]`.
+    pub phi: Vec<Vec<f64>>,
+    /// `values[step][feature]`.
+    pub values: Vec<Vec<f64>>,
+}
+
+impl Summary<'_> {
+    fn order(&self) -> Vec<(usize, f64)> {
+        let n = self.phi.len().max(1) as f64;
+        let mut imp: Vec<(usize, f64)> = (0..self.names.features.len())
+            .map(|i| (i, self.phi.iter().map(|p| p[i].abs()).sum::<f64>() / n))
+            .collect();
+        imp.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        imp
+    }
+}
+
+impl Figure for Summary<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1400, 160 + 70 * self.names.features.len() as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        root.fill(&WHITE).map_err(err)?;
+        let title = format!(
+            "{}: {} attributions over one episode ({} steps)",
+            self.names.env,
+            self.method,
+            self.phi.len()
+        );
+        let root_t = root.titled(&title, font(24)).map_err(err)?;
+        let (left, right) = root_t.split_horizontally(560);
+        let order = self.order();
+        let labels: Vec<String> = order.iter().map(|(i, _)| self.names.features[*i].to_string()).collect();
+        let n = order.len() as f64;
+
+        // Bars: mean |phi|, largest on top.
+        let max = order.iter().map(|o| o.1).fold(0.0, f64::max).max(1e-9);
+        let mut chart = ChartBuilder::on(&left)
+            .margin(20)
+            .margin_left(210)
+            .x_label_area_size(55)
+            .caption("mean |attribution| per feature", font(18))
+            .build_cartesian_2d(0.0..max * 1.15, (n - 0.5)..-0.5)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(245, 245, 245))
+            .disable_y_mesh()
+            .disable_y_axis()
+            .x_desc(format!("mean |phi| ({})", self.quantity))
+            .label_style(font(14))
+            .axis_desc_style(font(15))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(order.iter().enumerate().map(|(row, (_, v))| {
+                let y = row as f64;
+                Rectangle::new([(0.0, y - 0.32), (*v, y + 0.32)], GREY.mix(0.8).filled())
+            }))
+            .map_err(err)?;
+        chart
+            .draw_series(order.iter().enumerate().map(|(row, (_, v))| {
+                Text::new(format!("{v:.3}"), (*v + max * 0.01, row as f64 - 0.1), font(13))
+            }))
+            .map_err(err)?;
+        row_labels(root, &chart, 0.0, &labels)?;
+
+        // Beeswarm.
+        let all: Vec<f64> = self.phi.iter().flatten().copied().collect();
+        let lo = all.iter().copied().fold(f64::INFINITY, f64::min).min(0.0);
+        let hi = all.iter().copied().fold(f64::NEG_INFINITY, f64::max).max(0.0);
+        let (right_plot, legend) = right.split_horizontally(760);
+        let mut chart = ChartBuilder::on(&right_plot)
+            .margin(20)
+            .margin_left(210)
+            .x_label_area_size(55)
+            .caption("attribution of every step, coloured by feature value", font(18))
+            .build_cartesian_2d(padded(lo, hi), (n - 0.5)..-0.5)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(245, 245, 245))
+            .disable_y_mesh()
+            .disable_y_axis()
+            .x_desc(format!("phi: {} (pushes the value up >0)", self.quantity))
+            .label_style(font(14))
+            .axis_desc_style(font(15))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(0.0, -0.5), (0.0, n - 0.5)],
+                GREY.stroke_width(1),
+            )))
+            .map_err(err)?;
+        let span = (hi - lo).max(1e-9);
+        for (row, (i, _)) in order.iter().enumerate() {
+            let vals: Vec<f64> = self.values.iter().map(|v| v[*i]).collect();
+            let (vmin, vmax) =
+                vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+            let offsets = swarm(&self.phi.iter().map(|p| p[*i]).collect::<Vec<_>>(), lo, span);
+            chart
+                .draw_series(self.phi.iter().zip(&vals).zip(offsets).map(|((p, v), dy)| {
+                    let t = if vmax > vmin { (v - vmin) / (vmax - vmin) } else { 0.5 };
+                    Circle::new((p[*i], row as f64 + dy), 3, value_colour(t).mix(0.85).filled())
+                }))
+                .map_err(err)?;
+        }
+        row_labels(root, &chart, padded(lo, hi).start, &labels)?;
+
+        // Colour bar.
+        let (w, h) = legend.dim_in_pixel();
+        let (x0, top, bottom) = (20i32, 80i32, h as i32 - 90);
+        for k in 0..=100 {
+            let y = bottom - (bottom - top) * k / 100;
+            legend
+                .draw(&Rectangle::new(
+                    [(x0, y - 2), (x0 + 18, y + 2)],
+                    value_colour(f64::from(k) / 100.0).filled(),
+                ))
+                .map_err(err)?;
+        }
+        let _ = w;
+        legend.draw(&Text::new("high", (x0 + 24, top - 6), font(14))).map_err(err)?;
+        legend.draw(&Text::new("low", (x0 + 24, bottom - 6), font(14))).map_err(err)?;
+        legend.draw(&Text::new("feature", (x0 - 6, top - 46), font(14))).map_err(err)?;
+        legend.draw(&Text::new("value", (x0 - 6, top - 28), font(14))).map_err(err)?;
+        Ok(())
+    }
+}
+
+/// Vertical offsets for a beeswarm row: points in the same x bin are spread alternately up and
+/// down, within +-0.4 of the row.
+fn swarm(xs: &[f64], lo: f64, span: f64) -> Vec<f64> {
+    const BINS: f64 = 90.0;
+    let mut count = std::collections::HashMap::<i64, usize>::new();
+    xs.iter()
+        .map(|x| {
+            let bin = ((x - lo) / span * BINS).floor() as i64;
+            let k = count.entry(bin).or_insert(0);
+            let level = (*k).div_ceil(2) as f64;
+            let sign = if *k % 2 == 1 { -1.0 } else { 1.0 };
+            *k += 1;
+            (sign * level * 0.035).clamp(-0.4, 0.4)
+        })
+        .collect()
+}
+
+/// A force (waterfall) plot of one decision: from the base value, each feature's push, to the
+/// output.
+pub struct Force<'a> {
+    /// Names.
+    pub names: Names<'a>,
+    /// Method name.
+    pub method: &'a str,
+    /// Quantity label.
+    pub quantity: String,
+    /// Step number.
+    pub step: usize,
+    /// Action taken.
+    pub action: usize,
+    /// Feature values.
+    pub state: Vec<f64>,
+    /// Base value.
+    pub base: f64,
+    /// Attributions.
+    pub phi: Vec<f64>,
+    /// The output.
+    pub value: f64,
+}
+
+impl Figure for Force<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1200, 260 + 70 * self.phi.len() as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        root.fill(&WHITE).map_err(err)?;
+        let action = self.names.actions.get(self.action).copied().unwrap_or("?");
+        let title = format!(
+            "{} step {}: the policy chose {action} ({} attributions)",
+            self.names.env, self.step, self.method
+        );
+        let root_t = root.titled(&title, font(24)).map_err(err)?;
+        let (plot, foot) = root_t.split_vertically(root_t.dim_in_pixel().1 - 50);
+        let mut order: Vec<usize> = (0..self.phi.len()).collect();
+        order.sort_by(|a, b| self.phi[*b].abs().total_cmp(&self.phi[*a].abs()).then(a.cmp(b)));
+        // Rows: each feature in order, starting at the base value.
+        let mut cum = self.base;
+        let mut bars = Vec::new();
+        for &i in &order {
+            bars.push((i, cum, cum + self.phi[i]));
+            cum += self.phi[i];
+        }
+        let lo =
+            bars.iter().flat_map(|b| [b.1, b.2]).chain([self.base, self.value]).fold(f64::INFINITY, f64::min);
+        let hi = bars
+            .iter()
+            .flat_map(|b| [b.1, b.2])
+            .chain([self.base, self.value])
+            .fold(f64::NEG_INFINITY, f64::max);
+        let n = bars.len() as f64;
+        let x = padded(lo, hi);
+        let mut chart = ChartBuilder::on(&plot)
+            .margin(20)
+            .margin_left(300)
+            .margin_top(40)
+            .x_label_area_size(55)
+            .build_cartesian_2d(x.clone(), (n - 0.5)..-0.5)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(245, 245, 245))
+            .disable_y_mesh()
+            .disable_y_axis()
+            .x_desc(self.quantity.clone())
+            .label_style(font(14))
+            .axis_desc_style(font(15))
+            .draw()
+            .map_err(err)?;
+        for (value, label, colour) in [
+            (self.base, format!("base value {:.3}", self.base), GREY),
+            (self.value, format!("output {:.3}", self.value), BLACK),
+        ] {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(value, -0.5), (value, n - 0.5)],
+                    colour.stroke_width(2),
+                )))
+                .map_err(err)?;
+            let (px, py) = chart.backend_coord(&(value, -0.5));
+            let style = font(15).pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Center,
+                plotters::style::text_anchor::VPos::Bottom,
+            ));
+            let dy = if label.starts_with("base") { 22 } else { 4 };
+            root.draw(&Text::new(label, (px, py - dy), style)).map_err(err)?;
+        }
+        for (row, &(i, from, to)) in bars.iter().enumerate() {
+            let y = row as f64;
+            let colour = if to >= from { RED } else { BLUE };
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(from, y - 0.3), (to, y + 0.3)],
+                    colour.filled(),
+                )))
+                .map_err(err)?;
+            let (px, py) = chart.backend_coord(&(from.max(to), y));
+            root.draw(&Text::new(format!("{:+.3}", self.phi[i]), (px + 6, py - 8), font(14).color(&colour)))
+                .map_err(err)?;
+        }
+        let labels: Vec<String> = bars
+            .iter()
+            .map(|(i, _, _)| format!("{} = {:.3}", self.names.features[*i], self.state[*i]))
+            .collect();
+        row_labels(root, &chart, x.start, &labels)?;
+        let legend = match self.names.actions {
+            [a, b] => format!("red: pushes towards {b}; blue: pushes towards {a}"),
+            _ => "red: raises the chosen action's output; blue: lowers it".to_string(),
+        };
+        foot.draw(&Text::new(legend, (300, 10), font(16))).map_err(err)?;
+        Ok(())
+    }
+}
+
+/// One feature over the episode: its attribution (top) and its value (bottom) at every step.
+pub struct Trajectory<'a> {
+    /// Names.
+    pub names: Names<'a>,
+    /// Feature index.
+    pub feature: usize,
+    /// Quantity label.
+    pub quantity: String,
+    /// `(method, phi per step)`.
+    pub phi: Vec<(&'a str, Vec<f64>)>,
+    /// Value per step.
+    pub values: Vec<f64>,
+    /// Action per step.
+    pub actions: Vec<usize>,
+}
+
+impl Figure for Trajectory<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1200, 760)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        root.fill(&WHITE).map_err(err)?;
+        let name = self.names.features[self.feature];
+        let title = format!("{}: {name} over the explained episode", self.names.env);
+        let root_t = root.titled(&title, font(24)).map_err(err)?;
+        let (top, bottom) = root_t.split_vertically(400);
+        let steps = self.values.len().max(1) as f64;
+        let all: Vec<f64> = self.phi.iter().flat_map(|p| p.1.iter().copied()).collect();
+        let lo = all.iter().copied().fold(0.0, f64::min);
+        let hi = all.iter().copied().fold(0.0, f64::max);
+        let mut chart = ChartBuilder::on(&top)
+            .margin(15)
+            .margin_right(30)
+            .x_label_area_size(45)
+            .y_label_area_size(80)
+            .caption(format!("attribution of {name} to {}", self.quantity), font(17))
+            .build_cartesian_2d(0.0..steps, padded(lo, hi))
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(245, 245, 245))
+            .x_desc("step")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_desc("phi")
+            .label_style(font(13))
+            .axis_desc_style(font(15))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(0.0, 0.0), (steps, 0.0)],
+                GREY.stroke_width(1),
+            )))
+            .map_err(err)?;
+        for (k, (method, phi)) in self.phi.iter().enumerate() {
+            let colour = if k == 0 { RED } else { BLACK };
+            let width = if k == 0 { 3 } else { 1 };
+            chart
+                .draw_series(LineSeries::new(
+                    phi.iter().enumerate().map(|(s, v)| (s as f64, *v)),
+                    colour.stroke_width(width),
+                ))
+                .map_err(err)?
+                .label(*method)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(width))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.9))
+            .border_style(GREY)
+            .label_font(font(14))
+            .draw()
+            .map_err(err)?;
+
+        let lo = self.values.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = self.values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let mut chart = ChartBuilder::on(&bottom)
+            .margin(15)
+            .margin_right(30)
+            .x_label_area_size(45)
+            .y_label_area_size(80)
+            .caption(format!("value of {name} (dots: action taken)"), font(17))
+            .build_cartesian_2d(0.0..steps, padded(lo, hi))
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(245, 245, 245))
+            .x_desc("step")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_desc(name)
+            .label_style(font(13))
+            .axis_desc_style(font(15))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                self.values.iter().enumerate().map(|(s, v)| (s as f64, *v)),
+                BLACK.stroke_width(2),
+            ))
+            .map_err(err)?;
+        for (a, colour) in [(0usize, BLUE), (1usize, RED)] {
+            let Some(action) = self.names.actions.get(a) else { continue };
+            if self.names.actions.len() != 2 {
+                break;
+            }
+            chart
+                .draw_series(
+                    self.values
+                        .iter()
+                        .zip(&self.actions)
+                        .enumerate()
+                        .filter(|(_, (_, act))| **act == a)
+                        .map(|(s, (v, _))| Circle::new((s as f64, *v), 2, colour.filled())),
+                )
+                .map_err(err)?
+                .label(*action)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+        }
+        if self.names.actions.len() == 2 {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.9))
+                .border_style(GREY)
+                .label_font(font(14))
+                .draw()
+                .map_err(err)?;
+        }
+        Ok(())
+    }
+}
+
+/// Baseline sensitivity: mean |phi| per feature under each reference, and the pairwise
+/// agreement of their rankings.
+pub struct Baselines<'a> {
+    /// Names.
+    pub names: Names<'a>,
+    /// The demo.
+    pub demo: &'a Demo,
+}
+
+impl Figure for Baselines<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1500, 620)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        root.fill(&WHITE).map_err(err)?;
+        let title = format!(
+            "{}: DeepSHAP against four references (chosen action's output, {} steps)",
+            self.names.env,
+            self.demo.steps.len()
+        );
+        let root_t = root.titled(&title, font(24)).map_err(err)?;
+        let (left, right) = root_t.split_horizontally(820);
+        let f = self.names.features.len();
+        let k = BASELINES.len();
+        let colours =
+            [RGBColor(90, 90, 90), RGBColor(240, 160, 30), RGBColor(20, 130, 230), RGBColor(230, 35, 80)];
+        let max = self.demo.baseline_importance.iter().flatten().copied().fold(0.0, f64::max).max(1e-9);
+        let mut chart = ChartBuilder::on(&left)
+            .margin(20)
+            .margin_left(220)
+            .x_label_area_size(55)
+            .caption("mean |attribution| per feature, by reference", font(18))
+            .build_cartesian_2d(0.0..max * 1.2, (f as f64 - 0.5)..-0.5)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(245, 245, 245))
+            .disable_y_mesh()
+            .disable_y_axis()
+            .x_desc("mean |phi|")
+            .label_style(font(14))
+            .axis_desc_style(font(15))
+            .draw()
+            .map_err(err)?;
+        let h = 0.8 / k as f64;
+        for (b, imp) in self.demo.baseline_importance.iter().enumerate() {
+            let colour = colours[b % colours.len()];
+            chart
+                .draw_series(imp.iter().enumerate().map(|(i, v)| {
+                    let y0 = i as f64 - 0.4 + b as f64 * h;
+                    Rectangle::new([(0.0, y0 + 0.02), (*v, y0 + h - 0.02)], colour.filled())
+                }))
+                .map_err(err)?
+                .label(BASELINES[b])
+                .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.9))
+            .border_style(GREY)
+            .label_font(font(14))
+            .draw()
+            .map_err(err)?;
+        let labels: Vec<String> = self.names.features.iter().map(|s| s.to_string()).collect();
+        row_labels(root, &chart, 0.0, &labels)?;
+
+        // Agreement matrix: Kendall tau (colour and first line) and top-1 agreement.
+        let (w, _) = right.dim_in_pixel();
+        let cell = ((w as i32 - 200) / k as i32).min(150);
+        let (x0, y0) = (150i32, 90i32);
+        right
+            .draw(&Text::new("ranking agreement (Kendall tau-b; top-1 agreement)", (20, 20), font(18)))
+            .map_err(err)?;
+        let tau = |a: usize, b: usize| -> (f64, f64) {
+            if a == b {
+                return (1.0, 1.0);
+            }
+            self.demo
+                .agreement
+                .iter()
+                .find(|g| {
+                    (g.a == BASELINES[a] && g.b == BASELINES[b])
+                        || (g.a == BASELINES[b] && g.b == BASELINES[a])
+                })
+                .map_or((f64::NAN, f64::NAN), |g| (g.kendall_tau, g.top1))
+        };
+        let centred = |size: u32| {
+            font(size).pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Center,
+                plotters::style::text_anchor::VPos::Center,
+            ))
+        };
+        let short = ["zero", "mean", "ring", "reservoir"];
+        for (a, label) in short.iter().enumerate().take(k) {
+            right
+                .draw(&Text::new(
+                    *label,
+                    (x0 - 10, y0 + cell * a as i32 + cell / 2),
+                    font(15).pos(plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Right,
+                        plotters::style::text_anchor::VPos::Center,
+                    )),
+                ))
+                .map_err(err)?;
+            right
+                .draw(&Text::new(*label, (x0 + cell * a as i32 + cell / 2, y0 - 14), centred(15)))
+                .map_err(err)?;
+            for b in 0..k {
+                let (t, top1) = tau(a, b);
+                let shade = ((1.0 - t.clamp(-1.0, 1.0)) / 2.0 * 200.0) as u8;
+                let colour = RGBColor(255 - shade / 3, 255 - shade, 255 - shade);
+                let (cx, cy) = (x0 + cell * b as i32, y0 + cell * a as i32);
+                right
+                    .draw(&Rectangle::new([(cx, cy), (cx + cell, cy + cell)], colour.filled()))
+                    .map_err(err)?;
+                right
+                    .draw(&Rectangle::new([(cx, cy), (cx + cell, cy + cell)], GREY.stroke_width(1)))
+                    .map_err(err)?;
+                right
+                    .draw(&Text::new(format!("{t:.2}"), (cx + cell / 2, cy + cell / 2 - 10), centred(17)))
+                    .map_err(err)?;
+                right
+                    .draw(&Text::new(
+                        format!("{:.0}%", top1 * 100.0),
+                        (cx + cell / 2, cy + cell / 2 + 14),
+                        centred(14),
+                    ))
+                    .map_err(err)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Writes every plot of `demo` to `dir`; returns the files written.
+pub fn write_all(demo: &Demo, names: Names<'_>, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+    let f = names.features.len();
+    let outputs = demo.steps.first().map_or(0, |s| s.outputs.len());
+    let decision = Decision::for_outputs(outputs);
+    let quantity = decision.label(names.actions);
+    let deep: Vec<(f64, Vec<f64>, f64)> =
+        demo.steps.iter().map(|s| decision.of(&s.deep, s.action, f)).collect();
+    let exact: Vec<(f64, Vec<f64>, f64)> =
+        demo.steps.iter().map(|s| decision.of(&s.exact, s.action, f)).collect();
+    let values: Vec<Vec<f64>> =
+        demo.steps.iter().map(|s| s.state.iter().map(|v| f64::from(*v)).collect()).collect();
+    let mut files = Vec::new();
+    files.extend(save(
+        &Summary {
+            names,
+            method: "DeepSHAP",
+            quantity: quantity.clone(),
+            phi: deep.iter().map(|d| d.1.clone()).collect(),
+            values: values.clone(),
+        },
+        dir,
+        "summary",
+    )?);
+    for step in force_steps(&deep) {
+        let s = &demo.steps[step];
+        let (base, phi, value) = deep[step].clone();
+        files.extend(save(
+            &Force {
+                names,
+                method: "DeepSHAP",
+                quantity: quantity.clone(),
+                step: s.step,
+                action: s.action,
+                state: values[step].clone(),
+                base,
+                phi,
+                value,
+            },
+            dir,
+            &format!("force_step{:03}", s.step),
+        )?);
+    }
+    for i in 0..f {
+        files.extend(save(
+            &Trajectory {
+                names,
+                feature: i,
+                quantity: quantity.clone(),
+                phi: vec![
+                    ("DeepSHAP", deep.iter().map(|d| d.1[i]).collect()),
+                    ("exact Shapley", exact.iter().map(|d| d.1[i]).collect()),
+                ],
+                values: values.iter().map(|v| v[i]).collect(),
+                actions: demo.steps.iter().map(|s| s.action).collect(),
+            },
+            dir,
+            &format!("trajectory_{}", names.features[i]),
+        )?);
+    }
+    files.extend(save(&Baselines { names, demo }, dir, "baselines")?);
+    Ok(files)
+}
+
+/// The steps shown as force plots: the first, the most confident each way, and the last.
+pub fn force_steps(deep: &[(f64, Vec<f64>, f64)]) -> Vec<usize> {
+    if deep.is_empty() {
+        return Vec::new();
+    }
+    let by = |better: fn(f64, f64) -> bool| {
+        let mut best = 0;
+        for (i, d) in deep.iter().enumerate() {
+            if better(d.2, deep[best].2) {
+                best = i;
+            }
+        }
+        best
+    };
+    let mut steps = vec![0, by(|a, b| a > b), by(|a, b| a < b), deep.len() - 1];
+    steps.sort_unstable();
+    steps.dedup();
+    steps
+}
