@@ -3,8 +3,10 @@
 pub mod bench;
 pub mod convert;
 pub mod decode;
+pub mod demo;
 pub mod explain_mlp;
 pub mod explain_trees;
 pub mod firmware;
 pub mod predict;
 pub mod replay;
+pub mod train;
