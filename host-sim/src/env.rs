@@ -11,6 +11,8 @@
 //! The firmware cannot call a C library; it runs `CartPole<LibmTrig>`, whose divergence from
 //! this one is measured in `tests/tests/env_cartpole.rs`.
 
+pub mod lunarlander;
+
 use crate::error::{Error, Result};
 use embex_core::env::Trig;
 use embex_core::env::cartpole::CartPole;
@@ -40,7 +42,7 @@ pub type GymCartPole = CartPole<LibcTrig>;
 pub enum EnvId {
     /// `CartPole-v1`.
     CartPoleV1,
-    /// `LunarLander-v3` (not implemented yet).
+    /// `LunarLander-v3` (discrete actions).
     LunarLanderV3,
 }
 

@@ -366,8 +366,8 @@ fn bad_inputs_are_one_line_errors_and_write_nothing() {
     assert!(e.contains("line 3") && e.contains("out of range"), "{e}");
     let e = case("cartpole-v1", "1\n2\n");
     assert!(e.contains("line 2") && e.contains("out of range"), "{e}");
-    let e = case("lunarlander-v3", "0\n");
-    assert!(e.contains("not implemented yet"), "{e}");
+    let e = case("lunarlander-v3", "0\n2\n4\n");
+    assert!(e.contains("line 3") && e.contains("out of range") && e.contains("0 to 3"), "{e}");
     let e = case("mountaincar-v0", "0\n");
     assert!(e.contains("unknown environment") && e.contains("cartpole-v1"), "{e}");
     let missing = ReplayArgs {

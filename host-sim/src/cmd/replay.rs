@@ -1,6 +1,7 @@
 //! `embex replay`: run a seeded episode open loop from a file of actions and write its trace.
 //!
-//! The actions file holds one integer action per line (CartPole: 0 push left, 1 push right).
+//! The actions file holds one integer action per line (CartPole: 0 push left, 1 push right;
+//! LunarLander: 0 no-op, 1 fire left, 2 main engine, 3 fire right).
 //! The whole file is checked before anything runs; a bad line is an error naming the file and
 //! the line, and nothing is written.
 //!
@@ -16,10 +17,11 @@
 //!
 //! Numbers are written as Python's `repr(float(v))` writes them (shortest round-trip digits,
 //! Python's exponent rules): observations are the f32 values widened to f64, so they read back
-//! to the exact f32; rewards are `1.0` or `0.0`. `tools/gym_traces.py` writes Gymnasium's
-//! traces the same way, so a trace that agrees with Gymnasium is byte-identical to its file
+//! to the exact f32; rewards are the f64 reward (CartPole `1.0` or `0.0`). `tools/gym_traces.py`
+//! and `tools/lunar_traces.py` write Gymnasium's traces the same way, so a trace that agrees with Gymnasium is byte-identical to its file
 //! (`cmp` or `diff` compares them).
 
+use crate::env::lunarlander::{LunarLander, Thrust};
 use crate::env::{EnvId, LibcTrig};
 use crate::error::{Error, Result};
 use crate::table::write_atomic;
@@ -41,7 +43,7 @@ pub enum TrigChoice {
 /// Arguments of `embex replay`.
 #[derive(Debug, Clone, Args)]
 pub struct ReplayArgs {
-    /// Environment: cartpole-v1 (lunarlander-v3 is not implemented yet).
+    /// Environment: cartpole-v1 or lunarlander-v3.
     #[arg(long)]
     pub env: String,
     /// Seed of the reset, as Gymnasium's `reset(seed=N)` (a non-negative integer below 2^128).
@@ -53,7 +55,7 @@ pub struct ReplayArgs {
     /// Output CSV: step,action,reward,terminated,truncated,obs_0,...
     #[arg(long)]
     pub out: PathBuf,
-    /// Trigonometry of the dynamics.
+    /// Trigonometry of CartPole's dynamics (LunarLander always uses the C library's, as Gymnasium).
     #[arg(long, value_enum, default_value_t = TrigChoice::Libc)]
     pub trig: TrigChoice,
 }
@@ -198,7 +200,9 @@ pub fn trace(args: &ReplayArgs) -> Result<Replay> {
             })
         }
         EnvId::LunarLanderV3 => {
-            Err(Error::usage("--env lunarlander-v3: not implemented yet (only cartpole-v1 can be replayed)"))
+            let actions = read_actions(&args.actions, Thrust::try_from)?;
+            let mut env = LunarLander::new(args.seed);
+            Ok(replay(&mut env, &actions, Thrust::index))
         }
     }
 }
