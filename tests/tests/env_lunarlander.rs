@@ -9,7 +9,7 @@
 //! - flight: every step is identical to the bit (observation, reward, flags) until the first
 //!   leg touches the ground, in all 12 episodes: the hover episode is identical for all 1000
 //!   steps, truncation included, and 3 of the 6 heuristic landings are identical to the end;
-//! - after ground contact the contact solvers differ in the last bits (first difference 1 to 7
+//! - after ground contact the contact solvers differ in the last bits (first difference 1 to 11
 //!   steps after the first contact, about 1e-7 at first). Largest |obs difference| on the
 //!   continuous components (obs_0..obs_5) over whole episodes of equal length: 3.1e-5 (random
 //!   seed 1, in its last, crashing, step); largest |return difference|: 6.8e-4;
@@ -143,7 +143,7 @@ fn flight_is_identical_to_the_bit_until_a_leg_touches_the_ground() {
     let mut identical_episodes = 0;
     for (name, _, expected, got) in episodes() {
         let contact = expected.iter().position(|r| r.obs[6] == 1.0 || r.obs[7] == 1.0);
-        // Measured: the first difference comes 1 to 7 steps after the first contact, so the rows up
+        // Measured: the first difference comes 1 to 11 steps after the first contact, so the rows up
         // to and including the first contact row are identical.
         let upto = contact.map_or(expected.len(), |c| c + 1);
         for (e, g) in expected[..upto].iter().zip(&got[..upto]) {

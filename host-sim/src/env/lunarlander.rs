@@ -22,6 +22,13 @@
 //!   3.1e-5 in an observation and 6.8e-4 in the return, except one long landing that falls
 //!   asleep one step early (709 instead of 710 steps, return 0.24 lower).
 //!
+//! The pure-Rust alternative, `box2d-rs` 0.0.4 (a port of Box2D 2.4.1), was measured with the
+//! same environment code on the same fixtures: no reset observation matches (up to 2.4e-4 off
+//! after the reset's single step: 2.4 rewrote the revolute joint's limit and motor), the
+//! largest observation difference is 8e-3 within 60 steps and 2.8 over whole episodes, 4 of
+//! the 6 heuristic landings never come to rest within Gymnasium's actions, and returns differ
+//! by up to 306. Hence the 2.3 bindings.
+//!
 //! One pybox2d detail matters: `revoluteJointDef(bodyA=, bodyB=)` sets `referenceAngle` to the
 //! bodies' angle difference, so the legs' joint limits are relative to their initial ±0.05 rad.
 //!
