@@ -350,8 +350,7 @@ impl<'a> Layer<'a> {
     }
 
     /// One tile of `TILE_ROWS` rows by `C` inputs starting at `i0`, summed over `units`,
-    /// written to `out`; returns `C`. The four accumulators are separate locals so the compiler
-    /// keeps them in registers.
+    /// written to `out`; returns `C`.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn tile<const C: usize>(
@@ -364,8 +363,6 @@ impl<'a> Layer<'a> {
         r0: usize,
         out: &mut [f32],
     ) -> usize {
-        let [g0, g1, g2, g3] = *g_rows;
-        let (mut a0, mut a1, mut a2, mut a3) = ([0f32; C], [0f32; C], [0f32; C], [0f32; C]);
         let all = match units {
             Units::Active(_) => 0..0,
             Units::All(n) => 0..*n,
@@ -374,21 +371,30 @@ impl<'a> Layer<'a> {
             Units::Active(list) => list.iter(),
             Units::All(_) => [].iter(),
         };
-        for u in listed.map(|&u| usize::from(u)).chain(all) {
-            let start = u * self.inputs + i0;
-            let Some(Ok(w)) = self.weights.get(start..start + C).map(<&[f32; C]>::try_from) else { continue };
-            let (x0, x1, x2, x3) = (at(g0, u), at(g1, u), at(g2, u), at(g3, u));
-            axpy(&mut a0, x0, w);
-            axpy(&mut a1, x1, w);
-            axpy(&mut a2, x2, w);
-            axpy(&mut a3, x3, w);
+        // One accumulator local per row, so the compiler keeps each in registers.
+        macro_rules! body {
+            ($($g:ident $a:ident),*) => {{
+                let [$($g),*] = *g_rows;
+                $(let mut $a = [0f32; C];)*
+                for u in listed.map(|&u| usize::from(u)).chain(all) {
+                    let start = u * self.inputs + i0;
+                    let Some(Ok(w)) = self.weights.get(start..start + C).map(<&[f32; C]>::try_from) else {
+                        continue;
+                    };
+                    $(axpy(&mut $a, at($g, u), w);)*
+                }
+                for (r, acc) in [$($a),*].iter().enumerate().take(nr) {
+                    let start = (r0 + r) * stride + i0;
+                    if let Some(dst) = out.get_mut(start..start + C) {
+                        crate::slices::copy(dst, acc);
+                    }
+                }
+            }};
         }
-        for (r, acc) in [a0, a1, a2, a3].iter().enumerate().take(nr) {
-            let start = (r0 + r) * stride + i0;
-            if let Some(dst) = out.get_mut(start..start + C) {
-                crate::slices::copy(dst, acc);
-            }
-        }
+        #[cfg(target_arch = "arm")]
+        body!(g0 a0, g1 a1, g2 a2, g3 a3);
+        #[cfg(not(target_arch = "arm"))]
+        body!(g0 a0, g1 a1, g2 a2, g3 a3, g4 a4, g5 a5, g6 a6, g7 a7);
         C
     }
 }
@@ -418,8 +424,12 @@ fn axpy<const C: usize>(a: &mut [f32; C], g: f32, w: &[f32; C]) {
     }
 }
 
-/// Gradient rows per tile of the backward product.
+/// Gradient rows per tile of the backward product (the Cortex-M4F's registers hold four).
+#[cfg(target_arch = "arm")]
 pub const TILE_ROWS: usize = 4;
+/// Gradient rows per tile of the backward product (the Cortex-M4F's registers hold four).
+#[cfg(not(target_arch = "arm"))]
+pub const TILE_ROWS: usize = 8;
 /// Inputs per tile of the backward product: a vector register's worth on the host, what the
 /// Cortex-M4F's 32 single-precision registers hold without spilling on the device.
 #[cfg(target_arch = "arm")]
