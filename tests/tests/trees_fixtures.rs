@@ -1,5 +1,6 @@
 //! embex's TreeSHAP and predictions against the libraries' own, on the fixtures written by
-//! `tools/tree_fixtures.py` (xgboost pred_contribs, lightgbm pred_contrib, shap.TreeExplainer).
+//! `tools/tree_fixtures.py` (xgboost pred_contribs, lightgbm pred_contrib, shap.TreeExplainer),
+//! plus `tools/tree_fixtures_old_xgboost.py` (the `xgb17_*` / `xgb21_*` cases from xgboost 1.7 / 2.1).
 
 use embex_host_sim::cmd::{convert, explain_trees, predict};
 use embex_host_sim::import::forest::TreeFormat;
@@ -111,6 +112,11 @@ cases!(
     xgb_forest,
     xgb_categorical,
     xgb_interventional,
+    // Older releases' JSON layouts (tools/tree_fixtures_old_xgboost.py): 1.7 and 2.1.
+    xgb17_binary_missing,
+    xgb17_multiclass,
+    xgb21_binary_missing,
+    xgb21_multiclass,
     lgb_binary_missing,
     lgb_multiclass,
     lgb_categorical,
