@@ -94,7 +94,15 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
         | "rank:map" => (Link::Identity, |m| m),
         other => return Err(Error::file(path, format!("objective '{other}' is not supported"))),
     };
-    let base_str = param.get("base_score").and_then(Value::as_str).unwrap_or("0.5");
+    // Every release writes base_score as a string; a bare JSON number is accepted too. A missing
+    // one is an error: a silent default would shift every margin.
+    let base_owned = match param.get("base_score") {
+        Some(Value::String(s)) => s.clone(),
+        Some(Value::Number(n)) => n.to_string(),
+        Some(other) => return Err(Error::file(path, format!("base_score is {other}, expected a number"))),
+        None => return Err(Error::file(path, "learner_model_param has no base_score")),
+    };
+    let base_str = base_owned.as_str();
     let base_out = parse_base_score(base_str).ok_or_else(|| {
         Error::file(path, format!("base_score '{base_str}' is not a number or list of numbers"))
     })?;
