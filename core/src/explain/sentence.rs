@@ -117,6 +117,58 @@ impl<'a> SentenceTable<'a> {
     }
 }
 
+/// Picks the features a person is shown for one prediction: the strongest attribution by
+/// magnitude always (if any is non-zero), then, strongest first, up to `max - 1` more (`max` at
+/// most [`TOP_K`]) whose magnitude is at least `min_share` times the strongest's, so a
+/// prediction carried by one feature gets one sentence and a close call up to three. Zero and
+/// NaN attributions are never picked. Returns how many were written to `out`.
+pub fn select(attributions: &[f32], max: usize, min_share: f32, out: &mut [Contribution; TOP_K]) -> usize {
+    let mut top = [Contribution { feature: 0, value: 0.0 }; TOP_K];
+    let max = max.min(TOP_K);
+    let n = top_k(attributions, top.get_mut(..max).unwrap_or(&mut []));
+    let strongest = top.first().map_or(0.0, |c| crate::math::abs(c.value));
+    let mut picked = 0;
+    for c in top.iter().take(n) {
+        let m = crate::math::abs(c.value);
+        // NaN ranks last in `top_k` and fails `m > 0`, like zero.
+        if m.is_nan() || m <= 0.0 || (picked > 0 && m < min_share * strongest) {
+            break;
+        }
+        if let Some(slot) = out.get_mut(picked) {
+            *slot = *c;
+            picked += 1;
+        }
+    }
+    picked
+}
+
+impl SentenceTable<'_> {
+    /// Writes the sentences of the features [`select`] picks, strongest first, joined by
+    /// `"; "`, with `{value}` filled from `values`. Returns how many were written.
+    pub fn write_selected<W: Write>(
+        &self,
+        attributions: &[f32],
+        values: &[f32],
+        max: usize,
+        min_share: f32,
+        out: &mut W,
+    ) -> Result<usize, fmt::Error> {
+        let mut picked = [Contribution { feature: 0, value: 0.0 }; TOP_K];
+        let n = select(attributions, max, min_share, &mut picked);
+        let mut written = 0;
+        for c in picked.iter().take(n) {
+            let feature = usize::from(c.feature);
+            let Some(text) = self.sentence(feature, c.value) else { continue };
+            if written > 0 {
+                out.write_str("; ")?;
+            }
+            fill(text, values.get(feature).copied(), out)?;
+            written += 1;
+        }
+        Ok(written)
+    }
+}
+
 /// Writes `v` rounded to three decimals, trailing zeros dropped (`12`, `0.29`, `-0.004`), with
 /// integer formatting only (no float formatting code on the device): rounded half away from
 /// zero; NaN as `nan`, magnitudes past 2^31/1000 as `inf`.
@@ -183,5 +235,40 @@ mod tests {
             write_value(v, &mut s).unwrap();
             assert_eq!(s.as_str(), want, "{v}");
         }
+    }
+
+    static TABLE: [Sentence<'static>; 4] = [
+        Sentence { up: "a up {value}", down: "a down {value}" },
+        Sentence { up: "b up", down: "b down" },
+        Sentence { up: "c up", down: "c down" },
+        Sentence { up: "d up", down: "d down" },
+    ];
+
+    #[test]
+    fn select_keeps_one_to_three_strong_features() {
+        let mut out = [Contribution { feature: 0, value: 0.0 }; TOP_K];
+        // One dominant feature: one sentence.
+        assert_eq!(select(&[0.05, -1.0, 0.1, 0.0], 3, 0.3, &mut out), 1);
+        assert_eq!(out[0].feature, 1);
+        // A close call: three.
+        assert_eq!(select(&[0.5, -0.6, 0.4, 0.1], 3, 0.3, &mut out), 3);
+        assert_eq!([out[0].feature, out[1].feature, out[2].feature], [1, 0, 2]);
+        // `max` caps, zeros and NaN are never picked.
+        assert_eq!(select(&[0.5, -0.6, 0.4], 2, 0.0, &mut out), 2);
+        assert_eq!(select(&[0.0, 0.0], 3, 0.0, &mut out), 0);
+        assert_eq!(select(&[f32::NAN, 0.2], 3, 0.0, &mut out), 1);
+        assert_eq!(out[0].feature, 1);
+        assert_eq!(select(&[0.2, 0.1], 9, 0.0, &mut out), 2);
+    }
+
+    #[test]
+    fn selected_sentences_follow_the_sign() {
+        let t = SentenceTable::new(&TABLE);
+        let mut s: heapless::String<64> = heapless::String::new();
+        assert_eq!(t.write_selected(&[-0.5, 0.45, 0.01, 0.0], &[2.5, 0.0, 0.0, 0.0], 3, 0.3, &mut s), Ok(2));
+        assert_eq!(s.as_str(), "a down 2.5; b up");
+        s.clear();
+        assert_eq!(t.write_selected(&[0.0; 4], &[0.0; 4], 3, 0.3, &mut s), Ok(0));
+        assert_eq!(s.as_str(), "");
     }
 }
