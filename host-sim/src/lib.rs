@@ -14,3 +14,4 @@ pub mod plot;
 pub mod table;
 pub mod task;
 pub mod train;
+pub mod triage;

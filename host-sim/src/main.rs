@@ -36,6 +36,9 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Train a dense policy for an environment (cross-entropy method) and write it (safetensors).
     Train(cmd::train::TrainArgs),
+    /// The seed's search-and-rescue triage: `simulate` missions, `demo` the explained models.
+    #[command(subcommand)]
+    Triage(cmd::triage::TriageCommand),
 }
 
 fn main() -> ExitCode {
@@ -51,6 +54,7 @@ fn main() -> ExitCode {
         Command::Firmware(c) => cmd::firmware::run(c),
         Command::Train(args) => cmd::train::run(args),
         Command::Demo(args) => cmd::demo::run(args),
+        Command::Triage(c) => cmd::triage::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -10,3 +10,4 @@ pub mod firmware;
 pub mod predict;
 pub mod replay;
 pub mod train;
+pub mod triage;
