@@ -2,10 +2,10 @@
 
 Run (from the repository root):
     cargo build -p embex-host-sim
-    target/debug/embex triage simulate --missions 150 --seed 1 --out /tmp/triage-train
-    target/debug/embex triage simulate --missions 60 --seed 2 --out /tmp/triage-test
-    /opt/refvenv/bin/python tools/triage_train.py /tmp/triage-train/missions.csv \
-        /tmp/triage-test/missions.csv models/triage
+    /opt/refvenv/bin/python tools/triage_train.py target/debug/embex models/triage
+
+The script has embex simulate the training set (150 missions, seed 1) and the test set (60
+missions, seed 2) into a temporary directory, so the data are exactly what the simulator writes.
 
 Writes <out>/next_triage/model.json, <out>/knowledge/model.json (Booster.save_model) and
 <out>/meta.json: library versions, parameters, the data sets, and for each label the training
@@ -18,7 +18,9 @@ fixed seed; features are float32 as embex reads them.
 import json
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 
 import numpy as np
 import pandas as pd
@@ -42,6 +44,8 @@ PARAMS = {
     "seed": 0,
 }
 ROUNDS = 40
+TRAIN = {"missions": 150, "seed": 1}
+TEST = {"missions": 60, "seed": 2}
 
 
 def load(path):
@@ -68,9 +72,17 @@ def per_bin(d, p, label):
     return out
 
 
-def main(train_csv, test_csv, out):
-    dtr, xtr = load(train_csv)
-    dte, xte = load(test_csv)
+def simulate(embex, spec, tmp, name):
+    out = os.path.join(tmp, name)
+    subprocess.run([embex, "triage", "simulate", "--missions", str(spec["missions"]),
+                    "--seed", str(spec["seed"]), "--out", out], check=True)
+    return os.path.join(out, "missions.csv")
+
+
+def main(embex, out):
+    with tempfile.TemporaryDirectory() as tmp:
+        dtr, xtr = load(simulate(embex, TRAIN, tmp, "train"))
+        dte, xte = load(simulate(embex, TEST, tmp, "test"))
     meta = {
         "python": platform.python_version(),
         "xgboost": xgb.__version__,
@@ -79,10 +91,8 @@ def main(train_csv, test_csv, out):
         "params": PARAMS,
         "rounds": ROUNDS,
         "features": FEATURES,
-        "train": {"csv": os.path.basename(os.path.dirname(train_csv)), "rows": len(dtr),
-                  "missions": int(dtr["mission"].nunique())},
-        "test": {"csv": os.path.basename(os.path.dirname(test_csv)), "rows": len(dte),
-                 "missions": int(dte["mission"].nunique())},
+        "train": dict(TRAIN, rows=len(dtr), command="embex triage simulate"),
+        "test": dict(TEST, rows=len(dte), command="embex triage simulate"),
         "labels": {},
     }
     for label in LABELS:
@@ -107,4 +117,4 @@ def main(train_csv, test_csv, out):
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:4])
+    main(*sys.argv[1:3])

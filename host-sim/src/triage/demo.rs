@@ -1,8 +1,33 @@
-//! `embex triage demo` (also `embex demo triage`).
+//! `embex triage demo` (also `embex demo triage`): simulate fresh missions, predict both labels
+//! with the shipped XGBoost models, explain predictions with TreeSHAP and one to three
+//! sentences (the core's selector and static table, as the firmware would print them), and
+//! report accuracy and mean confidence per mission-time bin against the majority baseline.
+//!
+//! The models (`models/triage/{next_triage,knowledge}/model.json`, trained by
+//! `tools/triage_train.py` on missions of seed 1) are compiled into the binary, so the demo needs
+//! neither Python nor the repository at run time. The demo's default seed (2) is not the
+//! training seed.
+//!
+//! Writes to `--out`: `log.jsonl` (one line per explained prediction: mission, second, label,
+//! truth, predicted class and probability, the feature values, the [`Record`] and the sentence
+//! line), `accuracy.csv` (`label,bin,rows,accuracy,mean_confidence,majority`),
+//! `summary_<label>.svg` and `force_<label>_m<mission>_t<second>.svg` for the examples printed.
 
-use crate::error::Result;
+use super::features::{self, FEATURES, Row, WIDTH};
+use super::plot;
+use super::sim::Mission;
+use crate::error::{Error, Result};
+use crate::import::forest::TreeModel;
+use crate::import::xgboost;
+use crate::table::write_atomic;
 use clap::Args;
-use std::path::PathBuf;
+use embex_core::explain::triage::{KNOWLEDGE, Label, NEXT_TRIAGE, write_line};
+use embex_core::explain::{Method, Record};
+use embex_core::shap::Attribution;
+use embex_core::trees::Ensemble;
+use embex_core::trees::shap::TreeShap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `embex triage demo`.
 #[derive(Debug, Clone, Args)]
@@ -10,9 +35,275 @@ pub struct DemoArgs {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
+    /// Missions to simulate.
+    #[arg(long, default_value_t = 30)]
+    pub missions: usize,
+    /// Seed of the mission set (the models were trained on seed 1).
+    #[arg(long, default_value_t = 2)]
+    pub seed: u64,
+    /// Explain (and log) every N-th second of each mission; all seconds are predicted.
+    #[arg(long, default_value_t = 10)]
+    pub every: usize,
+}
+
+/// The mission-time bins of the seed's Tables 4.1-4.3: `[lo, hi)` seconds and a name.
+pub const BINS: [(f32, f32, &str); 3] =
+    [(0.0, 150.0, "0-150s"), (150.0, 300.0, "150-300s"), (300.0, 600.0, "300-600s")];
+
+/// The two labels, in the order of [`Models::get`].
+pub const LABELS: [Label; 2] = [NEXT_TRIAGE, KNOWLEDGE];
+
+static NEXT_TRIAGE_JSON: &[u8] = include_bytes!("../../../models/triage/next_triage/model.json");
+static KNOWLEDGE_JSON: &[u8] = include_bytes!("../../../models/triage/knowledge/model.json");
+
+/// The shipped models.
+#[derive(Debug, Clone)]
+pub struct Models {
+    /// Next victim triaged (3 classes).
+    pub next_triage: TreeModel,
+    /// Knowledge condition (3 classes).
+    pub knowledge: TreeModel,
+}
+
+impl Models {
+    /// Parses and validates the models compiled into the binary.
+    pub fn shipped() -> Result<Models> {
+        let load = |name: &str, bytes: &[u8]| -> Result<TreeModel> {
+            let path = Path::new("models/triage").join(name).join("model.json");
+            let m = TreeModel::build(&path, &xgboost::parse(&path, bytes)?)?;
+            if m.features != WIDTH || m.groups != 3 {
+                return Err(Error::file(
+                    &path,
+                    format!("{} features x {} classes, expected {WIDTH} x 3", m.features, m.groups),
+                ));
+            }
+            Ok(m)
+        };
+        Ok(Models {
+            next_triage: load("next_triage", NEXT_TRIAGE_JSON)?,
+            knowledge: load("knowledge", KNOWLEDGE_JSON)?,
+        })
+    }
+
+    /// The model of label `i` of [`LABELS`].
+    pub fn get(&self, i: usize) -> &TreeModel {
+        if i == 0 { &self.next_triage } else { &self.knowledge }
+    }
+}
+
+/// The truth of label `i` of [`LABELS`] for a row.
+pub fn truth(row: &Row, i: usize) -> usize {
+    if i == 0 { row.next_triage } else { row.knowledge }
+}
+
+/// Accuracy and confidence of one label in one bin.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BinStats {
+    /// Rows in the bin.
+    pub rows: usize,
+    /// Rows predicted right.
+    pub correct: usize,
+    /// Sum of the predicted class's probability.
+    pub confidence: f64,
+    /// Rows per true class.
+    pub counts: [usize; 3],
+}
+
+impl BinStats {
+    /// Share predicted right.
+    pub fn accuracy(&self) -> f64 {
+        self.correct as f64 / self.rows.max(1) as f64
+    }
+    /// Mean probability of the predicted class.
+    pub fn mean_confidence(&self) -> f64 {
+        self.confidence / self.rows.max(1) as f64
+    }
+    /// Share of the bin's most frequent true class: the accuracy of the best constant guess.
+    pub fn majority(&self) -> f64 {
+        *self.counts.iter().max().unwrap_or(&0) as f64 / self.rows.max(1) as f64
+    }
+}
+
+/// The bin of a mission second.
+pub fn bin_of(t: f32) -> usize {
+    BINS.iter().position(|&(lo, hi, _)| t >= lo && t < hi).unwrap_or(BINS.len() - 1)
+}
+
+/// Class probabilities and the predicted class (ties to the lower class).
+pub fn predict(m: &Ensemble<'_>, x: &[f32]) -> Result<([f32; 3], usize)> {
+    let mut p = [0.0f32; 3];
+    m.predict(x, &mut p).map_err(Error::usage)?;
+    let class = (0..3).fold(0, |best, c| if p[c] > p[best] { c } else { best });
+    Ok((p, class))
+}
+
+/// Per label and bin statistics over every second of `missions`.
+pub fn evaluate(models: &Models, missions: &[Mission]) -> Result<[[BinStats; 3]; 2]> {
+    let views = [models.next_triage.view()?, models.knowledge.view()?];
+    let mut stats = [[BinStats::default(); 3]; 2];
+    for (i, m) in missions.iter().enumerate() {
+        for row in features::rows(i, m) {
+            let b = bin_of(row.x[0]);
+            for (l, view) in views.iter().enumerate() {
+                let (p, class) = predict(view, &row.x)?;
+                let s = &mut stats[l][b];
+                let y = truth(&row, l);
+                s.rows += 1;
+                s.correct += usize::from(class == y);
+                s.confidence += f64::from(p[class]);
+                s.counts[y] += 1;
+            }
+        }
+    }
+    Ok(stats)
+}
+
+/// One explained prediction.
+#[derive(Debug, Clone)]
+pub struct Explained {
+    /// Class probabilities.
+    pub p: [f32; 3],
+    /// The record: action = predicted class, attributions of that class (margin space).
+    pub record: Record,
+    /// What a person is shown.
+    pub line: String,
+}
+
+/// Predicts, explains with path-dependent TreeSHAP and writes the sentence line.
+pub fn explain(shap: &TreeShap, m: &Ensemble<'_>, label: &Label, step: u32, x: &[f32]) -> Result<Explained> {
+    let (p, class) = predict(m, x)?;
+    let (mut phi, mut base, mut margin) = ([0.0f32; 3 * WIDTH], [0.0f32; 3], [0.0f32; 3]);
+    let mut out = Attribution::new(3, WIDTH, &mut phi, &mut base, &mut margin).map_err(Error::usage)?;
+    shap.explain(m, x, &mut out).map_err(Error::usage)?;
+    let record = Record::new(
+        step,
+        Method::TreeShap,
+        class as u16,
+        out.prediction(),
+        out.base()[class],
+        out.phi(class),
+    )
+    .map_err(Error::usage)?;
+    let mut line = String::new();
+    write_line(label, class, p[class], &record.attributions, x, &mut line).map_err(Error::usage)?;
+    Ok(Explained { p, record, line })
+}
+
+/// Writes `label_value` pairs naming each feature with its value.
+fn feature_labels(x: &[f32]) -> Vec<String> {
+    FEATURES.iter().zip(x).map(|(n, v)| format!("{n} = {}", (v * 1000.0).round() / 1000.0)).collect()
 }
 
 /// Runs the demo.
-pub fn run(_args: &DemoArgs) -> Result<()> {
+pub fn run(args: &DemoArgs) -> Result<()> {
+    if args.missions == 0 || args.every == 0 {
+        return Err(Error::usage("--missions and --every must be at least 1"));
+    }
+    std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, format!("cannot create: {e}")))?;
+    let models = Models::shipped()?;
+    let views = [models.next_triage.view()?, models.knowledge.view()?];
+    let missions = features::missions(args.seed, args.missions);
+    let shap = TreeShap::new();
+
+    // Explanations of every `every`-th second: the log and the summary plots.
+    let mut log = String::new();
+    let mut mean_abs = [[0.0f64; WIDTH]; 2];
+    let mut explained = 0usize;
+    for (i, m) in missions.iter().enumerate() {
+        for row in features::rows(i, m).iter().step_by(args.every) {
+            for (l, label) in LABELS.iter().enumerate() {
+                let e = explain(&shap, &views[l], label, row.x[0] as u32, &row.x)?;
+                for (acc, a) in mean_abs[l].iter_mut().zip(&e.record.attributions) {
+                    *acc += f64::from(a.abs());
+                }
+                let line = serde_json::json!({
+                    "mission": i,
+                    "t": row.x[0],
+                    "label": label.name,
+                    "truth": label.classes[truth(row, l)],
+                    "predicted": label.classes[usize::from(e.record.action)],
+                    "p": e.p,
+                    "x": row.x,
+                    "record": e.record,
+                    "sentence": e.line,
+                });
+                let _ = writeln!(log, "{line}");
+            }
+            explained += 1;
+        }
+    }
+    write_atomic(&args.out.join("log.jsonl"), log.as_bytes())?;
+    for (l, label) in LABELS.iter().enumerate() {
+        let means: Vec<f32> = mean_abs[l].iter().map(|s| (s / explained.max(1) as f64) as f32).collect();
+        let svg = plot::summary(
+            &format!("{}: mean |TreeSHAP| over {explained} predictions", label.name),
+            &FEATURES,
+            &means,
+        );
+        write_atomic(&args.out.join(format!("summary_{}.svg", label.name)), svg.as_bytes())?;
+        let mut order: Vec<usize> = (0..WIDTH).collect();
+        order.sort_by(|&a, &b| means[b].total_cmp(&means[a]));
+        let top: Vec<String> =
+            order.iter().take(3).map(|&f| format!("{} ({:.3})", FEATURES[f], means[f])).collect();
+        let head = if l == 0 { "top features".to_string() } else { format!("top features ({})", label.name) };
+        println!("{head}: {}", top.join(", "));
+    }
+
+    // Examples: one mission per condition, one second per bin.
+    println!("examples:");
+    for (b, &(lo, hi, _)) in BINS.iter().enumerate() {
+        let mi = b % missions.len();
+        let t = ((lo + hi) / 2.0) as usize;
+        let rows = features::rows(mi, &missions[mi]);
+        let row = &rows[t.min(rows.len() - 1)];
+        for (l, label) in LABELS.iter().enumerate() {
+            let e = explain(&shap, &views[l], label, t as u32, &row.x)?;
+            println!("  mission {mi} t={t}s (truth {}): {}", label.classes[truth(row, l)], e.line);
+            let title = format!(
+                "{} {} p={:.2}, mission {mi}, t={t} s",
+                label.name,
+                label.classes[usize::from(e.record.action)],
+                e.p[usize::from(e.record.action)]
+            );
+            let svg =
+                plot::force(&title, &feature_labels(&row.x), &e.record.attributions, e.record.base_value, 8);
+            write_atomic(&args.out.join(format!("force_{}_m{mi}_t{t}.svg", label.name)), svg.as_bytes())?;
+        }
+    }
+
+    let stats = evaluate(&models, &missions)?;
+    let mut csv = String::from("label,bin,rows,accuracy,mean_confidence,majority\n");
+    for (l, label) in LABELS.iter().enumerate() {
+        for (b, &(_, _, name)) in BINS.iter().enumerate() {
+            let s = &stats[l][b];
+            println!(
+                "accuracy {} {name}: {:.1}% (majority {:.1}%) mean confidence {:.2}",
+                label.name,
+                100.0 * s.accuracy(),
+                100.0 * s.majority(),
+                s.mean_confidence()
+            );
+            let _ = writeln!(
+                csv,
+                "{},{name},{},{:.4},{:.4},{:.4}",
+                label.name,
+                s.rows,
+                s.accuracy(),
+                s.mean_confidence(),
+                s.majority()
+            );
+        }
+    }
+    write_atomic(&args.out.join("accuracy.csv"), csv.as_bytes())?;
+    let points: u32 = missions.iter().map(|m| m.points).sum();
+    println!(
+        "mean return: {:.1} over {} episodes (mission points)",
+        points as f64 / missions.len() as f64,
+        missions.len()
+    );
+    eprintln!(
+        "wrote log.jsonl ({explained} seconds x 2 labels), accuracy.csv and plots to {}",
+        args.out.display()
+    );
     Ok(())
 }
