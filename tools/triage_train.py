@@ -13,6 +13,10 @@ and test accuracy overall and per mission-time bin (0-150 s, 150-300 s, 300-600 
 confidence (probability of the predicted class) per bin and the majority baseline per bin
 (share of the test bin's most frequent class). Deterministic: exact tree method, one thread,
 fixed seed; features are float32 as embex reads them.
+
+Also writes the TreeSHAP conformance fixture fixtures/triage/: data.csv (every 900th test row)
+and <label>_contribs.csv with XGBoost's pred_contribs in the `embex explain-trees` layout
+(row,output,base_value,prediction,<features>; margin space).
 """
 
 import json
@@ -72,6 +76,30 @@ def per_bin(d, p, label):
     return out
 
 
+FIXTURE = os.path.join(os.path.dirname(__file__), "..", "fixtures", "triage")
+STRIDE = 900
+
+
+def write_contribs(booster, d, x, label):
+    os.makedirs(FIXTURE, exist_ok=True)
+    rows = x[::STRIDE]
+    d.iloc[::STRIDE][FEATURES].astype(np.float32).to_csv(os.path.join(FIXTURE, "data.csv"), index=False)
+    dm = xgb.DMatrix(rows, feature_names=FEATURES)
+    contribs = booster.predict(dm, pred_contribs=True)  # rows x classes x (features + bias)
+    margin = booster.predict(dm, output_margin=True)
+    with open(os.path.join(FIXTURE, f"{label}_contribs.csv"), "w") as f:
+        f.write("row,output,base_value,prediction," + ",".join(FEATURES) + "\n")
+        for r in range(rows.shape[0]):
+            for g in range(contribs.shape[1]):
+                c = contribs[r, g]
+                vals = ",".join(repr(float(v)) for v in c[:-1])
+                f.write(f"{r},{g},{float(c[-1])!r},{float(margin[r, g])!r},{vals}\n")
+    with open(os.path.join(FIXTURE, "meta.json"), "w") as f:
+        json.dump({"xgboost": xgb.__version__, "numpy": np.__version__, "stride": STRIDE,
+                   "source": "test set of models/triage/meta.json, pred_contribs"}, f, indent=2)
+        f.write("\n")
+
+
 def simulate(embex, spec, tmp, name):
     out = os.path.join(tmp, name)
     subprocess.run([embex, "triage", "simulate", "--missions", str(spec["missions"]),
@@ -111,6 +139,7 @@ def main(embex, out):
         for b, v in meta["labels"][label]["test_bins"].items():
             print(f"accuracy {label} {b}: {100 * v['accuracy']:.1f}% (majority {100 * v['majority']:.1f}%)"
                   f" confidence {v['mean_confidence']:.2f}")
+        write_contribs(booster, dte, xte, label)
     with open(os.path.join(out, "meta.json"), "w") as f:
         json.dump(meta, f, indent=2)
         f.write("\n")

@@ -109,3 +109,93 @@ fn sentence_csv_equals_the_static_table() {
         assert_eq!(row.as_slice(), [name, s.up, s.down]);
     }
 }
+
+#[test]
+fn treeshap_matches_xgboost_pred_contribs() {
+    use embex_core::shap::Attribution;
+    use embex_host_sim::table::Table;
+    use std::path::Path;
+    let dir = Path::new(ROOT).join("fixtures/triage");
+    let data = Table::read(&dir.join("data.csv")).unwrap();
+    assert_eq!(data.names, FEATURES);
+    let models = Models::shipped().unwrap();
+    let shap = TreeShap::new();
+    for (l, label) in LABELS.iter().enumerate() {
+        let want = Table::read(&dir.join(format!("{}_contribs.csv", label.name))).unwrap();
+        let m = models.get(l).view().unwrap();
+        assert_eq!(want.rows(), data.rows() * 3);
+        for r in 0..data.rows() {
+            let (mut phi, mut base, mut pred) = ([0.0f32; 45], [0.0f32; 3], [0.0f32; 3]);
+            let mut out = Attribution::new(3, 15, &mut phi, &mut base, &mut pred).unwrap();
+            shap.explain(&m, data.row(r), &mut out).unwrap();
+            for g in 0..3 {
+                let w = want.row(r * 3 + g);
+                let tol = |v: f32| 2e-5 * (1.0 + v.abs());
+                assert!((out.base()[g] - w[2]).abs() < tol(w[2]), "{} row {r} class {g} base", label.name);
+                assert!(
+                    (out.prediction()[g] - w[3]).abs() < tol(w[3]),
+                    "{} row {r} class {g} margin",
+                    label.name
+                );
+                for (f, (a, b)) in out.phi(g).iter().zip(&w[4..]).enumerate() {
+                    assert!(
+                        (a - b).abs() < tol(*b),
+                        "{} row {r} class {g} {}: {a} vs {b}",
+                        label.name,
+                        FEATURES[f]
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn cli_simulates_and_demos() {
+    use std::process::Command;
+    let dir = tempfile::tempdir().unwrap();
+    let exe = env!("CARGO_BIN_EXE_embex");
+    let out = dir.path().join("sim");
+    let s = Command::new(exe)
+        .args(["triage", "simulate", "--missions", "3", "--seed", "9", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let csv = std::fs::read_to_string(out.join("missions.csv")).unwrap();
+    let header = format!("mission,{},next_triage,knowledge", FEATURES.join(","));
+    assert_eq!(csv.lines().next(), Some(header.as_str()));
+    assert_eq!(csv.lines().count(), 1 + 3 * 600);
+
+    let out = dir.path().join("demo");
+    let d = Command::new(exe)
+        .args(["demo", "triage", "--missions", "3", "--every", "120", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(d.status.success(), "{}", String::from_utf8_lossy(&d.stderr));
+    let text = String::from_utf8(d.stdout).unwrap();
+    for label in ["next_triage", "knowledge"] {
+        for bin in ["0-150s", "150-300s", "300-600s"] {
+            let prefix = format!("accuracy {label} {bin}: ");
+            let line = text
+                .lines()
+                .find(|l| l.starts_with(&prefix))
+                .unwrap_or_else(|| panic!("no {prefix} in {text}"));
+            let rest = &line[prefix.len()..];
+            let (acc, maj) = rest.split_once("% (majority ").unwrap();
+            assert!(
+                acc.parse::<f64>().is_ok() && maj.strip_suffix("%)").unwrap().parse::<f64>().is_ok(),
+                "{line}"
+            );
+        }
+    }
+    assert!(text.contains("next victim: ") && text.contains(" because "), "{text}");
+    let log = std::fs::read_to_string(out.join("log.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 3 * 5 * 2);
+    let first: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    assert_eq!(first["record"]["method"], "TreeShap");
+    for f in ["summary_next_triage.svg", "summary_knowledge.svg", "accuracy.csv"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+}

@@ -26,6 +26,7 @@ use embex_core::explain::{Method, Record};
 use embex_core::shap::Attribution;
 use embex_core::trees::Ensemble;
 use embex_core::trees::shap::TreeShap;
+use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -140,18 +141,35 @@ pub fn predict(m: &Ensemble<'_>, x: &[f32]) -> Result<([f32; 3], usize)> {
 /// Per label and bin statistics over every second of `missions`.
 pub fn evaluate(models: &Models, missions: &[Mission]) -> Result<[[BinStats; 3]; 2]> {
     let views = [models.next_triage.view()?, models.knowledge.view()?];
+    let per_mission: Vec<Result<[[BinStats; 3]; 2]>> = missions
+        .par_iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let mut stats = [[BinStats::default(); 3]; 2];
+            for row in features::rows(i, m) {
+                let b = bin_of(row.x[0]);
+                for (l, view) in views.iter().enumerate() {
+                    let (p, class) = predict(view, &row.x)?;
+                    let s = &mut stats[l][b];
+                    let y = truth(&row, l);
+                    s.rows += 1;
+                    s.correct += usize::from(class == y);
+                    s.confidence += f64::from(p[class]);
+                    s.counts[y] += 1;
+                }
+            }
+            Ok(stats)
+        })
+        .collect();
+    // Summed in mission order, so the result does not depend on the thread count.
     let mut stats = [[BinStats::default(); 3]; 2];
-    for (i, m) in missions.iter().enumerate() {
-        for row in features::rows(i, m) {
-            let b = bin_of(row.x[0]);
-            for (l, view) in views.iter().enumerate() {
-                let (p, class) = predict(view, &row.x)?;
-                let s = &mut stats[l][b];
-                let y = truth(&row, l);
-                s.rows += 1;
-                s.correct += usize::from(class == y);
-                s.confidence += f64::from(p[class]);
-                s.counts[y] += 1;
+    for m in per_mission {
+        for (acc, s) in stats.iter_mut().flatten().zip(m?.iter().flatten()) {
+            acc.rows += s.rows;
+            acc.correct += s.correct;
+            acc.confidence += s.confidence;
+            for (a, c) in acc.counts.iter_mut().zip(s.counts) {
+                *a += c;
             }
         }
     }
@@ -206,10 +224,10 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let shap = TreeShap::new();
 
     // Explanations of every `every`-th second: the log and the summary plots.
-    let mut log = String::new();
-    let mut mean_abs = [[0.0f64; WIDTH]; 2];
-    let mut explained = 0usize;
-    for (i, m) in missions.iter().enumerate() {
+    let explain_mission = |(i, m): (usize, &Mission)| -> Result<(String, [[f64; WIDTH]; 2], usize)> {
+        let mut log = String::new();
+        let mut mean_abs = [[0.0f64; WIDTH]; 2];
+        let mut n = 0;
         for row in features::rows(i, m).iter().step_by(args.every) {
             for (l, label) in LABELS.iter().enumerate() {
                 let e = explain(&shap, &views[l], label, row.x[0] as u32, &row.x)?;
@@ -229,8 +247,21 @@ pub fn run(args: &DemoArgs) -> Result<()> {
                 });
                 let _ = writeln!(log, "{line}");
             }
-            explained += 1;
+            n += 1;
         }
+        Ok((log, mean_abs, n))
+    };
+    let parts: Vec<Result<_>> = missions.par_iter().enumerate().map(explain_mission).collect();
+    let mut log = String::new();
+    let mut mean_abs = [[0.0f64; WIDTH]; 2];
+    let mut explained = 0usize;
+    for part in parts {
+        let (text, sums, n) = part?;
+        log.push_str(&text);
+        for (acc, s) in mean_abs.iter_mut().flatten().zip(sums.iter().flatten()) {
+            *acc += s;
+        }
+        explained += n;
     }
     write_atomic(&args.out.join("log.jsonl"), log.as_bytes())?;
     for (l, label) in LABELS.iter().enumerate() {
@@ -277,11 +308,10 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         for (b, &(_, _, name)) in BINS.iter().enumerate() {
             let s = &stats[l][b];
             println!(
-                "accuracy {} {name}: {:.1}% (majority {:.1}%) mean confidence {:.2}",
+                "accuracy {} {name}: {:.1}% (majority {:.1}%)",
                 label.name,
                 100.0 * s.accuracy(),
-                100.0 * s.majority(),
-                s.mean_confidence()
+                100.0 * s.majority()
             );
             let _ = writeln!(
                 csv,
@@ -293,6 +323,14 @@ pub fn run(args: &DemoArgs) -> Result<()> {
                 s.majority()
             );
         }
+    }
+    for (l, label) in LABELS.iter().enumerate() {
+        let c: Vec<String> = BINS
+            .iter()
+            .enumerate()
+            .map(|(b, (_, _, name))| format!("{name} {:.2}", stats[l][b].mean_confidence()))
+            .collect();
+        println!("mean confidence {}: {}", label.name, c.join(", "));
     }
     write_atomic(&args.out.join("accuracy.csv"), csv.as_bytes())?;
     let points: u32 = missions.iter().map(|m| m.points).sum();
