@@ -191,6 +191,11 @@ pub struct Summary<'a> {
 }
 
 impl Summary<'_> {
+    /// Saves the plot as `<dir>/<stem>.svg` and `<dir>/<stem>.png`; returns the two paths.
+    pub fn save(&self, dir: &Path, stem: &str) -> Result<Vec<std::path::PathBuf>> {
+        save(self, dir, stem)
+    }
+
     fn order(&self) -> Vec<(usize, f64)> {
         let n = self.phi.len().max(1) as f64;
         let mut imp: Vec<(usize, f64)> = (0..self.names.features.len())
@@ -354,6 +359,13 @@ pub struct Force<'a> {
     pub phi: Vec<f64>,
     /// The output.
     pub value: f64,
+}
+
+impl Force<'_> {
+    /// Saves the plot as `<dir>/<stem>.svg` and `<dir>/<stem>.png`; returns the two paths.
+    pub fn save(&self, dir: &Path, stem: &str) -> Result<Vec<std::path::PathBuf>> {
+        save(self, dir, stem)
+    }
 }
 
 impl Figure for Force<'_> {

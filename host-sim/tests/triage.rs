@@ -169,7 +169,7 @@ fn cli_simulates_and_demos() {
 
     let out = dir.path().join("demo");
     let d = Command::new(exe)
-        .args(["demo", "triage", "--missions", "3", "--every", "120", "--out"])
+        .args(["triage", "demo", "--missions", "3", "--every", "120", "--out"])
         .arg(&out)
         .output()
         .unwrap();
@@ -195,7 +195,10 @@ fn cli_simulates_and_demos() {
     assert_eq!(log.lines().count(), 3 * 5 * 2);
     let first: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
     assert_eq!(first["record"]["method"], "TreeShap");
-    for f in ["summary_next_triage.svg", "summary_knowledge.svg", "accuracy.csv"] {
+    for f in ["summary_next_triage.svg", "summary_knowledge.png", "accuracy.csv"] {
         assert!(out.join(f).exists(), "{f}");
     }
+    // `embex demo triage` is the same demo with its defaults.
+    let help = Command::new(exe).args(["demo", "--help"]).output().unwrap();
+    assert!(String::from_utf8(help.stdout).unwrap().contains("triage"));
 }

@@ -36,6 +36,9 @@ pub enum DemoEnv {
     Cartpole,
     /// LunarLander-v3 with a Q-network (needs the LunarLander environment).
     Lunarlander,
+    /// The seed's search-and-rescue triage: `embex triage demo --out DIR` with its defaults
+    /// (the policy and buffer options do not apply).
+    Triage,
 }
 
 /// Reference-buffer admission on the command line.
@@ -79,10 +82,11 @@ pub struct DemoArgs {
     pub threads: Option<usize>,
 }
 
-fn env_id(env: DemoEnv) -> EnvId {
+fn env_id(env: DemoEnv) -> Result<EnvId> {
     match env {
-        DemoEnv::Cartpole => EnvId::CartPoleV1,
-        DemoEnv::Lunarlander => EnvId::LunarLanderV3,
+        DemoEnv::Cartpole => Ok(EnvId::CartPoleV1),
+        DemoEnv::Lunarlander => Ok(EnvId::LunarLanderV3),
+        DemoEnv::Triage => Err(Error::usage("triage is not a control environment")),
     }
 }
 
@@ -93,12 +97,16 @@ fn load_policy(args: &DemoArgs) -> Result<MlpModel> {
         (None, DemoEnv::Lunarlander) => {
             Err(Error::usage("demo lunarlander: no policy is shipped yet; pass --policy FILE (a Q-network)"))
         }
+        (None, DemoEnv::Triage) => Err(Error::usage("demo triage has no policy")),
     }
 }
 
 /// Runs `embex demo`.
 pub fn run(args: &DemoArgs) -> Result<()> {
-    let task = Task::new(env_id(args.env))?;
+    if args.env == DemoEnv::Triage {
+        return crate::triage::demo::run(&crate::triage::demo::DemoArgs::defaults(args.out.clone()));
+    }
+    let task = Task::new(env_id(args.env)?)?;
     let model = load_policy(args)?;
     let pool = crate::cmd::train::thread_pool(args.threads)?;
     std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, format!("cannot create: {e}")))?;

@@ -11,14 +11,15 @@
 //! Writes to `--out`: `log.jsonl` (one line per explained prediction: mission, second, label,
 //! truth, predicted class and probability, the feature values, the [`Record`] and the sentence
 //! line), `accuracy.csv` (`label,bin,rows,accuracy,mean_confidence,majority`),
-//! `summary_<label>.svg` and `force_<label>_m<mission>_t<second>.svg` for the examples printed.
+//! `summary_<label>.{svg,png}` and `force_<label>_m<mission>_t<second>.{svg,png}` for the examples
+//! printed (drawn by [`crate::plot`]).
 
 use super::features::{self, FEATURES, Row, WIDTH};
-use super::plot;
 use super::sim::Mission;
 use crate::error::{Error, Result};
 use crate::import::forest::TreeModel;
 use crate::import::xgboost;
+use crate::plot;
 use crate::table::write_atomic;
 use clap::Args;
 use embex_core::explain::triage::{KNOWLEDGE, Label, NEXT_TRIAGE, write_line};
@@ -30,6 +31,14 @@ use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+/// Missions the demo simulates by default.
+pub const MISSIONS: usize = 30;
+/// The demo's default seed: the recorded test set's (`models/triage/meta.json`), not the
+/// training set's (1).
+pub const SEED: u64 = 2;
+/// By default every 10th second is explained.
+pub const EVERY: usize = 10;
+
 /// Arguments of `embex triage demo`.
 #[derive(Debug, Clone, Args)]
 pub struct DemoArgs {
@@ -37,14 +46,21 @@ pub struct DemoArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Missions to simulate.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = MISSIONS)]
     pub missions: usize,
     /// Seed of the mission set (the models were trained on seed 1).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = SEED)]
     pub seed: u64,
     /// Explain (and log) every N-th second of each mission; all seconds are predicted.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = EVERY)]
     pub every: usize,
+}
+
+impl DemoArgs {
+    /// The defaults of `embex triage demo`, writing to `out`.
+    pub fn defaults(out: PathBuf) -> DemoArgs {
+        DemoArgs { out, missions: MISSIONS, seed: SEED, every: EVERY }
+    }
 }
 
 /// The mission-time bins of the seed's Tables 4.1-4.3: `[lo, hi)` seconds and a name.
@@ -207,9 +223,12 @@ pub fn explain(shap: &TreeShap, m: &Ensemble<'_>, label: &Label, step: u32, x: &
     Ok(Explained { p, record, line })
 }
 
-/// Writes `label_value` pairs naming each feature with its value.
-fn feature_labels(x: &[f32]) -> Vec<String> {
-    FEATURES.iter().zip(x).map(|(n, v)| format!("{n} = {}", (v * 1000.0).round() / 1000.0)).collect()
+/// The explained quantity on the plots' axes.
+const QUANTITY: &str = "margin (log-odds) of the predicted class";
+
+/// What the shared plots call things: the label as the environment, its classes as actions.
+fn names(label: &Label) -> plot::Names<'static> {
+    plot::Names { env: label.name, features: &FEATURES, actions: label.classes }
 }
 
 /// Runs the demo.
@@ -224,16 +243,15 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let shap = TreeShap::new();
 
     // Explanations of every `every`-th second: the log and the summary plots.
-    let explain_mission = |(i, m): (usize, &Mission)| -> Result<(String, [[f64; WIDTH]; 2], usize)> {
+    type Explanations = (String, [Vec<Vec<f64>>; 2], Vec<Vec<f64>>);
+    let explain_mission = |(i, m): (usize, &Mission)| -> Result<Explanations> {
         let mut log = String::new();
-        let mut mean_abs = [[0.0f64; WIDTH]; 2];
-        let mut n = 0;
+        let mut phi: [Vec<Vec<f64>>; 2] = [Vec::new(), Vec::new()];
+        let mut values = Vec::new();
         for row in features::rows(i, m).iter().step_by(args.every) {
             for (l, label) in LABELS.iter().enumerate() {
                 let e = explain(&shap, &views[l], label, row.x[0] as u32, &row.x)?;
-                for (acc, a) in mean_abs[l].iter_mut().zip(&e.record.attributions) {
-                    *acc += f64::from(a.abs());
-                }
+                phi[l].push(e.record.attributions.iter().map(|a| f64::from(*a)).collect());
                 let line = serde_json::json!({
                     "mission": i,
                     "t": row.x[0],
@@ -247,31 +265,36 @@ pub fn run(args: &DemoArgs) -> Result<()> {
                 });
                 let _ = writeln!(log, "{line}");
             }
-            n += 1;
+            values.push(row.x.iter().map(|v| f64::from(*v)).collect());
         }
-        Ok((log, mean_abs, n))
+        Ok((log, phi, values))
     };
-    let parts: Vec<Result<_>> = missions.par_iter().enumerate().map(explain_mission).collect();
+    let parts: Vec<Result<Explanations>> = missions.par_iter().enumerate().map(explain_mission).collect();
     let mut log = String::new();
-    let mut mean_abs = [[0.0f64; WIDTH]; 2];
-    let mut explained = 0usize;
+    let mut phi: [Vec<Vec<f64>>; 2] = [Vec::new(), Vec::new()];
+    let mut values = Vec::new();
     for part in parts {
-        let (text, sums, n) = part?;
+        let (text, p, v) = part?;
         log.push_str(&text);
-        for (acc, s) in mean_abs.iter_mut().flatten().zip(sums.iter().flatten()) {
-            *acc += s;
+        for (all, mine) in phi.iter_mut().zip(p) {
+            all.extend(mine);
         }
-        explained += n;
+        values.extend(v);
     }
+    let explained = values.len();
     write_atomic(&args.out.join("log.jsonl"), log.as_bytes())?;
     for (l, label) in LABELS.iter().enumerate() {
-        let means: Vec<f32> = mean_abs[l].iter().map(|s| (s / explained.max(1) as f64) as f32).collect();
-        let svg = plot::summary(
-            &format!("{}: mean |TreeSHAP| over {explained} predictions", label.name),
-            &FEATURES,
-            &means,
-        );
-        write_atomic(&args.out.join(format!("summary_{}.svg", label.name)), svg.as_bytes())?;
+        let summary = plot::Summary {
+            names: names(label),
+            method: "TreeSHAP",
+            quantity: QUANTITY.to_string(),
+            phi: phi[l].clone(),
+            values: values.clone(),
+        };
+        summary.save(&args.out, &format!("summary_{}", label.name))?;
+        let means: Vec<f64> = (0..WIDTH)
+            .map(|f| phi[l].iter().map(|p| p[f].abs()).sum::<f64>() / explained.max(1) as f64)
+            .collect();
         let mut order: Vec<usize> = (0..WIDTH).collect();
         order.sort_by(|&a, &b| means[b].total_cmp(&means[a]));
         let top: Vec<String> =
@@ -290,15 +313,18 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         for (l, label) in LABELS.iter().enumerate() {
             let e = explain(&shap, &views[l], label, t as u32, &row.x)?;
             println!("  mission {mi} t={t}s (truth {}): {}", label.classes[truth(row, l)], e.line);
-            let title = format!(
-                "{} {} p={:.2}, mission {mi}, t={t} s",
-                label.name,
-                label.classes[usize::from(e.record.action)],
-                e.p[usize::from(e.record.action)]
-            );
-            let svg =
-                plot::force(&title, &feature_labels(&row.x), &e.record.attributions, e.record.base_value, 8);
-            write_atomic(&args.out.join(format!("force_{}_m{mi}_t{t}.svg", label.name)), svg.as_bytes())?;
+            let force = plot::Force {
+                names: names(label),
+                method: "TreeSHAP",
+                quantity: QUANTITY.to_string(),
+                step: t,
+                action: usize::from(e.record.action),
+                state: row.x.iter().map(|v| f64::from(*v)).collect(),
+                base: f64::from(e.record.base_value),
+                phi: e.record.attributions.iter().map(|a| f64::from(*a)).collect(),
+                value: f64::from(e.record.prediction()),
+            };
+            force.save(&args.out, &format!("force_{}_m{mi}_t{t}", label.name))?;
         }
     }
 

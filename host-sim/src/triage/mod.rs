@@ -14,5 +14,4 @@
 pub mod building;
 pub mod demo;
 pub mod features;
-pub mod plot;
 pub mod sim;
