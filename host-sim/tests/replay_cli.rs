@@ -46,8 +46,26 @@ fn replays_a_gymnasium_episode_and_fails_cleanly_on_bad_input() {
     assert!(err.contains("bad.actions: line 3: 'left' is not an integer action"), "{err}");
     assert!(!out.exists());
 
+    // LunarLander has eight observations and four actions: 4 is out of range.
     let (ok, err) =
         embex(&["replay", "--env", "lunarlander-v3", "--seed", "1", "--actions", &actions, "--out", out_s]);
-    assert!(!ok && err.contains("not implemented yet"), "{err}");
+    assert!(ok, "{err}");
+    let header = std::fs::read_to_string(&out).unwrap().lines().next().unwrap().to_string();
+    assert!(header.ends_with("obs_6,obs_7"), "{header}");
+    std::fs::remove_file(&out).unwrap();
+    let four = tmp.path().join("four.actions");
+    std::fs::write(&four, "2\n4\n").unwrap();
+    let (ok, err) = embex(&[
+        "replay",
+        "--env",
+        "lunarlander-v3",
+        "--seed",
+        "1",
+        "--actions",
+        four.to_str().unwrap(),
+        "--out",
+        out_s,
+    ]);
+    assert!(!ok && err.contains("four.actions: line 2"), "{err}");
     assert!(!out.exists());
 }
