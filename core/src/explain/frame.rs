@@ -42,7 +42,8 @@ pub enum FrameError {
     TooShort,
     /// The checksum does not match the body.
     Checksum,
-    /// The checksum matches but the body is not a record.
+    /// The checksum matches but the body is not a record, or not a consistent one (an action
+    /// past the outputs, a top-k that is not that of the attributions).
     Malformed,
 }
 
@@ -99,7 +100,7 @@ pub fn decode(encoded: &[u8], scratch: &mut [u8]) -> Result<(u32, Record), Frame
     }
     let (value, rest): ((u32, Record), &[u8]) =
         postcard::take_from_bytes(payload).map_err(|_| FrameError::Malformed)?;
-    if !rest.is_empty() {
+    if !rest.is_empty() || !value.1.is_consistent() {
         return Err(FrameError::Malformed);
     }
     Ok(value)

@@ -164,6 +164,22 @@ impl Record {
         Ok(Record { step, method, action, outputs, base_value, attributions: attributions_vec, top })
     }
 
+    /// True when the record is one [`Record::new`] builds: the action names an output and `top`
+    /// holds the [`TOP_K`] largest attributions (compared bit for bit, so NaN values count).
+    /// A decoder checks this, since a checksum only proves the bytes are those that were sent.
+    pub fn is_consistent(&self) -> bool {
+        if usize::from(self.action) >= self.outputs.len() {
+            return false;
+        }
+        let mut top = [Contribution { feature: 0, value: 0.0 }; TOP_K];
+        let n = top_k(&self.attributions, &mut top);
+        n == self.top.len()
+            && top
+                .iter()
+                .zip(&self.top)
+                .all(|(a, b)| a.feature == b.feature && a.value.to_bits() == b.value.to_bits())
+    }
+
     /// The explained output's value.
     pub fn prediction(&self) -> f32 {
         self.outputs.get(usize::from(self.action)).copied().unwrap_or(f32::NAN)

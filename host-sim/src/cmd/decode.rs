@@ -34,16 +34,26 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
     eprintln!(
         "{} records, {} damaged frames, {} missing, {} duplicates, {} trailing bytes",
         d.records.len(),
-        d.damaged,
+        d.damaged.len(),
         d.missing.len(),
         d.duplicates.len(),
         d.trailing
     );
-    if d.damaged > 0 || !d.missing.is_empty() || d.trailing > 0 {
+    for f in d.damaged.iter().take(20) {
+        let after = f.after.map_or("the start".to_string(), |s| format!("record {s}"));
+        eprintln!("damaged frame at byte {} ({} bytes, after {after}): {}", f.offset, f.len, f.error);
+    }
+    if !d.is_clean() {
         let shown: Vec<String> = d.missing.iter().take(20).map(u32::to_string).collect();
+        let more = if d.missing.len() > 20 { ", ..." } else { "" };
         return Err(Error::file(
             &args.file,
-            format!("{} damaged frames; missing sequence numbers: [{}]", d.damaged, shown.join(", ")),
+            format!(
+                "{} damaged frames, {} trailing bytes; missing sequence numbers: [{}{more}]",
+                d.damaged.len(),
+                d.trailing,
+                shown.join(", ")
+            ),
         ));
     }
     Ok(())
