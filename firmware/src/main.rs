@@ -26,7 +26,7 @@ use cortex_m_semihosting::debug;
 use critical_section::Mutex;
 use embex_core::background::Admission;
 use embex_core::control::sim::{CartPolePlant, Rig};
-use embex_core::control::{self, Controller, Mode, Phase, StepReport, CARTPOLE_CHECK};
+use embex_core::control::{self, Controller, Mode, Phase, Report, CARTPOLE_CHECK};
 use embex_core::env::cartpole::{ACTION_NAMES, SENTENCES};
 use embex_core::explain::frame;
 use embex_core::explain::sentence::SentenceTable;
@@ -70,6 +70,7 @@ fn insn_since(earlier: u32) -> u32 {
 struct Stats {
     records: u32,
     dropped: u32,
+    faults: u32,
     step_max: u32,
     step_sum: u64,
     deep_max: u32,
@@ -112,8 +113,13 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
 
     for i in 0..check.warmup_episodes {
         rig.replace(CartPolePlant::new(u128::from(check.warmup_seed + i)));
-        match control::run_episode(&mut devices, &mut ctl, Mode::WarmUp, check.max_steps, &mut |_| {}, &mut |_| {}) {
-            Ok(s) => defmt::info!("warm-up episode {=u32}: return {=u32}", i, s.steps),
+        let mut log_fault = |r: &Report<F>| {
+            if let Report::Fault(f) = r {
+                defmt::warn!("warm-up step {=u32}: fault {}, action {=usize}", f.step, f.fault, f.action);
+            }
+        };
+        match control::run_episode(&mut devices, &mut ctl, Mode::WarmUp, check.max_steps, &mut |_| {}, &mut log_fault) {
+            Ok(s) => defmt::info!("warm-up episode {=u32}: return {=u32}, {=u32} faults", i, s.steps, s.faults),
             Err(e) => {
                 defmt::error!("warm-up episode {=u32} failed: {}", i, e);
                 return false;
@@ -147,7 +153,16 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
         }
         marks.set(m);
     };
-    let mut sink = |r: &StepReport<F>| {
+    let mut sink = |r: &Report<F>| {
+        let r = match r {
+            Report::Explained(r) => r,
+            Report::Fault(f) => {
+                // A fault is logged, not framed: frames carry attributions, and there are none.
+                stats.faults += 1;
+                defmt::warn!("step {=u32}: fault {}, action {=usize} (held: {=bool})", f.step, f.fault, f.action, f.held);
+                return;
+            }
+        };
         let mut sentence: heapless::String<160> = heapless::String::new();
         let _ = table.write(&r.deep.attributions, &r.state, 1, &mut sentence);
         let m = marks.get();
@@ -183,11 +198,18 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
         }
     };
     let mean = stats.step_sum / u64::from(stats.steps.max(1));
-    defmt::info!("explained episode: return {=u32}, {=u32} records, {=u32} dropped", summary.steps, stats.records, stats.dropped);
     defmt::info!(
-        "stats records={=u32} dropped={=u32} stack={=u32} insn_per_step={=u64} insn_step_max={=u32} insn_act_deepshap_max={=u32} insn_deepshap_max={=u32} refs={=usize}",
+        "explained episode: return {=u32}, {=u32} records, {=u32} dropped, {=u32} faults",
+        summary.steps,
         stats.records,
         stats.dropped,
+        stats.faults
+    );
+    defmt::info!(
+        "stats records={=u32} dropped={=u32} faults={=u32} stack={=u32} insn_per_step={=u64} insn_step_max={=u32} insn_act_deepshap_max={=u32} insn_deepshap_max={=u32} refs={=usize}",
+        stats.records,
+        stats.dropped,
+        stats.faults,
         stack::high_water(),
         mean,
         stats.step_max,

@@ -11,6 +11,12 @@
 //! The sensor protocol: at [`SENSOR_ADDRESS`], a write of register [`REG_STATE`] followed by a
 //! read returns the observation as little-endian f32 values, then one status byte (bit 0:
 //! episode terminated, bit 1: truncated).
+//!
+//! Numerical faults do not end the loop and never become NaN attributions: a state with a NaN
+//! or infinite value, a policy output that is not finite, or an explanation that is not
+//! finite is a [`Fault`]. The actuator then gets the safe action (the previous step's action,
+//! [`Controller::safe_action`] before the first), the sink gets a [`Report::Fault`] naming the
+//! fault, and the loop goes on with the next period. Sensor and actuator failures still end it.
 
 pub mod sim;
 
@@ -181,6 +187,70 @@ pub struct StepReport<const F: usize> {
     pub exact: Record,
 }
 
+/// A numerical fault in one step: what was not finite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Fault {
+    /// State value `feature` was NaN or infinite; the policy did not run.
+    NonFiniteState {
+        /// Index of the first such value.
+        feature: usize,
+    },
+    /// The policy's output `output` was NaN or infinite (a finite but extreme state).
+    NonFiniteOutput {
+        /// Index of the first such output.
+        output: usize,
+    },
+    /// The action was taken, but an attribution or base value came out NaN or infinite, so no
+    /// record was made.
+    NonFiniteAttribution,
+}
+
+impl fmt::Display for Fault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Fault::NonFiniteState { feature } => write!(f, "state value {feature} is not finite"),
+            Fault::NonFiniteOutput { output } => write!(f, "policy output {output} is not finite"),
+            Fault::NonFiniteAttribution => f.write_str("attribution is not finite"),
+        }
+    }
+}
+
+/// A step that hit a [`Fault`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaultReport<const F: usize> {
+    /// Step number within the episode.
+    pub step: u32,
+    /// The state as read (with the offending value).
+    pub state: [f32; F],
+    /// What was not finite.
+    pub fault: Fault,
+    /// The action sent to the actuator.
+    pub action: usize,
+    /// True when `action` is the safe action rather than the policy's choice.
+    pub held: bool,
+}
+
+/// What the sink receives each step: an explanation, or a fault.
+// Built once per step on the stack and handed to the sink by reference; no_std has no Box.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Report<const F: usize> {
+    /// An explained step ([`Mode::Explain`] only).
+    Explained(StepReport<F>),
+    /// A step with a numerical fault (either mode).
+    Fault(FaultReport<F>),
+}
+
+fn first_non_finite(values: &[f32]) -> Option<usize> {
+    values.iter().position(|v| !v.is_finite())
+}
+
+fn record_is_finite(r: &Record) -> bool {
+    r.base_value.is_finite() && r.attributions.iter().all(|v| v.is_finite())
+}
+
 /// A policy of `F` inputs with its reference buffer (Algorithm 1) and working memory, both
 /// borrowed (the firmware keeps them in `static`s, off the stack), and at least
 /// [`Controller::scratch_needed`] scratch values.
@@ -189,6 +259,10 @@ pub struct Controller<'m, 'b, const F: usize> {
     policy: Mlp<'m>,
     background: DeepBackground<'b>,
     scratch: &'b mut [f32],
+    /// The action taken on a fault before any action was sent in the episode.
+    safe: usize,
+    /// The action held when a step faults: the last action sent, or `safe`.
+    held: usize,
 }
 
 impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
@@ -205,7 +279,27 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         if scratch.len() < needed {
             return Err(ControlError::Explain(ShapError::ScratchTooSmall { needed, found: scratch.len() }));
         }
-        Ok(Controller { policy, background, scratch })
+        Ok(Controller { policy, background, scratch, safe: 0, held: 0 })
+    }
+
+    /// Sets the action taken on a fault before any action was sent in an episode (default 0;
+    /// afterwards a fault holds the previous action). Out-of-range values are clamped to the
+    /// last output.
+    pub fn with_safe_action(mut self, action: usize) -> Self {
+        self.safe = action.min(self.policy.outputs().saturating_sub(1));
+        self.held = self.safe;
+        self
+    }
+
+    /// The action a faulting step takes now: the last action sent in this episode, or the
+    /// initial safe action.
+    pub fn safe_action(&self) -> usize {
+        self.held
+    }
+
+    /// Starts a new episode: a fault before the first action takes the initial safe action.
+    pub fn reset_hold(&mut self) {
+        self.held = self.safe;
     }
 
     /// Scratch values the explanations need for this policy.
@@ -227,6 +321,26 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
     pub fn act(&mut self, state: &[f32; F], outputs: &mut [f32]) -> Result<usize, ControlError> {
         self.policy.forward(state, outputs, self.scratch)?;
         Ok(argmax(outputs))
+    }
+
+    /// The action for `state`, or the safe action and the fault when the state or the outputs
+    /// are not finite. Records the result as the action to hold on a later fault.
+    pub fn decide(
+        &mut self,
+        state: &[f32; F],
+        outputs: &mut [f32],
+    ) -> Result<(usize, Option<Fault>), ControlError> {
+        let decided = if let Some(feature) = first_non_finite(state) {
+            (self.held, Some(Fault::NonFiniteState { feature }))
+        } else {
+            let action = self.act(state, outputs)?;
+            match first_non_finite(outputs) {
+                Some(output) => (self.held, Some(Fault::NonFiniteOutput { output })),
+                None => (action, None),
+            }
+        };
+        self.held = decided.0;
+        Ok(decided)
     }
 
     /// Offers a visited state to the reference buffer.
@@ -298,19 +412,22 @@ pub enum Mode {
 pub struct Summary {
     /// Steps taken (the episode's return for CartPole).
     pub steps: u32,
+    /// Steps that hit a [`Fault`] (each was reported to the sink).
+    pub faults: u32,
     /// The final status.
     pub status: Status,
 }
 
 /// Runs one episode of at most `max_steps` steps. In [`Mode::Explain`] every step's report goes
-/// to `sink`; `hook` sees the phases of each step.
+/// to `sink`; in either mode every faulting step's [`Report::Fault`] does (see the module doc).
+/// `hook` sees the phases of each step.
 pub fn run_episode<I, P, D, L, const F: usize>(
     devices: &mut Devices<I, P, D, L>,
     controller: &mut Controller<'_, '_, F>,
     mode: Mode,
     max_steps: u32,
     hook: &mut impl FnMut(Phase),
-    sink: &mut impl FnMut(&StepReport<F>),
+    sink: &mut impl FnMut(&Report<F>),
 ) -> Result<Summary, ControlError>
 where
     I: I2c,
@@ -322,27 +439,48 @@ where
     let mut outputs = [0f32; crate::explain::MAX_OUTPUTS];
     let o = controller.policy().outputs();
     let outputs = outputs.get_mut(..o).ok_or(ExplainError::TooManyOutputs { found: o })?;
-    let mut steps = 0;
+    let (mut steps, mut faults) = (0, 0);
+    controller.reset_hold();
     let mut status = read_state(&mut devices.sensor, &mut state)?;
     while !status.done() && steps < max_steps {
         hook(Phase::Start);
-        let action = controller.act(&state, outputs)?;
+        let (action, fault) = controller.decide(&state, outputs)?;
         actuate(&mut devices.motor, &mut devices.direction, action)?;
         hook(Phase::Acted);
-        match mode {
-            Mode::WarmUp => {
+        let report = match (fault, mode) {
+            (Some(fault), _) => {
+                Some(Report::Fault(FaultReport { step: steps, state, fault, action, held: true }))
+            }
+            (None, Mode::WarmUp) => {
                 controller.observe(state)?;
+                None
             }
-            Mode::Explain => {
+            (None, Mode::Explain) => {
                 let (deep, exact) = controller.explain(steps, &state, action, outputs, hook)?;
-                sink(&StepReport { state, deep, exact });
+                Some(if record_is_finite(&deep) && record_is_finite(&exact) {
+                    Report::Explained(StepReport { state, deep, exact })
+                } else {
+                    Report::Fault(FaultReport {
+                        step: steps,
+                        state,
+                        fault: Fault::NonFiniteAttribution,
+                        action,
+                        held: false,
+                    })
+                })
             }
+        };
+        if let Some(report) = report {
+            if matches!(report, Report::Fault(_)) {
+                faults += 1;
+            }
+            sink(&report);
         }
         devices.delay.delay_ms(PERIOD_MS);
         steps += 1;
         status = read_state(&mut devices.sensor, &mut state)?;
     }
-    Ok(Summary { steps, status })
+    Ok(Summary { steps, faults, status })
 }
 
 /// The run both the firmware and the host's `embex firmware check` perform, so that they can
@@ -440,10 +578,13 @@ mod tests {
         rig.replace(CartPolePlant::new(6));
         let mut reports = Vec::new();
         let mut phases = Vec::new();
-        let run = run_episode(&mut dev, &mut ctl, Mode::Explain, 500, &mut |p| phases.push(p), &mut |r| {
-            reports.push(r.clone())
-        })
-        .unwrap();
+        let run =
+            run_episode(&mut dev, &mut ctl, Mode::Explain, 500, &mut |p| phases.push(p), &mut |r| match r {
+                Report::Explained(r) => reports.push(r.clone()),
+                Report::Fault(f) => panic!("unexpected fault {f:?}"),
+            })
+            .unwrap();
+        assert_eq!(run.faults, 0);
         assert_eq!(reports.len() as u32, run.steps);
         assert_eq!(phases.len() as u32, 4 * run.steps);
 
@@ -463,5 +604,111 @@ mod tests {
                 assert!((rec.base_value + sum - rec.prediction()).abs() < 1e-4, "{rec:?}");
             }
         }
+    }
+
+    /// CartPole whose sensor reads `value` in state slot `slot` at the listed steps.
+    struct Glitchy {
+        inner: CartPolePlant,
+        steps: u32,
+        at: Vec<u32>,
+        slot: usize,
+        value: f32,
+    }
+
+    impl Plant<4> for Glitchy {
+        fn observation(&self) -> [f32; 4] {
+            let mut o = self.inner.observation();
+            if self.at.contains(&self.steps) {
+                o[self.slot] = self.value;
+            }
+            o
+        }
+        fn status(&self) -> Status {
+            self.inner.status()
+        }
+        fn step(&mut self, action: usize) {
+            self.steps += 1;
+            self.inner.step(action);
+        }
+    }
+
+    fn faulting_run(mode: Mode, value: f32, at: Vec<u32>) -> (Summary, Vec<Report<4>>) {
+        let (w1, b1, w2, b2) = weights();
+        let layers = [
+            Layer::new(4, 8, &w1, &b1, Activation::Tanh).unwrap(),
+            Layer::new(8, 2, &w2, &b2, Activation::Identity).unwrap(),
+        ];
+        let mlp = Mlp::new(&layers).unwrap();
+        const T: usize = crate::mlp::trace_len(&[8, 2]);
+        let mut store: ReferenceStore<8, 4, T> = ReferenceStore::new();
+        let (inputs, traces) = store.slices();
+        let background = DeepBackground::new(&mlp, inputs, traces, Admission::Ring, 1).unwrap();
+        let mut scratch = vec![0.0; scratch_len(4, &[8, 2])];
+        let mut ctl = Controller::new(mlp, background, &mut scratch).unwrap().with_safe_action(1);
+        // Fill the buffer with clean states first.
+        let rig = Rig::new(Glitchy { inner: CartPolePlant::new(3), steps: 0, at: vec![], slot: 2, value });
+        let mut dev = rig.devices::<4>();
+        run_episode(&mut dev, &mut ctl, Mode::WarmUp, 20, &mut |_| {}, &mut |_| {}).unwrap();
+        rig.replace(Glitchy { inner: CartPolePlant::new(4), steps: 0, at, slot: 2, value });
+        let mut reports = Vec::new();
+        let summary =
+            run_episode(&mut dev, &mut ctl, mode, 40, &mut |_| {}, &mut |r| reports.push(r.clone())).unwrap();
+        (summary, reports)
+    }
+
+    #[test]
+    fn non_finite_state_holds_the_previous_action_and_reports_a_fault() {
+        for value in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let (summary, reports) = faulting_run(Mode::Explain, value, vec![0, 5, 6, 9]);
+            assert!(summary.steps > 9, "a fault does not end the episode ({summary:?})");
+            assert_eq!(summary.faults, 4);
+            assert_eq!(reports.len() as u32, summary.steps, "the sink sees every step");
+            let mut previous: Option<usize> = None;
+            for (i, r) in reports.iter().enumerate() {
+                match r {
+                    Report::Fault(f) => {
+                        assert!([0, 5, 6, 9].contains(&(i as u32)), "fault at {i}");
+                        assert_eq!(f.step, i as u32);
+                        assert_eq!(f.fault, Fault::NonFiniteState { feature: 2 });
+                        assert!(f.held);
+                        // The first step holds the configured safe action, later ones the last.
+                        assert_eq!(f.action, previous.unwrap_or(1));
+                        assert!(f.state[2].to_bits() == value.to_bits());
+                        previous = Some(f.action);
+                    }
+                    Report::Explained(e) => {
+                        assert!(e.state.iter().all(|v| v.is_finite()));
+                        for rec in [&e.deep, &e.exact] {
+                            assert!(rec.attributions.iter().all(|v| v.is_finite()), "{rec:?}");
+                            assert!(rec.base_value.is_finite());
+                        }
+                        previous = Some(usize::from(e.deep.action));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn non_finite_state_during_warm_up_is_reported_and_not_stored() {
+        let (summary, reports) = faulting_run(Mode::WarmUp, f32::NAN, vec![1, 2]);
+        assert_eq!(summary.faults, 2);
+        assert_eq!(reports.len(), 2, "warm-up reports faults only");
+        assert!(reports.iter().all(|r| matches!(r, Report::Fault(f) if f.held)));
+    }
+
+    #[test]
+    fn extreme_finite_state_that_overflows_the_policy_is_a_fault() {
+        let (summary, reports) = faulting_run(Mode::Explain, f32::MAX, vec![3]);
+        // tanh saturates, so f32::MAX in one input may still give finite outputs; either way no
+        // record may carry a non-finite value.
+        for r in &reports {
+            if let Report::Explained(e) = r {
+                for rec in [&e.deep, &e.exact] {
+                    assert!(rec.attributions.iter().chain([&rec.base_value]).all(|v| v.is_finite()));
+                }
+            }
+        }
+        assert!(summary.steps > 3);
     }
 }

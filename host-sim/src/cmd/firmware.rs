@@ -152,7 +152,7 @@ fn check(args: &CheckArgs) -> Result<()> {
     eprintln!(
         "device: {} records ({} damaged frames, {} missing, {} dropped on the device); act+DeepSHAP max {} insn, DeepSHAP max {} insn over {} references",
         device.records.len(),
-        device.damaged,
+        device.damaged.len(),
         device.missing.len(),
         stats.dropped,
         stats.insn_act_deepshap_max,
@@ -302,8 +302,11 @@ pub fn host_run(model: &crate::model::MlpModel) -> Result<Vec<Record>> {
     rig.replace(CartPolePlant::new(u128::from(check.explain_seed)));
     let mut records = Vec::new();
     control::run_episode(&mut devices, &mut ctl, Mode::Explain, check.max_steps, &mut |_| {}, &mut |r| {
-        records.push(r.deep.clone());
-        records.push(r.exact.clone());
+        // The firmware writes no frame for a fault (it logs it), so neither does the host.
+        if let control::Report::Explained(r) = r {
+            records.push(r.deep.clone());
+            records.push(r.exact.clone());
+        }
     })
     .map_err(|e| Error::file(&model.path, e))?;
     Ok(records)
