@@ -5,6 +5,10 @@
 //! - A dummy input (all its weights zero) gets zero attribution from every method.
 //! - Symmetric inputs (identical weight columns, identical values) get equal exact Shapley values.
 //! - Exact Shapley equals an independent brute force over all feature orderings.
+//! - Linearity over ensembles: for the sum of two networks (built as one network with the two
+//!   side by side), exact Shapley and DeepSHAP values are the sums of each network's values.
+//!
+//! Cases: `EMBEX_PROPTEST_CASES` (default 200; a nightly-style run sets 10000).
 
 use embex_core::mlp::{Activation, Layer, Mlp};
 use embex_core::shap::{Attribution, deep, exact, gradient};
@@ -58,6 +62,72 @@ impl Net {
         }
         a
     }
+}
+
+fn cases() -> u32 {
+    std::env::var("EMBEX_PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(200)
+}
+
+/// `f + g` as one network: the first layers stacked, hidden layers block-diagonal, the last
+/// layers side by side with their biases added. Both must have the same depth, inputs, outputs
+/// and hidden activation.
+fn sum_net(f: &Net, g: &Net) -> Net {
+    let last = f.params.len() - 1;
+    let mut sizes = vec![f.sizes[0]];
+    let mut params = Vec::new();
+    for (i, ((wf, bf), (wg, bg))) in f.params.iter().zip(&g.params).enumerate() {
+        let (fi, fo, gi, go) = (f.sizes[i], f.sizes[i + 1], g.sizes[i], g.sizes[i + 1]);
+        if i == last && i == 0 {
+            // One layer each: both read x, so the weights add.
+            sizes.push(fo);
+            params.push((
+                wf.iter().zip(wg).map(|(a, b)| a + b).collect(),
+                bf.iter().zip(bg).map(|(a, b)| a + b).collect(),
+            ));
+        } else if i == last {
+            // out = Wf a_f + Wg a_g + bf + bg
+            let n_in = fi + gi;
+            let mut w = vec![0.0; fo * n_in];
+            for o in 0..fo {
+                w[o * n_in..o * n_in + fi].copy_from_slice(&wf[o * fi..(o + 1) * fi]);
+                w[o * n_in + fi..(o + 1) * n_in].copy_from_slice(&wg[o * gi..(o + 1) * gi]);
+            }
+            let b: Vec<f32> = bf.iter().zip(bg).map(|(a, b)| a + b).collect();
+            sizes.push(fo);
+            params.push((w, b));
+        } else {
+            let n_in = if i == 0 { fi } else { fi + gi };
+            let mut w = vec![0.0; (fo + go) * n_in];
+            for o in 0..fo {
+                w[o * n_in..o * n_in + fi].copy_from_slice(&wf[o * fi..(o + 1) * fi]);
+            }
+            let g_off = if i == 0 { 0 } else { fi };
+            for o in 0..go {
+                let row = (fo + o) * n_in + g_off;
+                w[row..row + gi].copy_from_slice(&wg[o * gi..(o + 1) * gi]);
+            }
+            sizes.push(fo + go);
+            params.push((w, bf.iter().chain(bg).copied().collect()));
+        }
+    }
+    Net { sizes, params, hidden: f.hidden }
+}
+
+/// A second network shaped like `f` (same depth, inputs, outputs, activation), widths free.
+fn partner(f: &Net) -> impl Strategy<Value = Net> + use<> {
+    let (depth, inputs, outputs, hidden) = (f.sizes.len(), f.sizes[0], *f.sizes.last().unwrap(), f.hidden);
+    prop::collection::vec(1usize..=6, depth - 2).prop_flat_map(move |widths| {
+        let mut sizes = vec![inputs];
+        sizes.extend(widths);
+        sizes.push(outputs);
+        let params = sizes
+            .windows(2)
+            .map(|w| {
+                (prop::collection::vec(-1.5f32..1.5, w[0] * w[1]), prop::collection::vec(-0.5f32..0.5, w[1]))
+            })
+            .collect::<Vec<_>>();
+        (Just(sizes), params).prop_map(move |(sizes, params)| Net { sizes, params, hidden })
+    })
 }
 
 fn activation() -> impl Strategy<Value = Activation> {
@@ -166,7 +236,7 @@ fn permute(v: &mut Vec<usize>, k: usize, f: &mut impl FnMut(&[usize])) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: cases(), ..ProptestConfig::default() })]
 
     #[test]
     fn deepshap_is_additive(
@@ -268,6 +338,34 @@ proptest! {
         for j in 0..mlp.outputs() {
             let (a, b) = (out.phi[j * n], out.phi[j * n + 1]);
             prop_assert!((a - b).abs() <= 1e-5 * scale(&out.phi).max(1.0), "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn attributions_are_linear_over_ensembles(
+        (f, g, bg, x) in net(5).prop_flat_map(|n| {
+            let k = n.sizes[0];
+            (Just(n.clone()), partner(&n), rows(k, 1..=6), rows(k, 1..=1))
+        })
+    ) {
+        let sum = sum_net(&f, &g);
+        // The combined network really is f + g (up to the f32 rounding of the added biases).
+        let x64: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
+        for ((a, b), c) in f.forward64(&x64).iter().zip(g.forward64(&x64)).zip(sum.forward64(&x64)) {
+            prop_assert!((a + b - c).abs() < 1e-6 * (1.0 + a.abs() + b.abs()), "{a} + {b} != {c}");
+        }
+        let (mf, mg, ms) = (f.view(), g.view(), sum.view());
+        let k = mf.inputs();
+        for method in [exact_shap as fn(&Mlp<'_>, &[f32], &[f32]) -> Out, deepshap] {
+            let (of, og, os) = (method(&mf, &bg, &x), method(&mg, &bg, &x), method(&ms, &bg, &x));
+            let tol = 1e-4 * scale(&of.phi).max(scale(&og.phi));
+            for j in 0..mf.outputs() {
+                for i in 0..k {
+                    let (a, b, c) = (of.phi[j * k + i], og.phi[j * k + i], os.phi[j * k + i]);
+                    prop_assert!((a + b - c).abs() <= tol, "output {j} feature {i}: {a} + {b} != {c}");
+                }
+                prop_assert!((of.base[j] + og.base[j] - os.base[j]).abs() <= tol, "base");
+            }
         }
     }
 }

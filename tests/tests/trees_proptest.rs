@@ -3,7 +3,10 @@
 //! Path-dependent: the game is `v(S) = E[f(x) | x_S]` with the features outside `S`
 //! integrated out by the covers along each path (the definition TreeSHAP computes, Lundberg et
 //! al. 2020); interventional: `v(S) = mean_z f(x_S, z_rest)`. Both are enumerated over every
-//! coalition here and compared with the core's fast algorithms.
+//! coalition here and compared with the core's fast algorithms. Linearity over ensembles: an
+//! ensemble's attributions are the sum of its trees' attributions.
+//!
+//! Cases: `EMBEX_PROPTEST_CASES` (default 400; a nightly-style run sets 10000).
 
 use embex_core::background::SplitMix64;
 use embex_core::shap::Attribution;
@@ -50,6 +53,26 @@ impl Arrays {
             cat_words: &[],
         })
         .unwrap()
+    }
+}
+
+fn cases(default: u32) -> u32 {
+    std::env::var("EMBEX_PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+}
+
+/// Tree `t` of `a` alone, as an ensemble of its own (node ids rebased).
+fn single(a: &Arrays, t: usize) -> Arrays {
+    let (lo, hi) = (a.tree_start[t] as usize, a.tree_start[t + 1] as usize);
+    Arrays {
+        tree_start: vec![0, (hi - lo) as u32],
+        tree_group: vec![a.tree_group[t]],
+        tree_depth: vec![a.tree_depth[t]],
+        feature: a.feature[lo..hi].to_vec(),
+        value: a.value[lo..hi].to_vec(),
+        cover: a.cover[lo..hi].to_vec(),
+        right: a.right[lo..hi].iter().map(|&r| if r == 0 { 0 } else { r - lo as u32 }).collect(),
+        flags: a.flags[lo..hi].to_vec(),
+        ..a.clone()
     }
 }
 
@@ -148,7 +171,7 @@ fn shapley(f: usize, v: impl Fn(u32) -> f64) -> Vec<f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: cases(400), ..ProptestConfig::default() })]
 
     #[test]
     fn path_dependent_equals_brute_force(seed in any::<u64>(), xseed in any::<u64>()) {
@@ -238,6 +261,31 @@ proptest! {
             }
             prop_assert!((v(0) - f64::from(out.base()[j])).abs() < 1e-5, "base");
             prop_assert_eq!(out.phi(j)[f - 1], 0.0);
+        }
+    }
+
+    #[test]
+    fn ensemble_attribution_is_the_sum_of_its_trees(seed in any::<u64>(), xseed in any::<u64>()) {
+        let a = ensemble(seed);
+        let x = input(&mut SplitMix64::new(xseed), a.features);
+        let (f, g) = (a.features, a.groups);
+        let shap = TreeShap::new();
+        let explain = |arr: &Arrays| {
+            let m = arr.view();
+            let (mut phi, mut base, mut pred) = (vec![0.0; f * g], vec![0.0; g], vec![0.0; g]);
+            let mut out = Attribution::new(g, f, &mut phi, &mut base, &mut pred).unwrap();
+            shap.explain(&m, &x, &mut out).unwrap();
+            phi
+        };
+        let whole = explain(&a);
+        let mut sum = vec![0.0f64; f * g];
+        for t in 0..a.tree_group.len() {
+            for (s, p) in sum.iter_mut().zip(explain(&single(&a, t))) {
+                *s += f64::from(p);
+            }
+        }
+        for (i, (w, s)) in whole.iter().zip(&sum).enumerate() {
+            prop_assert!((f64::from(*w) - s).abs() < 1e-5, "value {i}: ensemble {w}, sum of trees {s}");
         }
     }
 }
