@@ -319,6 +319,58 @@ fn cases() -> Vec<Case> {
             "m.txt",
             "tree 0 node 2: right child 46 out of range",
         ),
+        // Found by the tree_blob fuzz target: a blob declaring 5.5e18 features passed the checks
+        // (and anything sized by the feature count ran out of memory).
+        trees(
+            "blob with an absurd feature count",
+            vec![("m.embex", {
+                let mut b = b"EMBXTREE\x01\x00".to_vec();
+                b.extend_from_slice(&[
+                    0x00, 0x00, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x12, 0x02, 0x02, 0x03, 0x02,
+                    0xff, 0x76, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x02, 0x00, 0x93, 0x01, 0x00, 0x00,
+                    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00,
+                ]);
+                b
+            })],
+            "m.embex",
+            "features, more than the limit of 16777216",
+        ),
+        // Overflows and absurd counts in the LightGBM header and children (reading the parser
+        // after the fuzz find): errors, not arithmetic overflow or huge allocations.
+        trees(
+            "lightgbm max_feature_idx overflow",
+            vec![("m.txt", lgb_with("max_feature_idx=29", "max_feature_idx=18446744073709551615"))],
+            "m.txt",
+            "'max_feature_idx' is too large",
+        ),
+        trees(
+            "lightgbm absurd num_class",
+            vec![("m.txt", lgb_with("num_class=1", "num_class=99999999999999"))],
+            "m.txt",
+            "more than the limit of 65536 outputs",
+        ),
+        trees(
+            "xgboost absurd num_class",
+            vec![("m.json", {
+                let mut m = xgb();
+                m["learner"]["learner_model_param"]["num_class"] = "1e300".into();
+                serde_json::to_vec(&m).unwrap()
+            })],
+            "m.json",
+            "more than the limit of 65536 outputs",
+        ),
+        trees(
+            "lightgbm leaf index overflow",
+            vec![("m.txt", lgb_with("left_child=1 4 6", "left_child=1 4 -9223372036854775808"))],
+            "m.txt",
+            "out of range",
+        ),
+        trees(
+            "lightgbm num_cat overflow",
+            vec![("m.txt", lgb_with("num_cat=0", "num_cat=18446744073709551615"))],
+            "m.txt",
+            "cat_boundaries",
+        ),
         trees(
             "lightgbm cycle",
             vec![("m.txt", lgb_with("left_child=1 4 6", "left_child=1 4 0"))],

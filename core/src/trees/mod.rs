@@ -47,6 +47,9 @@ use core::fmt;
 
 /// Deepest tree accepted (edges from the root to the deepest leaf).
 pub const MAX_DEPTH: usize = 32;
+/// Most input features a model may declare (2^24): far above any real model, low enough that
+/// a row of attributions always fits in memory. A larger count is a corrupt file.
+pub const MAX_FEATURES: usize = 1 << 24;
 
 /// Bits of [`Parts::flags`], one byte per node.
 pub mod flags {
@@ -147,6 +150,11 @@ pub struct Parts<'a> {
 pub enum TreeError {
     /// The model has no features or no output groups.
     Empty,
+    /// The model declares more than [`MAX_FEATURES`] features.
+    TooManyFeatures {
+        /// The declared count.
+        features: usize,
+    },
     /// An array has the wrong length.
     Length {
         /// Which array.
@@ -250,6 +258,9 @@ impl fmt::Display for TreeError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             TreeError::Empty => write!(f, "model has no features or no outputs"),
+            TreeError::TooManyFeatures { features } => {
+                write!(f, "model declares {features} features, more than the limit of {MAX_FEATURES}")
+            }
             TreeError::Length { what, expected, found } => {
                 write!(f, "{what} has {found} values, expected {expected}")
             }
@@ -308,6 +319,10 @@ impl<'a> Ensemble<'a> {
     pub fn new_checked(p: Parts<'a>) -> Result<Self, TreeError> {
         if p.features == 0 || p.groups == 0 {
             return Err(TreeError::Empty);
+        }
+        // Checked before anything sized by the feature count is allocated by a caller.
+        if p.features > MAX_FEATURES {
+            return Err(TreeError::TooManyFeatures { features: p.features });
         }
         len_check("base", p.groups, p.base.len())?;
         if !p.tree_scale.is_finite() || p.base.iter().any(|b| !b.is_finite()) {

@@ -146,6 +146,21 @@ pub enum TreeFormat {
     Embex,
 }
 
+/// Most output groups (classes) an importer accepts: a larger count in a file is corrupt, and
+/// would otherwise size allocations before the model is validated.
+pub const MAX_GROUPS: usize = 1 << 16;
+
+/// Rejects a class count no real model has, before anything is sized by it.
+pub fn check_groups(path: &Path, key: &str, groups: usize) -> Result<()> {
+    if groups > MAX_GROUPS {
+        return Err(Error::file(
+            path,
+            format!("{key} {groups} is more than the limit of {MAX_GROUPS} outputs"),
+        ));
+    }
+    Ok(())
+}
+
 /// Magic bytes at the start of an `embex convert` blob (then a little-endian u16 version).
 pub const BLOB_MAGIC: &[u8; 8] = b"EMBXTREE";
 /// Blob layout version.

@@ -62,7 +62,9 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
             .parse()
             .map_err(|_| Error::file(path, format!("header: '{key}' is not a count")))
     };
-    let features = hnum("max_feature_idx")? + 1;
+    let features = hnum("max_feature_idx")?
+        .checked_add(1)
+        .ok_or_else(|| Error::file(path, "header: 'max_feature_idx' is too large"))?;
     let num_class = hnum("num_class")?;
     let per_iter = hnum("num_tree_per_iteration")?.max(1);
     let objective = h.get("objective").copied().unwrap_or("regression");
@@ -80,6 +82,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
     };
     let average = header.lines().any(|l| l.trim() == "average_output");
     let groups = per_iter.max(num_class).max(1);
+    super::forest::check_groups(path, "num_class/num_tree_per_iteration", groups)?;
     let feature_names = h.get("feature_names").map(|s| s.split_whitespace().map(str::to_string).collect());
 
     let mut trees = Vec::new();
@@ -114,14 +117,15 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
         let internal_count: Vec<f64> = list(&kv, "internal_count", splits, path, t)?;
         let num_cat: usize = kv.get("num_cat").and_then(|s| s.parse().ok()).unwrap_or(0);
         let (cat_bounds, cat_words): (Vec<usize>, Vec<u32>) = if num_cat > 0 {
-            let b: Vec<usize> = list(&kv, "cat_boundaries", num_cat + 1, path, t)?;
+            let b: Vec<usize> = list(&kv, "cat_boundaries", num_cat.saturating_add(1), path, t)?;
             let n_words = b.last().copied().unwrap_or(0);
             (b, list(&kv, "cat_threshold", n_words, path, t)?)
         } else {
             (vec![0], vec![])
         };
         // File children: >= 0 a split, < 0 the leaf ~c. Ours: splits first, then leaves.
-        let child = |c: i64| if c >= 0 { c } else { splits as i64 + !c };
+        // Saturating: an absurd leaf index stays absurd (and is rejected) rather than wrapping.
+        let child = |c: i64| if c >= 0 { c } else { (splits as i64).saturating_add(!c) };
         let mut nodes = Vec::with_capacity(splits + leaves);
         for i in 0..splits {
             let d = decision[i];

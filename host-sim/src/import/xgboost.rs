@@ -71,6 +71,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
         return Err(Error::file(path, "multi-target models (num_target > 1) are not supported"));
     }
     let groups = num_class.max(1);
+    super::forest::check_groups(path, "num_class", groups)?;
     let objective = learner
         .get("objective")
         .and_then(|o| o.get("name"))
