@@ -42,7 +42,7 @@ fn demo_files_parse_and_a_seeded_run_is_reproducible() {
     let json: Vec<serde_json::Value> = jsonl.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(json.len(), 80);
     let frames = decode_stream(&std::fs::read(a.join("explanations.frames")).unwrap());
-    assert_eq!((frames.damaged, frames.trailing, frames.missing.len()), (0, 0, 0));
+    assert_eq!((frames.damaged.len(), frames.trailing, frames.missing.len()), (0, 0, 0));
     assert_eq!(frames.records.len(), json.len());
     for ((seq, r), j) in frames.records.iter().zip(&json) {
         let mut j = j.clone();

@@ -162,9 +162,9 @@ fn blob_round_trip_is_identical() {
         convert::run(&convert::ConvertArgs {
             model: model_file(&dir),
             format: None,
+            activation: None,
             blob: Some(blob.clone()),
             rust: Some(rust.clone()),
-            activation: None,
         })
         .unwrap();
         let a = explain(case, None, None);

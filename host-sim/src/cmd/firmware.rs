@@ -172,7 +172,7 @@ fn check(args: &CheckArgs) -> Result<()> {
     eprintln!(
         "device: {} records ({} damaged frames, {} missing, {} dropped on the device); act+DeepSHAP max {} insn, DeepSHAP max {} insn over {} references",
         device.records.len(),
-        device.damaged,
+        device.damaged.len(),
         device.missing.len(),
         stats.dropped,
         stats.insn_act_deepshap_max,
@@ -366,11 +366,14 @@ pub fn host_run(
     let mut records = Vec::new();
     let mut tree_error = None;
     control::run_episode(&mut devices, &mut ctl, Mode::Explain, check.max_steps, &mut |_| {}, &mut |r| {
-        records.push(r.deep.clone());
-        records.push(r.exact.clone());
-        match control::explain_tree(r.deep.step, &danger, &tree_shap, &r.state) {
-            Ok(t) => records.push(t),
-            Err(e) => tree_error = Some(e),
+        // The firmware writes no frame for a fault (it logs it), so neither does the host.
+        if let control::Report::Explained(r) = r {
+            records.push(r.deep.clone());
+            records.push(r.exact.clone());
+            match control::explain_tree(r.deep.step, &danger, &tree_shap, &r.state) {
+                Ok(t) => records.push(t),
+                Err(e) => tree_error = Some(e),
+            }
         }
     })
     .map_err(|e| Error::file(&model.path, e))?;
