@@ -84,40 +84,16 @@ fn check(args: &CheckArgs) -> Result<()> {
             return Err(Error::usage(format!("{tool} not found; install it with: {install}")));
         }
     }
-    // The compiled-in model must be the policy file's.
+    // The compiled-in models must be the model files'.
     let model = load_mlp(&args.policy, None)?;
-    let model_rs = args.firmware.join("src/model.rs");
-    let expected = mlp_to_rust(&model, &crate::codegen::source_label(&args.policy));
-    let actual = std::fs::read_to_string(&model_rs)
-        .map_err(|e| Error::file(&model_rs, format!("cannot read: {e}")))?;
-    if actual != expected {
-        return Err(Error::file(
-            &model_rs,
-            format!(
-                "not generated from {}: run embex convert --model {} --rust {}",
-                args.policy.display(),
-                crate::codegen::source_label(&args.policy),
-                model_rs.display()
-            ),
-        ));
-    }
-
+    let policy_rs = mlp_to_rust(&model, &crate::codegen::source_label(&args.policy));
+    check_generated(&args.firmware.join("src/model.rs"), &policy_rs, &args.policy)?;
     let tree = crate::import::forest::load(&args.tree, None)?;
-    let danger_rs = args.firmware.join("src/danger.rs");
-    let expected = crate::cmd::convert::rust_source(&tree);
-    let actual = std::fs::read_to_string(&danger_rs)
-        .map_err(|e| Error::file(&danger_rs, format!("cannot read: {e}")))?;
-    if actual != expected {
-        return Err(Error::file(
-            &danger_rs,
-            format!(
-                "not generated from {}: run embex convert --model {} --rust {}",
-                args.tree.display(),
-                crate::codegen::source_label(&args.tree),
-                danger_rs.display()
-            ),
-        ));
-    }
+    check_generated(
+        &args.firmware.join("src/danger.rs"),
+        &crate::cmd::convert::rust_source(&tree),
+        &args.tree,
+    )?;
 
     eprintln!("building the firmware ({})", args.firmware.display());
     let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
@@ -207,6 +183,24 @@ fn check(args: &CheckArgs) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// Fails unless `generated` holds `expected`, the source `embex convert` makes from `source`.
+fn check_generated(generated: &Path, expected: &str, source: &Path) -> Result<()> {
+    let actual = std::fs::read_to_string(generated)
+        .map_err(|e| Error::file(generated, format!("cannot read: {e}")))?;
+    if actual == expected {
+        return Ok(());
+    }
+    Err(Error::file(
+        generated,
+        format!(
+            "not generated from {}: run embex convert --model {} --rust {}",
+            source.display(),
+            crate::codegen::source_label(source),
+            generated.display()
+        ),
+    ))
 }
 
 /// `cargo build --release` in the firmware workspace; returns the ELF's path.
