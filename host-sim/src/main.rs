@@ -22,7 +22,7 @@ enum Command {
     Predict(cmd::predict::PredictArgs),
     /// Write a validated model as Rust source for the firmware (and trees as a postcard blob).
     Convert(cmd::convert::ConvertArgs),
-    /// Time an explanation command (last line: us_per_row=<float>).
+    /// Time an explanation command (last line: `us_per_row=<float>`).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
     /// Decode record frames (firmware or demo output) to JSON lines.
