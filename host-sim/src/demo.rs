@@ -6,8 +6,10 @@
 //!    [`DeepBackground`]s of `buffer` slots, one ring and one reservoir (seeded with `seed`), the
 //!    device's own buffer code. The one chosen by `admission` is the demo's reference.
 //! 2. A new episode (seed `seed + episodes`) is run and every step explained, in parallel, with
-//!    DeepSHAP and exact interventional Shapley values against the reference, for every output.
-//!    The log holds, per step and method, the device's [`Record`] (the chosen action's output).
+//!    DeepSHAP and exact interventional Shapley values against the reference, for every output
+//!    (exact Shapley on every `exact_every`-th step only, when the whole episode would take too
+//!    long: `2^features x references` forward passes per step). The log holds, per step and
+//!    method, the device's [`Record`] (the chosen action's output).
 //! 3. Baseline sensitivity: the same states are explained by DeepSHAP against a zero state, the
 //!    buffer's mean state, the ring buffer and the reservoir buffer, and the feature rankings
 //!    (by |attribution| of the chosen action's output) are compared pairwise: how often the top
@@ -38,6 +40,8 @@ pub struct Config {
     pub admission: Admission,
     /// Explain at most this many steps of the new episode.
     pub max_steps: Option<usize>,
+    /// Exact Shapley values for steps `0, k, 2k, ...` only (1: every step).
+    pub exact_every: usize,
 }
 
 /// Attributions of every output at one state.
@@ -71,8 +75,9 @@ pub struct StepExplained {
     pub outputs: Vec<f32>,
     /// DeepSHAP against the reference buffer.
     pub deep: Explained,
-    /// Exact Shapley values against the reference buffer.
-    pub exact: Explained,
+    /// Exact Shapley values against the reference buffer (`None` on steps between
+    /// [`Config::exact_every`]).
+    pub exact: Option<Explained>,
     /// DeepSHAP attributions of the chosen action's output against each of [`BASELINES`].
     pub baselines: Vec<Vec<f32>>,
 }
@@ -120,12 +125,14 @@ impl Demo {
         self.returns.iter().sum::<f64>() / self.returns.len().max(1) as f64
     }
 
-    /// The log records, in sequence order: DeepSHAP then exact Shapley for every step.
+    /// The log records, in sequence order: DeepSHAP then (where computed) exact Shapley for
+    /// every step.
     pub fn records(&self) -> Result<Vec<Record>> {
         let mut out = Vec::with_capacity(2 * self.steps.len());
         let f = self.steps.first().map_or(0, |s| s.state.len());
         for s in &self.steps {
-            for (method, e) in [(Method::DeepShap, &s.deep), (Method::ExactShapley, &s.exact)] {
+            let methods = [(Method::DeepShap, Some(&s.deep)), (Method::ExactShapley, s.exact.as_ref())];
+            for (method, e) in methods.into_iter().filter_map(|(m, e)| Some((m, e?))) {
                 let r = Record::new(
                     s.step as u32,
                     method,
@@ -169,6 +176,9 @@ pub fn run(task: &Task, model: &MlpModel, config: &Config, progress: impl Fn(u64
     }
     if config.episodes == 0 {
         return Err(Error::usage("--episodes: at least one episode"));
+    }
+    if config.exact_every == 0 {
+        return Err(Error::usage("--exact-every: at least 1"));
     }
     let f = policy.inputs();
     let outputs = policy.outputs();
@@ -262,7 +272,11 @@ pub fn run(task: &Task, model: &MlpModel, config: &Config, progress: impl Fn(u64
                 Ok(Explained { base, phi, prediction: pred })
             };
             let deep_e = explain(Method::DeepShap, &main)?;
-            let exact_e = explain(Method::ExactShapley, &main)?;
+            let exact_e = if step % config.exact_every == 0 {
+                Some(explain(Method::ExactShapley, &main)?)
+            } else {
+                None
+            };
             let mut baselines = Vec::with_capacity(refs.len());
             for r in &refs {
                 baselines.push(explain(Method::DeepShap, r)?.row(*action, f).to_vec());

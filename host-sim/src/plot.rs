@@ -458,8 +458,8 @@ pub struct Trajectory<'a> {
     pub feature: usize,
     /// Quantity label.
     pub quantity: String,
-    /// `(method, phi per step)`.
-    pub phi: Vec<(&'a str, Vec<f64>)>,
+    /// `(method, (step, phi))` for the steps the method explained.
+    pub phi: Vec<(&'a str, Vec<(usize, f64)>)>,
     /// Value per step.
     pub values: Vec<f64>,
     /// Action per step.
@@ -478,7 +478,7 @@ impl Figure for Trajectory<'_> {
         let root_t = root.titled(&title, font(24)).map_err(err)?;
         let (top, bottom) = root_t.split_vertically(400);
         let steps = self.values.len().max(1) as f64;
-        let all: Vec<f64> = self.phi.iter().flat_map(|p| p.1.iter().copied()).collect();
+        let all: Vec<f64> = self.phi.iter().flat_map(|p| p.1.iter().map(|v| v.1)).collect();
         let lo = all.iter().copied().fold(0.0, f64::min);
         let hi = all.iter().copied().fold(0.0, f64::max);
         let mut chart = ChartBuilder::on(&top)
@@ -508,16 +508,27 @@ impl Figure for Trajectory<'_> {
         for (k, (method, phi)) in self.phi.iter().enumerate() {
             let colour = if k == 0 { RED } else { BLACK };
             let width = if k == 0 { 3 } else { 1 };
+            let sparse = phi.len() < self.values.len();
+            let label = if sparse {
+                format!("{method} ({} of {} steps)", phi.len(), self.values.len())
+            } else {
+                method.to_string()
+            };
             chart
                 .draw_series(LineSeries::new(
-                    phi.iter().enumerate().map(|(s, v)| (s as f64, *v)),
+                    phi.iter().map(|(s, v)| (*s as f64, *v)),
                     colour.stroke_width(width),
                 ))
                 .map_err(err)?
-                .label(*method)
+                .label(label)
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(width))
                 });
+            if sparse {
+                chart
+                    .draw_series(phi.iter().map(|(s, v)| Circle::new((*s as f64, *v), 3, colour.filled())))
+                    .map_err(err)?;
+            }
         }
         chart
             .configure_series_labels()
@@ -553,11 +564,8 @@ impl Figure for Trajectory<'_> {
                 BLACK.stroke_width(2),
             ))
             .map_err(err)?;
-        for (a, colour) in [(0usize, BLUE), (1usize, RED)] {
-            let Some(action) = self.names.actions.get(a) else { continue };
-            if self.names.actions.len() != 2 {
-                break;
-            }
+        for (a, action) in self.names.actions.iter().enumerate() {
+            let colour = action_colour(a, self.names.actions.len());
             chart
                 .draw_series(
                     self.values
@@ -571,7 +579,7 @@ impl Figure for Trajectory<'_> {
                 .label(*action)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
         }
-        if self.names.actions.len() == 2 {
+        if !self.names.actions.is_empty() {
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.9))
@@ -582,6 +590,17 @@ impl Figure for Trajectory<'_> {
         }
         Ok(())
     }
+}
+
+/// The dot colour of action `a` of `count`: SHAP's blue and red for two actions, otherwise a
+/// palette that tells four apart (grey for the first, the no-op).
+fn action_colour(a: usize, count: usize) -> RGBColor {
+    if count == 2 {
+        return if a == 0 { BLUE } else { RED };
+    }
+    const PALETTE: [RGBColor; 4] =
+        [RGBColor(150, 150, 150), BLUE, RGBColor(240, 140, 0), RGBColor(20, 160, 60)];
+    PALETTE[a % PALETTE.len()]
 }
 
 /// Baseline sensitivity: mean |phi| per feature under each reference, and the pairwise
@@ -728,8 +747,12 @@ pub fn write_all(demo: &Demo, names: Names<'_>, dir: &Path) -> Result<Vec<std::p
     let quantity = decision.label(names.actions);
     let deep: Vec<(f64, Vec<f64>, f64)> =
         demo.steps.iter().map(|s| decision.of(&s.deep, s.action, f)).collect();
-    let exact: Vec<(f64, Vec<f64>, f64)> =
-        demo.steps.iter().map(|s| decision.of(&s.exact, s.action, f)).collect();
+    let exact: Vec<(usize, Vec<f64>)> = demo
+        .steps
+        .iter()
+        .enumerate()
+        .filter_map(|(k, s)| Some((k, decision.of(s.exact.as_ref()?, s.action, f).1)))
+        .collect();
     let values: Vec<Vec<f64>> =
         demo.steps.iter().map(|s| s.state.iter().map(|v| f64::from(*v)).collect()).collect();
     let mut files = Vec::new();
@@ -770,8 +793,8 @@ pub fn write_all(demo: &Demo, names: Names<'_>, dir: &Path) -> Result<Vec<std::p
                 feature: i,
                 quantity: quantity.clone(),
                 phi: vec![
-                    ("DeepSHAP", deep.iter().map(|d| d.1[i]).collect()),
-                    ("exact Shapley", exact.iter().map(|d| d.1[i]).collect()),
+                    ("DeepSHAP", deep.iter().enumerate().map(|(k, d)| (k, d.1[i])).collect()),
+                    ("exact Shapley", exact.iter().map(|(k, p)| (*k, p[i])).collect()),
                 ],
                 values: values.iter().map(|v| v[i]).collect(),
                 actions: demo.steps.iter().map(|s| s.action).collect(),

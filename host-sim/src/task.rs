@@ -7,13 +7,24 @@
 //!
 //! Rollouts are generic over any environment whose observation is a slice of f32 and whose action
 //! converts from an index, so a new environment needs one arm in [`Task::episode`] and its names.
+//!
+//! Environments that are not `Send` (LunarLander's Box2D world) are fine: every episode builds
+//! its own environment on the thread that runs it.
 
+use crate::env::lunarlander::LunarLander;
 use crate::env::{EnvId, GymCartPole};
 use crate::error::{Error, Result};
 use embex_core::control::argmax;
 use embex_core::env::Environment;
 use embex_core::env::cartpole;
 use embex_core::mlp::Mlp;
+
+/// LunarLander-v3's observation names, in Gymnasium's order.
+pub const LUNAR_OBSERVATION_NAMES: [&str; 8] =
+    ["x", "y", "vx", "vy", "angle", "angular_velocity", "left_leg_contact", "right_leg_contact"];
+
+/// LunarLander-v3's action names, by index.
+pub const LUNAR_ACTION_NAMES: [&str; 4] = ["noop", "fire left", "fire main", "fire right"];
 
 /// A control task the host can train on and explain.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -26,8 +37,7 @@ impl Task {
     /// The task for `env`; an error naming what is missing when the environment is not built in.
     pub fn new(env: EnvId) -> Result<Task> {
         match env {
-            EnvId::CartPoleV1 => Ok(Task { env }),
-            EnvId::LunarLanderV3 => Err(unavailable(env)),
+            EnvId::CartPoleV1 | EnvId::LunarLanderV3 => Ok(Task { env }),
         }
     }
 
@@ -35,7 +45,7 @@ impl Task {
     pub fn observation_names(&self) -> &'static [&'static str] {
         match self.env {
             EnvId::CartPoleV1 => &cartpole::OBSERVATION_NAMES,
-            EnvId::LunarLanderV3 => &[],
+            EnvId::LunarLanderV3 => &LUNAR_OBSERVATION_NAMES,
         }
     }
 
@@ -43,7 +53,7 @@ impl Task {
     pub fn action_names(&self) -> &'static [&'static str] {
         match self.env {
             EnvId::CartPoleV1 => &cartpole::ACTION_NAMES,
-            EnvId::LunarLanderV3 => &[],
+            EnvId::LunarLanderV3 => &LUNAR_ACTION_NAMES,
         }
     }
 
@@ -94,16 +104,20 @@ impl Task {
                 let mut env = GymCartPole::new(u128::from(seed));
                 greedy_episode(&mut env, policy, visit)
             }
-            EnvId::LunarLanderV3 => Err(unavailable(self.env)),
+            EnvId::LunarLanderV3 => {
+                let mut env = LunarLander::new(u128::from(seed));
+                greedy_episode(&mut env, policy, visit)
+            }
         }
     }
-}
 
-fn unavailable(env: EnvId) -> Error {
-    Error::usage(format!(
-        "{env}: the environment is not implemented in this build yet (LunarLander is being \
-         written on its own branch); only cartpole-v1 is available"
-    ))
+    /// Most steps an episode can take (Gymnasium's `TimeLimit`).
+    pub fn max_episode_steps(&self) -> usize {
+        match self.env {
+            EnvId::CartPoleV1 => cartpole::MAX_EPISODE_STEPS as usize,
+            EnvId::LunarLanderV3 => crate::env::lunarlander::MAX_EPISODE_STEPS as usize,
+        }
+    }
 }
 
 /// What an episode gave.

@@ -183,6 +183,8 @@ pub struct Generation {
     pub best: f64,
     /// Mean score of the elite.
     pub elite_mean: f64,
+    /// Mean score of the whole population.
+    pub population_mean: f64,
     /// The mean parameters' return over the validation episodes.
     pub validation: f64,
 }
@@ -272,6 +274,7 @@ pub fn train(task: &Task, config: &Config, mut progress: impl FnMut(&Generation)
             index: g,
             best: scored[0].0,
             elite_mean: elites.iter().map(|e| e.0).sum::<f64>() / elite as f64,
+            population_mean: scored.iter().map(|e| e.0).sum::<f64>() / scored.len() as f64,
             validation,
         };
         progress(&gen_info);

@@ -5,21 +5,11 @@ use embex_host_sim::frames::{decode_stream, record_json};
 use std::path::Path;
 use std::process::Command;
 
-fn demo(out: &Path) -> String {
+fn run_demo(args: &[&str], out: &Path) -> String {
     let run = Command::new(env!("CARGO_BIN_EXE_embex"))
-        .args([
-            "demo",
-            "cartpole",
-            "--episodes",
-            "2",
-            "--seed",
-            "5",
-            "--buffer",
-            "16",
-            "--steps",
-            "40",
-            "--out",
-        ])
+        .arg("demo")
+        .args(args)
+        .arg("--out")
         .arg(out)
         .output()
         .unwrap();
@@ -27,34 +17,37 @@ fn demo(out: &Path) -> String {
     String::from_utf8(run.stdout).unwrap()
 }
 
-#[test]
-fn demo_files_parse_and_a_seeded_run_is_reproducible() {
-    let dir = tempfile::tempdir().unwrap();
-    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
-    let stdout = demo(&a);
-    let lines: Vec<&str> = stdout.lines().collect();
-    assert_eq!(lines[0], "mean return: 500.00 over 2 episodes", "{stdout}");
-    assert!(lines[1].starts_with("top features: ") && lines[1].contains("(mean|phi|="), "{stdout}");
-    assert!(lines[2].starts_with("baselines vs reservoir buffer: "), "{stdout}");
+fn demo(out: &Path) -> String {
+    run_demo(&["cartpole", "--episodes", "2", "--seed", "5", "--buffer", "16", "--steps", "40"], out)
+}
 
-    // JSON lines: two records (DeepSHAP, exact) per explained step, identical to the frames.
+/// Checks every file of a demo run in `dir`: `records` log records with `features` inputs whose
+/// action names are among `actions`, DeepSHAP first; at least `min_plots` SVG + PNG pairs.
+fn check_files(dir: &Path, records: usize, features: usize, actions: &[&str], min_plots: usize) {
+    let a = dir;
+    // JSON lines: a DeepSHAP record per explained step, then exact Shapley where computed,
+    // identical to the frames.
     let jsonl = std::fs::read_to_string(a.join("explanations.jsonl")).unwrap();
     let json: Vec<serde_json::Value> = jsonl.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    assert_eq!(json.len(), 80);
+    assert_eq!(json.len(), records);
     let frames = decode_stream(&std::fs::read(a.join("explanations.frames")).unwrap());
     assert_eq!((frames.damaged, frames.trailing, frames.missing.len()), (0, 0, 0));
     assert_eq!(frames.records.len(), json.len());
     for ((seq, r), j) in frames.records.iter().zip(&json) {
         let mut j = j.clone();
         let obj = j.as_object_mut().unwrap();
-        assert_eq!(obj.remove("observation").unwrap().as_array().unwrap().len(), 4);
-        assert!(obj.remove("action_name").unwrap().as_str().unwrap().starts_with("push "));
+        assert_eq!(obj.remove("observation").unwrap().as_array().unwrap().len(), features);
+        let action = obj.remove("action_name").unwrap();
+        assert!(actions.contains(&action.as_str().unwrap()), "{action}");
         // Through JSON text both ways, so f32 values compare as the log prints them.
         let decoded: serde_json::Value = serde_json::from_str(&record_json(*seq, r).to_string()).unwrap();
         assert_eq!(decoded, j);
         // Efficiency: base + sum(phi) = prediction.
         let sum: f32 = r.attributions.iter().sum();
-        assert!((r.base_value + sum - r.prediction()).abs() < 1e-3, "record {seq}");
+        assert!(
+            (r.base_value + sum - r.prediction()).abs() < 1e-3 * r.prediction().abs().max(1.0),
+            "record {seq}"
+        );
     }
     let methods: Vec<&str> = json.iter().take(2).map(|j| j["method"].as_str().unwrap()).collect();
     assert_eq!(methods, ["deepshap", "exact"]);
@@ -70,28 +63,37 @@ fn demo_files_parse_and_a_seeded_run_is_reproducible() {
     serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(a.join("run.json")).unwrap()).unwrap();
 
     let mut svgs = 0;
-    for entry in std::fs::read_dir(&a).unwrap() {
+    for entry in std::fs::read_dir(a).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().and_then(|e| e.to_str()) == Some("svg") {
-            {
-                let text = std::fs::read_to_string(&path).unwrap();
-                let doc =
-                    roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-                assert_eq!(doc.root_element().tag_name().name(), "svg");
-                assert!(doc.descendants().any(|n| n.has_tag_name("text")), "{}", path.display());
-                let png_path = path.with_extension("png");
-                let decoder =
-                    png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png_path).unwrap()));
-                let mut reader = decoder.read_info().unwrap();
-                let mut buf = vec![0; reader.output_buffer_size()];
-                let info = reader.next_frame(&mut buf).unwrap();
-                assert!(info.width >= 800 && info.height >= 300, "{}", png_path.display());
-                svgs += 1;
-            }
+            let text = std::fs::read_to_string(&path).unwrap();
+            let doc = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert_eq!(doc.root_element().tag_name().name(), "svg");
+            assert!(doc.descendants().any(|n| n.has_tag_name("text")), "{}", path.display());
+            let png_path = path.with_extension("png");
+            let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png_path).unwrap()));
+            let mut reader = decoder.read_info().unwrap();
+            let mut buf = vec![0; reader.output_buffer_size()];
+            let info = reader.next_frame(&mut buf).unwrap();
+            assert!(info.width >= 800 && info.height >= 300, "{}", png_path.display());
+            svgs += 1;
         }
     }
+    assert!(svgs >= min_plots, "{svgs} plots");
+}
+
+#[test]
+fn demo_files_parse_and_a_seeded_run_is_reproducible() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let stdout = demo(&a);
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines[0], "mean return: 500.00 over 2 episodes", "{stdout}");
+    assert!(lines[1].starts_with("top features: ") && lines[1].contains("(mean|phi|="), "{stdout}");
+    assert!(lines[2].starts_with("baselines vs reservoir buffer: "), "{stdout}");
+
     // summary, baselines, 4 trajectories, at least 2 force plots.
-    assert!(svgs >= 8, "{svgs} plots");
+    check_files(&a, 80, 4, &["push left", "push right"], 8);
     for name in ["summary.svg", "baselines.svg", "trajectory_pole_angle.svg"] {
         assert!(a.join(name).exists(), "{name}");
     }
@@ -111,15 +113,25 @@ fn demo_files_parse_and_a_seeded_run_is_reproducible() {
 }
 
 #[test]
-fn demo_lunarlander_says_the_environment_is_missing() {
+fn demo_lunarlander_files_parse() {
     let dir = tempfile::tempdir().unwrap();
-    let run = Command::new(env!("CARGO_BIN_EXE_embex"))
-        .args(["demo", "lunarlander", "--out"])
-        .arg(dir.path().join("out"))
-        .output()
-        .unwrap();
-    assert!(!run.status.success());
-    let err = String::from_utf8_lossy(&run.stderr);
-    assert!(err.contains("lunarlander-v3") && err.contains("not implemented"), "{err}");
-    assert!(!dir.path().join("out").exists());
+    let out = dir.path().join("out");
+    // The shipped DQN; exact Shapley on every 10th step (0, 10, 20) by default.
+    let stdout = run_demo(&["lunarlander", "--episodes", "1", "--steps", "30", "--seed", "3"], &out);
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert!(lines[0].starts_with("mean return: ") && lines[0].ends_with(" over 1 episodes"), "{stdout}");
+    assert!(lines[1].starts_with("top features: ") && lines[1].contains("(mean|phi|="), "{stdout}");
+    assert!(lines[2].starts_with("baselines vs reservoir buffer: "), "{stdout}");
+    assert!(lines[3].starts_with("exact Shapley: every 10th step (3 of 30 steps"), "{stdout}");
+    // summary, baselines, 8 trajectories, at least 2 force plots.
+    check_files(&out, 33, 8, &["noop", "fire left", "fire main", "fire right"], 12);
+    for name in
+        ["summary.svg", "baselines.svg", "trajectory_angular_velocity.svg", "trajectory_left_leg_contact.png"]
+    {
+        assert!(out.join(name).exists(), "{name}");
+    }
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["policy"], "fixtures/mlp/lunarlander_dqn/model.safetensors (built in)");
+    assert_eq!(run["explained_episode"]["steps_exact"], 3);
 }

@@ -49,16 +49,22 @@ fn train_writes_a_sequential_safetensors_policy() {
 }
 
 #[test]
-fn lunarlander_says_it_is_missing() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("policy.safetensors");
-    let run = Command::new(env!("CARGO_BIN_EXE_embex"))
-        .args(["train", "--env", "lunarlander-v3", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(!run.status.success());
-    let err = String::from_utf8_lossy(&run.stderr);
-    assert!(err.contains("lunarlander-v3") && err.contains("not implemented"), "{err}");
-    assert!(!out.exists());
+fn a_short_lunarlander_run_improves_on_the_initial_population() {
+    let task = Task::new(EnvId::LunarLanderV3).unwrap();
+    let mut config = Config::new(vec![8], Activation::Tanh, 1);
+    config.generations = 4;
+    config.population = 16;
+    config.episodes = 2;
+    let mut seen = Vec::new();
+    let trained = train(&task, &config, |g| seen.push(g.population_mean)).unwrap();
+    assert_eq!(seen.len(), 4);
+    assert!(seen[3] > seen[0] + 10.0, "population mean return by generation: {seen:?}");
+    assert!(
+        trained.validation > trained.initial_validation,
+        "validation return {} from {}",
+        trained.validation,
+        trained.initial_validation
+    );
+    let shapes: Vec<(usize, usize)> = trained.model.layers.iter().map(|l| (l.inputs, l.outputs)).collect();
+    assert_eq!(shapes, [(8, 8), (8, 4)]);
 }

@@ -29,12 +29,21 @@ use std::time::Instant;
 static CARTPOLE_PPO: &[u8] = include_bytes!("../../../fixtures/mlp/cartpole_ppo/model.safetensors");
 const CARTPOLE_PPO_LABEL: &str = "fixtures/mlp/cartpole_ppo/model.safetensors (built in)";
 
+/// The shipped LunarLander policy: the Q-network of a stable-baselines3 DQN (8-128-64-32-4
+/// relu), acting greedily on its Q-values.
+static LUNAR_DQN: &[u8] = include_bytes!("../../../fixtures/mlp/lunarlander_dqn/model.safetensors");
+const LUNAR_DQN_LABEL: &str = "fixtures/mlp/lunarlander_dqn/model.safetensors (built in)";
+
+/// Default `--exact-every` for LunarLander: exact Shapley costs 256 coalitions x the buffer's
+/// states forward passes per step, too slow for every step of a 1000-step episode.
+pub const LUNAR_EXACT_EVERY: usize = 10;
+
 /// Environments the demo knows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum DemoEnv {
     /// CartPole-v1 with the shipped PPO policy.
     Cartpole,
-    /// LunarLander-v3 with a Q-network (needs the LunarLander environment).
+    /// LunarLander-v3 with the shipped DQN Q-network.
     Lunarlander,
 }
 
@@ -62,7 +71,7 @@ pub struct DemoArgs {
     /// Seed of the episodes and the reservoir; the explained episode uses seed + episodes.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The policy (safetensors); default: the shipped CartPole PPO policy.
+    /// The policy (safetensors); default: the shipped CartPole PPO policy or LunarLander DQN.
     #[arg(long)]
     pub policy: Option<PathBuf>,
     /// Reference buffer capacity (states).
@@ -74,6 +83,10 @@ pub struct DemoArgs {
     /// Explain at most this many steps of the new episode (default: all).
     #[arg(long)]
     pub steps: Option<usize>,
+    /// Exact Shapley values on every k-th explained step only (DeepSHAP explains every step;
+    /// default: 1 for CartPole, 10 for LunarLander).
+    #[arg(long)]
+    pub exact_every: Option<usize>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -90,9 +103,7 @@ fn load_policy(args: &DemoArgs) -> Result<MlpModel> {
     match (&args.policy, args.env) {
         (Some(p), _) => load_mlp(p, None),
         (None, DemoEnv::Cartpole) => parse_mlp(Path::new(CARTPOLE_PPO_LABEL), CARTPOLE_PPO, None),
-        (None, DemoEnv::Lunarlander) => {
-            Err(Error::usage("demo lunarlander: no policy is shipped yet; pass --policy FILE (a Q-network)"))
-        }
+        (None, DemoEnv::Lunarlander) => parse_mlp(Path::new(LUNAR_DQN_LABEL), LUNAR_DQN, None),
     }
 }
 
@@ -111,10 +122,14 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             AdmissionArg::Ring => Admission::Ring,
         },
         max_steps: args.steps,
+        exact_every: args.exact_every.unwrap_or(match args.env {
+            DemoEnv::Cartpole => 1,
+            DemoEnv::Lunarlander => LUNAR_EXACT_EVERY,
+        }),
     };
     let start = Instant::now();
     let bar = if std::io::stderr().is_terminal() {
-        let bar = ProgressBar::new(args.steps.unwrap_or(500) as u64);
+        let bar = ProgressBar::new(args.steps.unwrap_or(task.max_episode_steps()) as u64);
         bar.set_style(
             ProgressStyle::with_template("{elapsed_precise} [{bar:30}] explained {pos} steps {msg}")
                 .unwrap_or_else(|_| ProgressStyle::default_bar())
@@ -157,6 +172,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         .collect();
     println!("top features: {}", top.join(", "));
     println!("{}", baseline_line(&result, config.admission));
+    println!("{}", exact_line(&result, config.exact_every));
     Ok(())
 }
 
@@ -201,6 +217,17 @@ fn baseline_line(demo: &Demo, admission: Admission) -> String {
         })
         .collect();
     format!("baselines vs {main}: {}", others.join(", "))
+}
+
+fn exact_line(demo: &Demo, every: usize) -> String {
+    let exact = demo.steps.iter().filter(|s| s.exact.is_some()).count();
+    let refs = demo.reference.len() / demo.steps.first().map_or(1, |s| s.state.len().max(1));
+    let what = if every == 1 { "every step".to_string() } else { format!("every {every}th step") };
+    format!(
+        "exact Shapley: {what} ({exact} of {} steps; 2^{} coalitions x {refs} references each)",
+        demo.steps.len(),
+        demo.steps.first().map_or(0, |s| s.state.len())
+    )
 }
 
 fn write_logs(demo: &Demo, task: &Task, model: &MlpModel, args: &DemoArgs, config: &Config) -> Result<()> {
@@ -248,7 +275,7 @@ fn write_logs(demo: &Demo, task: &Task, model: &MlpModel, args: &DemoArgs, confi
         "returns": demo.returns,
         "mean_return": demo.mean_return(),
         "buffer": { "capacity": config.buffer, "admission": format!("{:?}", config.admission).to_lowercase(), "states_seen": demo.states_seen, "stored": demo.reference.len() / f.max(1) },
-        "explained_episode": { "seed": demo.explained_seed, "return": demo.explained_return, "steps_explained": demo.steps.len() },
+        "explained_episode": { "seed": demo.explained_seed, "return": demo.explained_return, "steps_explained": demo.steps.len(), "exact_every": config.exact_every, "steps_exact": demo.steps.iter().filter(|s| s.exact.is_some()).count() },
         "top_features": importance(demo, names).iter().map(|(i, v)| serde_json::json!({"feature": names.features[*i], "mean_abs_phi": v})).collect::<Vec<_>>(),
         "explained_quantity": Decision::for_outputs(names.actions.len()).label(names.actions),
     });

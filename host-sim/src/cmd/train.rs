@@ -16,7 +16,7 @@ use std::time::Instant;
 /// Arguments of `embex train`.
 #[derive(Debug, Clone, Args)]
 pub struct TrainArgs {
-    /// Environment (cartpole-v1; lunarlander-v3 once it is built in).
+    /// Environment (cartpole-v1 or lunarlander-v3).
     #[arg(long, default_value = "cartpole-v1")]
     pub env: EnvId,
     /// Hidden layer widths, comma separated.
@@ -37,7 +37,8 @@ pub struct TrainArgs {
     /// Episodes per candidate score.
     #[arg(long, default_value_t = 4)]
     pub episodes: usize,
-    /// Stop once the validation mean return reaches this (default: 495 for CartPole, whose solved threshold is 475).
+    /// Stop once the validation mean return reaches this (default: 495 for CartPole and 220 for
+    /// LunarLander, whose solved thresholds are 475 and 200).
     #[arg(long)]
     pub target: Option<f64>,
     /// Worker threads (default: all cores).
