@@ -388,6 +388,8 @@ impl Figure for Force<'_> {
             .fold(f64::NEG_INFINITY, f64::max);
         let n = bars.len() as f64;
         let x = padded(lo, hi);
+        // Room right of the bars for their "+0.123" labels.
+        let x = x.start..x.end + 0.08 * (x.end - x.start);
         let mut chart = ChartBuilder::on(&plot)
             .margin(20)
             .margin_left(300)

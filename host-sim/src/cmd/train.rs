@@ -28,15 +28,17 @@ pub struct TrainArgs {
     /// Seed of every random draw (the run is reproducible for a seed, whatever the threads).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Most generations (training stops earlier once the target return is reached).
-    #[arg(long, default_value_t = 50)]
-    pub generations: usize,
+    /// Most generations (training stops earlier once the target return is reached; default: 50
+    /// for CartPole, 300 for LunarLander).
+    #[arg(long)]
+    pub generations: Option<usize>,
     /// Candidates per generation.
     #[arg(long, default_value_t = 64)]
     pub population: usize,
-    /// Episodes per candidate score.
-    #[arg(long, default_value_t = 4)]
-    pub episodes: usize,
+    /// Episodes per candidate score (default: 4 for CartPole, 6 for LunarLander, whose random
+    /// terrain and initial push make single episodes noisy).
+    #[arg(long)]
+    pub episodes: Option<usize>,
     /// Stop once the validation mean return reaches this (default: 495 for CartPole and 220 for
     /// LunarLander, whose solved thresholds are 475 and 200).
     #[arg(long)]
@@ -54,13 +56,17 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let task = Task::new(args.env)?;
     let pool = thread_pool(args.threads)?;
     let mut config = Config::new(args.hidden.clone(), args.activation, args.seed);
-    config.generations = args.generations;
+    let (generations, episodes) = match args.env {
+        EnvId::CartPoleV1 => (50, 4),
+        EnvId::LunarLanderV3 => (300, 6),
+    };
+    config.generations = args.generations.unwrap_or(generations);
     config.population = args.population;
-    config.episodes = args.episodes.max(1);
+    config.episodes = args.episodes.unwrap_or(episodes).max(1);
     config.target = args.target;
 
     let bar = if std::io::stderr().is_terminal() {
-        let bar = ProgressBar::new(args.generations as u64);
+        let bar = ProgressBar::new(config.generations as u64);
         bar.set_style(
             ProgressStyle::with_template("{elapsed_precise} [{bar:30}] gen {pos}/{len} {msg}")
                 .unwrap_or_else(|_| ProgressStyle::default_bar())
