@@ -86,3 +86,57 @@ pub fn from_rows(features: &[String], rows: &[embex_host_sim::table::Attribution
             .collect(),
     }
 }
+
+/// A JSON fixture file.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// One row of an `embex replay` / Gymnasium trace CSV with `N` observations; `action` and
+/// `reward` are `None` in row 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraceRow<const N: usize> {
+    /// Step number (0 = the reset observation).
+    pub step: usize,
+    /// Action taken to reach this row.
+    pub action: Option<usize>,
+    /// Reward for that step.
+    pub reward: Option<f64>,
+    /// Gymnasium's `terminated`.
+    pub terminated: bool,
+    /// Gymnasium's `truncated`.
+    pub truncated: bool,
+    /// The observation.
+    pub obs: [f32; N],
+}
+
+/// Parses a trace CSV (header `step,action,reward,terminated,truncated,obs_0,...`); `what`
+/// names it in messages.
+pub fn parse_trace<const N: usize>(what: &str, text: &str) -> Vec<TraceRow<N>> {
+    let mut lines = text.lines();
+    let obs: Vec<String> = (0..N).map(|i| format!("obs_{i}")).collect();
+    let header = format!("step,action,reward,terminated,truncated,{}", obs.join(","));
+    assert_eq!(lines.next(), Some(header.as_str()), "{what}: header");
+    let flag = |s: &str| match s {
+        "0" => false,
+        "1" => true,
+        _ => panic!("{what}: flag '{s}'"),
+    };
+    lines
+        .map(|line| {
+            let c: Vec<&str> = line.split(',').collect();
+            assert_eq!(c.len(), 5 + N, "{what}: {line}");
+            TraceRow {
+                step: c[0].parse().unwrap(),
+                action: (!c[1].is_empty()).then(|| c[1].parse().unwrap()),
+                reward: (!c[2].is_empty()).then(|| c[2].parse().unwrap()),
+                terminated: flag(c[3]),
+                truncated: flag(c[4]),
+                // Gymnasium's cells are float32 values widened to float64 and printed with repr:
+                // parsing as f32 recovers the exact float32.
+                obs: std::array::from_fn(|i| c[5 + i].parse::<f32>().unwrap()),
+            }
+        })
+        .collect()
+}

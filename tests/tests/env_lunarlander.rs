@@ -35,48 +35,13 @@ fn dir() -> PathBuf {
 }
 
 fn json(path: &Path) -> Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    embex_tests::read_json(path)
 }
 
-/// One row of a trace CSV; `action` and `reward` are `None` in row 0.
-#[derive(Debug, Clone, PartialEq)]
-struct Row {
-    step: usize,
-    action: Option<usize>,
-    reward: Option<f64>,
-    terminated: bool,
-    truncated: bool,
-    obs: [f32; 8],
-}
+type Row = embex_tests::TraceRow<8>;
 
 fn parse_trace(what: &str, text: &str) -> Vec<Row> {
-    let mut lines = text.lines();
-    assert_eq!(
-        lines.next(),
-        Some("step,action,reward,terminated,truncated,obs_0,obs_1,obs_2,obs_3,obs_4,obs_5,obs_6,obs_7"),
-        "{what}: header"
-    );
-    let flag = |s: &str| match s {
-        "0" => false,
-        "1" => true,
-        _ => panic!("{what}: flag '{s}'"),
-    };
-    lines
-        .map(|line| {
-            let c: Vec<&str> = line.split(',').collect();
-            assert_eq!(c.len(), 13, "{what}: {line}");
-            Row {
-                step: c[0].parse().unwrap(),
-                action: (!c[1].is_empty()).then(|| c[1].parse().unwrap()),
-                reward: (!c[2].is_empty()).then(|| c[2].parse().unwrap()),
-                terminated: flag(c[3]),
-                truncated: flag(c[4]),
-                // float32 values widened to float64 and printed with repr: f32 parsing is exact.
-                obs: std::array::from_fn(|i| c[5 + i].parse::<f32>().unwrap()),
-            }
-        })
-        .collect()
+    embex_tests::parse_trace(what, text)
 }
 
 /// Every fixture episode: (name, seed, Gymnasium's rows, embex's rows from `embex replay`).
