@@ -294,126 +294,144 @@ impl<'a> Layer<'a> {
         }
     }
 
-    /// `out_r = W^T g_r` for `rows` gradient rows at once: `g` holds the rows `stride` apart
-    /// (the first `outputs` values of each are used), `out` receives `inputs` values per row,
-    /// `stride` apart.
+    /// `out = W^T (m * g)` for a panel of [`PANEL_ROWS`] gradient rows stored column-wise: `g`
+    /// holds the layer's `outputs` units, each a run of `PANEL_ROWS` values (one per row),
+    /// and is scaled in place by each row's multipliers (`scale`); `out` receives the layer's
+    /// `inputs` the same way.
     ///
-    /// A register-tiled product: blocks of [`TILE_ROWS`] rows by [`TILE_COLS`] inputs are
-    /// accumulated in registers over the layer's units. Every output value is the sum over the
-    /// units in ascending order from 0.0, whatever the tile, so every target and tile size
-    /// computes the same bits.
-    fn backward_rows(&self, g: &[f32], rows: usize, stride: usize, out: &mut [f32]) {
+    /// A register-tiled product: the units where some row is non-zero (ReLU zeroes many) are
+    /// listed first; then tiles of [`TILE_COLS`] inputs by all rows are accumulated in
+    /// registers over the listed units, one vector of rows per input. Every output value is
+    /// the sum over the units in ascending order from 0.0, whatever the tile, so every target
+    /// and tile size computes the same bits. Skipping zero products never changes a sum's bits
+    /// (weights are finite; sums start at +0.0 and never become -0.0).
+    fn backward_panel(&self, g: &mut [f32], scale: &Scale<'_>, out: &mut [f32]) {
         let (n_in, n_out) = (self.inputs, self.outputs);
-        let mut active = [0u16; MAX_ACTIVE];
-        let mut r0 = 0;
-        while r0 < rows {
-            let nr = (rows - r0).min(TILE_ROWS);
-            let g_rows: [&[f32]; TILE_ROWS] = core::array::from_fn(|r| {
-                if r < nr { g.get((r0 + r) * stride..(r0 + r) * stride + n_out).unwrap_or(&[]) } else { &[] }
-            });
-            // The units where any row of the block has a non-zero gradient (ReLU zeroes many):
-            // found once per block, shared by every column tile. Skipping zero products never
-            // changes a sum's bits (weights are finite; sums start at +0.0 and never become
-            // -0.0), so the result is the same as the full sum.
-            let mut n_active = 0;
-            if n_out <= MAX_ACTIVE {
-                for (u, slot) in (0..n_out).zip(0u16..) {
-                    let any = g_rows.iter().fold(false, |acc, r| acc | (at(r, u) != 0.0));
-                    // Branch-free compaction: always write, advance only when active.
-                    if let Some(a) = active.get_mut(n_active) {
-                        *a = slot;
+        let mut units = [0u32; UNIT_CHUNK];
+        // Units in chunks of UNIT_CHUNK (one chunk for every layer of a policy); later chunks
+        // carry on from the partial sums the earlier ones stored.
+        let mut u0 = 0;
+        while u0 < n_out {
+            let u1 = (u0 + UNIT_CHUNK).min(n_out);
+            let mut n = 0;
+            for (u, slot) in (u0..u1).zip(u0 as u32..) {
+                let active = column_mut(g, u).is_some_and(|c| {
+                    let m = scale.rows.map(|row| row.get(u).copied().unwrap_or(0.0));
+                    let mut any = false;
+                    for (v, m) in c.iter_mut().zip(m) {
+                        *v *= m;
+                        any |= *v != 0.0;
                     }
-                    n_active += usize::from(any);
+                    any
+                });
+                // Branch-free compaction: always write, advance only when active.
+                if let Some(s) = units.get_mut(n) {
+                    *s = slot;
                 }
+                n += usize::from(active);
             }
-            let units = if n_out <= MAX_ACTIVE {
-                Units::Active(active.get(..n_active).unwrap_or(&[]))
-            } else {
-                Units::All(n_out)
-            };
+            let listed = Listed { units: units.get(..n).unwrap_or(&[]), resume: u0 > 0 };
             let mut i0 = 0;
             while i0 < n_in {
                 let left = n_in - i0;
                 // Widest tile that fits; every width sums in the same order.
                 i0 += if left >= TILE_COLS {
-                    self.tile::<TILE_COLS>(&g_rows, &units, i0, nr, stride, r0, out)
+                    self.tile::<TILE_COLS>(&listed, g, i0, out)
                 } else if left >= 8 {
-                    self.tile::<8>(&g_rows, &units, i0, nr, stride, r0, out)
+                    self.tile::<8>(&listed, g, i0, out)
                 } else if left >= 4 {
-                    self.tile::<4>(&g_rows, &units, i0, nr, stride, r0, out)
+                    self.tile::<4>(&listed, g, i0, out)
                 } else {
-                    self.tile::<1>(&g_rows, &units, i0, nr, stride, r0, out)
+                    self.tile::<1>(&listed, g, i0, out)
                 };
             }
-            r0 += nr;
+            u0 = u1;
         }
     }
 
-    /// One tile of `TILE_ROWS` rows by `C` inputs starting at `i0`, summed over `units`,
-    /// written to `out`; returns `C`.
-    #[allow(clippy::too_many_arguments)]
+    /// One tile of `C` inputs starting at `i0` by all [`PANEL_ROWS`] rows, summed over the
+    /// listed units of `g`, written to `out`; returns `C`.
     #[inline(always)]
-    fn tile<const C: usize>(
-        &self,
-        g_rows: &[&[f32]; TILE_ROWS],
-        units: &Units<'_>,
-        i0: usize,
-        nr: usize,
-        stride: usize,
-        r0: usize,
-        out: &mut [f32],
-    ) -> usize {
-        let all = match units {
-            Units::Active(_) => 0..0,
-            Units::All(n) => 0..*n,
-        };
-        let listed = match units {
-            Units::Active(list) => list.iter(),
-            Units::All(_) => [].iter(),
-        };
-        // One accumulator local per row, so the compiler keeps each in registers.
+    fn tile<const C: usize>(&self, listed: &Listed<'_>, g: &[f32], i0: usize, out: &mut [f32]) -> usize {
+        // One accumulator local per input, so the compiler keeps each in a vector register
+        // (an array of them gets vectorised across inputs, through shuffles).
         macro_rules! body {
-            ($($g:ident $a:ident),*) => {{
-                let [$($g),*] = *g_rows;
-                $(let mut $a = [0f32; C];)*
-                for u in listed.map(|&u| usize::from(u)).chain(all) {
+            ($($a:ident)*) => {{
+                let mut i = i0;
+                $(
+                    let mut $a = [0f32; PANEL_ROWS];
+                    if listed.resume {
+                        if let Some(src) = column(out, i) {
+                            $a = *src;
+                        }
+                    }
+                    i += 1;
+                )*
+                let _ = i;
+                for &u in listed.units {
+                    let u = u as usize;
                     let start = u * self.inputs + i0;
-                    let Some(Ok(w)) = self.weights.get(start..start + C).map(<&[f32; C]>::try_from) else {
+                    let (Some(col), Some(Ok(w))) =
+                        (column(g, u), self.weights.get(start..start + C).map(<&[f32; C]>::try_from))
+                    else {
                         continue;
                     };
-                    $(axpy(&mut $a, at($g, u), w);)*
+                    let col = *col;
+                    let mut w = w.iter();
+                    $(axpy(&mut $a, w.next().copied().unwrap_or(0.0), &col);)*
                 }
-                for (r, acc) in [$($a),*].iter().enumerate().take(nr) {
-                    let start = (r0 + r) * stride + i0;
-                    if let Some(dst) = out.get_mut(start..start + C) {
-                        crate::slices::copy(dst, acc);
+                let mut i = i0;
+                $(
+                    if let Some(dst) = column_mut(out, i) {
+                        *dst = $a;
                     }
-                }
+                    i += 1;
+                )*
+                let _ = i;
             }};
         }
-        #[cfg(target_arch = "arm")]
-        body!(g0 a0, g1 a1, g2 a2, g3 a3);
-        #[cfg(not(target_arch = "arm"))]
-        body!(g0 a0, g1 a1, g2 a2, g3 a3, g4 a4, g5 a5, g6 a6, g7 a7);
+        const { assert!(matches!(C, 1 | 4 | 8 | 16), "tile widths are 1, 4, 8 and 16") };
+        match C {
+            1 => body!(a0),
+            4 => body!(a0 a1 a2 a3),
+            8 => body!(a0 a1 a2 a3 a4 a5 a6 a7),
+            _ => body!(a0 a1 a2 a3 a4 a5 a6 a7 a8 a9 a10 a11 a12 a13 a14 a15), // 16
+        }
         C
     }
 }
 
-/// Which units a tile sums over.
-enum Units<'a> {
-    /// These (ascending).
-    Active(&'a [u16]),
-    /// All of the first `n`.
-    All(usize),
+/// The multipliers [`Layer::backward_panel`] scales a panel's rows by: row `r` by
+/// `rows[r]`, one per unit of the layer (an empty slice for rows past the block: 0).
+struct Scale<'a> {
+    rows: [&'a [f32]; PANEL_ROWS],
 }
 
-/// Widest layer whose active units are listed (wider layers sum over every unit).
-const MAX_ACTIVE: usize = 512;
+/// The units [`Layer::tile`] sums over.
+struct Listed<'a> {
+    /// Ascending unit indices.
+    units: &'a [u32],
+    /// Start from the partial sums already in `out` (a later chunk of units), not from 0.0.
+    resume: bool,
+}
 
-/// `row[u]`, or 0 past its end (rows of a partial block are empty).
+/// Units listed at a time by [`Layer::backward_panel`] (the list lives on the stack).
+#[cfg(target_arch = "arm")]
+const UNIT_CHUNK: usize = 128;
+/// Units listed at a time by [`Layer::backward_panel`] (the list lives on the stack).
+#[cfg(not(target_arch = "arm"))]
+const UNIT_CHUNK: usize = 512;
+
+/// Unit `u`'s run of [`PANEL_ROWS`] values in a panel.
 #[inline(always)]
-fn at(row: &[f32], u: usize) -> f32 {
-    row.get(u).copied().unwrap_or(0.0)
+fn column(panel: &[f32], u: usize) -> Option<&[f32; PANEL_ROWS]> {
+    panel.get(u * PANEL_ROWS..(u + 1) * PANEL_ROWS).and_then(|c| c.try_into().ok())
+}
+
+/// Unit `u`'s run of [`PANEL_ROWS`] values in a panel, to write.
+#[inline(always)]
+fn column_mut(panel: &mut [f32], u: usize) -> Option<&mut [f32; PANEL_ROWS]> {
+    panel.get_mut(u * PANEL_ROWS..(u + 1) * PANEL_ROWS).and_then(|c| c.try_into().ok())
 }
 
 /// `a += g * w`, lane by lane.
@@ -424,18 +442,20 @@ fn axpy<const C: usize>(a: &mut [f32; C], g: f32, w: &[f32; C]) {
     }
 }
 
-/// Gradient rows per tile of the backward product (the Cortex-M4F's registers hold four).
+/// Gradient rows back-propagated together, stored side by side for each unit (a panel): a
+/// vector register's worth on the host, four on the Cortex-M4F (its 32 single-precision
+/// registers then hold a 4 x 4 tile of sums and the operands without spilling).
 #[cfg(target_arch = "arm")]
-pub const TILE_ROWS: usize = 4;
-/// Gradient rows per tile of the backward product (the Cortex-M4F's registers hold four).
+pub const PANEL_ROWS: usize = 4;
+/// Gradient rows back-propagated together, stored side by side for each unit (a panel): a
+/// vector register's worth on the host, four on the Cortex-M4F (its 32 single-precision
+/// registers then hold a 4 x 4 tile of sums and the operands without spilling).
 #[cfg(not(target_arch = "arm"))]
-pub const TILE_ROWS: usize = 8;
-/// Inputs per tile of the backward product: a vector register's worth on the host, what the
-/// Cortex-M4F's 32 single-precision registers hold without spilling on the device.
+pub const PANEL_ROWS: usize = 8;
+/// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each).
 #[cfg(target_arch = "arm")]
 pub const TILE_COLS: usize = 4;
-/// Inputs per tile of the backward product: a vector register's worth on the host, what the
-/// Cortex-M4F's 32 single-precision registers hold without spilling on the device.
+/// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each).
 #[cfg(not(target_arch = "arm"))]
 pub const TILE_COLS: usize = 16;
 
@@ -629,57 +649,58 @@ impl<'a> Mlp<'a> {
         (z, a)
     }
 
-    /// Back-propagates every output for a batch of points at once.
+    /// Back-propagates every output for a block of points at once.
     ///
-    /// `grad` holds `batch * outputs` rows of `max_width` values (row `b * outputs + j` is
-    /// output `j` of point `b`); on return the first `inputs` values of each row are the
-    /// multipliers of the inputs. Going down the layers, `fill(layer, offset, b, m)` writes into
-    /// `m` (one value per unit of the layer) how the gradient of point `b` scales through each
-    /// unit's activation: the derivative for gradients, DeepLIFT's rescale ratio for DeepSHAP.
-    /// `offset` is where the layer's `z` starts in a trace (its `a` follows). `tmp` has the
-    /// size of `grad`; `m` holds `max_width` values.
+    /// The rows are numbered over (point, output) pairs, point-major: row `k` is output
+    /// `k % outputs` of point `k / outputs`. This call takes `rows` (1 to [`PANEL_ROWS`]) rows
+    /// from row `first` on. On return `panel` holds, for each input `i`, the run
+    /// `panel[i * PANEL_ROWS..][..rows]`: the multipliers of input `i` for those rows. Going
+    /// down the layers, `fill(layer, offset, point, m)` writes into `m` (one value per unit of
+    /// the layer) how the gradient of `point` scales through each unit's activation: the
+    /// derivative for gradients, DeepLIFT's rescale ratio for DeepSHAP. `offset` is where the
+    /// layer's `z` starts in a trace (its `a` follows). `panel`, `tmp` and `m` each hold
+    /// `max_width * PANEL_ROWS` values.
     pub(crate) fn backprop(
         &self,
-        batch: usize,
-        grad: &mut [f32],
+        first: usize,
+        rows: usize,
+        panel: &mut [f32],
         tmp: &mut [f32],
         m: &mut [f32],
         mut fill: impl FnMut(&Layer<'a>, usize, usize, &mut [f32]),
     ) {
-        let width = self.max_width();
-        let outputs = self.outputs();
-        let rows = batch * outputs;
-        for (r, row) in crate::slices::rows_mut(grad, width).take(rows).enumerate() {
-            row.fill(0.0);
-            if let Some(g) = row.get_mut(r % outputs.max(1)) {
-                *g = 1.0;
+        let outputs = self.outputs().max(1);
+        let rows = rows.min(PANEL_ROWS);
+        // Seed: row r is the unit vector of its output.
+        panel.fill(0.0);
+        for r in 0..rows {
+            if let Some(v) = panel.get_mut(((first + r) % outputs) * PANEL_ROWS + r) {
+                *v = 1.0;
             }
         }
-        let (mut cur, mut next) = (grad, tmp);
-        let mut in_grad = true;
+        // The block's points, and which of them each row belongs to (past the block: none).
+        let p0 = first / outputs;
+        let points = (first + rows).div_ceil(outputs) - p0;
+        let point: [usize; PANEL_ROWS] =
+            core::array::from_fn(|r| if r < rows { (first + r) / outputs - p0 } else { PANEL_ROWS * self.max_width() });
+        let (mut cur, mut next) = (panel, tmp);
+        let mut in_panel = true;
         let mut end = self.trace_len();
         for layer in self.layers().iter().rev() {
             let n_out = layer.outputs;
             end = end.saturating_sub(2 * n_out);
-            let Some(m) = m.get_mut(..n_out) else { return };
-            for (b, group) in crate::slices::rows_mut(cur, width * outputs).take(batch).enumerate() {
-                fill(layer, end, b, m);
-                for row in crate::slices::rows_mut(group, width) {
-                    for (g, s) in row.iter_mut().zip(m.iter()) {
-                        *g *= s;
-                    }
-                }
+            for (p, mp) in crate::slices::rows_mut(m, n_out).take(points).enumerate() {
+                fill(layer, end, p0 + p, mp);
             }
-            layer.backward_rows(cur, rows, width, next);
+            let m = &*m;
+            let rows = point.map(|p| m.get(p * n_out..(p + 1) * n_out).unwrap_or(&[]));
+            layer.backward_panel(cur, &Scale { rows }, next);
             core::mem::swap(&mut cur, &mut next);
-            in_grad = !in_grad;
+            in_panel = !in_panel;
         }
-        if !in_grad {
+        if !in_panel {
             // An odd number of layers left the result in `tmp`.
-            let n = rows * width;
-            if let (Some(dst), Some(src)) = (next.get_mut(..n), cur.get(..n)) {
-                crate::slices::copy(dst, src);
-            }
+            crate::slices::copy(next, cur);
         }
     }
 }
@@ -695,42 +716,32 @@ mod tests {
         (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
     }
 
-    /// The tiled backward product gives the same bits whatever the row grouping, tile width or
-    /// zero pattern (the device and the host group rows differently), and equals the plain
-    /// ascending-order sum.
+    /// The tiled backward product gives the same bits as the plain ascending-order sum for
+    /// every row, whatever the zero pattern, the tile widths a layer's inputs split into and
+    /// the chunks its units split into (the device and the host tile differently).
     #[test]
-    fn backward_rows_is_independent_of_tiling() {
+    fn backward_panel_is_the_ascending_sum() {
         let mut rng = SplitMix64::new(7);
-        for (n_in, n_out) in [(1, 1), (3, 5), (4, 64), (8, 128), (33, 17), (64, 64), (128, 8)] {
+        let shapes = [(1, 1), (3, 5), (4, 64), (8, 128), (33, 17), (64, 64), (128, 8), (5, 2 * UNIT_CHUNK + 3)];
+        for (n_in, n_out) in shapes {
             let w: Vec<f32> = (0..n_in * n_out).map(|_| uniform(&mut rng)).collect();
             let b = vec![0.0; n_out];
             let layer = Layer::new(n_in, n_out, &w, &b, Activation::Relu).unwrap();
-            let rows = 7;
-            let stride = n_in.max(n_out);
-            let g: Vec<f32> =
-                (0..rows * stride).map(|i| if i % 3 == 0 { 0.0 } else { uniform(&mut rng) }).collect();
-            let mut all = vec![0.0; rows * stride];
-            layer.backward_rows(&g, rows, stride, &mut all);
-            for r in 0..rows {
-                let mut one = vec![0.0; stride];
-                layer.backward_rows(&g[r * stride..(r + 1) * stride], 1, stride, &mut one);
-                let mut naive = vec![0f32; n_in];
-                for u in 0..n_out {
-                    for i in 0..n_in {
-                        naive[i] += g[r * stride + u] * w[u * n_in + i];
-                    }
-                }
+            // Every third value zero, and unit 1 zero in every row (skipped).
+            let g: Vec<f32> = (0..n_out * PANEL_ROWS)
+                .map(|k| if k % 3 == 0 || k / PANEL_ROWS == 1 { 0.0 } else { uniform(&mut rng) })
+                .collect();
+            let mut out = vec![f32::NAN; n_in * PANEL_ROWS];
+            let ones = vec![1.0; n_out];
+            let mut scaled = g.clone();
+            layer.backward_panel(&mut scaled, &Scale { rows: [&ones[..]; PANEL_ROWS] }, &mut out);
+            for r in 0..PANEL_ROWS {
                 for i in 0..n_in {
-                    assert_eq!(
-                        all[r * stride + i].to_bits(),
-                        one[i].to_bits(),
-                        "{n_in}x{n_out} row {r} input {i}"
-                    );
-                    assert_eq!(
-                        all[r * stride + i].to_bits(),
-                        naive[i].to_bits(),
-                        "{n_in}x{n_out} row {r} input {i}"
-                    );
+                    let mut naive = 0f32;
+                    for u in 0..n_out {
+                        naive += g[u * PANEL_ROWS + r] * w[u * n_in + i];
+                    }
+                    assert_eq!(out[i * PANEL_ROWS + r].to_bits(), naive.to_bits(), "{n_in}x{n_out} row {r} input {i}");
                 }
             }
         }

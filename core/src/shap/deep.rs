@@ -35,8 +35,8 @@
 
 use super::{Attribution, Scratch, ShapError, check_background};
 use crate::background::{Admission, Admitter};
-use crate::mlp::{Activation, Mlp};
-use crate::slices::{blocks, copy, rows, rows_mut};
+use crate::mlp::{Activation, Mlp, PANEL_ROWS};
+use crate::slices::{copy, rows, rows_mut};
 
 /// Below this `|z - z_ref|` a unit uses its derivative (shap's threshold).
 pub const RESCALE_EPSILON: f32 = 1e-6;
@@ -125,16 +125,9 @@ fn expected_value(mlp: &Mlp<'_>, traces: &[f32], trace_len: usize, out: &mut [f3
     Ok(())
 }
 
-/// References back-propagated together (rows of the tiled backward product).
-#[cfg(target_arch = "arm")]
-pub const REF_BLOCK: usize = 2;
-/// References back-propagated together (rows of the tiled backward product).
-#[cfg(not(target_arch = "arm"))]
-pub const REF_BLOCK: usize = 8;
-
 /// Scratch values [`deep_shap`] needs for this network.
 pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
-    mlp.trace_len() + (2 * REF_BLOCK * mlp.outputs() + 1) * mlp.max_width()
+    mlp.trace_len() + 3 * PANEL_ROWS * mlp.max_width()
 }
 
 /// DeepSHAP attributions of `x` against `refs`, for every output. Rejects NaN/Inf in `x`.
@@ -163,50 +156,71 @@ fn explain(
     out.check(outputs, features)?;
     let mut scratch = Scratch::new(scratch, scratch_len(mlp))?;
     let x_trace = scratch.take(mlp.trace_len());
-    let grad = scratch.take(REF_BLOCK * outputs * width);
-    let tmp = scratch.take(REF_BLOCK * outputs * width);
-    let m = scratch.take(width);
+    let panel = scratch.take(PANEL_ROWS * width);
+    let tmp = scratch.take(PANEL_ROWS * width);
+    let m = scratch.take(PANEL_ROWS * width);
     mlp.trace(x, x_trace);
 
     let (phi, base, prediction) = out.parts();
     phi.fill(0.0);
-    let mut count = 0usize;
     let t = trace_len.max(1);
-    for (b_in, b_trace) in blocks(inputs, REF_BLOCK * features).zip(blocks(traces, REF_BLOCK * t)) {
-        let batch = b_in.len() / features.max(1);
-        mlp.backprop(batch, grad, tmp, m, |layer, offset, b, m| {
+    let count = (traces.len() / t).min(inputs.len() / features.max(1));
+    // Rows are (reference, output) pairs, reference-major, back-propagated a panel at a time;
+    // every phi sums its references in ascending order whatever the panel size.
+    let total = count * outputs;
+    let mut first = 0;
+    while first < total {
+        let rows = (total - first).min(PANEL_ROWS);
+        mlp.backprop(first, rows, panel, tmp, m, |layer, offset, b, m| {
             let act = layer.activation();
             if act == Activation::Identity {
                 m.fill(1.0);
                 return;
             }
             let n = layer.outputs();
-            let r_trace = b_trace.get(b * t..(b + 1) * t).unwrap_or(&[]);
+            let r_trace = traces.get(b * t..(b + 1) * t).unwrap_or(&[]);
             let (z, a) = Mlp::trace_at(x_trace, offset, n);
             let (zr, ar) = Mlp::trace_at(r_trace, offset, n);
-            for (mu, (((&z, &a), &zr), &ar)) in m.iter_mut().zip(z.iter().zip(a).zip(zr).zip(ar)) {
-                let dz = z - zr;
-                *mu = if crate::math::abs(dz) < RESCALE_EPSILON {
-                    act.derivative(zr, ar)
-                } else {
-                    (a - ar) / dz
-                };
-            }
+            rescale(act, m, z, a, zr, ar);
         });
-        for (r_in, g_ref) in rows(b_in, features).zip(rows(grad, outputs * width)) {
-            for (phi_j, g_j) in rows_mut(phi, features).zip(rows(g_ref, width)) {
-                for ((p, g), (xi, ri)) in phi_j.iter_mut().zip(g_j).zip(x.iter().zip(r_in)) {
-                    *p += (xi - ri) * g;
-                }
+        for (r, k) in (first..first + rows).enumerate() {
+            let (b, j) = (k / outputs, k % outputs);
+            let r_in = inputs.get(b * features..(b + 1) * features).unwrap_or(&[]);
+            let Some(phi_j) = phi.get_mut(j * features..(j + 1) * features) else { continue };
+            for (i, (p, (xi, ri))) in phi_j.iter_mut().zip(x.iter().zip(r_in)).enumerate() {
+                *p += (xi - ri) * panel.get(i * PANEL_ROWS + r).copied().unwrap_or(0.0);
             }
-            count += 1;
         }
+        first += rows;
     }
     let n = count.max(1) as f32;
     phi.iter_mut().for_each(|p| *p /= n);
     expected_value(mlp, traces, trace_len, base)?;
     copy(prediction, mlp.trace_output(x_trace));
     Ok(())
+}
+
+/// DeepLIFT's rescale multipliers of one layer for one reference, written to `m`.
+///
+/// Both the ratio and the derivative are computed for every unit and one is selected, with
+/// the activation chosen outside the loop, so the loop compiles to vector code.
+#[inline(always)]
+fn rescale(act: Activation, m: &mut [f32], z: &[f32], a: &[f32], zr: &[f32], ar: &[f32]) {
+    #[inline(always)]
+    fn each(m: &mut [f32], z: &[f32], a: &[f32], zr: &[f32], ar: &[f32], derivative: impl Fn(f32, f32) -> f32) {
+        for (mu, (((&z, &a), &zr), &ar)) in m.iter_mut().zip(z.iter().zip(a).zip(zr).zip(ar)) {
+            let dz = z - zr;
+            let ratio = (a - ar) / dz;
+            let slope = derivative(zr, ar);
+            *mu = if crate::math::abs(dz) < RESCALE_EPSILON { slope } else { ratio };
+        }
+    }
+    match act {
+        Activation::Identity => m.fill(1.0),
+        Activation::Relu => each(m, z, a, zr, ar, |zr, _| if zr > 0.0 { 1.0 } else { 0.0 }),
+        Activation::Tanh => each(m, z, a, zr, ar, |_, ar| 1.0 - ar * ar),
+        Activation::Sigmoid => each(m, z, a, zr, ar, |_, ar| ar * (1.0 - ar)),
+    }
 }
 
 /// Storage of a [`DeepBackground`]: `N` references of `F` features and their `T` trace values

@@ -14,16 +14,16 @@
 //! The baseline is the caller's; the CLI uses the background mean unless told otherwise.
 
 use super::{Attribution, Scratch, ShapError};
-use crate::mlp::Mlp;
+use crate::mlp::{Mlp, PANEL_ROWS};
 use crate::quadrature::{MAX_POINTS, gauss_legendre_unit};
-use crate::slices::{copy, rows, rows_mut};
+use crate::slices::{copy, rows_mut};
 
 /// Quadrature points used when no other count is asked for (captum's default).
 pub const DEFAULT_STEPS: usize = 50;
 
 /// Scratch values each function here needs for this network.
 pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
-    mlp.inputs() + 2 * mlp.trace_len() + (2 * mlp.outputs() + 1) * mlp.max_width()
+    mlp.inputs() + 2 * mlp.trace_len() + 3 * PANEL_ROWS * mlp.max_width()
 }
 
 /// Integrated gradients of `x` from `baseline` with `steps` Gauss-Legendre points.
@@ -44,7 +44,7 @@ pub fn integrated_gradients(
     out.check(outputs, features)?;
     let mut s = Scratch::new(scratch, scratch_len(mlp))?;
     let (point, trace, ends) = (s.take(features), s.take(mlp.trace_len()), s.take(mlp.trace_len()));
-    let (grad, tmp, m) = (s.take(outputs * width), s.take(outputs * width), s.take(width));
+    let (grad, tmp, m) = (s.take(PANEL_ROWS * width), s.take(PANEL_ROWS * width), s.take(PANEL_ROWS * width));
 
     let (phi, base, prediction) = out.parts();
     phi.fill(0.0);
@@ -54,12 +54,11 @@ pub fn integrated_gradients(
         for ((p, xi), bi) in point.iter_mut().zip(x).zip(baseline) {
             *p = bi + alpha * (xi - bi);
         }
-        gradient_at(mlp, point, trace, grad, tmp, m);
-        for (phi_j, g_j) in rows_mut(phi, features).zip(rows(grad, width)) {
-            for (p, g) in phi_j.iter_mut().zip(g_j) {
+        gradient_at(mlp, point, trace, grad, tmp, m, |j, i, g| {
+            if let Some(p) = phi.get_mut(j * features + i) {
                 *p += weight * g;
             }
-        }
+        });
     }
     for phi_j in rows_mut(phi, features) {
         for ((p, xi), bi) in phi_j.iter_mut().zip(x).zip(baseline) {
@@ -89,22 +88,22 @@ pub fn gradients(
     out.check(outputs, features)?;
     let mut s = Scratch::new(scratch, scratch_len(mlp))?;
     let (_, trace, ends) = (s.take(features), s.take(mlp.trace_len()), s.take(mlp.trace_len()));
-    let (grad, tmp, m) = (s.take(outputs * width), s.take(outputs * width), s.take(width));
+    let (grad, tmp, m) = (s.take(PANEL_ROWS * width), s.take(PANEL_ROWS * width), s.take(PANEL_ROWS * width));
 
     let (phi, base, prediction) = out.parts();
-    gradient_at(mlp, x, trace, grad, tmp, m);
-    copy(prediction, mlp.trace_output(trace));
-    for (phi_j, g_j) in rows_mut(phi, features).zip(rows(grad, width)) {
-        for ((p, g), xi) in phi_j.iter_mut().zip(g_j).zip(x) {
-            *p = if times_input { g * xi } else { *g };
+    gradient_at(mlp, x, trace, grad, tmp, m, |j, i, g| {
+        if let (Some(p), Some(xi)) = (phi.get_mut(j * features + i), x.get(i)) {
+            *p = if times_input { g * xi } else { g };
         }
-    }
+    });
+    copy(prediction, mlp.trace_output(trace));
     mlp.trace(baseline, ends);
     copy(base, mlp.trace_output(ends));
     Ok(())
 }
 
-/// Forward at `point` into `trace`, then the gradient of every output into `grad`.
+/// Forward at `point` into `trace`, then the gradient of every output: `each(j, i, g)` gets
+/// `g = df_j/dx_i` (outputs a panel of [`PANEL_ROWS`] at a time, in `grad`).
 fn gradient_at(
     mlp: &Mlp<'_>,
     point: &[f32],
@@ -112,14 +111,26 @@ fn gradient_at(
     grad: &mut [f32],
     tmp: &mut [f32],
     m: &mut [f32],
+    mut each: impl FnMut(usize, usize, f32),
 ) {
     mlp.trace(point, trace);
     let trace = &*trace;
-    mlp.backprop(1, grad, tmp, m, |layer, offset, _, m| {
-        let act = layer.activation();
-        let (z, a) = Mlp::trace_at(trace, offset, layer.outputs());
-        for (mu, (&z, &a)) in m.iter_mut().zip(z.iter().zip(a)) {
-            *mu = act.derivative(z, a);
+    let outputs = mlp.outputs();
+    let mut first = 0;
+    while first < outputs {
+        let rows = (outputs - first).min(PANEL_ROWS);
+        mlp.backprop(first, rows, grad, tmp, m, |layer, offset, _, m| {
+            let act = layer.activation();
+            let (z, a) = Mlp::trace_at(trace, offset, layer.outputs());
+            for (mu, (&z, &a)) in m.iter_mut().zip(z.iter().zip(a)) {
+                *mu = act.derivative(z, a);
+            }
+        });
+        for (i, column) in grad.chunks_exact(PANEL_ROWS).take(mlp.inputs()).enumerate() {
+            for (j, &g) in (first..).zip(column.iter().take(rows)) {
+                each(j, i, g);
+            }
         }
-    });
+        first += rows;
+    }
 }
