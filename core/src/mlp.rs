@@ -681,8 +681,9 @@ impl<'a> Mlp<'a> {
         // The block's points, and which of them each row belongs to (past the block: none).
         let p0 = first / outputs;
         let points = (first + rows).div_ceil(outputs) - p0;
-        let point: [usize; PANEL_ROWS] =
-            core::array::from_fn(|r| if r < rows { (first + r) / outputs - p0 } else { PANEL_ROWS * self.max_width() });
+        let point: [usize; PANEL_ROWS] = core::array::from_fn(|r| {
+            if r < rows { (first + r) / outputs - p0 } else { PANEL_ROWS * self.max_width() }
+        });
         let (mut cur, mut next) = (panel, tmp);
         let mut in_panel = true;
         let mut end = self.trace_len();
@@ -722,7 +723,8 @@ mod tests {
     #[test]
     fn backward_panel_is_the_ascending_sum() {
         let mut rng = SplitMix64::new(7);
-        let shapes = [(1, 1), (3, 5), (4, 64), (8, 128), (33, 17), (64, 64), (128, 8), (5, 2 * UNIT_CHUNK + 3)];
+        let shapes =
+            [(1, 1), (3, 5), (4, 64), (8, 128), (33, 17), (64, 64), (128, 8), (5, 2 * UNIT_CHUNK + 3)];
         for (n_in, n_out) in shapes {
             let w: Vec<f32> = (0..n_in * n_out).map(|_| uniform(&mut rng)).collect();
             let b = vec![0.0; n_out];
@@ -741,7 +743,11 @@ mod tests {
                     for u in 0..n_out {
                         naive += g[u * PANEL_ROWS + r] * w[u * n_in + i];
                     }
-                    assert_eq!(out[i * PANEL_ROWS + r].to_bits(), naive.to_bits(), "{n_in}x{n_out} row {r} input {i}");
+                    assert_eq!(
+                        out[i * PANEL_ROWS + r].to_bits(),
+                        naive.to_bits(),
+                        "{n_in}x{n_out} row {r} input {i}"
+                    );
                 }
             }
         }

@@ -574,7 +574,7 @@ pub const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {
         outputs = *first;
         rest = tail;
     }
-    let deep = trace + 3 * crate::mlp::PANEL_ROWS * width;
+    let deep = deep::scratch_len_for(inputs, layer_outputs);
     let coalitions = if inputs <= exact::MAX_FEATURES { 1usize << inputs } else { 0 };
     let exact = inputs + trace + coalitions * outputs;
     if deep > exact { deep } else { exact }

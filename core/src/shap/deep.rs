@@ -15,6 +15,17 @@
 //! once and cached ([`References`]); an explanation then costs one forward pass of `x` and one
 //! backward pass per reference for all outputs together.
 //!
+//! Two exact ways compute it, equal up to f32 rounding (a test holds them together):
+//!
+//! * **panels** (every network): the (reference, output) rows are back-propagated
+//!   [`PANEL_ROWS`] at a time through a register-tiled product, each row's multipliers applied
+//!   as the active units are listed. This is the path the firmware runs.
+//! * **shared pattern** (ReLU and identity layers, with the `shared-pattern` feature, a
+//!   default): a ReLU unit's multiplier is exactly 1 or 0 wherever the reference agrees with
+//!   the input, so each reference only corrects the few units where it disagrees; the
+//!   input's own back-projections are computed once per explanation. For the LunarLander
+//!   Q-network this visits about a fifth of the units per reference.
+//!
 //! ```
 //! use embex_core::mlp::{Activation, Dense, Mlp};
 //! use embex_core::shap::{Attribution, deep::{References, deep_shap, scratch_len}};
@@ -33,7 +44,7 @@
 //! # Ok::<(), embex_core::shap::ShapError>(())
 //! ```
 
-use super::{Attribution, Scratch, ShapError, check_background};
+use super::{Attribution, Scratch, ShapError, check_background, shared};
 use crate::background::{Admission, Admitter};
 use crate::mlp::{Activation, Mlp, PANEL_ROWS};
 use crate::slices::{copy, rows, rows_mut};
@@ -127,7 +138,35 @@ fn expected_value(mlp: &Mlp<'_>, traces: &[f32], trace_len: usize, out: &mut [f3
 
 /// Scratch values [`deep_shap`] needs for this network.
 pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
-    mlp.trace_len() + 3 * PANEL_ROWS * mlp.max_width()
+    let panel = 3 * PANEL_ROWS * mlp.max_width();
+    let path = if shared::applies(mlp) {
+        let mut widths = [0usize; crate::mlp::MAX_LAYERS];
+        for (w, layer) in widths.iter_mut().zip(mlp.layers()) {
+            *w = layer.outputs();
+        }
+        shared::scratch_len(mlp.inputs(), widths.get(..mlp.depth()).unwrap_or(&[]))
+    } else {
+        0
+    };
+    mlp.trace_len() + panel.max(path)
+}
+
+/// [`scratch_len`] for any network of these sizes (whatever its activations), as a `const fn`
+/// (to size a `static`).
+pub const fn scratch_len_for(inputs: usize, layer_outputs: &[usize]) -> usize {
+    let trace = crate::mlp::trace_len(layer_outputs);
+    let mut width = inputs;
+    let mut rest = layer_outputs;
+    while let [n, tail @ ..] = rest {
+        if *n > width {
+            width = *n;
+        }
+        rest = tail;
+    }
+    let panel = 3 * PANEL_ROWS * width;
+    // Without the feature no network takes the shared-pattern path.
+    let path = if cfg!(feature = "shared-pattern") { shared::scratch_len(inputs, layer_outputs) } else { 0 };
+    trace + if panel > path { panel } else { path }
 }
 
 /// DeepSHAP attributions of `x` against `refs`, for every output. Rejects NaN/Inf in `x`.
@@ -152,16 +191,43 @@ fn explain(
     scratch: &mut [f32],
 ) -> Result<(), ShapError> {
     mlp.check_input(x)?;
-    let (features, outputs, width) = (mlp.inputs(), mlp.outputs(), mlp.max_width());
+    let (features, outputs) = (mlp.inputs(), mlp.outputs());
     out.check(outputs, features)?;
     let mut scratch = Scratch::new(scratch, scratch_len(mlp))?;
     let x_trace = scratch.take(mlp.trace_len());
+    mlp.trace(x, x_trace);
+    let (phi, base, prediction) = out.parts();
+    let rest = scratch.take(usize::MAX);
+    // ReLU networks by the input's shared pattern, others panel by panel: the same values
+    // (up to rounding), the first much faster where most units agree with the input.
+    if shared::applies(mlp) {
+        shared::explain(mlp, inputs, traces, trace_len, x, x_trace, phi, rest);
+    } else {
+        panels(mlp, inputs, traces, trace_len, x, x_trace, phi, rest);
+    }
+    expected_value(mlp, traces, trace_len, base)?;
+    copy(prediction, mlp.trace_output(x_trace));
+    Ok(())
+}
+
+/// DeepSHAP by back-propagating panels of (reference, output) rows through every unit.
+/// `scratch` holds `3 * PANEL_ROWS * max_width` values.
+#[allow(clippy::too_many_arguments)]
+fn panels(
+    mlp: &Mlp<'_>,
+    inputs: &[f32],
+    traces: &[f32],
+    trace_len: usize,
+    x: &[f32],
+    x_trace: &[f32],
+    phi: &mut [f32],
+    scratch: &mut [f32],
+) {
+    let (features, outputs, width) = (mlp.inputs(), mlp.outputs(), mlp.max_width());
+    let mut scratch = Scratch { rest: scratch };
     let panel = scratch.take(PANEL_ROWS * width);
     let tmp = scratch.take(PANEL_ROWS * width);
     let m = scratch.take(PANEL_ROWS * width);
-    mlp.trace(x, x_trace);
-
-    let (phi, base, prediction) = out.parts();
     phi.fill(0.0);
     let t = trace_len.max(1);
     let count = (traces.len() / t).min(inputs.len() / features.max(1));
@@ -184,7 +250,7 @@ fn explain(
             rescale(act, m, z, a, zr, ar);
         });
         for (r, k) in (first..first + rows).enumerate() {
-            let (b, j) = (k / outputs, k % outputs);
+            let (b, j) = (k / outputs.max(1), k % outputs.max(1));
             let r_in = inputs.get(b * features..(b + 1) * features).unwrap_or(&[]);
             let Some(phi_j) = phi.get_mut(j * features..(j + 1) * features) else { continue };
             for (i, (p, (xi, ri))) in phi_j.iter_mut().zip(x.iter().zip(r_in)).enumerate() {
@@ -195,9 +261,6 @@ fn explain(
     }
     let n = count.max(1) as f32;
     phi.iter_mut().for_each(|p| *p /= n);
-    expected_value(mlp, traces, trace_len, base)?;
-    copy(prediction, mlp.trace_output(x_trace));
-    Ok(())
 }
 
 /// DeepLIFT's rescale multipliers of one layer for one reference, written to `m`.
@@ -205,9 +268,16 @@ fn explain(
 /// Both the ratio and the derivative are computed for every unit and one is selected, with
 /// the activation chosen outside the loop, so the loop compiles to vector code.
 #[inline(always)]
-fn rescale(act: Activation, m: &mut [f32], z: &[f32], a: &[f32], zr: &[f32], ar: &[f32]) {
+pub(super) fn rescale(act: Activation, m: &mut [f32], z: &[f32], a: &[f32], zr: &[f32], ar: &[f32]) {
     #[inline(always)]
-    fn each(m: &mut [f32], z: &[f32], a: &[f32], zr: &[f32], ar: &[f32], derivative: impl Fn(f32, f32) -> f32) {
+    fn each(
+        m: &mut [f32],
+        z: &[f32],
+        a: &[f32],
+        zr: &[f32],
+        ar: &[f32],
+        derivative: impl Fn(f32, f32) -> f32,
+    ) {
         for (mu, (((&z, &a), &zr), &ar)) in m.iter_mut().zip(z.iter().zip(a).zip(zr).zip(ar)) {
             let dz = z - zr;
             let ratio = (a - ar) / dz;
@@ -335,5 +405,95 @@ impl<'s> DeepBackground<'s> {
         let inputs = self.inputs.get(..n * self.features).unwrap_or(&[]);
         let traces = self.traces.get(..n * self.trace_len).unwrap_or(&[]);
         Ok(References { inputs, traces, features: self.features, trace_len: self.trace_len, count: n })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::background::SplitMix64;
+    use crate::mlp::Layer;
+    use std::vec;
+    use std::vec::Vec;
+
+    fn uniform(rng: &mut SplitMix64) -> f32 {
+        (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    }
+
+    /// The shared-pattern path (ReLU networks) and the panel path agree on random ReLU
+    /// networks of every depth, with ReLU or identity outputs, to f32 rounding.
+    #[test]
+    fn shared_pattern_path_equals_panel_path() {
+        let mut rng = SplitMix64::new(11);
+        let shapes: [&[usize]; 6] =
+            [&[3, 2], &[5, 7, 3], &[8, 16, 9, 4], &[4, 12, 10, 6, 1], &[6, 9, 8, 7, 5, 3], &[2, 1]];
+        for (case, sizes) in shapes.iter().enumerate() {
+            for relu_output in [false, true] {
+                let params: Vec<(Vec<f32>, Vec<f32>)> = sizes
+                    .windows(2)
+                    .map(|w| {
+                        let weights = (0..w[0] * w[1]).map(|_| uniform(&mut rng)).collect();
+                        let bias = (0..w[1]).map(|_| 0.3 * uniform(&mut rng)).collect();
+                        (weights, bias)
+                    })
+                    .collect();
+                let depth = params.len();
+                let layers: Vec<Layer<'_>> = params
+                    .iter()
+                    .zip(sizes.windows(2))
+                    .enumerate()
+                    .map(|(l, ((w, b), s))| {
+                        let act = if l + 1 < depth || relu_output {
+                            Activation::Relu
+                        } else {
+                            Activation::Identity
+                        };
+                        Layer::new(s[0], s[1], w, b, act).unwrap()
+                    })
+                    .collect();
+                let mlp = Mlp::new(&layers).unwrap();
+                assert!(shared::applies(&mlp));
+                let (features, outputs) = (sizes[0], *sizes.last().unwrap());
+                let refs = 13;
+                let background: Vec<f32> = (0..refs * features).map(|_| 2.0 * uniform(&mut rng)).collect();
+                let mut traces = vec![0.0; refs * mlp.trace_len()];
+                let references = References::build(&mlp, &background, &mut traces).unwrap();
+                for _ in 0..5 {
+                    let x: Vec<f32> = (0..features).map(|_| 2.0 * uniform(&mut rng)).collect();
+                    let mut x_trace = vec![0.0; mlp.trace_len()];
+                    mlp.trace(&x, &mut x_trace);
+                    let mut via_shared = vec![f32::NAN; outputs * features];
+                    let mut via_panels = vec![f32::NAN; outputs * features];
+                    let mut scratch = vec![0.0; scratch_len(&mlp)];
+                    shared::explain(
+                        &mlp,
+                        &background,
+                        references.traces,
+                        references.trace_len,
+                        &x,
+                        &x_trace,
+                        &mut via_shared,
+                        &mut scratch,
+                    );
+                    panels(
+                        &mlp,
+                        &background,
+                        references.traces,
+                        references.trace_len,
+                        &x,
+                        &x_trace,
+                        &mut via_panels,
+                        &mut scratch,
+                    );
+                    let scale = via_panels.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+                    for (k, (a, b)) in via_shared.iter().zip(&via_panels).enumerate() {
+                        assert!(
+                            (a - b).abs() <= 1e-5 * scale,
+                            "case {case} relu_output {relu_output} value {k}: {a} vs {b}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

@@ -1,0 +1,355 @@
+//! DeepSHAP for ReLU networks by the explained input's shared activation pattern.
+//!
+//! For a ReLU unit, DeepLIFT's rescale multiplier against a reference is exactly 1 where the
+//! unit is on for both the input and the reference, exactly 0 where it is off for both, and a
+//! ratio in between only where the two disagree. So every reference's multipliers are the
+//! input's pattern `s` (1 on, 0 off) plus a sparse correction `e = m - s`, non-zero on the
+//! few units where that reference disagrees with the input.
+//!
+//! Write `A_l = W_l^T` and `M_l = S_l + E_l`. The gradient of output `o` with respect to the
+//! activations of layer `j` under one reference's multipliers, `t_j = A_{j+1} M_{j+1} ... A_L
+//! M_L e_o`, expands (choosing, in each term, the lowest layer whose correction is taken) into
+//!
+//! `t_j = s_L[o] R_{j,L}[o] + sum_{i > j} R_{j,i} (E_i t_i)`,
+//!
+//! where `R_{j,i} = A_{j+1} S_{j+1} ... S_{i-1} A_i` depends on the input only. Its rows,
+//! one per unit of layer `i` (`R_{j,i}[v]`: how unit `v` projects back onto layer `j` under
+//! the shared pattern), are computed once per explanation. Then, per reference, only the
+//! units with a correction are visited: `t_i` at those units, top down, and the input
+//! multipliers `t_0 = s_L[o] R_{0,L}[o] + sum_i sum_v R_{0,i}[v] e_v t_i[v]`. The shared first
+//! term is the same for every reference, so it is applied once with the mean of `x - r`.
+//!
+//! This is the same DeepSHAP value as the panel path in real arithmetic (only the rounding
+//! differs), at a cost per reference that grows with the number of disagreeing units rather
+//! than with the weights: for a trained Q-network most units agree.
+
+use crate::mlp::{Activation, MAX_LAYERS, Mlp};
+use crate::slices::copy;
+
+/// Most units (hidden and output) a network may have for this path (its index list lives on
+/// the stack); wider networks use the panel path.
+#[cfg(target_arch = "arm")]
+pub(crate) const MAX_UNITS: usize = 256;
+/// Most units (hidden and output) a network may have for this path (its index list lives on
+/// the stack); wider networks use the panel path.
+#[cfg(not(target_arch = "arm"))]
+pub(crate) const MAX_UNITS: usize = 2048;
+
+/// Whether `mlp` takes this path: built with the `shared-pattern` feature (a default; about
+/// 6 KB of code on a Cortex-M4F, which a firmware for a tanh policy can leave out), every
+/// layer ReLU or identity, at most [`MAX_UNITS`] units.
+pub(crate) fn applies(mlp: &Mlp<'_>) -> bool {
+    if !cfg!(feature = "shared-pattern") {
+        return false;
+    }
+    let units: usize = mlp.layers().iter().map(|l| l.outputs()).sum();
+    units <= MAX_UNITS
+        && mlp.layers().iter().all(|l| matches!(l.activation(), Activation::Relu | Activation::Identity))
+}
+
+/// Sizes of layer `0` (the inputs) to `L`.
+fn sizes(mlp: &Mlp<'_>) -> ([usize; MAX_LAYERS + 1], usize) {
+    let mut n = [0usize; MAX_LAYERS + 1];
+    n[0] = mlp.inputs();
+    for (slot, layer) in n.iter_mut().skip(1).zip(mlp.layers()) {
+        *slot = layer.outputs();
+    }
+    (n, mlp.depth())
+}
+
+/// Where each stored `R_{j,i}` (for `i >= j + 2`; `R_{i-1,i}` is `W_i` itself) starts in the
+/// shared buffer, and the buffer's length.
+fn offsets(n: &[usize; MAX_LAYERS + 1], depth: usize) -> ([[usize; MAX_LAYERS + 1]; MAX_LAYERS + 1], usize) {
+    let mut at = [[0usize; MAX_LAYERS + 1]; MAX_LAYERS + 1];
+    let mut len = 0;
+    for i in 2..=depth {
+        for j in 0..i - 1 {
+            if let Some(slot) = at.get_mut(j).and_then(|row| row.get_mut(i)) {
+                *slot = len;
+            }
+            len += n.get(i).copied().unwrap_or(0) * n.get(j).copied().unwrap_or(0);
+        }
+    }
+    (at, len)
+}
+
+/// Scratch values [`explain`] needs beyond the input's trace, for a network of `inputs` and
+/// these layer widths (a `const fn`, to size a `static`).
+pub(crate) const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {
+    let (mut units, mut width, mut outputs, mut shared) = (0, inputs, 0, 0);
+    // Widths of the layers at least two below the current one, and of the one just below.
+    let (mut below, mut prev) = (0, inputs);
+    let mut rest = layer_outputs;
+    while let [n_i, tail @ ..] = rest {
+        // R_{j,i} for every layer j at least two below layer i (the inputs being layer 0).
+        shared += *n_i * below;
+        below += prev;
+        prev = *n_i;
+        units += *n_i;
+        if *n_i > width {
+            width = *n_i;
+        }
+        outputs = *n_i;
+        rest = tail;
+    }
+    // pattern + R + corrections + (unit, output) sums + per-output input sums + shared terms
+    // + one layer's t + sum of x - r + one layer's multipliers
+    units
+        + shared
+        + units
+        + units * outputs
+        + outputs * inputs
+        + units * outputs
+        + outputs * width
+        + inputs
+        + width
+}
+
+/// `R_{j,i}` as rows of `n_j` values, one row per unit of layer `i`.
+fn rows_of<'r>(
+    mlp: &Mlp<'r>,
+    shared: &'r [f32],
+    at: &[[usize; MAX_LAYERS + 1]; MAX_LAYERS + 1],
+    n: &[usize; MAX_LAYERS + 1],
+    j: usize,
+    i: usize,
+) -> &'r [f32] {
+    if i == j + 1 {
+        return mlp.layers().get(j).map(|l| l.weights()).unwrap_or(&[]);
+    }
+    let start = at.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0);
+    let len = n.get(i).copied().unwrap_or(0) * n.get(j).copied().unwrap_or(0);
+    shared.get(start..start + len).unwrap_or(&[])
+}
+
+/// DeepSHAP of `x` (its trace in `x_trace`) against the references (`inputs`, `traces`) into
+/// `phi` (`outputs x features`, row-major), through the shared pattern. The caller checked the
+/// shapes, that [`applies`] holds and that `scratch` has [`scratch_len`] values.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn explain(
+    mlp: &Mlp<'_>,
+    inputs: &[f32],
+    traces: &[f32],
+    trace_len: usize,
+    x: &[f32],
+    x_trace: &[f32],
+    phi: &mut [f32],
+    scratch: &mut [f32],
+) {
+    let (n, depth) = sizes(mlp);
+    let (features, outputs) = (n[0], mlp.outputs());
+    let units: usize = n.iter().skip(1).sum();
+    let (at, shared_len) = offsets(&n, depth);
+    let (pattern, rest) = scratch.split_at_mut(units.min(scratch.len()));
+    let (shared, rest) = rest.split_at_mut(shared_len.min(rest.len()));
+    let (corr, rest) = rest.split_at_mut(units.min(rest.len()));
+    let (sums, rest) = rest.split_at_mut((units * outputs).min(rest.len()));
+    let (delta, rest) = rest.split_at_mut((outputs * features).min(rest.len()));
+    let (sigma, rest) = rest.split_at_mut((outputs * units).min(rest.len()));
+    let (y, rest) = rest.split_at_mut((outputs * mlp.max_width()).min(rest.len()));
+    let (sum_dx, m) = rest.split_at_mut(features.min(rest.len()));
+
+    // The input's pattern: 1 where a ReLU unit is on, and for identity layers.
+    let mut first = [0usize; MAX_LAYERS + 2]; // first unit of layer l in unit-indexed buffers
+    let mut offset = 0; // of layer l's z in a trace
+    let mut trace_at = [0usize; MAX_LAYERS + 1];
+    for l in 1..=depth {
+        let width = n.get(l).copied().unwrap_or(0);
+        let start = first.get(l).copied().unwrap_or(0);
+        if let Some(f) = first.get_mut(l + 1) {
+            *f = start + width;
+        }
+        if let Some(t) = trace_at.get_mut(l) {
+            *t = offset;
+        }
+        let act = mlp.layers().get(l - 1).map(|la| la.activation()).unwrap_or(Activation::Identity);
+        let (z, _) = Mlp::trace_at(x_trace, offset, width);
+        for (s, &z) in pattern.iter_mut().skip(start).take(width).zip(z) {
+            *s = if act == Activation::Identity || z > 0.0 { 1.0 } else { 0.0 };
+        }
+        offset += 2 * width;
+    }
+    let pattern = &*pattern;
+    let s_of = |l: usize| -> &[f32] {
+        let start = first.get(l).copied().unwrap_or(0);
+        pattern.get(start..start + n.get(l).copied().unwrap_or(0)).unwrap_or(&[])
+    };
+
+    // R_{j,i}[v] = sum_w W_i[v][w] s_{i-1}[w] R_{j,i-1}[w], for i >= j + 2, by increasing i.
+    for i in 2..=depth {
+        let (n_i, n_prev) = (n.get(i).copied().unwrap_or(0), n.get(i - 1).copied().unwrap_or(0));
+        let w_i = mlp.layers().get(i - 1).map(|l| l.weights()).unwrap_or(&[]);
+        let s_prev = s_of(i - 1);
+        for j in 0..i - 1 {
+            let n_j = n.get(j).copied().unwrap_or(0);
+            let start = at.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0);
+            let (done, tail) = shared.split_at_mut(start.min(shared.len()));
+            let Some(out) = tail.get_mut(..n_i * n_j) else { continue };
+            let below: &[f32] = if i - 1 == j + 1 {
+                mlp.layers().get(j).map(|l| l.weights()).unwrap_or(&[])
+            } else {
+                let s = at.get(j).and_then(|r| r.get(i - 1)).copied().unwrap_or(0);
+                done.get(s..s + n_prev * n_j).unwrap_or(&[])
+            };
+            out.fill(0.0);
+            if n_j == 0 {
+                continue;
+            }
+            for (row, w_row) in out.chunks_exact_mut(n_j).zip(w_i.chunks_exact(n_prev.max(1))) {
+                for ((&w, &s), b) in w_row.iter().zip(s_prev).zip(below.chunks_exact(n_j)) {
+                    let c = w * s;
+                    if c != 0.0 {
+                        for (r, &b) in row.iter_mut().zip(b) {
+                            *r += c * b;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let shared = &*shared;
+
+    // The shared term of t_i, s_L[o] R_{i,L}[o], for every layer (outputs x n_i; at the top,
+    // t_L = e_o), stored layer after layer.
+    let s_out = s_of(depth);
+    for i in 1..=depth {
+        let n_i = n.get(i).copied().unwrap_or(0);
+        let start = first.get(i).copied().unwrap_or(0) * outputs;
+        let Some(dst) = sigma.get_mut(start..start + outputs * n_i) else { continue };
+        if i == depth {
+            dst.fill(0.0);
+            for (o, d) in dst.chunks_exact_mut(n_i.max(1)).enumerate() {
+                if let Some(d) = d.get_mut(o) {
+                    *d = 1.0;
+                }
+            }
+        } else {
+            let top = rows_of(mlp, shared, &at, &n, i, depth);
+            for ((d, r), &s) in dst.chunks_exact_mut(n_i.max(1)).zip(top.chunks_exact(n_i.max(1))).zip(s_out)
+            {
+                for (d, &r) in d.iter_mut().zip(r) {
+                    *d = s * r;
+                }
+            }
+        }
+    }
+    let sigma = &*sigma;
+    let sigma_of = |i: usize| -> &[f32] {
+        let start = first.get(i).copied().unwrap_or(0) * outputs;
+        sigma.get(start..start + outputs * n.get(i).copied().unwrap_or(0)).unwrap_or(&[])
+    };
+
+    phi.fill(0.0);
+    sum_dx.fill(0.0);
+    let t = trace_len.max(1);
+    let count = (traces.len() / t).min(inputs.len() / features.max(1));
+    let mut listed = [0u16; MAX_UNITS];
+    let mut layer_end = [0usize; MAX_LAYERS + 1]; // listed corrections of layers 1..=l end here
+    for (r_in, r_trace) in inputs.chunks_exact(features.max(1)).zip(traces.chunks_exact(t)).take(count) {
+        // The corrections e = m - s of this reference, layer by layer.
+        let mut q = 0usize;
+        for l in 1..=depth {
+            let width = n.get(l).copied().unwrap_or(0);
+            let layer = mlp.layers().get(l - 1);
+            if layer.is_some_and(|la| la.activation() == Activation::Relu) {
+                let off = trace_at.get(l).copied().unwrap_or(0);
+                let (z, a) = Mlp::trace_at(x_trace, off, width);
+                let (zr, ar) = Mlp::trace_at(r_trace, off, width);
+                let m = m.get_mut(..width).unwrap_or(&mut []);
+                super::deep::rescale(Activation::Relu, m, z, a, zr, ar);
+                for ((u, &mu), &s) in (0u16..).zip(m.iter()).zip(s_of(l)) {
+                    let e = mu - s;
+                    // Branch-free compaction: always write, advance only when non-zero.
+                    if let (Some(slot), Some(c)) = (listed.get_mut(q), corr.get_mut(q)) {
+                        *slot = u;
+                        *c = e;
+                    }
+                    q += usize::from(e != 0.0);
+                }
+            }
+            if let Some(end) = layer_end.get_mut(l) {
+                *end = q;
+            }
+        }
+        // t_i at the corrected units, top down; sums[q][o] = e_q t_i[u_q] for output o.
+        for i in (1..=depth).rev() {
+            let lo = layer_end.get(i - 1).copied().unwrap_or(0);
+            let hi = layer_end.get(i).copied().unwrap_or(0);
+            if lo == hi {
+                continue;
+            }
+            let n_i = n.get(i).copied().unwrap_or(0);
+            let above = layer_end.get(depth).copied().unwrap_or(0) > hi;
+            let base = sigma_of(i);
+            // t_i for every unit of layer i (outputs x n_i), when layers above have corrections:
+            // the shared term plus R_{i,k}[v] times each correction above.
+            let (head, rest) = sums.split_at_mut((hi * outputs).min(sums.len()));
+            let t_i: &[f32] = if above {
+                let y = y.get_mut(..outputs * n_i).unwrap_or(&mut []);
+                copy(y, base);
+                for k in i + 1..=depth {
+                    let r_ik = rows_of(mlp, shared, &at, &n, i, k);
+                    let (klo, khi) =
+                        (layer_end.get(k - 1).copied().unwrap_or(0), layer_end.get(k).copied().unwrap_or(0));
+                    for qk in klo..khi {
+                        let v = usize::from(listed.get(qk).copied().unwrap_or(0));
+                        let row = r_ik.get(v * n_i..(v + 1) * n_i).unwrap_or(&[]);
+                        let c = rest.get((qk - hi) * outputs..(qk - hi + 1) * outputs).unwrap_or(&[]);
+                        for (y_o, &c) in y.chunks_exact_mut(n_i.max(1)).zip(c) {
+                            for (y, &r) in y_o.iter_mut().zip(row) {
+                                *y += c * r;
+                            }
+                        }
+                    }
+                }
+                y
+            } else {
+                base
+            };
+            for qi in lo..hi {
+                let u = usize::from(listed.get(qi).copied().unwrap_or(0));
+                let e = corr.get(qi).copied().unwrap_or(0.0);
+                let Some(acc) = head.get_mut(qi * outputs..(qi + 1) * outputs) else { continue };
+                for (o, a) in acc.iter_mut().enumerate() {
+                    *a = e * t_i.get(o * n_i + u).copied().unwrap_or(0.0);
+                }
+            }
+        }
+        // delta[o] = sum over corrected units of sums[q][o] R_{0,i}[v], then phi += dx * delta.
+        delta.fill(0.0);
+        for i in 1..=depth {
+            let r_0i = rows_of(mlp, shared, &at, &n, 0, i);
+            let (lo, hi) =
+                (layer_end.get(i - 1).copied().unwrap_or(0), layer_end.get(i).copied().unwrap_or(0));
+            for qi in lo..hi {
+                let v = usize::from(listed.get(qi).copied().unwrap_or(0));
+                let row = r_0i.get(v * features..(v + 1) * features).unwrap_or(&[]);
+                let c = sums.get(qi * outputs..(qi + 1) * outputs).unwrap_or(&[]);
+                for (d, &c) in delta.chunks_exact_mut(features.max(1)).zip(c) {
+                    for (d, &r) in d.iter_mut().zip(row) {
+                        *d += c * r;
+                    }
+                }
+            }
+        }
+        for (p, d) in phi.chunks_exact_mut(features.max(1)).zip(delta.chunks_exact(features.max(1))) {
+            for ((p, d), (xi, ri)) in p.iter_mut().zip(d).zip(x.iter().zip(r_in)) {
+                *p += (xi - ri) * d;
+            }
+        }
+        for (s, (xi, ri)) in sum_dx.iter_mut().zip(x.iter().zip(r_in)) {
+            *s += xi - ri;
+        }
+    }
+    // The shared term, the same for every reference: s_L[o] R_{0,L}[o] times the sum of x - r.
+    let top = rows_of(mlp, shared, &at, &n, 0, depth);
+    for (o, p) in phi.chunks_exact_mut(features.max(1)).enumerate() {
+        let s = s_out.get(o).copied().unwrap_or(0.0);
+        let row = top.get(o * features..(o + 1) * features).unwrap_or(&[]);
+        for ((p, &r), &dx) in p.iter_mut().zip(row).zip(sum_dx.iter()) {
+            *p += dx * (s * r);
+        }
+    }
+    let k = count.max(1) as f32;
+    phi.iter_mut().for_each(|p| *p /= k);
+}
