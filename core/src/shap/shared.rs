@@ -92,17 +92,9 @@ pub(crate) const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize
         outputs = *n_i;
         rest = tail;
     }
-    // pattern + R + corrections + (unit, output) sums + per-output input sums + shared terms
+    // pattern + R + corrections + (unit, output) sums + shared terms
     // + one layer's t + sum of x - r + one layer's multipliers
-    units
-        + shared
-        + units
-        + units * outputs
-        + outputs * inputs
-        + units * outputs
-        + outputs * width
-        + inputs
-        + width
+    units + shared + units + units * outputs + units * outputs + outputs * width + inputs + width
 }
 
 /// `R_{j,i}` as rows of `n_j` values, one row per unit of layer `i`.
@@ -144,7 +136,6 @@ pub(crate) fn explain(
     let (shared, rest) = rest.split_at_mut(shared_len.min(rest.len()));
     let (corr, rest) = rest.split_at_mut(units.min(rest.len()));
     let (sums, rest) = rest.split_at_mut((units * outputs).min(rest.len()));
-    let (delta, rest) = rest.split_at_mut((outputs * features).min(rest.len()));
     let (sigma, rest) = rest.split_at_mut((outputs * units).min(rest.len()));
     let (y, rest) = rest.split_at_mut((outputs * mlp.max_width()).min(rest.len()));
     let (sum_dx, m) = rest.split_at_mut(features.min(rest.len()));
@@ -191,18 +182,21 @@ pub(crate) fn explain(
                 let s = at.get(j).and_then(|r| r.get(i - 1)).copied().unwrap_or(0);
                 done.get(s..s + n_prev * n_j).unwrap_or(&[])
             };
-            out.fill(0.0);
             if n_j == 0 {
                 continue;
             }
+            // Column blocks summed over layer i-1 in registers: 32, then 8, then 1 wide.
             for (row, w_row) in out.chunks_exact_mut(n_j).zip(w_i.chunks_exact(n_prev.max(1))) {
-                for ((&w, &s), b) in w_row.iter().zip(s_prev).zip(below.chunks_exact(n_j)) {
-                    let c = w * s;
-                    if c != 0.0 {
-                        for (r, &b) in row.iter_mut().zip(b) {
-                            *r += c * b;
-                        }
-                    }
+                let mut c0 = 0;
+                while c0 < n_j {
+                    let left = n_j - c0;
+                    c0 += if left >= 32 {
+                        combine::<32>(row, w_row, s_prev, below, n_j, c0)
+                    } else if left >= 8 {
+                        combine::<8>(row, w_row, s_prev, below, n_j, c0)
+                    } else {
+                        combine::<1>(row, w_row, s_prev, below, n_j, c0)
+                    };
                 }
             }
         }
@@ -315,26 +309,37 @@ pub(crate) fn explain(
                 }
             }
         }
-        // delta[o] = sum over corrected units of sums[q][o] R_{0,i}[v], then phi += dx * delta.
-        delta.fill(0.0);
-        for i in 1..=depth {
-            let r_0i = rows_of(mlp, shared, &at, &n, 0, i);
-            let (lo, hi) =
-                (layer_end.get(i - 1).copied().unwrap_or(0), layer_end.get(i).copied().unwrap_or(0));
-            for qi in lo..hi {
-                let v = usize::from(listed.get(qi).copied().unwrap_or(0));
-                let row = r_0i.get(v * features..(v + 1) * features).unwrap_or(&[]);
-                let c = sums.get(qi * outputs..(qi + 1) * outputs).unwrap_or(&[]);
-                for (d, &c) in delta.chunks_exact_mut(features.max(1)).zip(c) {
-                    for (d, &r) in d.iter_mut().zip(row) {
-                        *d += c * r;
+        // phi[o] += (x - r) * sum over corrected units of sums[q][o] R_{0,i}[v], in blocks of
+        // 4 outputs by 8 inputs held in registers over every correction.
+        for o0 in (0..outputs).step_by(4) {
+            for f0 in (0..features).step_by(8) {
+                let (mut a0, mut a1, mut a2, mut a3) = ([0f32; 8], [0f32; 8], [0f32; 8], [0f32; 8]);
+                for i in 1..=depth {
+                    let r_0i = rows_of(mlp, shared, &at, &n, 0, i);
+                    let (lo, hi) =
+                        (layer_end.get(i - 1).copied().unwrap_or(0), layer_end.get(i).copied().unwrap_or(0));
+                    let ids = listed.get(lo..hi).unwrap_or(&[]);
+                    let cs = sums.get(lo * outputs..hi * outputs).unwrap_or(&[]);
+                    for (&v, c) in ids.iter().zip(cs.chunks_exact(outputs.max(1))) {
+                        let row = load8(r_0i, usize::from(v) * features + f0, features - f0);
+                        let [c0, c1, c2, c3] = load4(c, o0, outputs - o0);
+                        axpy8(&mut a0, c0, &row);
+                        axpy8(&mut a1, c1, &row);
+                        axpy8(&mut a2, c2, &row);
+                        axpy8(&mut a3, c3, &row);
                     }
                 }
-            }
-        }
-        for (p, d) in phi.chunks_exact_mut(features.max(1)).zip(delta.chunks_exact(features.max(1))) {
-            for ((p, d), (xi, ri)) in p.iter_mut().zip(d).zip(x.iter().zip(r_in)) {
-                *p += (xi - ri) * d;
+                let dx: [f32; 8] = core::array::from_fn(|j| {
+                    let i = f0 + j;
+                    x.get(i).copied().unwrap_or(0.0) - r_in.get(i).copied().unwrap_or(0.0)
+                });
+                for (k, a) in [a0, a1, a2, a3].iter().enumerate().take(outputs - o0) {
+                    let start = (o0 + k) * features + f0;
+                    let end = (start + 8).min((o0 + k + 1) * features);
+                    for ((p, a), d) in phi.get_mut(start..end).unwrap_or(&mut []).iter_mut().zip(a).zip(dx) {
+                        *p += d * a;
+                    }
+                }
             }
         }
         for (s, (xi, ri)) in sum_dx.iter_mut().zip(x.iter().zip(r_in)) {
@@ -352,4 +357,65 @@ pub(crate) fn explain(
     }
     let k = count.max(1) as f32;
     phi.iter_mut().for_each(|p| *p /= k);
+}
+
+/// Eight values of `s` from `start` (`len` of them at most; the rest 0).
+#[inline(always)]
+fn load8(s: &[f32], start: usize, len: usize) -> [f32; 8] {
+    if len >= 8
+        && let Some(Ok(v)) = s.get(start..start + 8).map(<[f32; 8]>::try_from)
+    {
+        return v;
+    }
+    let mut v = [0f32; 8];
+    copy(&mut v, s.get(start..start + len.min(8)).unwrap_or(&[]));
+    v
+}
+
+/// Four values of `s` from `start` (`len` of them at most; the rest 0).
+#[inline(always)]
+fn load4(s: &[f32], start: usize, len: usize) -> [f32; 4] {
+    if len >= 4
+        && let Some(Ok(v)) = s.get(start..start + 4).map(<[f32; 4]>::try_from)
+    {
+        return v;
+    }
+    let mut v = [0f32; 4];
+    copy(&mut v, s.get(start..start + len.min(4)).unwrap_or(&[]));
+    v
+}
+
+/// `a += c * x`, lane by lane.
+#[inline(always)]
+fn axpy8(a: &mut [f32; 8], c: f32, x: &[f32; 8]) {
+    for (a, &x) in a.iter_mut().zip(x) {
+        *a += c * x;
+    }
+}
+
+/// `row[c0..][..W] = sum_w (coef[w] s[w]) below[w][c0..][..W]` (rows of `below` are `n_j`
+/// long), with the `W` sums in registers; returns `W`.
+#[inline(always)]
+fn combine<const W: usize>(
+    row: &mut [f32],
+    coef: &[f32],
+    s: &[f32],
+    below: &[f32],
+    n_j: usize,
+    c0: usize,
+) -> usize {
+    let mut acc = [0f32; W];
+    for (w, (&cv, &sv)) in coef.iter().zip(s).enumerate() {
+        let start = w * n_j + c0;
+        if let Some(Ok(b)) = below.get(start..start + W).map(<&[f32; W]>::try_from) {
+            let c = cv * sv;
+            for (a, &b) in acc.iter_mut().zip(b) {
+                *a += c * b;
+            }
+        }
+    }
+    if let Some(dst) = row.get_mut(c0..c0 + W) {
+        copy(dst, &acc);
+    }
+    W
 }
