@@ -23,7 +23,7 @@ pub const DEFAULT_STEPS: usize = 50;
 
 /// Scratch values each function here needs for this network.
 pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
-    mlp.inputs() + 2 * mlp.trace_len() + 3 * PANEL_ROWS * mlp.max_width()
+    mlp.inputs() + (PANEL_ROWS + 1) * mlp.trace_len() + 3 * PANEL_ROWS * mlp.max_width()
 }
 
 /// Integrated gradients of `x` from `baseline` with `steps` Gauss-Legendre points.
@@ -43,22 +43,49 @@ pub fn integrated_gradients(
     let (features, outputs, width) = (mlp.inputs(), mlp.outputs(), mlp.max_width());
     out.check(outputs, features)?;
     let mut s = Scratch::new(scratch, scratch_len(mlp))?;
-    let (point, trace, ends) = (s.take(features), s.take(mlp.trace_len()), s.take(mlp.trace_len()));
+    let t = mlp.trace_len();
+    let (point, traces, ends) = (s.take(features), s.take(PANEL_ROWS * t), s.take(t));
     let (grad, tmp, m) = (s.take(PANEL_ROWS * width), s.take(PANEL_ROWS * width), s.take(PANEL_ROWS * width));
 
     let (phi, base, prediction) = out.parts();
     phi.fill(0.0);
-    for i in 0..steps {
-        let (alpha, weight) = gauss_legendre_unit(steps, i);
-        let (alpha, weight) = (alpha as f32, weight as f32);
-        for ((p, xi), bi) in point.iter_mut().zip(x).zip(baseline) {
-            *p = bi + alpha * (xi - bi);
+    // Rows are (quadrature point, output) pairs, point-major, back-propagated a panel at a
+    // time; every phi still sums its points in ascending order.
+    let outputs_1 = outputs.max(1);
+    let total = steps * outputs;
+    let mut first = 0;
+    while first < total {
+        let rows = (total - first).min(PANEL_ROWS);
+        let p0 = first / outputs_1;
+        let p1 = (first + rows).div_ceil(outputs_1);
+        let mut weights = [0f32; PANEL_ROWS];
+        for ((step, trace), w) in (p0..p1).zip(traces.chunks_exact_mut(t.max(1))).zip(weights.iter_mut()) {
+            let (alpha, weight) = gauss_legendre_unit(steps, step);
+            let alpha = alpha as f32;
+            *w = weight as f32;
+            for ((p, xi), bi) in point.iter_mut().zip(x).zip(baseline) {
+                *p = bi + alpha * (xi - bi);
+            }
+            mlp.trace(point, trace);
         }
-        gradient_at(mlp, point, trace, grad, tmp, m, |j, i, g| {
-            if let Some(p) = phi.get_mut(j * features + i) {
-                *p += weight * g;
+        let traces = &*traces;
+        mlp.backprop(first, rows, grad, tmp, m, |layer, offset, step, m| {
+            let act = layer.activation();
+            let trace = traces.get((step - p0) * t..(step - p0 + 1) * t).unwrap_or(&[]);
+            let (z, a) = Mlp::trace_at(trace, offset, layer.outputs());
+            for (mu, (&z, &a)) in m.iter_mut().zip(z.iter().zip(a)) {
+                *mu = act.derivative(z, a);
             }
         });
+        for (r, k) in (first..first + rows).enumerate() {
+            let (step, j) = (k / outputs_1, k % outputs_1);
+            let weight = weights.get(step - p0).copied().unwrap_or(0.0);
+            let Some(phi_j) = phi.get_mut(j * features..(j + 1) * features) else { continue };
+            for (i, p) in phi_j.iter_mut().enumerate() {
+                *p += weight * grad.get(i * PANEL_ROWS + r).copied().unwrap_or(0.0);
+            }
+        }
+        first += rows;
     }
     for phi_j in rows_mut(phi, features) {
         for ((p, xi), bi) in phi_j.iter_mut().zip(x).zip(baseline) {
