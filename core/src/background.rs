@@ -40,6 +40,14 @@ pub struct SplitMix64 {
     state: u64,
 }
 
+#[cfg(test)]
+impl SplitMix64 {
+    /// Uniform in `[-1, 1)` from 24 random bits: the random weights and inputs of unit tests.
+    pub(crate) fn symmetric_f32(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    }
+}
+
 impl SplitMix64 {
     /// A generator started from `seed`.
     pub const fn new(seed: u64) -> Self {

@@ -436,7 +436,7 @@ fn column_mut(panel: &mut [f32], u: usize) -> Option<&mut [f32; PANEL_ROWS]> {
 
 /// `a += g * w`, lane by lane.
 #[inline(always)]
-fn axpy<const C: usize>(a: &mut [f32; C], g: f32, w: &[f32; C]) {
+pub(crate) fn axpy<const C: usize>(a: &mut [f32; C], g: f32, w: &[f32; C]) {
     for (x, y) in a.iter_mut().zip(w) {
         *x += g * y;
     }
@@ -681,9 +681,8 @@ impl<'a> Mlp<'a> {
         // The block's points, and which of them each row belongs to (past the block: none).
         let p0 = first / outputs;
         let points = (first + rows).div_ceil(outputs) - p0;
-        let point: [usize; PANEL_ROWS] = core::array::from_fn(|r| {
-            if r < rows { (first + r) / outputs - p0 } else { PANEL_ROWS * self.max_width() }
-        });
+        let point: [Option<usize>; PANEL_ROWS] =
+            core::array::from_fn(|r| (r < rows).then(|| (first + r) / outputs - p0));
         let (mut cur, mut next) = (panel, tmp);
         let mut in_panel = true;
         let mut end = self.trace_len();
@@ -694,7 +693,7 @@ impl<'a> Mlp<'a> {
                 fill(layer, end, p0 + p, mp);
             }
             let m = &*m;
-            let rows = point.map(|p| m.get(p * n_out..(p + 1) * n_out).unwrap_or(&[]));
+            let rows = point.map(|p| p.and_then(|p| m.get(p * n_out..(p + 1) * n_out)).unwrap_or(&[]));
             layer.backward_panel(cur, &Scale { rows }, next);
             core::mem::swap(&mut cur, &mut next);
             in_panel = !in_panel;
@@ -713,10 +712,6 @@ mod tests {
     use std::vec;
     use std::vec::Vec;
 
-    fn uniform(rng: &mut SplitMix64) -> f32 {
-        (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-    }
-
     /// The tiled backward product gives the same bits as the plain ascending-order sum for
     /// every row, whatever the zero pattern, the tile widths a layer's inputs split into and
     /// the chunks its units split into (the device and the host tile differently).
@@ -726,12 +721,12 @@ mod tests {
         let shapes =
             [(1, 1), (3, 5), (4, 64), (8, 128), (33, 17), (64, 64), (128, 8), (5, 2 * UNIT_CHUNK + 3)];
         for (n_in, n_out) in shapes {
-            let w: Vec<f32> = (0..n_in * n_out).map(|_| uniform(&mut rng)).collect();
+            let w: Vec<f32> = (0..n_in * n_out).map(|_| rng.symmetric_f32()).collect();
             let b = vec![0.0; n_out];
             let layer = Layer::new(n_in, n_out, &w, &b, Activation::Relu).unwrap();
             // Every third value zero, and unit 1 zero in every row (skipped).
             let g: Vec<f32> = (0..n_out * PANEL_ROWS)
-                .map(|k| if k % 3 == 0 || k / PANEL_ROWS == 1 { 0.0 } else { uniform(&mut rng) })
+                .map(|k| if k % 3 == 0 || k / PANEL_ROWS == 1 { 0.0 } else { rng.symmetric_f32() })
                 .collect();
             let mut out = vec![f32::NAN; n_in * PANEL_ROWS];
             let ones = vec![1.0; n_out];

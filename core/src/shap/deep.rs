@@ -139,15 +139,7 @@ fn expected_value(mlp: &Mlp<'_>, traces: &[f32], trace_len: usize, out: &mut [f3
 /// Scratch values [`deep_shap`] needs for this network.
 pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
     let panel = 3 * PANEL_ROWS * mlp.max_width();
-    let path = if shared::applies(mlp) {
-        let mut widths = [0usize; crate::mlp::MAX_LAYERS];
-        for (w, layer) in widths.iter_mut().zip(mlp.layers()) {
-            *w = layer.outputs();
-        }
-        shared::scratch_len(mlp.inputs(), widths.get(..mlp.depth()).unwrap_or(&[]))
-    } else {
-        0
-    };
+    let path = if shared::applies(mlp) { shared::scratch_len_of(mlp) } else { 0 };
     mlp.trace_len() + panel.max(path)
 }
 
@@ -416,10 +408,6 @@ mod tests {
     use std::vec;
     use std::vec::Vec;
 
-    fn uniform(rng: &mut SplitMix64) -> f32 {
-        (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-    }
-
     /// The shared-pattern path (ReLU networks) and the panel path agree on random ReLU
     /// networks of every depth, with ReLU or identity outputs, to f32 rounding.
     #[test]
@@ -432,8 +420,8 @@ mod tests {
                 let params: Vec<(Vec<f32>, Vec<f32>)> = sizes
                     .windows(2)
                     .map(|w| {
-                        let weights = (0..w[0] * w[1]).map(|_| uniform(&mut rng)).collect();
-                        let bias = (0..w[1]).map(|_| 0.3 * uniform(&mut rng)).collect();
+                        let weights = (0..w[0] * w[1]).map(|_| rng.symmetric_f32()).collect();
+                        let bias = (0..w[1]).map(|_| 0.3 * rng.symmetric_f32()).collect();
                         (weights, bias)
                     })
                     .collect();
@@ -455,36 +443,21 @@ mod tests {
                 assert!(shared::applies(&mlp));
                 let (features, outputs) = (sizes[0], *sizes.last().unwrap());
                 let refs = 13;
-                let background: Vec<f32> = (0..refs * features).map(|_| 2.0 * uniform(&mut rng)).collect();
+                let background: Vec<f32> = (0..refs * features).map(|_| 2.0 * rng.symmetric_f32()).collect();
                 let mut traces = vec![0.0; refs * mlp.trace_len()];
                 let references = References::build(&mlp, &background, &mut traces).unwrap();
                 for _ in 0..5 {
-                    let x: Vec<f32> = (0..features).map(|_| 2.0 * uniform(&mut rng)).collect();
+                    let x: Vec<f32> = (0..features).map(|_| 2.0 * rng.symmetric_f32()).collect();
                     let mut x_trace = vec![0.0; mlp.trace_len()];
                     mlp.trace(&x, &mut x_trace);
-                    let mut via_shared = vec![f32::NAN; outputs * features];
-                    let mut via_panels = vec![f32::NAN; outputs * features];
-                    let mut scratch = vec![0.0; scratch_len(&mlp)];
-                    shared::explain(
-                        &mlp,
-                        &background,
-                        references.traces,
-                        references.trace_len,
-                        &x,
-                        &x_trace,
-                        &mut via_shared,
-                        &mut scratch,
-                    );
-                    panels(
-                        &mlp,
-                        &background,
-                        references.traces,
-                        references.trace_len,
-                        &x,
-                        &x_trace,
-                        &mut via_panels,
-                        &mut scratch,
-                    );
+                    type Path = fn(&Mlp<'_>, &[f32], &[f32], usize, &[f32], &[f32], &mut [f32], &mut [f32]);
+                    let [via_shared, via_panels] = [shared::explain as Path, panels].map(|path| {
+                        let mut phi = vec![f32::NAN; outputs * features];
+                        let mut scratch = vec![0.0; scratch_len(&mlp)];
+                        let (traces, t) = (references.traces, references.trace_len);
+                        path(&mlp, &background, traces, t, &x, &x_trace, &mut phi, &mut scratch);
+                        phi
+                    });
                     let scale = via_panels.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
                     for (k, (a, b)) in via_shared.iter().zip(&via_panels).enumerate() {
                         assert!(

@@ -14,7 +14,7 @@
 //! The baseline is the caller's; the CLI uses the background mean unless told otherwise.
 
 use super::{Attribution, Scratch, ShapError};
-use crate::mlp::{Mlp, PANEL_ROWS};
+use crate::mlp::{Layer, Mlp, PANEL_ROWS};
 use crate::quadrature::{MAX_POINTS, gauss_legendre_unit};
 use crate::slices::{copy, rows_mut};
 
@@ -70,12 +70,8 @@ pub fn integrated_gradients(
         }
         let traces = &*traces;
         mlp.backprop(first, rows, grad, tmp, m, |layer, offset, step, m| {
-            let act = layer.activation();
             let trace = traces.get((step - p0) * t..(step - p0 + 1) * t).unwrap_or(&[]);
-            let (z, a) = Mlp::trace_at(trace, offset, layer.outputs());
-            for (mu, (&z, &a)) in m.iter_mut().zip(z.iter().zip(a)) {
-                *mu = act.derivative(z, a);
-            }
+            derivatives(layer, trace, offset, m);
         });
         for (r, k) in (first..first + rows).enumerate() {
             let (step, j) = (k / outputs_1, k % outputs_1);
@@ -146,18 +142,22 @@ fn gradient_at(
     let mut first = 0;
     while first < outputs {
         let rows = (outputs - first).min(PANEL_ROWS);
-        mlp.backprop(first, rows, grad, tmp, m, |layer, offset, _, m| {
-            let act = layer.activation();
-            let (z, a) = Mlp::trace_at(trace, offset, layer.outputs());
-            for (mu, (&z, &a)) in m.iter_mut().zip(z.iter().zip(a)) {
-                *mu = act.derivative(z, a);
-            }
-        });
+        mlp.backprop(first, rows, grad, tmp, m, |layer, offset, _, m| derivatives(layer, trace, offset, m));
         for (i, column) in grad.chunks_exact(PANEL_ROWS).take(mlp.inputs()).enumerate() {
             for (j, &g) in (first..).zip(column.iter().take(rows)) {
                 each(j, i, g);
             }
         }
         first += rows;
+    }
+}
+
+/// The derivatives of `layer`'s activation at the point whose forward pass is `trace` (the
+/// layer's `z` at `offset`), into `m`.
+fn derivatives(layer: &Layer<'_>, trace: &[f32], offset: usize, m: &mut [f32]) {
+    let act = layer.activation();
+    let (z, a) = Mlp::trace_at(trace, offset, layer.outputs());
+    for (mu, (&z, &a)) in m.iter_mut().zip(z.iter().zip(a)) {
+        *mu = act.derivative(z, a);
     }
 }

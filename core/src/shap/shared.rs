@@ -23,7 +23,7 @@
 //! differs), at a cost per reference that grows with the number of disagreeing units rather
 //! than with the weights: for a trained Q-network most units agree.
 
-use crate::mlp::{Activation, MAX_LAYERS, Mlp};
+use crate::mlp::{Activation, MAX_LAYERS, Mlp, axpy};
 use crate::slices::copy;
 
 /// Most units (hidden and output) a network may have for this path (its index list lives on
@@ -95,6 +95,18 @@ pub(crate) const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize
     // pattern + R + corrections + (unit, output) sums + shared terms
     // + one layer's t + sum of x - r + one layer's multipliers
     units + shared + units + units * outputs + units * outputs + outputs * width + inputs + width
+}
+
+/// [`scratch_len`] for this network.
+pub(crate) fn scratch_len_of(mlp: &Mlp<'_>) -> usize {
+    let (n, depth) = sizes(mlp);
+    scratch_len(n[0], n.get(1..=depth).unwrap_or(&[]))
+}
+
+/// The listed corrections of layer `l`: `layer_end[l - 1]..layer_end[l]`.
+fn span(layer_end: &[usize; MAX_LAYERS + 1], l: usize) -> (usize, usize) {
+    let end = |l: usize| layer_end.get(l).copied().unwrap_or(0);
+    (end(l.saturating_sub(1)), end(l))
 }
 
 /// `R_{j,i}` as rows of `n_j` values, one row per unit of layer `i`.
@@ -267,8 +279,7 @@ pub(crate) fn explain(
         }
         // t_i at the corrected units, top down; sums[q][o] = e_q t_i[u_q] for output o.
         for i in (1..=depth).rev() {
-            let lo = layer_end.get(i - 1).copied().unwrap_or(0);
-            let hi = layer_end.get(i).copied().unwrap_or(0);
+            let (lo, hi) = span(&layer_end, i);
             if lo == hi {
                 continue;
             }
@@ -283,8 +294,7 @@ pub(crate) fn explain(
                 copy(y, base);
                 for k in i + 1..=depth {
                     let r_ik = rows_of(mlp, shared, &at, &n, i, k);
-                    let (klo, khi) =
-                        (layer_end.get(k - 1).copied().unwrap_or(0), layer_end.get(k).copied().unwrap_or(0));
+                    let (klo, khi) = span(&layer_end, k);
                     for qk in klo..khi {
                         let v = usize::from(listed.get(qk).copied().unwrap_or(0));
                         let row = r_ik.get(v * n_i..(v + 1) * n_i).unwrap_or(&[]);
@@ -316,17 +326,16 @@ pub(crate) fn explain(
                 let (mut a0, mut a1, mut a2, mut a3) = ([0f32; 8], [0f32; 8], [0f32; 8], [0f32; 8]);
                 for i in 1..=depth {
                     let r_0i = rows_of(mlp, shared, &at, &n, 0, i);
-                    let (lo, hi) =
-                        (layer_end.get(i - 1).copied().unwrap_or(0), layer_end.get(i).copied().unwrap_or(0));
+                    let (lo, hi) = span(&layer_end, i);
                     let ids = listed.get(lo..hi).unwrap_or(&[]);
                     let cs = sums.get(lo * outputs..hi * outputs).unwrap_or(&[]);
                     for (&v, c) in ids.iter().zip(cs.chunks_exact(outputs.max(1))) {
-                        let row = load8(r_0i, usize::from(v) * features + f0, features - f0);
-                        let [c0, c1, c2, c3] = load4(c, o0, outputs - o0);
-                        axpy8(&mut a0, c0, &row);
-                        axpy8(&mut a1, c1, &row);
-                        axpy8(&mut a2, c2, &row);
-                        axpy8(&mut a3, c3, &row);
+                        let row = load::<8>(r_0i, usize::from(v) * features + f0, features - f0);
+                        let [c0, c1, c2, c3] = load::<4>(c, o0, outputs - o0);
+                        axpy(&mut a0, c0, &row);
+                        axpy(&mut a1, c1, &row);
+                        axpy(&mut a2, c2, &row);
+                        axpy(&mut a3, c3, &row);
                     }
                 }
                 let dx: [f32; 8] = core::array::from_fn(|j| {
@@ -359,38 +368,17 @@ pub(crate) fn explain(
     phi.iter_mut().for_each(|p| *p /= k);
 }
 
-/// Eight values of `s` from `start` (`len` of them at most; the rest 0).
+/// `N` values of `s` from `start` (`len` of them at most; the rest 0).
 #[inline(always)]
-fn load8(s: &[f32], start: usize, len: usize) -> [f32; 8] {
-    if len >= 8
-        && let Some(Ok(v)) = s.get(start..start + 8).map(<[f32; 8]>::try_from)
+fn load<const N: usize>(s: &[f32], start: usize, len: usize) -> [f32; N] {
+    if len >= N
+        && let Some(Ok(v)) = s.get(start..start + N).map(<[f32; N]>::try_from)
     {
         return v;
     }
-    let mut v = [0f32; 8];
-    copy(&mut v, s.get(start..start + len.min(8)).unwrap_or(&[]));
+    let mut v = [0f32; N];
+    copy(&mut v, s.get(start..start + len.min(N)).unwrap_or(&[]));
     v
-}
-
-/// Four values of `s` from `start` (`len` of them at most; the rest 0).
-#[inline(always)]
-fn load4(s: &[f32], start: usize, len: usize) -> [f32; 4] {
-    if len >= 4
-        && let Some(Ok(v)) = s.get(start..start + 4).map(<[f32; 4]>::try_from)
-    {
-        return v;
-    }
-    let mut v = [0f32; 4];
-    copy(&mut v, s.get(start..start + len.min(4)).unwrap_or(&[]));
-    v
-}
-
-/// `a += c * x`, lane by lane.
-#[inline(always)]
-fn axpy8(a: &mut [f32; 8], c: f32, x: &[f32; 8]) {
-    for (a, &x) in a.iter_mut().zip(x) {
-        *a += c * x;
-    }
 }
 
 /// `row[c0..][..W] = sum_w (coef[w] s[w]) below[w][c0..][..W]` (rows of `below` are `n_j`
@@ -408,10 +396,7 @@ fn combine<const W: usize>(
     for (w, (&cv, &sv)) in coef.iter().zip(s).enumerate() {
         let start = w * n_j + c0;
         if let Some(Ok(b)) = below.get(start..start + W).map(<&[f32; W]>::try_from) {
-            let c = cv * sv;
-            for (a, &b) in acc.iter_mut().zip(b) {
-                *a += c * b;
-            }
+            axpy(&mut acc, cv * sv, b);
         }
     }
     if let Some(dst) = row.get_mut(c0..c0 + W) {
