@@ -93,8 +93,9 @@ pub(crate) const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize
         rest = tail;
     }
     // pattern + R + corrections + (unit, output) sums + shared terms
-    // + one layer's t + sum of x - r + one layer's multipliers
-    units + shared + units + units * outputs + units * outputs + outputs * width + inputs + width
+    // + sum of x - r + one layer's multipliers
+    let op = if outputs > 4 { outputs.div_ceil(4) * 4 } else { 4 };
+    units + shared + units + units * op + units * op + inputs + width
 }
 
 /// [`scratch_len`] for this network.
@@ -147,9 +148,10 @@ pub(crate) fn explain(
     let (pattern, rest) = scratch.split_at_mut(units.min(scratch.len()));
     let (shared, rest) = rest.split_at_mut(shared_len.min(rest.len()));
     let (corr, rest) = rest.split_at_mut(units.min(rest.len()));
-    let (sums, rest) = rest.split_at_mut((units * outputs).min(rest.len()));
-    let (sigma, rest) = rest.split_at_mut((outputs * units).min(rest.len()));
-    let (y, rest) = rest.split_at_mut((outputs * mlp.max_width()).min(rest.len()));
+    // Per-unit runs of outputs in `sums` and `sigma` are padded to whole blocks of four.
+    let op = outputs.div_ceil(4).max(1) * 4;
+    let (sums, rest) = rest.split_at_mut((units * op).min(rest.len()));
+    let (sigma, rest) = rest.split_at_mut((op * units).min(rest.len()));
     let (sum_dx, m) = rest.split_at_mut(features.min(rest.len()));
 
     // The input's pattern: 1 where a ReLU unit is on, and for identity layers.
@@ -215,34 +217,35 @@ pub(crate) fn explain(
     }
     let shared = &*shared;
 
-    // The shared term of t_i, s_L[o] R_{i,L}[o], for every layer (outputs x n_i; at the top,
-    // t_L = e_o), stored layer after layer.
+    // The shared term of t_i, s_L[o] R_{i,L}[o], for every layer, unit-major (n_i runs of
+    // `op`, so the outputs of one unit are adjacent; at the top, t_L = e_o), layer after layer.
+    sigma.fill(0.0);
     let s_out = s_of(depth);
     for i in 1..=depth {
         let n_i = n.get(i).copied().unwrap_or(0);
-        let start = first.get(i).copied().unwrap_or(0) * outputs;
-        let Some(dst) = sigma.get_mut(start..start + outputs * n_i) else { continue };
+        let start = first.get(i).copied().unwrap_or(0) * op;
+        let Some(dst) = sigma.get_mut(start..start + op * n_i) else { continue };
         if i == depth {
-            dst.fill(0.0);
-            for (o, d) in dst.chunks_exact_mut(n_i.max(1)).enumerate() {
+            for (o, d) in dst.chunks_exact_mut(op).enumerate() {
                 if let Some(d) = d.get_mut(o) {
                     *d = 1.0;
                 }
             }
         } else {
             let top = rows_of(mlp, shared, &at, &n, i, depth);
-            for ((d, r), &s) in dst.chunks_exact_mut(n_i.max(1)).zip(top.chunks_exact(n_i.max(1))).zip(s_out)
-            {
-                for (d, &r) in d.iter_mut().zip(r) {
-                    *d = s * r;
+            for (o, (r, &s)) in top.chunks_exact(n_i.max(1)).zip(s_out).enumerate() {
+                for (d, &r) in dst.chunks_exact_mut(op).zip(r) {
+                    if let Some(d) = d.get_mut(o) {
+                        *d = s * r;
+                    }
                 }
             }
         }
     }
     let sigma = &*sigma;
     let sigma_of = |i: usize| -> &[f32] {
-        let start = first.get(i).copied().unwrap_or(0) * outputs;
-        sigma.get(start..start + outputs * n.get(i).copied().unwrap_or(0)).unwrap_or(&[])
+        let start = first.get(i).copied().unwrap_or(0) * op;
+        sigma.get(start..start + op * n.get(i).copied().unwrap_or(0)).unwrap_or(&[])
     };
 
     phi.fill(0.0);
@@ -250,6 +253,7 @@ pub(crate) fn explain(
     let t = trace_len.max(1);
     let count = (traces.len() / t).min(inputs.len() / features.max(1));
     let mut listed = [0u16; MAX_UNITS];
+    let mut row_at = [0usize; MAX_UNITS]; // where a listed correction's row of R_{i,k} starts
     let mut layer_end = [0usize; MAX_LAYERS + 1]; // listed corrections of layers 1..=l end here
     for (r_in, r_trace) in inputs.chunks_exact(features.max(1)).zip(traces.chunks_exact(t)).take(count) {
         // The corrections e = m - s of this reference, layer by layer.
@@ -261,61 +265,86 @@ pub(crate) fn explain(
                 let off = trace_at.get(l).copied().unwrap_or(0);
                 let (z, a) = Mlp::trace_at(x_trace, off, width);
                 let (zr, ar) = Mlp::trace_at(r_trace, off, width);
-                let m = m.get_mut(..width).unwrap_or(&mut []);
-                super::deep::rescale(Activation::Relu, m, z, a, zr, ar);
-                for ((u, &mu), &s) in (0u16..).zip(m.iter()).zip(s_of(l)) {
-                    let e = mu - s;
-                    // Branch-free compaction: always write, advance only when non-zero.
-                    if let (Some(slot), Some(c)) = (listed.get_mut(q), corr.get_mut(q)) {
-                        *slot = u;
-                        *c = e;
+                // e = m - s for every unit (vector code), then 64 units at a time: a mask of
+                // the non-zero corrections and a visit of its bits.
+                let e = m.get_mut(..width).unwrap_or(&mut []);
+                super::deep::rescale(Activation::Relu, e, z, a, zr, ar);
+                for (e, &s) in e.iter_mut().zip(s_of(l)) {
+                    *e -= s;
+                }
+                for (c0, ec) in (0u16..).step_by(64).zip(e.chunks(64)) {
+                    let mut bits = 0u64;
+                    for (k, &e) in ec.iter().enumerate() {
+                        bits |= u64::from(e != 0.0) << k;
                     }
-                    q += usize::from(e != 0.0);
+                    while bits != 0 {
+                        let k = bits.trailing_zeros();
+                        bits &= bits - 1;
+                        if let (Some(slot), Some(c), Some(&e)) =
+                            (listed.get_mut(q), corr.get_mut(q), ec.get(k as usize))
+                        {
+                            *slot = c0 + k as u16;
+                            *c = e;
+                        }
+                        q += 1;
+                    }
                 }
             }
             if let Some(end) = layer_end.get_mut(l) {
                 *end = q;
             }
         }
-        // t_i at the corrected units, top down; sums[q][o] = e_q t_i[u_q] for output o.
+        // t_i at the corrected units, top down, four outputs at a time in registers: the shared
+        // term plus R_{i,k}[v][u] times each correction above; sums[q][o] = e_q t_i[u_q][o].
+        // Corrections of layer i + 1 read W_{i+1}, those further up the stored R_{i,k}: where
+        // each one's row starts is worked out once per layer.
+        let total = layer_end.get(depth).copied().unwrap_or(0);
         for i in (1..=depth).rev() {
             let (lo, hi) = span(&layer_end, i);
             if lo == hi {
                 continue;
             }
             let n_i = n.get(i).copied().unwrap_or(0);
-            let above = layer_end.get(depth).copied().unwrap_or(0) > hi;
+            let mid =
+                if i < depth { layer_end.get(i + 1).copied().unwrap_or(hi).max(hi).min(total) } else { hi };
+            for k in i + 1..=depth {
+                let start =
+                    if k == i + 1 { 0 } else { at.get(i).and_then(|r| r.get(k)).copied().unwrap_or(0) };
+                let (klo, khi) = span(&layer_end, k);
+                for (slot, &v) in row_at.iter_mut().zip(listed.iter()).take(khi).skip(klo) {
+                    *slot = start + usize::from(v) * n_i;
+                }
+            }
+            let w_next = rows_of(mlp, shared, &at, &n, i, i + 1);
             let base = sigma_of(i);
-            // t_i for every unit of layer i (outputs x n_i), when layers above have corrections:
-            // the shared term plus R_{i,k}[v] times each correction above.
-            let (head, rest) = sums.split_at_mut((hi * outputs).min(sums.len()));
-            let t_i: &[f32] = if above {
-                let y = y.get_mut(..outputs * n_i).unwrap_or(&mut []);
-                copy(y, base);
-                for k in i + 1..=depth {
-                    let r_ik = rows_of(mlp, shared, &at, &n, i, k);
-                    let (klo, khi) = span(&layer_end, k);
-                    for qk in klo..khi {
-                        let v = usize::from(listed.get(qk).copied().unwrap_or(0));
-                        let row = r_ik.get(v * n_i..(v + 1) * n_i).unwrap_or(&[]);
-                        let c = rest.get((qk - hi) * outputs..(qk - hi + 1) * outputs).unwrap_or(&[]);
-                        for (y_o, &c) in y.chunks_exact_mut(n_i.max(1)).zip(c) {
-                            for (y, &r) in y_o.iter_mut().zip(row) {
-                                *y += c * r;
+            let (head, above) = sums.split_at_mut((hi * op).min(sums.len()));
+            let above = &*above;
+            let ids = listed.get(lo..hi).unwrap_or(&[]);
+            let es = corr.get(lo..hi).unwrap_or(&[]);
+            let head = head.get_mut(lo * op..).unwrap_or(&mut []);
+            let rows = Rows {
+                next: w_next,
+                next_at: row_at.get(hi..mid).unwrap_or(&[]),
+                far: shared,
+                far_at: row_at.get(mid..total).unwrap_or(&[]),
+            };
+            match op {
+                4 => cross::<4>(head, ids, es, base, above, &rows),
+                8 => cross::<8>(head, ids, es, base, above, &rows),
+                _ => {
+                    for ((h, &u), &e) in head.chunks_exact_mut(op).zip(ids).zip(es) {
+                        let u = usize::from(u);
+                        copy(h, base.get(u * op..(u + 1) * op).unwrap_or(&[]));
+                        let at = rows.next_at.iter().map(|&at| (rows.next, at));
+                        let at = at.chain(rows.far_at.iter().map(|&at| (rows.far, at)));
+                        for ((src, at), c) in at.zip(above.chunks_exact(op)) {
+                            let r = src.get(at + u).copied().unwrap_or(0.0);
+                            for (h, &c) in h.iter_mut().zip(c) {
+                                *h += r * c;
                             }
                         }
+                        h.iter_mut().for_each(|v| *v *= e);
                     }
-                }
-                y
-            } else {
-                base
-            };
-            for qi in lo..hi {
-                let u = usize::from(listed.get(qi).copied().unwrap_or(0));
-                let e = corr.get(qi).copied().unwrap_or(0.0);
-                let Some(acc) = head.get_mut(qi * outputs..(qi + 1) * outputs) else { continue };
-                for (o, a) in acc.iter_mut().enumerate() {
-                    *a = e * t_i.get(o * n_i + u).copied().unwrap_or(0.0);
                 }
             }
         }
@@ -328,10 +357,10 @@ pub(crate) fn explain(
                     let r_0i = rows_of(mlp, shared, &at, &n, 0, i);
                     let (lo, hi) = span(&layer_end, i);
                     let ids = listed.get(lo..hi).unwrap_or(&[]);
-                    let cs = sums.get(lo * outputs..hi * outputs).unwrap_or(&[]);
-                    for (&v, c) in ids.iter().zip(cs.chunks_exact(outputs.max(1))) {
+                    let cs = sums.get(lo * op..hi * op).unwrap_or(&[]);
+                    for (&v, c) in ids.iter().zip(cs.chunks_exact(op)) {
                         let row = load::<8>(r_0i, usize::from(v) * features + f0, features - f0);
-                        let [c0, c1, c2, c3] = load::<4>(c, o0, outputs - o0);
+                        let [c0, c1, c2, c3] = load::<4>(c, o0, op - o0);
                         axpy(&mut a0, c0, &row);
                         axpy(&mut a1, c1, &row);
                         axpy(&mut a2, c2, &row);
@@ -379,6 +408,48 @@ fn load<const N: usize>(s: &[f32], start: usize, len: usize) -> [f32; N] {
     let mut v = [0f32; N];
     copy(&mut v, s.get(start..start + len.min(N)).unwrap_or(&[]));
     v
+}
+
+/// Where the rows of `R_{i,k}` for the corrections above layer `i` start: in `next` (the
+/// weights of layer `i + 1`) for that layer's corrections, in `far` (the stored `R`) for the
+/// rest, in listing order.
+struct Rows<'r> {
+    next: &'r [f32],
+    next_at: &'r [usize],
+    far: &'r [f32],
+    far_at: &'r [usize],
+}
+
+/// For each corrected unit `u` of a layer (`ids`, corrections `es`): `head[j] = e_j (base[u] +
+/// sum_q R_q[u] above[q])`, over runs of `B` outputs, the sum held in registers.
+#[inline(always)]
+fn cross<const B: usize>(
+    head: &mut [f32],
+    ids: &[u16],
+    es: &[f32],
+    base: &[f32],
+    above: &[f32],
+    rows: &Rows<'_>,
+) {
+    let (near, far) = above.split_at((rows.next_at.len() * B).min(above.len()));
+    for ((h, &u), &e) in head.chunks_exact_mut(B).zip(ids).zip(es) {
+        let u = usize::from(u);
+        let Some(Ok(start)) = base.get(u * B..(u + 1) * B).map(<&[f32; B]>::try_from) else { continue };
+        let mut acc = *start;
+        for (&at, c) in rows.next_at.iter().zip(near.chunks_exact(B)) {
+            if let (Some(&r), Ok(c)) = (rows.next.get(at + u), <&[f32; B]>::try_from(c)) {
+                axpy(&mut acc, r, c);
+            }
+        }
+        for (&at, c) in rows.far_at.iter().zip(far.chunks_exact(B)) {
+            if let (Some(&r), Ok(c)) = (rows.far.get(at + u), <&[f32; B]>::try_from(c)) {
+                axpy(&mut acc, r, c);
+            }
+        }
+        if let Ok(h) = <&mut [f32; B]>::try_from(h) {
+            *h = acc.map(|v| v * e);
+        }
+    }
 }
 
 /// `row[c0..][..W] = sum_w (coef[w] s[w]) below[w][c0..][..W]` (rows of `below` are `n_j`
