@@ -180,42 +180,30 @@ pub(crate) fn explain(
         pattern.get(start..start + n.get(l).copied().unwrap_or(0)).unwrap_or(&[])
     };
 
-    // R_{j,i}[v] = sum_w W_i[v][w] s_{i-1}[w] R_{j,i-1}[w], for i >= j + 2, by increasing i.
-    for i in 2..=depth {
-        let (n_i, n_prev) = (n.get(i).copied().unwrap_or(0), n.get(i - 1).copied().unwrap_or(0));
-        let w_i = mlp.layers().get(i - 1).map(|l| l.weights()).unwrap_or(&[]);
-        let s_prev = s_of(i - 1);
-        for j in 0..i - 1 {
-            let n_j = n.get(j).copied().unwrap_or(0);
-            let start = at.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0);
-            let (done, tail) = shared.split_at_mut(start.min(shared.len()));
-            let Some(out) = tail.get_mut(..n_i * n_j) else { continue };
-            let below: &[f32] = if i - 1 == j + 1 {
-                mlp.layers().get(j).map(|l| l.weights()).unwrap_or(&[])
-            } else {
-                let s = at.get(j).and_then(|r| r.get(i - 1)).copied().unwrap_or(0);
-                done.get(s..s + n_prev * n_j).unwrap_or(&[])
-            };
-            if n_j == 0 {
-                continue;
+    // The input's active units, layer by layer (the only ones R sums over).
+    let mut active = [0u16; MAX_UNITS];
+    let mut active_end = [0usize; MAX_LAYERS + 1];
+    let mut count_active = 0;
+    for l in 1..=depth {
+        for (u, &s) in (0u16..).zip(s_of(l)) {
+            if let Some(slot) = active.get_mut(count_active) {
+                *slot = u;
             }
-            // Column blocks summed over layer i-1 in registers: 32, then 8, then 1 wide.
-            for (row, w_row) in out.chunks_exact_mut(n_j).zip(w_i.chunks_exact(n_prev.max(1))) {
-                let mut c0 = 0;
-                while c0 < n_j {
-                    let left = n_j - c0;
-                    c0 += if left >= 32 {
-                        combine::<32>(row, w_row, s_prev, below, n_j, c0)
-                    } else if left >= 8 {
-                        combine::<8>(row, w_row, s_prev, below, n_j, c0)
-                    } else {
-                        combine::<1>(row, w_row, s_prev, below, n_j, c0)
-                    };
-                }
-            }
+            count_active += usize::from(s != 0.0);
+        }
+        if let Some(end) = active_end.get_mut(l) {
+            *end = count_active;
         }
     }
-    let shared = &*shared;
+    let down = Down { mlp, n: &n, at: &at, active: &active, active_end: &active_end };
+    // Rows of R_{j,L} for the outputs now (the shared terms need them); rows of R_{j,i} for
+    // lower layers when a reference first corrects their unit.
+    if depth >= 2 {
+        for v in 0..n.get(depth).copied().unwrap_or(0) {
+            down.fill(shared, depth, v);
+        }
+    }
+    let mut ready = [false; MAX_UNITS];
 
     // The shared term of t_i, s_L[o] R_{i,L}[o], for every layer, unit-major (n_i runs of
     // `op`, so the outputs of one unit are adjacent; at the top, t_L = e_o), layer after layer.
@@ -294,6 +282,20 @@ pub(crate) fn explain(
                 *end = q;
             }
         }
+        for i in 2..depth {
+            let (lo, hi) = span(&layer_end, i);
+            let start = first.get(i).copied().unwrap_or(0);
+            for &v in listed.get(lo..hi).unwrap_or(&[]) {
+                let v = usize::from(v);
+                if let Some(flag) = ready.get_mut(start + v)
+                    && !*flag
+                {
+                    down.fill(shared, i, v);
+                    *flag = true;
+                }
+            }
+        }
+        let shared = &*shared;
         // t_i at the corrected units, top down, four outputs at a time in registers: the shared
         // term plus R_{i,k}[v][u] times each correction above; sums[q][o] = e_q t_i[u_q][o].
         // Corrections of layer i + 1 read W_{i+1}, those further up the stored R_{i,k}: where
@@ -385,7 +387,7 @@ pub(crate) fn explain(
         }
     }
     // The shared term, the same for every reference: s_L[o] R_{0,L}[o] times the sum of x - r.
-    let top = rows_of(mlp, shared, &at, &n, 0, depth);
+    let top = rows_of(mlp, &*shared, &at, &n, 0, depth);
     for (o, p) in phi.chunks_exact_mut(features.max(1)).enumerate() {
         let s = s_out.get(o).copied().unwrap_or(0.0);
         let row = top.get(o * features..(o + 1) * features).unwrap_or(&[]);
@@ -452,22 +454,74 @@ fn cross<const B: usize>(
     }
 }
 
-/// `row[c0..][..W] = sum_w (coef[w] s[w]) below[w][c0..][..W]` (rows of `below` are `n_j`
-/// long), with the `W` sums in registers; returns `W`.
+/// Computes rows of the input's back-projections `R_{j,i}` top down from the weights.
+struct Down<'d, 'm> {
+    mlp: &'d Mlp<'m>,
+    n: &'d [usize; MAX_LAYERS + 1],
+    at: &'d [[usize; MAX_LAYERS + 1]; MAX_LAYERS + 1],
+    /// The input's active units, layer after layer; layer `l`'s end at `active_end[l]`.
+    active: &'d [u16],
+    active_end: &'d [usize; MAX_LAYERS + 1],
+}
+
+impl Down<'_, '_> {
+    /// Row `v` of `R_{j,i}` for every `j <= i - 2`, into `shared`: from `R_{i-1,i}[v] = W_i[v]`
+    /// down, `R_{j,i}[v] = sum over the active units w of layer j + 1 of R_{j+1,i}[v][w]
+    /// W_{j+1}[w]`.
+    fn fill(&self, shared: &mut [f32], i: usize, v: usize) {
+        let size = |l: usize| self.n.get(l).copied().unwrap_or(0);
+        let weights = |l: usize| self.mlp.layers().get(l).map(|la| la.weights()).unwrap_or(&[]);
+        let start = |j: usize| self.at.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0);
+        for j in (0..i.saturating_sub(1)).rev() {
+            let (n_j, n_up) = (size(j), size(j + 1));
+            let (lo, hi) = (
+                self.active_end.get(j).copied().unwrap_or(0),
+                self.active_end.get(j + 1).copied().unwrap_or(0),
+            );
+            let act = self.active.get(lo.min(hi)..hi).unwrap_or(&[]);
+            let below = weights(j);
+            // R_{j+1,i}[v]: W_i's row for the first step, else the row just written.
+            let (dst, prev): (&mut [f32], &[f32]) = if j + 2 == i {
+                let dst = shared.get_mut(start(j) + v * n_j..).unwrap_or(&mut []);
+                (dst, weights(i - 1).get(v * n_up..(v + 1) * n_up).unwrap_or(&[]))
+            } else {
+                let (lower, upper) = shared.split_at_mut(start(j + 1).min(shared.len()));
+                let dst = lower.get_mut(start(j) + v * n_j..).unwrap_or(&mut []);
+                (dst, upper.get(v * n_up..(v + 1) * n_up).unwrap_or(&[]))
+            };
+            let Some(dst) = dst.get_mut(..n_j) else { continue };
+            let mut c0 = 0;
+            while c0 < n_j {
+                let left = n_j - c0;
+                c0 += if left >= 32 {
+                    combine::<32>(dst, prev, act, below, n_j, c0)
+                } else if left >= 8 {
+                    combine::<8>(dst, prev, act, below, n_j, c0)
+                } else {
+                    combine::<1>(dst, prev, act, below, n_j, c0)
+                };
+            }
+        }
+    }
+}
+
+/// `row[c0..][..W] = sum over the listed units w of coef[w] below[w][c0..][..W]` (rows of
+/// `below` are `n_j` long), with the `W` sums in registers; returns `W`.
 #[inline(always)]
 fn combine<const W: usize>(
     row: &mut [f32],
     coef: &[f32],
-    s: &[f32],
+    units: &[u16],
     below: &[f32],
     n_j: usize,
     c0: usize,
 ) -> usize {
     let mut acc = [0f32; W];
-    for (w, (&cv, &sv)) in coef.iter().zip(s).enumerate() {
+    for &w in units {
+        let w = usize::from(w);
         let start = w * n_j + c0;
-        if let Some(Ok(b)) = below.get(start..start + W).map(<&[f32; W]>::try_from) {
-            axpy(&mut acc, cv * sv, b);
+        if let (Some(&cv), Some(Ok(b))) = (coef.get(w), below.get(start..start + W).map(<&[f32; W]>::try_from)) {
+            axpy(&mut acc, cv, b);
         }
     }
     if let Some(dst) = row.get_mut(c0..c0 + W) {
