@@ -423,7 +423,8 @@ struct Rows<'r> {
 }
 
 /// For each corrected unit `u` of a layer (`ids`, corrections `es`): `head[j] = e_j (base[u] +
-/// sum_q R_q[u] above[q])`, over runs of `B` outputs, the sum held in registers.
+/// sum_q R_q[u] above[q])`, over runs of `B` outputs. Four units at a time share each row
+/// offset and each `above[q]`, their sums in registers (four independent chains of adds).
 #[inline(always)]
 fn cross<const B: usize>(
     head: &mut [f32],
@@ -434,23 +435,44 @@ fn cross<const B: usize>(
     rows: &Rows<'_>,
 ) {
     let (near, far) = above.split_at((rows.next_at.len() * B).min(above.len()));
-    for ((h, &u), &e) in head.chunks_exact_mut(B).zip(ids).zip(es) {
+    let start = |u: usize| -> [f32; B] {
+        match base.get(u * B..(u + 1) * B).map(<&[f32; B]>::try_from) {
+            Some(Ok(v)) => *v,
+            _ => [0.0; B],
+        }
+    };
+    let mut heads = head.chunks_exact_mut(4 * B);
+    let mut units = ids.chunks_exact(4);
+    let mut corrections = es.chunks_exact(4);
+    for ((h, u), e) in (&mut heads).zip(&mut units).zip(&mut corrections) {
+        let [u0, u1, u2, u3] = [0, 1, 2, 3].map(|k| usize::from(u.get(k).copied().unwrap_or(0)));
+        let (mut a0, mut a1, mut a2, mut a3) = (start(u0), start(u1), start(u2), start(u3));
+        for (src, at, c) in [(rows.next, rows.next_at, near), (rows.far, rows.far_at, far)] {
+            for (&at, c) in at.iter().zip(c.chunks_exact(B)) {
+                let (Some(r), Ok(c)) = (src.get(at..), <&[f32; B]>::try_from(c)) else { continue };
+                let r = |u: usize| r.get(u).copied().unwrap_or(0.0);
+                axpy(&mut a0, r(u0), c);
+                axpy(&mut a1, r(u1), c);
+                axpy(&mut a2, r(u2), c);
+                axpy(&mut a3, r(u3), c);
+            }
+        }
+        for ((h, a), &e) in h.chunks_exact_mut(B).zip([a0, a1, a2, a3]).zip(e) {
+            copy(h, &a.map(|v| v * e));
+        }
+    }
+    let rest = heads.into_remainder();
+    for ((h, &u), &e) in rest.chunks_exact_mut(B).zip(units.remainder()).zip(corrections.remainder()) {
         let u = usize::from(u);
-        let Some(Ok(start)) = base.get(u * B..(u + 1) * B).map(<&[f32; B]>::try_from) else { continue };
-        let mut acc = *start;
-        for (&at, c) in rows.next_at.iter().zip(near.chunks_exact(B)) {
-            if let (Some(&r), Ok(c)) = (rows.next.get(at + u), <&[f32; B]>::try_from(c)) {
-                axpy(&mut acc, r, c);
+        let mut acc = start(u);
+        for (src, at, c) in [(rows.next, rows.next_at, near), (rows.far, rows.far_at, far)] {
+            for (&at, c) in at.iter().zip(c.chunks_exact(B)) {
+                if let (Some(&r), Ok(c)) = (src.get(at + u), <&[f32; B]>::try_from(c)) {
+                    axpy(&mut acc, r, c);
+                }
             }
         }
-        for (&at, c) in rows.far_at.iter().zip(far.chunks_exact(B)) {
-            if let (Some(&r), Ok(c)) = (rows.far.get(at + u), <&[f32; B]>::try_from(c)) {
-                axpy(&mut acc, r, c);
-            }
-        }
-        if let Ok(h) = <&mut [f32; B]>::try_from(h) {
-            *h = acc.map(|v| v * e);
-        }
+        copy(h, &acc.map(|v| v * e));
     }
 }
 
