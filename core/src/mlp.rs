@@ -316,7 +316,11 @@ impl<'a> Layer<'a> {
             let mut n = 0;
             for (u, slot) in (u0..u1).zip(u0 as u32..) {
                 let active = column_mut(g, u).is_some_and(|c| {
-                    let m = scale.rows.map(|row| row.get(u).copied().unwrap_or(0.0));
+                    // (A loop, not `array::map`: that is not always inlined.)
+                    let mut m = [0f32; PANEL_ROWS];
+                    for (m, row) in m.iter_mut().zip(&scale.rows) {
+                        *m = row.get(u).copied().unwrap_or(0.0);
+                    }
                     let mut any = false;
                     for (v, m) in c.iter_mut().zip(m) {
                         *v *= m;
@@ -448,9 +452,16 @@ pub(crate) fn axpy<const C: usize>(a: &mut [f32; C], g: f32, w: &[f32; C]) {
 #[cfg(target_arch = "arm")]
 pub const PANEL_ROWS: usize = 4;
 /// Gradient rows back-propagated together, stored side by side for each unit (a panel): a
-/// vector register's worth on the host, four on the Cortex-M4F (its 32 single-precision
-/// registers then hold a 4 x 4 tile of sums and the operands without spilling).
-#[cfg(not(target_arch = "arm"))]
+/// vector register's worth on the host (16 with AVX-512, 8 otherwise), four on the Cortex-M4F
+/// (its 32 single-precision registers then hold a 4 x 4 tile of sums and the operands
+/// without spilling).
+#[cfg(all(not(target_arch = "arm"), target_feature = "avx512f"))]
+pub const PANEL_ROWS: usize = 16;
+/// Gradient rows back-propagated together, stored side by side for each unit (a panel): a
+/// vector register's worth on the host (16 with AVX-512, 8 otherwise), four on the Cortex-M4F
+/// (its 32 single-precision registers then hold a 4 x 4 tile of sums and the operands
+/// without spilling).
+#[cfg(all(not(target_arch = "arm"), not(target_feature = "avx512f")))]
 pub const PANEL_ROWS: usize = 8;
 /// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each).
 #[cfg(target_arch = "arm")]

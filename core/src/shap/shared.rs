@@ -445,7 +445,8 @@ fn cross<const B: usize>(
     let mut units = ids.chunks_exact(4);
     let mut corrections = es.chunks_exact(4);
     for ((h, u), e) in (&mut heads).zip(&mut units).zip(&mut corrections) {
-        let [u0, u1, u2, u3] = [0, 1, 2, 3].map(|k| usize::from(u.get(k).copied().unwrap_or(0)));
+        let unit = |k: usize| usize::from(u.get(k).copied().unwrap_or(0));
+        let (u0, u1, u2, u3) = (unit(0), unit(1), unit(2), unit(3));
         let (mut a0, mut a1, mut a2, mut a3) = (start(u0), start(u1), start(u2), start(u3));
         for (src, at, c) in [(rows.next, rows.next_at, near), (rows.far, rows.far_at, far)] {
             for (&at, c) in at.iter().zip(c.chunks_exact(B)) {
@@ -458,7 +459,9 @@ fn cross<const B: usize>(
             }
         }
         for ((h, a), &e) in h.chunks_exact_mut(B).zip([a0, a1, a2, a3]).zip(e) {
-            copy(h, &a.map(|v| v * e));
+            for (h, a) in h.iter_mut().zip(a) {
+                *h = a * e;
+            }
         }
     }
     let rest = heads.into_remainder();
@@ -472,7 +475,9 @@ fn cross<const B: usize>(
                 }
             }
         }
-        copy(h, &acc.map(|v| v * e));
+        for (h, a) in h.iter_mut().zip(acc) {
+            *h = a * e;
+        }
     }
 }
 
@@ -542,7 +547,9 @@ fn combine<const W: usize>(
     for &w in units {
         let w = usize::from(w);
         let start = w * n_j + c0;
-        if let (Some(&cv), Some(Ok(b))) = (coef.get(w), below.get(start..start + W).map(<&[f32; W]>::try_from)) {
+        if let (Some(&cv), Some(Ok(b))) =
+            (coef.get(w), below.get(start..start + W).map(<&[f32; W]>::try_from))
+        {
             axpy(&mut acc, cv, b);
         }
     }
