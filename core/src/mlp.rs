@@ -306,6 +306,20 @@ impl<'a> Layer<'a> {
     /// and tile size computes the same bits. Skipping zero products never changes a sum's bits
     /// (weights are finite; sums start at +0.0 and never become -0.0).
     fn backward_panel(&self, g: &mut [f32], scale: &Scale<'_>, out: &mut [f32]) {
+        // Rows that come in groups sharing one point's multipliers read each once (on the
+        // host; the firmware keeps one copy of the code).
+        #[cfg(not(target_arch = "arm"))]
+        match scale.group {
+            2 => return self.backward_grouped::<2>(g, scale, out),
+            4 => return self.backward_grouped::<4>(g, scale, out),
+            _ => {}
+        }
+        self.backward_grouped::<1>(g, scale, out)
+    }
+
+    /// [`Layer::backward_panel`] with rows `G * k .. G * (k + 1)` scaled by `scale.rows[G * k]`.
+    #[inline(always)]
+    fn backward_grouped<const G: usize>(&self, g: &mut [f32], scale: &Scale<'_>, out: &mut [f32]) {
         let (n_in, n_out) = (self.inputs, self.outputs);
         let mut units = [0u32; UNIT_CHUNK];
         // Units in chunks of UNIT_CHUNK (one chunk for every layer of a policy); later chunks
@@ -318,8 +332,8 @@ impl<'a> Layer<'a> {
                 let active = column_mut(g, u).is_some_and(|c| {
                     // (A loop, not `array::map`: that is not always inlined.)
                     let mut m = [0f32; PANEL_ROWS];
-                    for (m, row) in m.iter_mut().zip(&scale.rows) {
-                        *m = row.get(u).copied().unwrap_or(0.0);
+                    for (m, row) in m.chunks_exact_mut(G).zip(scale.rows.iter().step_by(G)) {
+                        m.fill(row.get(u).copied().unwrap_or(0.0));
                     }
                     let mut any = false;
                     for (v, m) in c.iter_mut().zip(m) {
@@ -409,6 +423,8 @@ impl<'a> Layer<'a> {
 /// `rows[r]`, one per unit of the layer (an empty slice for rows past the block: 0).
 struct Scale<'a> {
     rows: [&'a [f32]; PANEL_ROWS],
+    /// Rows come in aligned groups of this many with the same multipliers (1, 2 or 4).
+    group: usize,
 }
 
 /// The units [`Layer::tile`] sums over.
@@ -694,6 +710,9 @@ impl<'a> Mlp<'a> {
         let points = (first + rows).div_ceil(outputs) - p0;
         let point: [Option<usize>; PANEL_ROWS] =
             core::array::from_fn(|r| (r < rows).then(|| (first + r) / outputs - p0));
+        // A point's rows are consecutive; when every point has all of its outputs in the
+        // block they form aligned groups (the first row is a point's first output).
+        let group = if first % outputs == 0 && PANEL_ROWS % outputs == 0 { outputs } else { 1 };
         let (mut cur, mut next) = (panel, tmp);
         let mut in_panel = true;
         let mut end = self.trace_len();
@@ -705,7 +724,7 @@ impl<'a> Mlp<'a> {
             }
             let m = &*m;
             let rows = point.map(|p| p.and_then(|p| m.get(p * n_out..(p + 1) * n_out)).unwrap_or(&[]));
-            layer.backward_panel(cur, &Scale { rows }, next);
+            layer.backward_panel(cur, &Scale { rows, group }, next);
             core::mem::swap(&mut cur, &mut next);
             in_panel = !in_panel;
         }
@@ -724,8 +743,9 @@ mod tests {
     use std::vec::Vec;
 
     /// The tiled backward product gives the same bits as the plain ascending-order sum for
-    /// every row, whatever the zero pattern, the tile widths a layer's inputs split into and
-    /// the chunks its units split into (the device and the host tile differently).
+    /// every row, whatever the zero pattern, the tile widths a layer's inputs split into, the
+    /// chunks its units split into (the device and the host tile differently) and whether
+    /// rows read their multipliers one by one or in groups of a point's outputs.
     #[test]
     fn backward_panel_is_the_ascending_sum() {
         let mut rng = SplitMix64::new(7);
@@ -739,21 +759,26 @@ mod tests {
             let g: Vec<f32> = (0..n_out * PANEL_ROWS)
                 .map(|k| if k % 3 == 0 || k / PANEL_ROWS == 1 { 0.0 } else { rng.symmetric_f32() })
                 .collect();
-            let mut out = vec![f32::NAN; n_in * PANEL_ROWS];
-            let ones = vec![1.0; n_out];
-            let mut scaled = g.clone();
-            layer.backward_panel(&mut scaled, &Scale { rows: [&ones[..]; PANEL_ROWS] }, &mut out);
-            for r in 0..PANEL_ROWS {
-                for i in 0..n_in {
-                    let mut naive = 0f32;
-                    for u in 0..n_out {
-                        naive += g[u * PANEL_ROWS + r] * w[u * n_in + i];
+            // Multipliers per row, and rows in groups of 2 and 4 sharing one point's.
+            let m: Vec<Vec<f32>> =
+                (0..PANEL_ROWS).map(|_| (0..n_out).map(|_| rng.symmetric_f32()).collect()).collect();
+            for group in [1, 2, 4] {
+                let rows: [&[f32]; PANEL_ROWS] = core::array::from_fn(|r| &m[r / group * group][..]);
+                let mut out = vec![f32::NAN; n_in * PANEL_ROWS];
+                let mut scaled = g.clone();
+                layer.backward_panel(&mut scaled, &Scale { rows, group }, &mut out);
+                for r in 0..PANEL_ROWS {
+                    for i in 0..n_in {
+                        let mut naive = 0f32;
+                        for u in 0..n_out {
+                            naive += (g[u * PANEL_ROWS + r] * rows[r][u]) * w[u * n_in + i];
+                        }
+                        assert_eq!(
+                            out[i * PANEL_ROWS + r].to_bits(),
+                            naive.to_bits(),
+                            "{n_in}x{n_out} group {group} row {r} input {i}"
+                        );
                     }
-                    assert_eq!(
-                        out[i * PANEL_ROWS + r].to_bits(),
-                        naive.to_bits(),
-                        "{n_in}x{n_out} row {r} input {i}"
-                    );
                 }
             }
         }
