@@ -423,8 +423,8 @@ struct Rows<'r> {
 }
 
 /// For each corrected unit `u` of a layer (`ids`, corrections `es`): `head[j] = e_j (base[u] +
-/// sum_q R_q[u] above[q])`, over runs of `B` outputs. Four units at a time share each row
-/// offset and each `above[q]`, their sums in registers (four independent chains of adds).
+/// sum_q R_q[u] above[q])`, over runs of `B` outputs. Eight units at a time share each row
+/// offset and each `above[q]`, their sums in registers (eight independent chains of adds).
 #[inline(always)]
 fn cross<const B: usize>(
     head: &mut [f32],
@@ -441,24 +441,28 @@ fn cross<const B: usize>(
             _ => [0.0; B],
         }
     };
-    let mut heads = head.chunks_exact_mut(4 * B);
-    let mut units = ids.chunks_exact(4);
-    let mut corrections = es.chunks_exact(4);
+    const U: usize = 8;
+    let mut heads = head.chunks_exact_mut(U * B);
+    let mut units = ids.chunks_exact(U);
+    let mut corrections = es.chunks_exact(U);
     for ((h, u), e) in (&mut heads).zip(&mut units).zip(&mut corrections) {
-        let unit = |k: usize| usize::from(u.get(k).copied().unwrap_or(0));
-        let (u0, u1, u2, u3) = (unit(0), unit(1), unit(2), unit(3));
-        let (mut a0, mut a1, mut a2, mut a3) = (start(u0), start(u1), start(u2), start(u3));
+        let mut us = [0usize; U];
+        for (d, &u) in us.iter_mut().zip(u) {
+            *d = usize::from(u);
+        }
+        let mut acc = [[0f32; B]; U];
+        for (a, &u) in acc.iter_mut().zip(&us) {
+            *a = start(u);
+        }
         for (src, at, c) in [(rows.next, rows.next_at, near), (rows.far, rows.far_at, far)] {
             for (&at, c) in at.iter().zip(c.chunks_exact(B)) {
                 let (Some(r), Ok(c)) = (src.get(at..), <&[f32; B]>::try_from(c)) else { continue };
-                let r = |u: usize| r.get(u).copied().unwrap_or(0.0);
-                axpy(&mut a0, r(u0), c);
-                axpy(&mut a1, r(u1), c);
-                axpy(&mut a2, r(u2), c);
-                axpy(&mut a3, r(u3), c);
+                for (a, &u) in acc.iter_mut().zip(&us) {
+                    axpy(a, r.get(u).copied().unwrap_or(0.0), c);
+                }
             }
         }
-        for ((h, a), &e) in h.chunks_exact_mut(B).zip([a0, a1, a2, a3]).zip(e) {
+        for ((h, a), &e) in h.chunks_exact_mut(B).zip(acc).zip(e) {
             for (h, a) in h.iter_mut().zip(a) {
                 *h = a * e;
             }
