@@ -442,6 +442,8 @@ fn cross<const B: usize>(
         }
     };
     const U: usize = 8;
+    // Every listed unit below 256 (a layer of at most 256 units).
+    let narrow = ids.iter().all(|&u| u < 256);
     let mut heads = head.chunks_exact_mut(U * B);
     let mut units = ids.chunks_exact(U);
     let mut corrections = es.chunks_exact(U);
@@ -456,9 +458,21 @@ fn cross<const B: usize>(
         }
         for (src, at, c) in [(rows.next, rows.next_at, near), (rows.far, rows.far_at, far)] {
             for (&at, c) in at.iter().zip(c.chunks_exact(B)) {
-                let (Some(r), Ok(c)) = (src.get(at..), <&[f32; B]>::try_from(c)) else { continue };
-                for (a, &u) in acc.iter_mut().zip(&us) {
-                    axpy(a, r.get(u).copied().unwrap_or(0.0), c);
+                let Ok(c) = <&[f32; B]>::try_from(c) else { continue };
+                // A window of 256 values from the row's start (units are below 256 here): its
+                // loads need no bounds checks. Near the end of `src` the checked loads.
+                match (narrow, src.get(at..at + 256).map(<&[f32; 256]>::try_from)) {
+                    (true, Some(Ok(r))) => {
+                        for (a, &u) in acc.iter_mut().zip(&us) {
+                            axpy(a, r.get(usize::from(u as u8)).copied().unwrap_or(0.0), c);
+                        }
+                    }
+                    _ => {
+                        let r = src.get(at..).unwrap_or(&[]);
+                        for (a, &u) in acc.iter_mut().zip(&us) {
+                            axpy(a, r.get(u).copied().unwrap_or(0.0), c);
+                        }
+                    }
                 }
             }
         }
