@@ -712,7 +712,8 @@ impl<'a> Mlp<'a> {
             core::array::from_fn(|r| (r < rows).then(|| (first + r) / outputs - p0));
         // A point's rows are consecutive; when every point has all of its outputs in the
         // block they form aligned groups (the first row is a point's first output).
-        let group = if first.is_multiple_of(outputs) && PANEL_ROWS.is_multiple_of(outputs) { outputs } else { 1 };
+        let group =
+            if first.is_multiple_of(outputs) && PANEL_ROWS.is_multiple_of(outputs) { outputs } else { 1 };
         let (mut cur, mut next) = (panel, tmp);
         let mut in_panel = true;
         let mut end = self.trace_len();

@@ -92,10 +92,10 @@ pub(crate) const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize
         outputs = *n_i;
         rest = tail;
     }
-    // pattern + R + corrections + (unit, output) sums + shared terms
+    // pattern + R + (unit, output) sums + shared terms
     // + sum of x - r + one layer's multipliers
     let op = if outputs > 4 { outputs.div_ceil(4) * 4 } else { 4 };
-    units + shared + units + units * op + units * op + inputs + width
+    units + shared + units * op + units * op + inputs + width
 }
 
 /// [`scratch_len`] for this network.
@@ -147,7 +147,7 @@ pub(crate) fn explain(
     let (at, shared_len) = offsets(&n, depth);
     let (pattern, rest) = scratch.split_at_mut(units.min(scratch.len()));
     let (shared, rest) = rest.split_at_mut(shared_len.min(rest.len()));
-    let (corr, rest) = rest.split_at_mut(units.min(rest.len()));
+    let mut corr = [0f32; MAX_UNITS]; // the listed corrections' e
     // Per-unit runs of outputs in `sums` and `sigma` are padded to whole blocks of four.
     let op = outputs.div_ceil(4).max(1) * 4;
     let (sums, rest) = rest.split_at_mut((units * op).min(rest.len()));
@@ -265,11 +265,19 @@ pub(crate) fn explain(
                     for (k, &e) in ec.iter().enumerate() {
                         bits |= u64::from(e != 0.0) << k;
                     }
+                    // Whole 64-value windows where the chunk is whole: loads without checks.
+                    let window = <&[f32; 64]>::try_from(ec).ok();
                     while bits != 0 {
-                        let k = bits.trailing_zeros();
+                        let k = bits.trailing_zeros() as usize;
                         bits &= bits - 1;
-                        if let (Some(slot), Some(c), Some(&e)) =
-                            (listed.get_mut(q), corr.get_mut(q), ec.get(k as usize))
+                        let e = match window {
+                            Some(w) => w.get(k & 63).copied().unwrap_or(0.0),
+                            None => ec.get(k).copied().unwrap_or(0.0),
+                        };
+                        // q never reaches MAX_UNITS (a power of two): the mask only spares
+                        // the bounds checks.
+                        if let (Some(slot), Some(c)) =
+                            (listed.get_mut(q & (MAX_UNITS - 1)), corr.get_mut(q & (MAX_UNITS - 1)))
                         {
                             *slot = c0 + k as u16;
                             *c = e;
