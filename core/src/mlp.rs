@@ -423,7 +423,9 @@ impl<'a> Layer<'a> {
 /// `rows[r]`, one per unit of the layer (an empty slice for rows past the block: 0).
 struct Scale<'a> {
     rows: [&'a [f32]; PANEL_ROWS],
-    /// Rows come in aligned groups of this many with the same multipliers (1, 2 or 4).
+    /// Rows come in aligned groups of this many with the same multipliers (1, 2 or 4); the
+    /// firmware reads every row's own.
+    #[cfg_attr(target_arch = "arm", allow(dead_code))]
     group: usize,
 }
 
