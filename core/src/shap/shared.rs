@@ -546,7 +546,9 @@ impl Down<'_, '_> {
             let mut c0 = 0;
             while c0 < n_j {
                 let left = n_j - c0;
-                c0 += if left >= 32 {
+                c0 += if left >= 128 {
+                    combine::<128>(dst, prev, act, below, n_j, c0)
+                } else if left >= 32 {
                     combine::<32>(dst, prev, act, below, n_j, c0)
                 } else if left >= 8 {
                     combine::<8>(dst, prev, act, below, n_j, c0)
