@@ -1,9 +1,11 @@
 //! `embex bench`: attribution time per row, for comparison with the reference tools.
 //!
 //! Only the attribution is timed (model and CSV loading, and the one-off forward passes of the
-//! background that fill the reference cache, are not). The rows are explained in passes until `--seconds` have elapsed (at least
-//! three passes after a warm-up); the last line printed is `us_per_row=<float>`, the mean time
-//! per row for all outputs.
+//! background that fill the reference cache, are not). The rows are explained in passes until
+//! `--seconds` have elapsed (at least three passes after a warm-up); the last line printed is
+//! `us_per_row=<float>`, the time per row for all outputs of the median pass (the statistic
+//! `tools/bench_mlp.py` takes for the reference tools, and one that a pass slowed by another
+//! process does not move); the line before it also gives the mean.
 
 use crate::cmd::explain_mlp::{ExplainMlpArgs, Job};
 use crate::cmd::explain_trees::{ExplainTreesArgs, Job as TreesJob};
@@ -57,12 +59,9 @@ pub fn run(cmd: &BenchCommand) -> Result<()> {
     }
 }
 
-/// Runs `f` (one pass over all rows) in passes for at least `seconds` on `threads` workers.
-fn timed<T: Send>(
-    threads: usize,
-    seconds: f64,
-    f: impl Fn(bool) -> Result<T> + Sync,
-) -> Result<(T, u32, std::time::Duration)> {
+/// Runs `f` (one pass over all rows) in passes for at least `seconds` on `threads` workers;
+/// returns the last pass's result and every pass's time.
+fn timed<T: Send>(threads: usize, seconds: f64, f: impl Fn(bool) -> Result<T> + Sync) -> Result<(T, Passes)> {
     if threads == 0 {
         return Err(Error::usage("--threads must be at least 1"));
     }
@@ -74,31 +73,65 @@ fn timed<T: Send>(
     pool.install(|| -> Result<_> {
         let mut out = f(parallel)?; // warm-up
         let start = Instant::now();
-        let mut passes = 0u32;
-        while passes < 3 || start.elapsed().as_secs_f64() < seconds {
+        let mut passes = Passes::default();
+        while passes.count() < 3 || start.elapsed().as_secs_f64() < seconds {
+            let t0 = Instant::now();
             out = std::hint::black_box(f(parallel)?);
-            passes += 1;
+            passes.seconds.push(t0.elapsed().as_secs_f64());
         }
-        Ok((out, passes, start.elapsed()))
+        Ok((out, passes))
     })
+}
+
+/// The time of every timed pass.
+#[derive(Debug, Default)]
+struct Passes {
+    seconds: Vec<f64>,
+}
+
+impl Passes {
+    fn count(&self) -> usize {
+        self.seconds.len()
+    }
+
+    /// Microseconds per row of the median pass (the mean of the middle two for an even count).
+    fn median_us_per_row(&self, rows: usize) -> f64 {
+        let mut s = self.seconds.clone();
+        s.sort_by(f64::total_cmp);
+        let n = s.len();
+        let mid = match n {
+            0 => 0.0,
+            _ if n % 2 == 1 => s[n / 2],
+            _ => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+        };
+        mid * 1e6 / rows.max(1) as f64
+    }
+
+    /// Microseconds per row over all passes.
+    fn mean_us_per_row(&self, rows: usize) -> f64 {
+        let total: f64 = self.seconds.iter().sum();
+        total * 1e6 / (rows.max(1) * self.count().max(1)) as f64
+    }
 }
 
 fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
     let job = TreesJob::load(&args.explain)?;
-    let (rows, passes, elapsed) = timed(args.threads, args.seconds, |parallel| job.run(parallel))?;
+    let (rows, passes) = timed(args.threads, args.seconds, |parallel| job.run(parallel))?;
     write_atomic(&args.explain.out, render_attributions(&job.data.names, &rows).as_bytes())?;
     let m = job.model.view()?;
-    let n = job.data.rows() as f64 * f64::from(passes);
+    let n = job.data.rows();
     println!(
-        "method={} rows={} outputs={} trees={} max_depth={} threads={} passes={passes}",
+        "method={} rows={} outputs={} trees={} max_depth={} threads={} passes={} mean_us_per_row={:.3}",
         if job.background.is_some() { "interventional" } else { "path-dependent" },
-        job.data.rows(),
+        n,
         m.groups(),
         m.trees(),
         m.max_depth(),
-        args.threads
+        args.threads,
+        passes.count(),
+        passes.mean_us_per_row(n),
     );
-    println!("us_per_row={:.3}", elapsed.as_secs_f64() * 1e6 / n);
+    println!("us_per_row={:.3}", passes.median_us_per_row(n));
     Ok(())
 }
 
@@ -116,26 +149,44 @@ fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
     // The reference cache is built once, as on the device when states enter the buffer.
     let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
     let refs = job.references(&mlp, &mut traces)?;
-    let (rows, passes, elapsed) = pool.install(|| -> Result<_> {
+    let (rows, passes) = pool.install(|| -> Result<_> {
         let mut rows = job.run_with(&mlp, &refs, parallel)?; // warm-up
         let start = Instant::now();
-        let mut passes = 0u32;
-        while passes < 3 || start.elapsed().as_secs_f64() < args.seconds {
+        let mut passes = Passes::default();
+        while passes.count() < 3 || start.elapsed().as_secs_f64() < args.seconds {
+            let t0 = Instant::now();
             rows = std::hint::black_box(job.run_with(&mlp, &refs, parallel)?);
-            passes += 1;
+            passes.seconds.push(t0.elapsed().as_secs_f64());
         }
-        Ok((rows, passes, start.elapsed()))
+        Ok((rows, passes))
     })?;
     write_atomic(&args.explain.out, render_attributions(&job.data.names, &rows).as_bytes())?;
-    let n = job.data.rows() as f64 * f64::from(passes);
+    let n = job.data.rows();
     println!(
-        "method={:?} rows={} outputs={} background={} threads={} passes={passes}",
+        "method={:?} rows={} outputs={} background={} threads={} passes={} mean_us_per_row={:.3}",
         args.explain.method,
-        job.data.rows(),
+        n,
         job.model.outputs(),
         job.background.rows(),
-        args.threads
+        args.threads,
+        passes.count(),
+        passes.mean_us_per_row(n),
     );
-    println!("us_per_row={:.3}", elapsed.as_secs_f64() * 1e6 / n);
+    println!("us_per_row={:.3}", passes.median_us_per_row(n));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Passes;
+
+    #[test]
+    fn median_pass_is_reported_and_mean_kept() {
+        // One pass slowed by something else moves the mean but not the median.
+        let p = Passes { seconds: vec![0.002, 0.010, 0.001] };
+        assert_eq!(p.median_us_per_row(2), 1000.0);
+        assert!((p.mean_us_per_row(2) - 13000.0 / 6.0).abs() < 1e-9);
+        let even = Passes { seconds: vec![0.004, 0.001, 0.002, 0.003] };
+        assert_eq!(even.median_us_per_row(1), 2500.0);
+    }
 }
