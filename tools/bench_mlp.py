@@ -13,7 +13,8 @@ background rows) fixtures written by tools/mlp_fixtures.py:
   a time.
 * embex: ``embex bench explain-mlp --model ... --background ... --data ...
   --method deepshap|ig --threads 1 --out /tmp/x.csv``; its last stdout line is
-  ``us_per_row=<float>``.
+  ``us_per_row=<float>``, its median pass (the reference tools' figure is their median pass
+  too).
 
 Prints a markdown table: case, method, reference us/row, embex us/row, speed-up.
 """
