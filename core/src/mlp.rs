@@ -754,7 +754,14 @@ mod tests {
         let mut rng = SplitMix64::new(7);
         let shapes =
             [(1, 1), (3, 5), (4, 64), (8, 128), (33, 17), (64, 64), (128, 8), (5, 2 * UNIT_CHUNK + 3)];
-        for (n_in, n_out) in shapes {
+        // Under Miri (about 1000 times slower) the smaller shapes and the chunked one, rows in
+        // groups of 1 and 2.
+        let (shapes, groups): (&[(usize, usize)], &[usize]) = if cfg!(miri) {
+            (&[(1, 1), (3, 5), (33, 17), (5, 2 * UNIT_CHUNK + 3)], &[1, 2])
+        } else {
+            (&shapes, &[1, 2, 4])
+        };
+        for &(n_in, n_out) in shapes {
             let w: Vec<f32> = (0..n_in * n_out).map(|_| rng.symmetric_f32()).collect();
             let b = vec![0.0; n_out];
             let layer = Layer::new(n_in, n_out, &w, &b, Activation::Relu).unwrap();
@@ -765,7 +772,7 @@ mod tests {
             // Multipliers per row, and rows in groups of 2 and 4 sharing one point's.
             let m: Vec<Vec<f32>> =
                 (0..PANEL_ROWS).map(|_| (0..n_out).map(|_| rng.symmetric_f32()).collect()).collect();
-            for group in [1, 2, 4] {
+            for &group in groups {
                 let rows: [&[f32]; PANEL_ROWS] = core::array::from_fn(|r| &m[r / group * group][..]);
                 let mut out = vec![f32::NAN; n_in * PANEL_ROWS];
                 let mut scaled = g.clone();
