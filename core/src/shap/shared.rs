@@ -94,8 +94,13 @@ pub(crate) const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize
     }
     // pattern + R + (unit, output) sums + shared terms
     // + sum of x - r + one layer's multipliers
-    let op = if outputs > 4 { outputs.div_ceil(4) * 4 } else { 4 };
+    let op = padded(outputs);
     units + shared + units * op + units * op + inputs + width
+}
+
+/// Per-unit runs of outputs in the (unit, output) buffers: padded to whole blocks of four.
+const fn padded(outputs: usize) -> usize {
+    if outputs > 4 { outputs.div_ceil(4) * 4 } else { 4 }
 }
 
 /// [`scratch_len`] for this network.
@@ -148,8 +153,7 @@ pub(crate) fn explain(
     let (pattern, rest) = scratch.split_at_mut(units.min(scratch.len()));
     let (shared, rest) = rest.split_at_mut(shared_len.min(rest.len()));
     let mut corr = [0f32; MAX_UNITS]; // the listed corrections' e
-    // Per-unit runs of outputs in `sums` and `sigma` are padded to whole blocks of four.
-    let op = outputs.div_ceil(4).max(1) * 4;
+    let op = padded(outputs);
     let (sums, rest) = rest.split_at_mut((units * op).min(rest.len()));
     let (sigma, rest) = rest.split_at_mut((op * units).min(rest.len()));
     let (sum_dx, m) = rest.split_at_mut(features.min(rest.len()));
@@ -333,6 +337,7 @@ pub(crate) fn explain(
             let es = corr.get(lo..hi).unwrap_or(&[]);
             let head = head.get_mut(lo * op..).unwrap_or(&mut []);
             let rows = Rows {
+                narrow: n_i <= 256,
                 next: w_next,
                 next_at: row_at.get(hi..mid).unwrap_or(&[]),
                 far: shared,
@@ -424,6 +429,8 @@ fn load<const N: usize>(s: &[f32], start: usize, len: usize) -> [f32; N] {
 /// weights of layer `i + 1`) for that layer's corrections, in `far` (the stored `R`) for the
 /// rest, in listing order.
 struct Rows<'r> {
+    /// The layer has at most 256 units (so every unit index is below 256).
+    narrow: bool,
     next: &'r [f32],
     next_at: &'r [usize],
     far: &'r [f32],
@@ -450,8 +457,6 @@ fn cross<const B: usize>(
         }
     };
     const U: usize = 8;
-    // Every listed unit below 256 (a layer of at most 256 units).
-    let narrow = ids.iter().all(|&u| u < 256);
     let mut heads = head.chunks_exact_mut(U * B);
     let mut units = ids.chunks_exact(U);
     let mut corrections = es.chunks_exact(U);
@@ -469,7 +474,7 @@ fn cross<const B: usize>(
                 let Ok(c) = <&[f32; B]>::try_from(c) else { continue };
                 // A window of 256 values from the row's start (units are below 256 here): its
                 // loads need no bounds checks. Near the end of `src` the checked loads.
-                match (narrow, src.get(at..at + 256).map(<&[f32; 256]>::try_from)) {
+                match (rows.narrow, src.get(at..at + 256).map(<&[f32; 256]>::try_from)) {
                     (true, Some(Ok(r))) => {
                         for (a, &u) in acc.iter_mut().zip(&us) {
                             axpy(a, r.get(usize::from(u as u8)).copied().unwrap_or(0.0), c);

@@ -140,26 +140,11 @@ fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
         return Err(Error::usage("--threads must be at least 1"));
     }
     let job = Job::load(&args.explain)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .map_err(|e| Error::usage(format!("cannot start {} threads: {e}", args.threads)))?;
-    let parallel = args.threads > 1;
     let mlp = job.model.view()?;
     // The reference cache is built once, as on the device when states enter the buffer.
     let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
     let refs = job.references(&mlp, &mut traces)?;
-    let (rows, passes) = pool.install(|| -> Result<_> {
-        let mut rows = job.run_with(&mlp, &refs, parallel)?; // warm-up
-        let start = Instant::now();
-        let mut passes = Passes::default();
-        while passes.count() < 3 || start.elapsed().as_secs_f64() < args.seconds {
-            let t0 = Instant::now();
-            rows = std::hint::black_box(job.run_with(&mlp, &refs, parallel)?);
-            passes.seconds.push(t0.elapsed().as_secs_f64());
-        }
-        Ok((rows, passes))
-    })?;
+    let (rows, passes) = timed(args.threads, args.seconds, |parallel| job.run_with(&mlp, &refs, parallel))?;
     write_atomic(&args.explain.out, render_attributions(&job.data.names, &rows).as_bytes())?;
     let n = job.data.rows();
     println!(
