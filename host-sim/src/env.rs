@@ -11,6 +11,7 @@
 //! The firmware cannot call a C library; it runs `CartPole<LibmTrig>`, whose divergence from
 //! this one is measured in `tests/tests/env_cartpole.rs`.
 
+#[cfg(feature = "lunarlander")]
 pub mod lunarlander;
 
 use crate::error::{Error, Result};

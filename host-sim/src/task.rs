@@ -11,6 +11,7 @@
 //! Environments that are not `Send` (LunarLander's Box2D world) are fine: every episode builds
 //! its own environment on the thread that runs it.
 
+#[cfg(feature = "lunarlander")]
 use crate::env::lunarlander::LunarLander;
 use crate::env::{EnvId, GymCartPole};
 use crate::error::{Error, Result};
@@ -26,6 +27,17 @@ pub const LUNAR_OBSERVATION_NAMES: [&str; 8] =
 /// LunarLander-v3's action names, by index.
 pub const LUNAR_ACTION_NAMES: [&str; 4] = ["noop", "fire left", "fire main", "fire right"];
 
+/// LunarLander-v3's step limit (Gymnasium's `TimeLimit`).
+pub const LUNAR_MAX_EPISODE_STEPS: usize = 1000;
+
+/// The error for an environment this build of the CLI leaves out.
+#[cfg(not(feature = "lunarlander"))]
+pub fn not_built(env: EnvId) -> Error {
+    Error::usage(format!(
+        "{env}: this embex was built without LunarLander (Box2D); rebuild with `--features lunarlander` (needs a C++ compiler)"
+    ))
+}
+
 /// A control task the host can train on and explain.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Task {
@@ -37,7 +49,11 @@ impl Task {
     /// The task for `env`; an error naming what is missing when the environment is not built in.
     pub fn new(env: EnvId) -> Result<Task> {
         match env {
-            EnvId::CartPoleV1 | EnvId::LunarLanderV3 => Ok(Task { env }),
+            EnvId::CartPoleV1 => Ok(Task { env }),
+            #[cfg(feature = "lunarlander")]
+            EnvId::LunarLanderV3 => Ok(Task { env }),
+            #[cfg(not(feature = "lunarlander"))]
+            EnvId::LunarLanderV3 => Err(not_built(env)),
         }
     }
 
@@ -104,10 +120,13 @@ impl Task {
                 let mut env = GymCartPole::new(u128::from(seed));
                 greedy_episode(&mut env, policy, visit)
             }
+            #[cfg(feature = "lunarlander")]
             EnvId::LunarLanderV3 => {
                 let mut env = LunarLander::new(u128::from(seed));
                 greedy_episode(&mut env, policy, visit)
             }
+            #[cfg(not(feature = "lunarlander"))]
+            EnvId::LunarLanderV3 => Err(not_built(self.env)),
         }
     }
 
@@ -115,7 +134,7 @@ impl Task {
     pub fn max_episode_steps(&self) -> usize {
         match self.env {
             EnvId::CartPoleV1 => cartpole::MAX_EPISODE_STEPS as usize,
-            EnvId::LunarLanderV3 => crate::env::lunarlander::MAX_EPISODE_STEPS as usize,
+            EnvId::LunarLanderV3 => LUNAR_MAX_EPISODE_STEPS,
         }
     }
 }

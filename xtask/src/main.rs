@@ -1,8 +1,11 @@
 //! `cargo xtask test`: every test of the project, with the set-up it needs.
 //!
-//! Installs what the toolchain can install itself (rustup targets), then runs the workspace
-//! tests, the core's doc build and its cross builds for the microcontroller targets with each
-//! feature set. Stops at the first failure with the command that failed.
+//! First installs what the tests need and says so for each: the rustup targets, `defmt-print`
+//! (cargo), and QEMU's `qemu-system-arm` and a C++ compiler through `apt-get` when running as
+//! root on Debian/Ubuntu (elsewhere it prints the command to run and exits non-zero). Then runs
+//! the workspace tests, the CLI's build without LunarLander, the core's doc build and its cross
+//! builds for the microcontroller targets with each feature set, and the firmware in QEMU
+//! against the host. Stops at the first failure with the command that failed.
 
 use std::process::{Command, ExitCode};
 
@@ -43,6 +46,10 @@ fn test() -> Result<(), String> {
     install_targets()?;
     firmware_tools()?;
     run("workspace tests", cargo().args(["test", "--workspace", "--all-targets"]))?;
+    run(
+        "the CLI without LunarLander (a Rust toolchain alone builds it)",
+        cargo().args(["build", "-p", "embex-host-sim", "--no-default-features"]),
+    )?;
     run("doc tests", cargo().args(["test", "--workspace", "--doc"]))?;
     run(
         "core docs (warnings are errors)",
@@ -69,15 +76,70 @@ fn test() -> Result<(), String> {
     Ok(())
 }
 
-/// QEMU cannot be installed by the toolchain: say how. defmt-print can: install it.
+/// System programs the tests need, with the Debian package that provides each.
+const SYSTEM_TOOLS: [(&str, &str, &str); 2] = [
+    ("qemu-system-arm", "qemu-system-arm", "runs the firmware (Cortex-M4F, mps2-an386)"),
+    ("c++", "g++", "compiles Box2D for LunarLander-v3"),
+];
+
+/// Installs what the firmware check and the build need: the system programs through apt-get
+/// (as root on Debian/Ubuntu; otherwise one line with the command to run), defmt-print with cargo.
 fn firmware_tools() -> Result<(), String> {
-    if !on_path("qemu-system-arm") {
-        return Err("qemu-system-arm not found: install it with `sudo apt-get install qemu-system-arm` (Debian/Ubuntu)".into());
+    let missing: Vec<(&str, &str, &str)> =
+        SYSTEM_TOOLS.into_iter().filter(|(cmd, _, _)| !on_path(cmd)).collect();
+    if !missing.is_empty() {
+        for (cmd, pkg, why) in &missing {
+            eprintln!("xtask: {cmd} not found ({why}): installing the Debian package {pkg}");
+        }
+        let packages: Vec<&str> = missing.iter().map(|(_, pkg, _)| *pkg).collect();
+        apt_install(&packages)?;
+        if let Some((cmd, pkg, _)) = missing.iter().find(|(cmd, _, _)| !on_path(cmd)) {
+            return Err(format!("apt-get installed {pkg}, but {cmd} is still not on PATH"));
+        }
     }
     if !on_path("defmt-print") {
+        eprintln!(
+            "xtask: defmt-print not found (decodes the firmware's defmt log): installing it with cargo"
+        );
         run("cargo install defmt-print", cargo().args(["install", "defmt-print", "--locked"]))?;
     }
     Ok(())
+}
+
+/// `apt-get update` then `apt-get install -y PACKAGES`, when this process is root and apt-get
+/// exists; otherwise an error that is the exact command to run.
+fn apt_install(packages: &[&str]) -> Result<(), String> {
+    let command = format!("sudo apt-get update && sudo apt-get install -y {}", packages.join(" "));
+    if !on_path("apt-get") {
+        return Err(format!(
+            "cannot install {} here (no apt-get): install them with your package manager (Debian/Ubuntu: {command})",
+            packages.join(", ")
+        ));
+    }
+    if !is_root() {
+        return Err(format!(
+            "installing {} needs root: run `{command}`, then `cargo xtask test` again",
+            packages.join(", ")
+        ));
+    }
+    let apt = || {
+        let mut c = Command::new("apt-get");
+        c.env("DEBIAN_FRONTEND", "noninteractive");
+        c
+    };
+    run("apt-get update", apt().args(["update", "-qq"]))?;
+    run(
+        &format!("apt-get install {}", packages.join(" ")),
+        apt().args(["install", "-y", "-qq", "--no-install-recommends"]).args(packages),
+    )
+}
+
+/// Whether this process runs as root (`id -u` prints 0).
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == "0")
 }
 
 fn on_path(tool: &str) -> bool {
@@ -94,5 +156,9 @@ fn install_targets() -> Result<(), String> {
     if missing.is_empty() {
         return Ok(());
     }
+    eprintln!(
+        "xtask: rust targets {} not installed (the core's bare-metal builds, the firmware): adding them",
+        missing.join(", ")
+    );
     run("rustup target add", Command::new("rustup").arg("target").arg("add").args(&missing))
 }

@@ -21,6 +21,7 @@
 //! and `tools/lunar_traces.py` write Gymnasium's traces the same way, so a trace that agrees with Gymnasium is byte-identical to its file
 //! (`cmp` or `diff` compares them).
 
+#[cfg(feature = "lunarlander")]
 use crate::env::lunarlander::{LunarLander, Thrust};
 use crate::env::{EnvId, LibcTrig};
 use crate::error::{Error, Result};
@@ -199,11 +200,14 @@ pub fn trace(args: &ReplayArgs) -> Result<Replay> {
                 TrigChoice::Libm => replay_cartpole::<LibmTrig>(args.seed, &actions),
             })
         }
+        #[cfg(feature = "lunarlander")]
         EnvId::LunarLanderV3 => {
             let actions = read_actions(&args.actions, Thrust::try_from)?;
             let mut env = LunarLander::new(args.seed);
             Ok(replay(&mut env, &actions, Thrust::index))
         }
+        #[cfg(not(feature = "lunarlander"))]
+        EnvId::LunarLanderV3 => Err(crate::task::not_built(env)),
     }
 }
 

@@ -73,7 +73,7 @@ const GRAVITY: f64 = -10.0;
 const CHUNKS: usize = 11;
 
 /// Gymnasium's `TimeLimit` for LunarLander-v3.
-pub const MAX_EPISODE_STEPS: u32 = 1000;
+pub const MAX_EPISODE_STEPS: u32 = crate::task::LUNAR_MAX_EPISODE_STEPS as u32;
 
 /// The four discrete actions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
