@@ -65,6 +65,41 @@ pub fn run(cmd: &FirmwareCommand) -> Result<()> {
     }
 }
 
+/// The CartPole application's budgets, those of a small Cortex-M4F part (64 KiB flash, 40 KiB
+/// RAM: 32 KiB of static data and an 8 KiB stack). `firmware/memory.x` gives the linker the
+/// same lengths; this check names the figure that is over.
+pub const BUDGET: Budget =
+    Budget { flash: 64 * 1024, ram: 32 * 1024, stack: 8 * 1024, insn_act_deepshap: 1_000_000 };
+
+/// Limits one firmware application must stay within.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Budget {
+    /// Bytes of flash: `.vector_table + .text + .rodata + .data`.
+    pub flash: u64,
+    /// Bytes of static RAM: `.data + .bss + .uninit`.
+    pub ram: u64,
+    /// Bytes of stack, high-water mark.
+    pub stack: u64,
+    /// Guest instructions of act + DeepSHAP over the reference buffer, worst step.
+    pub insn_act_deepshap: u64,
+}
+
+impl Budget {
+    /// One line per figure over its budget (empty when all fit).
+    pub fn over(&self, flash: u64, ram: u64, stack: u64, insn_act_deepshap: u64) -> Vec<String> {
+        [
+            ("flash", flash, self.flash, "B"),
+            ("static RAM", ram, self.ram, "B"),
+            ("stack high-water mark", stack, self.stack, "B"),
+            ("act + DeepSHAP worst step", insn_act_deepshap, self.insn_act_deepshap, "instructions"),
+        ]
+        .into_iter()
+        .filter(|(_, have, max, _)| have > max)
+        .map(|(what, have, max, unit)| format!("{what} is {have} {unit}, over the budget of {max} {unit}"))
+        .collect()
+    }
+}
+
 /// What the device reported.
 #[derive(Debug, Default)]
 struct DeviceStats {
@@ -181,6 +216,10 @@ fn check(args: &CheckArgs) -> Result<()> {
             &frames_path,
             format!("record {first} differs between the device and the host"),
         ));
+    }
+    let over = BUDGET.over(flash, ram, stats.stack, stats.insn_act_deepshap_max);
+    if !over.is_empty() {
+        return Err(Error::file(&elf, over.join("; ")));
     }
     Ok(())
 }
@@ -375,4 +414,24 @@ pub fn host_run(
         return Err(Error::file(&tree.path, e));
     }
     Ok(records)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::BUDGET;
+
+    #[test]
+    fn budget_names_every_figure_over_it() {
+        assert!(BUDGET.over(65_536, 32_768, 8_192, 1_000_000).is_empty());
+        let over = BUDGET.over(65_537, 32_768, 9_000, 1_000_001);
+        assert_eq!(
+            over,
+            [
+                "flash is 65537 B, over the budget of 65536 B",
+                "stack high-water mark is 9000 B, over the budget of 8192 B",
+                "act + DeepSHAP worst step is 1000001 instructions, over the budget of 1000000 instructions",
+            ]
+        );
+        assert_eq!(BUDGET.over(0, 40_000, 0, 0), ["static RAM is 40000 B, over the budget of 32768 B"]);
+    }
 }
