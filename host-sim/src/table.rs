@@ -10,15 +10,20 @@ use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// A dense table of f32 values with column names.
+/// A dense table of numbers with column names: the file's f64 values, and the f32 values the
+/// models read.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
     /// The file it was read from (for messages).
     pub path: PathBuf,
     /// Column names, from the header.
     pub names: Vec<String>,
-    /// Row-major values (`rows * names.len()`), NaN where missing.
+    /// Row-major f32 values (`rows * names.len()`), NaN where missing: each cell read as f64
+    /// and rounded to the nearest f32, as numpy's `astype(float32)` (and so torch, XGBoost and
+    /// scikit-learn) does; a tree model's input grid may move them (`import::grid`).
     pub values: Vec<f32>,
+    /// The same cells as the file states them, in f64 (what LightGBM compares).
+    pub exact: Vec<f64>,
 }
 
 impl Table {
@@ -59,7 +64,7 @@ impl Table {
         if let Some(i) = names.iter().position(String::is_empty) {
             return Err(Error::file(path, format!("header: column {} has no name", i + 1)));
         }
-        let mut values = Vec::new();
+        let mut exact = Vec::new();
         for record in reader.records() {
             let record = record.map_err(|e| Error::file(path, csv_message(&e)))?;
             let line = record.position().map_or(0, |p| p.line());
@@ -72,22 +77,25 @@ impl Table {
             for (col, cell) in record.iter().enumerate() {
                 let cell = cell.trim();
                 let v = if cell.is_empty() || cell.eq_ignore_ascii_case("nan") {
-                    f32::NAN
+                    f64::NAN
                 } else {
-                    cell.parse::<f32>().map_err(|_| {
+                    cell.parse::<f64>().map_err(|_| {
                         Error::file(
                             path,
                             format!("line {line}, column '{}': '{cell}' is not a number", names[col]),
                         )
                     })?
                 };
-                values.push(v);
+                exact.push(v);
             }
         }
-        if values.is_empty() {
+        if exact.is_empty() {
             return Err(Error::file(path, "no rows after the header"));
         }
-        Ok(Table { path: path.to_path_buf(), names, values })
+        // Nearest rounding, as numpy's float64 -> float32 cast (not a direct decimal -> f32
+        // parse, which can differ from it in the last bit).
+        let values = exact.iter().map(|&v| v as f32).collect();
+        Ok(Table { path: path.to_path_buf(), names, values, exact })
     }
 
     /// Fails unless the table has `expected` columns.
@@ -106,7 +114,13 @@ impl Table {
     pub fn expect_finite(&self) -> Result<()> {
         if let Some(i) = self.values.iter().position(|v| !v.is_finite()) {
             let (row, col) = (i / self.width(), i % self.width());
-            let what = if self.values[i].is_nan() { "missing or NaN" } else { "infinite" };
+            let what = if self.values[i].is_nan() {
+                "missing or NaN"
+            } else if self.exact.get(i).is_some_and(|v| v.is_finite()) {
+                "beyond the f32 range"
+            } else {
+                "infinite"
+            };
             return Err(Error::file(
                 &self.path,
                 format!(

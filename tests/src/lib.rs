@@ -140,3 +140,9 @@ pub fn parse_trace<const N: usize>(what: &str, text: &str) -> Vec<TraceRow<N>> {
         })
         .collect()
 }
+
+/// Cases per property test: `EMBEX_PROPTEST_CASES` when set (a long run sets 10000), else
+/// `default`.
+pub fn proptest_cases(default: u32) -> u32 {
+    std::env::var("EMBEX_PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+}

@@ -8,7 +8,7 @@ use proptest::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
 
 fn cases() -> u32 {
-    std::env::var("EMBEX_PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(256)
+    embex_tests::proptest_cases(256)
 }
 
 fn record() -> impl Strategy<Value = Record> {

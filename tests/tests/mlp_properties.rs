@@ -65,7 +65,7 @@ impl Net {
 }
 
 fn cases() -> u32 {
-    std::env::var("EMBEX_PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(200)
+    embex_tests::proptest_cases(200)
 }
 
 /// `f + g` as one network: the first layers stacked, hidden layers block-diagonal, the last

@@ -57,7 +57,7 @@ impl Arrays {
 }
 
 fn cases(default: u32) -> u32 {
-    std::env::var("EMBEX_PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+    embex_tests::proptest_cases(default)
 }
 
 /// Tree `t` of `a` alone, as an ensemble of its own (node ids rebased).

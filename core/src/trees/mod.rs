@@ -12,14 +12,39 @@
 //! Semantics, per node and per [`Source`]:
 //! - numeric split: left when `x < t` (XGBoost) or `x <= t` (LightGBM, scikit-learn);
 //! - missing values ([`flags::MISSING_ZERO`], [`flags::MISSING_NONE`], else NaN): NaN (and for
-//!   LightGBM's `Zero` type, `|x| <= 1e-35`) goes the default direction
+//!   LightGBM's `Zero` type, `|x| <=` [`LIGHTGBM_ZERO`]) goes the default direction
 //!   ([`flags::DEFAULT_LEFT`]); LightGBM's `None` type reads NaN as 0;
-//! - categorical split ([`flags::CATEGORICAL`]): the value truncated to an integer is looked up
-//!   in the node's bitset; in the set goes right for XGBoost and left for LightGBM; NaN goes the
-//!   default direction; a negative or out-of-bitset value counts as not in the set;
+//! - categorical split ([`flags::CATEGORICAL`]): the category is looked up in the node's
+//!   bitset; in the set goes right for XGBoost and left for LightGBM; NaN goes the default
+//!   direction. Which values are categories follows each library: XGBoost takes `0 <= x <
+//!   2^24` truncated (anything else is not in the set), LightGBM truncates toward zero, so
+//!   `-0.5` is category 0, and sends `x <= -1` and `x >= 2^31` right;
 //! - the margin of output group `g` is `base[g] + tree_scale * sum of the leaves of the trees
 //!   of group g` (`tree_scale` is 1 for boosting, `1/trees` for forest averaging, the learning
 //!   rate for scikit-learn gradient boosting), and [`Link`] maps margins to probabilities.
+//!
+//! # Split decisions equal to the training library's
+//!
+//! The device compares f32 inputs with f32 thresholds. Each library compares differently, and
+//! [`f32_threshold`] turns its threshold into the f32 that decides every f32 input the same way:
+//!
+//! | source | the library compares | f32 threshold | exact for |
+//! |---|---|---|---|
+//! | XGBoost | f32 input `x < t`, `t` an f32 | `t` itself | every input (XGBoost casts to f32 itself) |
+//! | scikit-learn | f32 input `x <= t`, `t` an f64 | `t` rounded down | every input (sklearn casts to f32 itself) |
+//! | LightGBM | f64 input `x <= t`, `t` an f64 | `t` rounded down | every f32 input |
+//!
+//! Rounding down is exact for f32 inputs: an f32 `x` is `<= t` exactly when it is `<=` the
+//! largest f32 not above `t`. Rounding to nearest is not: LightGBM writes thresholds such as
+//! `1.9600000000000002`, one f64 step above the training value 1.96, and nearest rounding gives
+//! `f32(1.96)`, which is above `t` and so must go right, not left.
+//!
+//! LightGBM given f64 data compares in f64, which f32 cannot always follow: two f64 values on
+//! either side of `t` may round to the same f32. The host therefore does not round a LightGBM
+//! input to nearest; it picks, per feature, the f32 that falls on the same side of every
+//! threshold of that feature as the f64 value does (`embex-host-sim`'s `import::grid`), which
+//! exists unless two thresholds of the feature round down to the same f32 with the value
+//! between them; then the host warns, naming the feature and the rows.
 //!
 //! ```
 //! use embex_core::trees::{flags, Ensemble, Link, Parts, Source};
@@ -51,13 +76,40 @@ pub const MAX_DEPTH: usize = 32;
 /// a row of attributions always fits in memory. A larger count is a corrupt file.
 pub const MAX_FEATURES: usize = 1 << 24;
 
+/// LightGBM's `kZeroThreshold` (the f32 `1e-35f`): with missing type `Zero`, `|x| <=` this is
+/// missing. An f32 constant in LightGBM too, so the comparison is exact for every f32 input.
+pub const LIGHTGBM_ZERO: f32 = 1e-35;
+
+/// The f32 threshold that sends every f32 input the way `source` sends it for the file's
+/// threshold `t` (see the module doc's table): XGBoost's thresholds are f32 values already
+/// (rounded to nearest, which recovers them from their decimal form); scikit-learn's and
+/// LightGBM's f64 thresholds are rounded down, so that for every f32 `x`,
+/// `x <= f32_threshold(t) == (f64::from(x) <= t)`. `None` when `t` is NaN or no finite f32
+/// works (an infinite XGBoost threshold, or `t` below `-f32::MAX`).
+pub fn f32_threshold(source: Source, t: f64) -> Option<f32> {
+    if t.is_nan() {
+        return None;
+    }
+    let f = match source {
+        Source::Xgboost => t as f32,
+        Source::Lightgbm | Source::Sklearn => {
+            if t >= f64::from(f32::MAX) {
+                return Some(f32::MAX);
+            }
+            let nearest = t as f32;
+            if f64::from(nearest) > t { nearest.next_down() } else { nearest }
+        }
+    };
+    f.is_finite().then_some(f)
+}
+
 /// Bits of [`Parts::flags`], one byte per node.
 pub mod flags {
     /// Missing values (and LightGBM `Zero`-type zeros) go left.
     pub const DEFAULT_LEFT: u8 = 1;
     /// The split is a category-set test (bitset in [`super::Parts::cat_words`]).
     pub const CATEGORICAL: u8 = 2;
-    /// LightGBM missing type `Zero`: NaN reads as 0, and `|x| <= 1e-35` is missing.
+    /// LightGBM missing type `Zero`: NaN reads as 0, and `|x| <=` [`super::LIGHTGBM_ZERO`] is missing.
     pub const MISSING_ZERO: u8 = 4;
     /// LightGBM missing type `None`: NaN reads as 0, nothing is missing.
     pub const MISSING_NONE: u8 = 8;
@@ -471,7 +523,7 @@ impl<'a> Ensemble<'a> {
             if v.is_nan() {
                 v = 0.0;
             }
-            if fl & flags::MISSING_ZERO != 0 && (-1e-35..=1e-35).contains(&v) {
+            if fl & flags::MISSING_ZERO != 0 && (-LIGHTGBM_ZERO..=LIGHTGBM_ZERO).contains(&v) {
                 return default_left;
             }
         } else if v.is_nan() {
@@ -482,12 +534,17 @@ impl<'a> Ensemble<'a> {
     }
 
     fn in_category_set(&self, node: usize, v: f32) -> bool {
-        // Categories are the integer part of non-negative values (LightGBM and XGBoost both
-        // truncate); a value too large for any bitset is not in the set.
-        if !(0.0..4_294_967_296.0).contains(&v) {
+        // Which values are categories (module doc): XGBoost's valid range is [0, 2^24), LightGBM
+        // truncates toward zero (C++ `static_cast<int>`) and sends negative results right. A
+        // value beyond the node's bitset is not in the set.
+        let valid = match self.p.source {
+            Source::Xgboost | Source::Sklearn => (0.0..16_777_216.0).contains(&v),
+            Source::Lightgbm => v > -1.0 && v < 2_147_483_648.0,
+        };
+        if !valid {
             return false;
         }
-        let c = v as u32;
+        let c = v as u32; // truncates toward zero; -0.5 is category 0
         let Ok(i) = self.p.cat_nodes.binary_search(&(node as u32)) else { return false };
         let (Some(&lo), Some(&hi)) = (self.p.cat_bounds.get(i), self.p.cat_bounds.get(i + 1)) else {
             return false;
@@ -508,6 +565,21 @@ impl<'a> Ensemble<'a> {
             }
         }
         node
+    }
+
+    /// The leaf each tree sends `x` to (global node ids, one per tree, into `out`), as
+    /// XGBoost's `pred_leaf`, LightGBM's `pred_leaf` and scikit-learn's `apply` report them in
+    /// their own numbering.
+    pub fn apply(&self, x: &[f32], out: &mut [u32]) -> Result<(), TreeError> {
+        self.check_input(x)?;
+        if out.len() != self.trees() {
+            return Err(TreeError::OutputLength { expected: self.trees(), found: out.len() });
+        }
+        for (t, o) in out.iter_mut().enumerate() {
+            // Node ids fit in u32: validation bounds them by `tree_start`'s u32 values.
+            *o = self.tree(t).map_or(0, |(start, ..)| self.leaf(start, x) as u32);
+        }
+        Ok(())
     }
 
     fn check_input(&self, x: &[f32]) -> Result<(), TreeError> {

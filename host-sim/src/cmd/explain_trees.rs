@@ -7,6 +7,7 @@
 
 use crate::error::{Error, Result};
 use crate::import::forest::{self, TreeFormat, TreeModel};
+use crate::import::grid::InputGrid;
 use crate::table::{AttributionRow, Table, render_attributions, write_atomic};
 use clap::Args;
 use embex_core::shap::Attribution;
@@ -61,10 +62,15 @@ pub struct Job {
     shap: TreeShap,
 }
 
-/// Loads the data table and checks it against `model`.
+/// Loads the data table, checks it against `model`, and puts every value on the model's input
+/// grid ([`InputGrid`]: the f32 that splits as the training library splits the file's number),
+/// warning on stderr, one line per feature, where no f32 can.
 pub fn load_data(model: &TreeModel, path: &std::path::Path) -> Result<Table> {
-    let data = Table::read(path)?;
+    let mut data = Table::read(path)?;
     data.expect_width(model.features, &format!("the model ({})", model.path.display()))?;
+    for u in InputGrid::new(model).apply(&mut data) {
+        eprintln!("{}", u.message(&data));
+    }
     Ok(data)
 }
 

@@ -10,7 +10,7 @@
 //! then validated again by [`Ensemble::new_checked`], the very check the firmware runs.
 
 use crate::error::{Error, Result};
-use embex_core::trees::{Ensemble, Link, MAX_DEPTH, Parts, Source, flags};
+use embex_core::trees::{Ensemble, Link, MAX_DEPTH, Parts, Source, f32_threshold, flags};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -131,6 +131,12 @@ pub struct TreeModel {
     pub cat_bounds: Vec<u32>,
     /// See [`Parts::cat_words`].
     pub cat_words: Vec<u32>,
+    /// Per node, the threshold as the file states it (f64; NaN at leaves and categorical
+    /// splits): what the host's input grid ([`super::grid`]) compares LightGBM's f64 inputs with.
+    pub file_threshold: Vec<f64>,
+    /// Per node, its number in the file: the node id for XGBoost and scikit-learn, the split
+    /// index or leaf index for LightGBM (what each library's `pred_leaf` / `apply` reports).
+    pub file_node: Vec<u32>,
 }
 
 /// The model file formats `embex` reads.
@@ -163,26 +169,22 @@ pub fn check_groups(path: &Path, key: &str, groups: usize) -> Result<()> {
 
 /// Magic bytes at the start of an `embex convert` blob (then a little-endian u16 version).
 pub const BLOB_MAGIC: &[u8; 8] = b"EMBXTREE";
-/// Blob layout version.
-pub const BLOB_VERSION: u16 = 1;
-
-/// `f64 -> f32` rounded down, so `x <= t` over f32 inputs is unchanged. `None` if no finite
-/// f32 works (the threshold is below every finite f32 or NaN).
-fn round_down_f32(t: f64) -> Option<f32> {
-    if t.is_nan() {
-        return None;
-    }
-    if t >= f64::from(f32::MAX) {
-        return Some(f32::MAX);
-    }
-    let mut f = t as f32;
-    if f64::from(f) > t {
-        f = f.next_down();
-    }
-    f.is_finite().then_some(f)
-}
+/// Blob layout version (2: the file's f64 thresholds and node numbers are kept).
+pub const BLOB_VERSION: u16 = 2;
 
 impl RawModel {
+    /// Node `id`'s number as the library reports it (LightGBM numbers leaves apart from splits).
+    fn file_number(&self, tree: &RawTree, id: usize) -> u32 {
+        let id = match self.numbering {
+            Numbering::Plain => id,
+            Numbering::Lightgbm => {
+                let splits = tree.nodes.iter().take_while(|n| n.split.is_some()).count();
+                if id < splits { id } else { id - splits }
+            }
+        };
+        u32::try_from(id).unwrap_or(u32::MAX)
+    }
+
     fn label(&self, tree: &RawTree, id: usize) -> String {
         match self.numbering {
             Numbering::Plain => format!("node {id}"),
@@ -230,6 +232,8 @@ impl TreeModel {
             cat_nodes: Vec::new(),
             cat_bounds: vec![0],
             cat_words: Vec::new(),
+            file_threshold: Vec::new(),
+            file_node: Vec::new(),
         };
         if m.base.iter().any(|b| !b.is_finite()) || !m.tree_scale.is_finite() {
             return Err(Error::file(path, "base score or tree scale is NaN or infinite"));
@@ -264,6 +268,10 @@ impl TreeModel {
                     return Err(err(t, tree, id, format!("cover {} is negative or not finite", node.cover)));
                 }
                 m.cover.push(node.cover as f32);
+                m.file_node.push(raw.file_number(tree, id));
+                m.file_threshold.push(
+                    node.split.as_ref().filter(|s| s.categories.is_none()).map_or(f64::NAN, |s| s.threshold),
+                );
                 match &node.split {
                     None => {
                         let v = node.value as f32;
@@ -314,15 +322,9 @@ impl TreeModel {
                                 m.cat_bounds.push(m.cat_words.len() as u32);
                                 0.0
                             }
-                            None => {
-                                let t32 = match raw.source {
-                                    Source::Xgboost => Some(s.threshold as f32).filter(|v| v.is_finite()),
-                                    _ => round_down_f32(s.threshold),
-                                };
-                                t32.ok_or_else(|| {
-                                    err(t, tree, id, format!("threshold {} is NaN or infinite", s.threshold))
-                                })?
-                            }
+                            None => f32_threshold(raw.source, s.threshold).ok_or_else(|| {
+                                err(t, tree, id, format!("threshold {} is NaN or infinite", s.threshold))
+                            })?,
                         };
                         m.feature.push(s.feature as u32);
                         m.value.push(threshold);
@@ -432,12 +434,43 @@ mod tests {
     use super::*;
 
     #[test]
-    fn round_down_keeps_less_or_equal() {
-        // 0.1 is not an f32: the rounded-down threshold must not admit the f32 just above 0.1.
-        let t = round_down_f32(0.1).unwrap();
-        assert!(f64::from(t) <= 0.1 && f64::from(t.next_up()) > 0.1);
-        assert_eq!(round_down_f32(0.5), Some(0.5));
-        assert_eq!(round_down_f32(1e300), Some(f32::MAX));
-        assert_eq!(round_down_f32(f64::NAN), None);
+    fn blob_keeps_the_file_thresholds_and_numbers() {
+        let path = Path::new("m.txt");
+        let split = |threshold: f64| RawSplit {
+            feature: 0,
+            threshold,
+            left: 1,
+            right: 2,
+            default_left: false,
+            missing: 0,
+            categories: None,
+        };
+        let leaf = |value: f64| RawNode { split: None, value, cover: 1.0 };
+        let raw = RawModel {
+            features: 1,
+            groups: 1,
+            source: Source::Lightgbm,
+            link: Link::Identity,
+            base: vec![0.0],
+            tree_scale: 1.0,
+            trees: vec![RawTree {
+                group: 0,
+                nodes: vec![
+                    RawNode { split: Some(split(1.9600000000000002)), value: 0.0, cover: 2.0 },
+                    leaf(-1.0),
+                    leaf(1.0),
+                ],
+            }],
+            feature_names: None,
+            numbering: Numbering::Lightgbm,
+            description: String::new(),
+        };
+        let m = TreeModel::build(path, &raw).unwrap();
+        assert_eq!(m.file_node, [0, 0, 1]);
+        assert_eq!(m.file_threshold[0], 1.9600000000000002);
+        assert!(m.file_threshold[1].is_nan());
+        let back = TreeModel::from_blob(path, &m.to_blob().unwrap()).unwrap();
+        assert_eq!(back.file_node, m.file_node);
+        assert_eq!(back.file_threshold[0].to_bits(), m.file_threshold[0].to_bits());
     }
 }

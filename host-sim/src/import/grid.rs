@@ -1,0 +1,297 @@
+//! The input grid: the f32 each f64 input becomes, so that the f32 split decisions of the core
+//! (and the device) equal the training library's for the numbers the user has.
+//!
+//! XGBoost and scikit-learn cast their input to f32 themselves (nearest rounding), so the grid
+//! does the same and the core's thresholds ([`embex_core::trees::f32_threshold`]) make every
+//! decision exact. LightGBM compares f64 input with f64 thresholds: a value one f64 step above
+//! a threshold goes right, while its nearest f32 may equal the rounded threshold and go left. For
+//! LightGBM the grid therefore picks, per feature, an f32 on the same side of every threshold of
+//! that feature as the f64 value: with the feature's thresholds `t_1 < ... < t_n` and their f32
+//! forms `s_i` (rounded down), a value with `t_k < x <= t_(k+1)` needs `s_k < x32 <= s_(k+1)`;
+//! the grid takes the nearest f32 of `x` and moves it into that interval if it fell outside.
+//! The interval is empty only when `s_k == s_(k+1)`, two thresholds that f32 cannot tell apart
+//! with `x` between them (values that differ below f32 resolution, such as large timestamps):
+//! such a cell keeps its nearest f32 and is reported ([`Unresolved`]), never silently changed.
+//!
+//! LightGBM's `Zero` missing type (`|x| <= 1e-35` is missing) and its categorical splits
+//! (truncation toward zero; `x <= -1` and `x >= 2^31` go right) are followed the same way.
+
+use super::forest::TreeModel;
+use crate::table::Table;
+use embex_core::trees::{LIGHTGBM_ZERO, Source, flags};
+
+/// How the values of one feature become f32.
+#[derive(Debug, Clone, PartialEq)]
+enum Feature {
+    /// The nearest f32, as the library itself rounds (XGBoost, scikit-learn, unused features).
+    Nearest,
+    /// LightGBM numeric splits: every threshold of the feature (f64, ascending, distinct) with
+    /// its f32 form, and whether a `Zero`-type split reads the feature.
+    Lightgbm { cuts: Vec<(f64, f32)>, zero_missing: bool },
+    /// LightGBM categorical splits: the category is the value truncated toward zero; `bits` is
+    /// one past the largest category any of the feature's bitsets can hold.
+    LightgbmCategory { bits: u64 },
+}
+
+/// The f32 value of one input, and whether it decides every split as the library's does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapped {
+    /// The value for the core.
+    pub value: f32,
+    /// `false`: no f32 falls on the same side of every threshold as the f64 input.
+    pub exact: bool,
+}
+
+/// Cells of one feature that no f32 can route as the library routes the f64 value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unresolved {
+    /// The feature (column) index.
+    pub feature: usize,
+    /// How many rows.
+    pub rows: usize,
+    /// The first such row (0-based, header not counted) and its value.
+    pub first: (usize, f64),
+    /// The two thresholds of the feature that f32 cannot separate around that value.
+    pub between: (f64, f64),
+}
+
+/// Per-feature rules for turning f64 inputs into f32 for one model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputGrid {
+    features: Vec<Feature>,
+}
+
+impl InputGrid {
+    /// The grid of `model`: nearest rounding for XGBoost and scikit-learn; LightGBM's
+    /// thresholds per feature from the file's f64 values.
+    pub fn new(model: &TreeModel) -> InputGrid {
+        let mut features = vec![Feature::Nearest; model.features];
+        if model.source != Source::Lightgbm {
+            return InputGrid { features };
+        }
+        let mut cat_index = 0;
+        for node in 0..model.feature.len() {
+            if model.right.get(node).is_none_or(|&r| r == 0) {
+                continue;
+            }
+            let fl = model.flags.get(node).copied().unwrap_or(0);
+            let Some(slot) = model.feature.get(node).and_then(|&f| features.get_mut(f as usize)) else {
+                continue;
+            };
+            if fl & flags::CATEGORICAL != 0 {
+                let words = match (model.cat_bounds.get(cat_index), model.cat_bounds.get(cat_index + 1)) {
+                    (Some(&lo), Some(&hi)) => u64::from(hi.saturating_sub(lo)),
+                    _ => 0,
+                };
+                cat_index += 1;
+                let bits = words * 32;
+                match slot {
+                    Feature::LightgbmCategory { bits: b } => *b = (*b).max(bits),
+                    _ => *slot = Feature::LightgbmCategory { bits },
+                }
+                continue;
+            }
+            let (Some(&t64), Some(&t32)) = (model.file_threshold.get(node), model.value.get(node)) else {
+                continue;
+            };
+            if !matches!(slot, Feature::Lightgbm { .. }) {
+                *slot = Feature::Lightgbm { cuts: Vec::new(), zero_missing: false };
+            }
+            if let Feature::Lightgbm { cuts, zero_missing } = slot {
+                cuts.push((t64, t32));
+                *zero_missing |= fl & flags::MISSING_ZERO != 0;
+            }
+        }
+        for f in &mut features {
+            if let Feature::Lightgbm { cuts, .. } = f {
+                cuts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                cuts.dedup_by(|a, b| a.0 == b.0);
+            }
+        }
+        InputGrid { features }
+    }
+
+    /// The f32 for value `x` of feature `feature` (NaN stays NaN).
+    pub fn snap(&self, feature: usize, x: f64) -> Snapped {
+        let nearest = Snapped { value: x as f32, exact: true };
+        if x.is_nan() {
+            return nearest;
+        }
+        match self.features.get(feature) {
+            None | Some(Feature::Nearest) => nearest,
+            Some(Feature::Lightgbm { cuts, zero_missing }) => snap_numeric(cuts, *zero_missing, x),
+            Some(Feature::LightgbmCategory { bits }) => snap_category(*bits, x),
+        }
+    }
+
+    /// Replaces `table.values` by the grid's f32 of each cell of `table.exact`, and reports the
+    /// cells no f32 can route as the library does, one entry per feature.
+    pub fn apply(&self, table: &mut Table) -> Vec<Unresolved> {
+        let width = table.width();
+        let mut unresolved: Vec<Option<Unresolved>> = vec![None; width];
+        for (i, (&x, v)) in table.exact.iter().zip(table.values.iter_mut()).enumerate() {
+            let (row, feature) = (i / width.max(1), i % width.max(1));
+            let s = self.snap(feature, x);
+            *v = s.value;
+            if !s.exact {
+                match &mut unresolved[feature] {
+                    Some(u) => u.rows += 1,
+                    slot => {
+                        let between = self.bracket(feature, x);
+                        *slot = Some(Unresolved { feature, rows: 1, first: (row, x), between });
+                    }
+                }
+            }
+        }
+        unresolved.into_iter().flatten().collect()
+    }
+
+    /// The thresholds around `x` of a LightGBM numeric feature (for messages).
+    fn bracket(&self, feature: usize, x: f64) -> (f64, f64) {
+        match self.features.get(feature) {
+            Some(Feature::Lightgbm { cuts, .. }) => {
+                let k = cuts.partition_point(|c| c.0 < x);
+                let lo = k.checked_sub(1).and_then(|i| cuts.get(i)).map_or(f64::NEG_INFINITY, |c| c.0);
+                (lo, cuts.get(k).map_or(f64::INFINITY, |c| c.0))
+            }
+            _ => (f64::NAN, f64::NAN),
+        }
+    }
+}
+
+impl Unresolved {
+    /// The one-line warning for `table` (names the file, the feature, the rows).
+    pub fn message(&self, table: &Table) -> String {
+        let name = table.names.get(self.feature).map_or("?", String::as_str);
+        if self.between.0.is_nan() {
+            return format!(
+                "warning: {}: feature '{name}': {} row(s) hold categories too large for float32 to keep (first: line {}, {}); their branches may differ from LightGBM's",
+                table.path.display(),
+                self.rows,
+                self.first.0 + 2,
+                self.first.1
+            );
+        }
+        format!(
+            "warning: {}: feature '{name}': {} row(s) hold values that float32 cannot place on the same side of every LightGBM threshold as float64 does (first: line {}, {} between thresholds {} and {}, which round to the same float32); their branches, predictions and attributions may differ from LightGBM's, on the device too",
+            table.path.display(),
+            self.rows,
+            self.first.0 + 2,
+            self.first.1,
+            self.between.0,
+            self.between.1
+        )
+    }
+}
+
+/// LightGBM numeric feature: an f32 strictly above the f32 forms of the thresholds below `x`
+/// and at most those of the thresholds at or above it.
+fn snap_numeric(cuts: &[(f64, f32)], zero_missing: bool, x: f64) -> Snapped {
+    let zero = f64::from(LIGHTGBM_ZERO);
+    if zero_missing && (-zero..=zero).contains(&x) {
+        // Missing at the feature's Zero-type splits, as in LightGBM; 0 is missing for the core too.
+        return Snapped { value: 0.0, exact: true };
+    }
+    let k = cuts.partition_point(|c| c.0 < x);
+    let lo = k.checked_sub(1).and_then(|i| cuts.get(i)).map(|c| c.1); // x32 must be > lo
+    let hi = cuts.get(k).map(|c| c.1); // x32 must be <= hi
+    let mut v = x as f32;
+    if let Some(lo) = lo
+        && v <= lo
+    {
+        v = lo.next_up();
+    }
+    if let Some(hi) = hi
+        && v > hi
+    {
+        v = hi;
+    }
+    if zero_missing && (-LIGHTGBM_ZERO..=LIGHTGBM_ZERO).contains(&v) {
+        // Not missing in f64, so it must not be missing in f32 either.
+        v = if x > 0.0 { LIGHTGBM_ZERO.next_up() } else { (-LIGHTGBM_ZERO).next_down() };
+    }
+    let exact = lo.is_none_or(|lo| v > lo) && hi.is_none_or(|hi| v <= hi);
+    if exact { Snapped { value: v, exact } } else { Snapped { value: x as f32, exact } }
+}
+
+/// LightGBM categorical feature: the truncated category as an f32 (exact below 2^24; above,
+/// exact as long as both the category and its f32 lie beyond every bitset).
+fn snap_category(bits: u64, x: f64) -> Snapped {
+    if x <= -1.0 {
+        return Snapped { value: -1.0, exact: true };
+    }
+    if x >= 2_147_483_648.0 {
+        return Snapped { value: 2_147_483_648.0, exact: true };
+    }
+    let c = x.trunc().max(0.0); // (-1, 0) truncates to category 0, as C++'s static_cast<int>
+    let v = c as f32;
+    let exact = f64::from(v) == c || (c >= bits as f64 && f64::from(v) >= bits as f64);
+    Snapped { value: v, exact }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use embex_core::trees::f32_threshold;
+
+    fn numeric(ts: &[f64]) -> Feature {
+        let mut cuts: Vec<(f64, f32)> =
+            ts.iter().map(|&t| (t, f32_threshold(Source::Lightgbm, t).unwrap())).collect();
+        cuts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Feature::Lightgbm { cuts, zero_missing: false }
+    }
+
+    fn grid(f: Feature) -> InputGrid {
+        InputGrid { features: vec![f] }
+    }
+
+    /// The case LightGBM writes: a threshold one f64 step above the training value 1.96.
+    #[test]
+    fn a_training_value_just_below_the_threshold_goes_left() {
+        let t = 1.9600000000000002;
+        let g = grid(numeric(&[t]));
+        let t32 = f32_threshold(Source::Lightgbm, t).unwrap();
+        for (x, left) in
+            [(1.96, true), (t, true), (f64::from(t32), true), (t.next_up(), false), (1.97, false)]
+        {
+            let s = g.snap(0, x);
+            assert!(s.exact, "{x}");
+            assert_eq!(s.value <= t32, left, "{x}: {}", s.value);
+        }
+        // Nearest rounding of 1.96 alone would send it right.
+        assert!(1.96f64 as f32 > t32);
+    }
+
+    #[test]
+    fn thresholds_float32_cannot_separate_are_reported() {
+        let (a, b) = (1_700_000_928.000_000_2, 1_700_000_990.0);
+        let g = grid(numeric(&[a, b]));
+        assert!(!g.snap(0, 1_700_000_950.0).exact);
+        assert!(g.snap(0, 1_700_000_900.0).exact);
+        assert!(g.snap(0, 1_700_002_000.0).exact);
+    }
+
+    #[test]
+    fn categories_truncate_toward_zero() {
+        let g = grid(Feature::LightgbmCategory { bits: 32 });
+        for (x, v) in
+            [(-0.5, 0.0), (0.7, 0.0), (3.9, 3.0), (-1.0, -1.0), (-7.2, -1.0), (1e12, 2_147_483_648.0)]
+        {
+            assert_eq!(g.snap(0, x), Snapped { value: v, exact: true }, "{x}");
+        }
+        assert!(g.snap(0, f64::NAN).value.is_nan());
+    }
+
+    #[test]
+    fn zero_type_band_is_kept_apart() {
+        let mut f = numeric(&[0.5]);
+        if let Feature::Lightgbm { zero_missing, .. } = &mut f {
+            *zero_missing = true;
+        }
+        let g = grid(f);
+        assert_eq!(g.snap(0, 1e-36).value, 0.0);
+        let just_out = f64::from(LIGHTGBM_ZERO).next_up();
+        assert!(g.snap(0, just_out).value > LIGHTGBM_ZERO);
+        assert!(g.snap(0, -just_out).value < -LIGHTGBM_ZERO);
+    }
+}
