@@ -787,5 +787,43 @@ mod tests {
         p.flags = &[flags::MISSING_ZERO, 0, 0];
         let e = Ensemble::new_checked(p).unwrap();
         assert!(!e.goes_left_value(0, 0.0)); // zero is missing, default right
+        assert!(!e.goes_left_value(0, LIGHTGBM_ZERO));
+        assert!(e.goes_left_value(0, LIGHTGBM_ZERO.next_up())); // not missing, <= 0.5
+    }
+
+    /// Category sets {0, 2}: which values count as categories, per library (XGBoost's
+    /// `InvalidCat`, LightGBM's truncating `static_cast<int>`).
+    #[test]
+    fn categories_per_source() {
+        let mut p = stump(&[2, 0, 0], &[1]);
+        p.flags = &[flags::CATEGORICAL, 0, 0];
+        p.cat_nodes = &[0];
+        p.cat_bounds = &[0, 1];
+        p.cat_words = &[0b101];
+        let lgb = Ensemble::new_checked(p).unwrap(); // in the set goes left
+        for (v, left) in
+            [(0.0, true), (-0.5, true), (0.9, true), (2.7, true), (1.0, false), (-1.0, false), (3e9, false)]
+        {
+            assert_eq!(lgb.goes_left_value(0, v), left, "lightgbm {v}");
+        }
+        p.source = Source::Xgboost;
+        let xgb = Ensemble::new_checked(p).unwrap(); // in the set goes right
+        for (v, left) in
+            [(0.0, false), (-0.5, true), (0.9, false), (2.7, false), (1.0, true), (-1.0, true), (2e7, true)]
+        {
+            assert_eq!(xgb.goes_left_value(0, v), left, "xgboost {v}");
+        }
+    }
+
+    #[test]
+    fn f32_threshold_rounds_down_for_float64_libraries() {
+        // 0.1 is not an f32: the rounded-down threshold must not admit the f32 just above 0.1.
+        let t = f32_threshold(Source::Lightgbm, 0.1).unwrap();
+        assert!(f64::from(t) <= 0.1 && f64::from(t.next_up()) > 0.1);
+        assert_eq!(f32_threshold(Source::Xgboost, 0.1), Some(0.1));
+        assert_eq!(f32_threshold(Source::Sklearn, 0.5), Some(0.5));
+        assert_eq!(f32_threshold(Source::Sklearn, 1e300), Some(f32::MAX));
+        assert_eq!(f32_threshold(Source::Lightgbm, f64::NAN), None);
+        assert_eq!(f32_threshold(Source::Xgboost, 1e300), None);
     }
 }
