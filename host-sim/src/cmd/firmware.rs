@@ -67,7 +67,8 @@ pub fn run(cmd: &FirmwareCommand) -> Result<()> {
 
 /// The CartPole application's budgets, those of a small Cortex-M4F part (64 KiB flash, 40 KiB
 /// RAM: 32 KiB of static data and an 8 KiB stack). `firmware/memory.x` gives the linker the
-/// same lengths; this check names the figure that is over.
+/// flash length; static RAM, the stack and the instructions are checked here, naming the figure
+/// that is over.
 pub const BUDGET: Budget =
     Budget { flash: 64 * 1024, ram: 32 * 1024, stack: 8 * 1024, insn_act_deepshap: 1_000_000 };
 
