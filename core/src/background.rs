@@ -2,7 +2,7 @@
 //!
 //! DeepSHAP and exact Shapley values answer "why this output rather than the average output over
 //! the reference states", so the reference must be explicit. Following the policy-rollout
-//! reference of the seed's Algorithm 1, the buffer holds states visited by the policy, in fixed
+//! reference of Algorithm 1 of the thesis (chapter 3), the buffer holds states visited by the policy, in fixed
 //! capacity, under one of two admission policies:
 //!
 //! - [`Admission::Ring`]: the last `N` states seen (recent behaviour);

@@ -1,6 +1,6 @@
 //! embex on a Cortex-M4F: act, explain and log every control step.
 //!
-//! Warm-up episodes fill a bounded reservoir of visited states (the seed's Algorithm 1, on the
+//! Warm-up episodes fill a bounded reservoir of visited states (Algorithm 1 of the thesis, chapter 3, on the
 //! controller); then every step of an explained episode is acted on by the compiled-in policy,
 //! explained with DeepSHAP and exact Shapley values against that reservoir, put into one
 //! sentence, logged with defmt for people and written as COBS/CRC-32 postcard frames for tools

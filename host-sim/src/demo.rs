@@ -1,4 +1,4 @@
-//! The seed's Algorithm 1 end to end: roll a policy out into a bounded reference buffer, then
+//! Algorithm 1 of the thesis ("Towards Explainable Embodied AI", chapter 3) end to end: roll a policy out into a bounded reference buffer, then
 //! explain every step of a new episode against it, and measure how much the explanation depends
 //! on the reference.
 //!

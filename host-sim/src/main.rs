@@ -36,7 +36,7 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Train a dense policy for an environment (cross-entropy method) and write it (safetensors).
     Train(cmd::train::TrainArgs),
-    /// The seed's search-and-rescue triage: `simulate` missions, `demo` the explained models.
+    /// The thesis's search-and-rescue triage ("Towards Explainable Embodied AI", chapter 4): `simulate` missions, `demo` the explained models.
     #[command(subcommand)]
     Triage(cmd::triage::TriageCommand),
 }

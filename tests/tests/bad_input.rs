@@ -1,5 +1,5 @@
 //! The bad-input corpus: one table of (case, files, the file to blame, expected message
-//! fragment), covering the MLP cases of issue 2 and the tree cases of issue 3. Every case runs
+//! fragment), covering the MLP inputs and the tree models. Every case runs
 //! the CLI's command function on files in a fresh directory and must fail with one line that
 //! names the blamed file and says the fragment, without writing any output.
 //!
@@ -130,7 +130,7 @@ fn cases() -> Vec<Case> {
     let xgb_good = serde_json::to_vec(&xgb()).unwrap();
     let n = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
     vec![
-        // Issue 2: MLP inputs.
+        // MLP inputs.
         mlp("nan input", vec![("x.csv", b"a,b\n0.5,nan\n".to_vec())], "x.csv", "missing or NaN"),
         mlp("empty cell input", vec![("x.csv", b"a,b\n0.5,\n".to_vec())], "x.csv", "missing or NaN"),
         mlp("inf input", vec![("x.csv", b"a,b\ninf,1\n".to_vec())], "x.csv", "infinite"),
@@ -257,7 +257,7 @@ fn cases() -> Vec<Case> {
             "m.safetensors",
             "tensor 0.weight: value 0 is NaN or infinite",
         ),
-        // Issue 3: tree models.
+        // Tree models.
         trees(
             "truncated json",
             vec![("m.json", xgb_good[..xgb_good.len() / 2].to_vec())],

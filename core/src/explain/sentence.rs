@@ -1,7 +1,7 @@
 //! Sentences for people, chosen by the largest attributions.
 //!
 //! A [`SentenceTable`] holds, per feature, one sentence for when the feature pushes the explained
-//! output up and one for when it pushes it down (the seed's `explanations.csv`). Sentences may
+//! output up and one for when it pushes it down (the thesis's `explanations.csv`). Sentences may
 //! contain `{value}`, replaced by the feature's value (three decimals at most, see
 //! [`write_value`]). [`SentenceTable::write`]
 //! writes the sentences of the `k` strongest features, strongest first, joined by `"; "`.

@@ -2,7 +2,7 @@
 //! firmware can print from (the host's `models/triage/explanations.csv` holds the same
 //! sentences; a host test keeps the two equal).
 //!
-//! Two models read the same [`FEATURES`] (the seed's Table A.7, one row per mission second):
+//! Two models read the same [`FEATURES`] (the thesis's Table A.7, one row per mission second):
 //! which kind of victim the rescuer triages next ([`NEXT_TRIAGE`]) and what the rescuer was told
 //! before the mission ([`KNOWLEDGE`]). [`write_line`] writes what a person is shown:
 //!

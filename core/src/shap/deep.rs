@@ -315,7 +315,7 @@ impl<const N: usize, const F: usize, const T: usize> ReferenceStore<N, F, T> {
 
 /// A bounded reference buffer with its cached traces, over borrowed storage (a `static`
 /// [`ReferenceStore`] on the device, `Vec`s on the host: the same code either way). This is the
-/// seed's Algorithm 1 on the device: states visited by the policy are offered with
+/// thesis's Algorithm 1 (chapter 3) on the device: states visited by the policy are offered with
 /// [`DeepBackground::observe`], the admission policy (ring or reservoir) picks the slot, and
 /// that slot's forward pass is refreshed at once, so the cache and the expected value are
 /// always current.

@@ -1,4 +1,4 @@
-//! `embex demo`: the seed's Algorithm 1 end to end (see [`crate::demo`]): fill the bounded
+//! `embex demo`: Algorithm 1 of the thesis (chapter 3) end to end (see [`crate::demo`]): fill the bounded
 //! reference buffer from policy rollouts, explain every step of a new episode with DeepSHAP and
 //! exact Shapley values, compare references, and write the logs and plots to `--out`.
 //!
@@ -45,7 +45,7 @@ pub enum DemoEnv {
     Cartpole,
     /// LunarLander-v3 with the shipped DQN Q-network.
     Lunarlander,
-    /// The seed's search-and-rescue triage: `embex triage demo --out DIR` with its defaults
+    /// The thesis's search-and-rescue triage ("Towards Explainable Embodied AI", chapter 4): `embex triage demo --out DIR` with its defaults
     /// (the policy and buffer options do not apply).
     Triage,
 }

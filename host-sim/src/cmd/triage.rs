@@ -1,4 +1,4 @@
-//! `embex triage simulate|demo`: the seed's search-and-rescue triage missions.
+//! `embex triage simulate|demo`: the thesis's search-and-rescue triage (chapter 4) missions.
 
 use crate::error::{Error, Result};
 use crate::table::write_atomic;

@@ -84,7 +84,7 @@ impl Kind {
     }
 }
 
-/// Map difficulty (the seed's map type feature).
+/// Map difficulty (the thesis's map type feature).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MapType {
     /// 1 fire, 2 blocked doors.

@@ -63,7 +63,7 @@ impl DemoArgs {
     }
 }
 
-/// The mission-time bins of the seed's Tables 4.1-4.3: `[lo, hi)` seconds and a name.
+/// The mission-time bins of the thesis's Tables 4.1-4.3: `[lo, hi)` seconds and a name.
 pub const BINS: [(f32, f32, &str); 3] =
     [(0.0, 150.0, "0-150s"), (150.0, 300.0, "150-300s"), (300.0, 600.0, "300-600s")];
 

@@ -1,4 +1,4 @@
-//! Feature rows (the seed's Table A.7) and labels, one row per mission second.
+//! Feature rows (the thesis's Table A.7) and labels, one row per mission second.
 //!
 //! | feature | meaning |
 //! |---|---|

@@ -1,4 +1,4 @@
-//! The seed's search-and-rescue triage (its chapter 4), simulated: seeded missions in an office
+//! The thesis's search-and-rescue triage ("Towards Explainable Embodied AI", chapter 4) ("Towards Explainable Embodied AI", chapter 4), simulated: seeded missions in an office
 //! building ([`building`], [`sim`]), one feature row per mission second with its two labels
 //! ([`features`]), and the demo that predicts both labels with the shipped XGBoost models,
 //! explains every prediction with TreeSHAP and says why in one to three sentences ([`demo`]).

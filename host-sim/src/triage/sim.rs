@@ -3,7 +3,7 @@
 //! The mission runs in ticks of [`TICK`] seconds. The rescuer walks at its own speed along
 //! corridor centre lines, clears rubble, opens doors, enters rooms (seeing the victims in them)
 //! and triages victims; a critical victim not triaged by 300 s dies, and a triage that would end
-//! after its victim's expiry fails. Every second the [`Counters`] (the seed's Table A.7) are
+//! after its victim's expiry fails. Every second the [`Counters`] (the thesis's Table A.7) are
 //! recorded; every beep, opened door and triage is an [`Event`].
 //!
 //! The proximity device: when the rescuer comes within [`BEEP_RANGE`] of a door, it sounds
@@ -58,7 +58,7 @@ impl Condition {
     pub fn index(self) -> usize {
         self as usize
     }
-    /// The name in the seed.
+    /// The name in the thesis.
     pub fn name(self) -> &'static str {
         match self {
             Condition::NoTriageNoSignal => "NoTriageNoSignal",
@@ -116,7 +116,7 @@ pub enum Event {
     },
 }
 
-/// The per-second state the features are made of (the seed's Table A.7).
+/// The per-second state the features are made of (the thesis's Table A.7).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Counters {
     /// Seconds since the mission started.
