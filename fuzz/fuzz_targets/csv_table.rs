@@ -1,6 +1,6 @@
 //! `Table::parse`: CSV bytes to a dense table; an accepted table is rectangular.
 #![no_main]
-use embex_host_sim::table::Table;
+use embex_io::table::Table;
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 

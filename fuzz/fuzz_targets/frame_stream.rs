@@ -1,7 +1,7 @@
 //! `decode_stream`: a byte stream of frames; every returned record is intact and the account
 //! (records, damaged, missing, duplicates) is consistent.
 #![no_main]
-use embex_host_sim::frames::decode_stream;
+use embex_io::frames::decode_stream;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

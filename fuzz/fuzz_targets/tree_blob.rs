@@ -1,7 +1,7 @@
 //! `TreeModel::from_blob`: the converted model blob (magic, version, postcard) and the core's
 //! checked constructor behind it.
 #![no_main]
-use embex_host_sim::import::forest::{BLOB_MAGIC, BLOB_VERSION, TreeModel};
+use embex_io::trees::{BLOB_MAGIC, BLOB_VERSION, TreeModel};
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 

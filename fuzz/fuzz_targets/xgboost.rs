@@ -1,13 +1,13 @@
 //! The xgboost importer, then the core's checked constructor; an accepted model predicts and
 //! explains without panicking.
 #![no_main]
-use embex_host_sim::import::forest::TreeModel;
+use embex_io::trees::TreeModel;
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
     let path = Path::new("fuzz.model");
-    let Ok(raw) = embex_host_sim::import::xgboost::parse(path, data) else { return };
+    let Ok(raw) = embex_io::trees::xgboost::parse(path, data) else { return };
     let Ok(model) = TreeModel::build(path, &raw) else { return };
     let ensemble = model.view().expect("a built model stays valid");
     embex_fuzz::exercise_trees(&ensemble);

@@ -17,14 +17,14 @@
 //!
 //! Everything is determined by the arguments: parallel results are collected in step order.
 
-use crate::error::{Error, Result};
-use crate::model::MlpModel;
 use crate::task::Task;
 use embex_core::background::Admission;
 use embex_core::explain::{Method, Record};
 use embex_core::mlp::Mlp;
 use embex_core::shap::deep::{self, DeepBackground, References};
 use embex_core::shap::{Attribution, exact};
+use embex_io::error::{Error, Result};
+use embex_io::mlp::MlpModel;
 use rayon::prelude::*;
 
 /// Demo settings.

@@ -11,7 +11,7 @@
 //! right), otherwise the chosen action's output. Both are additive: base + sum(phi) = value.
 
 use crate::demo::{BASELINES, Demo, Explained};
-use crate::error::{Error, Result};
+use embex_io::error::{Error, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -119,7 +119,7 @@ fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<std::path::Path
         fig.draw(&root).map_err(|e| Error::file(&svg_path, e))?;
         root.present().map_err(|e| Error::file(&svg_path, e))?;
     }
-    crate::table::write_atomic(&svg_path, svg.as_bytes())?;
+    embex_io::table::write_atomic(&svg_path, svg.as_bytes())?;
 
     let png_path = dir.join(format!("{stem}.png"));
     let mut rgb = vec![0u8; (w * h * 3) as usize];
@@ -136,7 +136,7 @@ fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<std::path::Path
         let mut writer = enc.write_header().map_err(|e| Error::file(&png_path, e))?;
         writer.write_image_data(&rgb).map_err(|e| Error::file(&png_path, e))?;
     }
-    crate::table::write_atomic(&png_path, &bytes)?;
+    embex_io::table::write_atomic(&png_path, &bytes)?;
     Ok(vec![svg_path, png_path])
 }
 

@@ -14,11 +14,11 @@
 #[cfg(feature = "lunarlander")]
 use crate::env::lunarlander::LunarLander;
 use crate::env::{EnvId, GymCartPole};
-use crate::error::{Error, Result};
 use embex_core::control::argmax;
 use embex_core::env::Environment;
 use embex_core::env::cartpole;
 use embex_core::mlp::Mlp;
+use embex_io::error::{Error, Result};
 
 /// LunarLander-v3's observation names, in Gymnasium's order.
 pub const LUNAR_OBSERVATION_NAMES: [&str; 8] =

@@ -97,7 +97,7 @@ fn predict_and_convert() {
     let blob = dir.path().join("m.embex");
     let o = embex(&["convert", "--model", m, "--blob", blob.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(std::fs::read(&blob).unwrap().starts_with(b"EMBXTREE\x01\x00"));
+    assert!(std::fs::read(&blob).unwrap().starts_with(b"EMBXTREE\x02\x00"));
     let o = embex(&["convert", "--model", m]);
     assert_eq!(o.status.code(), Some(1));
 }

@@ -1,7 +1,7 @@
 //! `embex demo`: every file exists and parses (JSON lines, frames that decode to the same
 //! records, valid SVG, decodable PNG), and a seeded run is reproducible.
 
-use embex_host_sim::frames::{decode_stream, record_json};
+use embex_io::frames::{decode_stream, record_json};
 use std::path::Path;
 use std::process::Command;
 

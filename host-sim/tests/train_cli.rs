@@ -2,9 +2,9 @@
 
 use embex_core::mlp::Activation;
 use embex_host_sim::env::EnvId;
-use embex_host_sim::import::safetensors::load_mlp;
 use embex_host_sim::task::Task;
 use embex_host_sim::train::{Config, train};
+use embex_io::mlp::load as load_mlp;
 use std::process::Command;
 
 #[test]

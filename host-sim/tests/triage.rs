@@ -113,7 +113,7 @@ fn sentence_csv_equals_the_static_table() {
 #[test]
 fn treeshap_matches_xgboost_pred_contribs() {
     use embex_core::shap::Attribution;
-    use embex_host_sim::table::Table;
+    use embex_io::table::Table;
     use std::path::Path;
     let dir = Path::new(ROOT).join("fixtures/triage");
     let data = Table::read(&dir.join("data.csv")).unwrap();

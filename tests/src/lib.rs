@@ -69,7 +69,7 @@ pub fn assert_close(what: &str, expected: &Expected, got: &Expected, rel: f64) -
 }
 
 /// Our attribution rows in the same shape as a fixture file.
-pub fn from_rows(features: &[String], rows: &[embex_host_sim::table::AttributionRow]) -> Expected {
+pub fn from_rows(features: &[String], rows: &[embex_io::table::AttributionRow]) -> Expected {
     Expected {
         features: features.to_vec(),
         lines: rows

@@ -3,8 +3,8 @@
 //! `EMBEX_WRITE_FUZZ_SEEDS=1 cargo test -p embex-tests --test fuzz_seeds`.
 
 use embex_core::explain::{Method, Record, frame};
-use embex_host_sim::frames::decode_stream;
-use embex_host_sim::import::forest::{self, TreeModel};
+use embex_io::frames::decode_stream;
+use embex_io::trees::{self, TreeModel};
 use embex_tests::fixtures;
 use std::path::{Path, PathBuf};
 
@@ -51,7 +51,7 @@ fn expected() -> Vec<(&'static str, String, Vec<u8>)> {
     for case in ["sk_decision_tree", "lgb_zero_missing", "xgb_categorical"] {
         let dir = fixtures().join("trees").join(case);
         let model = ["model.json", "model.txt"].iter().map(|m| dir.join(m)).find(|p| p.exists()).unwrap();
-        let m = forest::load(&model, None).unwrap();
+        let m = trees::load(&model, None).unwrap();
         out.push(("tree_blob", case.to_string(), m.to_blob().unwrap()));
     }
     out

@@ -3,7 +3,7 @@
 //! every damaged frame, and never returns a record that was not sent.
 
 use embex_core::explain::{Contribution, MAX_FEATURES, MAX_OUTPUTS, Method, Record, frame};
-use embex_host_sim::frames::decode_stream;
+use embex_io::frames::decode_stream;
 use proptest::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
 

@@ -4,23 +4,20 @@
 //! independent masker (exact interventional Shapley). Tolerance: 1e-4 of the case's largest
 //! |attribution|; base values and predictions within 1e-4 (relative above 1).
 
-use embex_host_sim::cmd::explain_mlp::{ExplainMlpArgs, Job, MlpMethod};
+use embex_io::explain::{MlpJob, MlpMethod};
+use embex_io::{mlp, table::Table};
 use embex_tests::{assert_close, fixtures, from_rows, read_attributions};
 
 fn check(case: &str, method: MlpMethod, file: &str) {
     let dir = fixtures().join("mlp").join(case);
-    let args = ExplainMlpArgs {
-        model: dir.join("model.safetensors"),
-        background: dir.join("background.csv"),
-        data: dir.join("inputs.csv"),
-        method,
-        steps: 50,
-        activation: None,
-        baseline: None,
-        out: std::env::temp_dir().join("unused.csv"),
+    let load = || -> embex_io::Result<MlpJob> {
+        let model = mlp::load(&dir.join("model.safetensors"), None)?;
+        let background = Table::read(&dir.join("background.csv"))?;
+        let data = Table::read(&dir.join("inputs.csv"))?;
+        MlpJob::new(model, background, data, None, method, 50)
     };
-    let job = Job::load(&args).unwrap_or_else(|e| panic!("{case}: {e}"));
-    let rows = job.run(false).unwrap_or_else(|e| panic!("{case}: {e}"));
+    let job = load().unwrap_or_else(|e| panic!("{case}: {e}"));
+    let rows = job.run().unwrap_or_else(|e| panic!("{case}: {e}"));
     let expected = read_attributions(&dir.join(file));
     let got = from_rows(&job.data.names, &rows);
     let worst = assert_close(&format!("{case}/{file}"), &expected, &got, 1e-4);

@@ -10,10 +10,10 @@
 //! tests at the end.
 
 use embex_core::trees::{Source, f32_threshold};
-use embex_host_sim::cmd::explain_trees::{self, load_data};
-use embex_host_sim::import::forest::{self, TreeModel};
-use embex_host_sim::import::grid::InputGrid;
-use embex_host_sim::table::Table;
+use embex_io::explain::{TreeAlgorithm, TreeJob};
+use embex_io::table::Table;
+use embex_io::trees::grid::InputGrid;
+use embex_io::trees::{self, TreeModel};
 use embex_tests::{assert_close, fixtures, read_attributions};
 use proptest::prelude::*;
 use std::path::{Path, PathBuf};
@@ -71,28 +71,17 @@ fn check_predictions(case: &str, model: &TreeModel, data: &Table) {
     }
 }
 
-fn check_attributions(case: &str) {
-    let dir = case_dir(case);
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("phi.csv");
-    explain_trees::run(&explain_trees::ExplainTreesArgs {
-        model: model_path(&dir),
-        format: None,
-        data: dir.join("data.csv"),
-        background: None,
-        algorithm: explain_trees::Algorithm::Fast,
-        out: out.clone(),
-    })
-    .unwrap_or_else(|e| panic!("{case}: {e}"));
-    let worst =
-        assert_close(case, &read_attributions(&dir.join("expected.csv")), &read_attributions(&out), PHI_TOL);
+fn check_attributions(case: &str, model: TreeModel, data: Table) {
+    let job = TreeJob::new(model, data, None, TreeAlgorithm::Fast).unwrap();
+    let got = embex_tests::from_rows(&job.data.names, &job.run().unwrap());
+    let worst = assert_close(case, &read_attributions(&case_dir(case).join("expected.csv")), &got, PHI_TOL);
     eprintln!("{case}: worst phi error {worst:.2e} of scale");
 }
 
 fn check_case(case: &str) {
     let dir = case_dir(case);
-    let model = forest::load(&model_path(&dir), None).unwrap();
-    let data = load_data(&model, &dir.join("data.csv")).unwrap();
+    let model = trees::load(&model_path(&dir), None).unwrap();
+    let (data, _) = trees::load_data(&model, &dir.join("data.csv")).unwrap();
     let leaves = read_rows(&dir.join("leaves.csv"));
     let bad = leaf_mismatches(&model, &data, &leaves);
     assert!(
@@ -105,7 +94,7 @@ fn check_case(case: &str) {
     let mut again = Table::read(&dir.join("data.csv")).unwrap();
     assert!(InputGrid::new(&model).apply(&mut again).is_empty(), "{case}: unexpected warning");
     check_predictions(case, &model, &data);
-    check_attributions(case);
+    check_attributions(case, model, data);
 }
 
 macro_rules! cases {
@@ -137,7 +126,7 @@ cases!(
 #[test]
 fn fixtures_put_training_values_at_thresholds() {
     let dir = case_dir("boundary_lgb_cancer");
-    let model = forest::load(&model_path(&dir), None).unwrap();
+    let model = trees::load(&model_path(&dir), None).unwrap();
     let data = Table::read(&dir.join("data.csv")).unwrap();
     let mut at_rounding_trap = 0;
     for (node, &t) in model.file_threshold.iter().enumerate() {
@@ -167,7 +156,7 @@ fn fixtures_put_training_values_at_thresholds() {
 #[test]
 fn unresolvable_values_are_reported_not_hidden() {
     let dir = case_dir("boundary_lgb_timestamps");
-    let model = forest::load(&model_path(&dir), None).unwrap();
+    let model = trees::load(&model_path(&dir), None).unwrap();
     let mut data = Table::read(&dir.join("data.csv")).unwrap();
     let grid = InputGrid::new(&model);
     let flagged: Vec<usize> = (0..data.rows())
@@ -268,7 +257,7 @@ fn one_feature_lightgbm(thresholds: &[f64]) -> TreeModel {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.txt");
     std::fs::write(&path, text).unwrap();
-    forest::load(&path, None).unwrap()
+    trees::load(&path, None).unwrap()
 }
 
 /// Thresholds are read to the nearest f64 of their decimal form (a JSON parser one step off
@@ -276,7 +265,7 @@ fn one_feature_lightgbm(thresholds: &[f64]) -> TreeModel {
 #[test]
 fn json_thresholds_read_to_the_exact_f64() {
     let dir = case_dir("boundary_sk_rf_cancer");
-    let model = forest::load(&model_path(&dir), None).unwrap();
+    let model = trees::load(&model_path(&dir), None).unwrap();
     let json: serde_json::Value = embex_tests::read_json(&model_path(&dir));
     let text = std::fs::read_to_string(model_path(&dir)).unwrap();
     let mut want: Vec<u64> = Vec::new();

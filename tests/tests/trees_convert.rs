@@ -11,8 +11,8 @@ mod generated {
 
 use embex_core::shap::Attribution;
 use embex_core::trees::shap::TreeShap;
-use embex_host_sim::cmd::convert::rust_source;
-use embex_host_sim::import::forest;
+use embex_io::codegen::trees_to_rust;
+use embex_io::trees;
 use std::path::Path;
 
 const MODEL: &str = "fixtures/trees/xgb_categorical/model.json";
@@ -25,19 +25,18 @@ fn root() -> &'static Path {
 fn snapshot_is_current() {
     let dir = std::env::current_dir().unwrap();
     std::env::set_current_dir(root()).unwrap();
-    let model = forest::load(Path::new(MODEL), None).unwrap();
+    let model = trees::load(Path::new(MODEL), None).unwrap();
     std::env::set_current_dir(dir).unwrap();
     let want = std::fs::read_to_string(root().join("tests/tests/generated/xgb_categorical.rs")).unwrap();
-    assert_eq!(rust_source(&model), want);
+    assert_eq!(trees_to_rust(&model), want);
 }
 
 #[test]
 fn compiled_in_model_matches_the_loaded_one() {
     let flash = generated::model().unwrap();
-    let loaded = forest::load(&root().join(MODEL), None).unwrap();
+    let loaded = trees::load(&root().join(MODEL), None).unwrap();
     let host = loaded.view().unwrap();
-    let data =
-        embex_host_sim::table::Table::read(&root().join("fixtures/trees/xgb_categorical/data.csv")).unwrap();
+    let data = embex_io::table::Table::read(&root().join("fixtures/trees/xgb_categorical/data.csv")).unwrap();
     let shap = TreeShap::new();
     for r in 0..data.rows() {
         let x = data.row(r);

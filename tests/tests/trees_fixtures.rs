@@ -2,9 +2,9 @@
 //! `tools/tree_fixtures.py` (xgboost pred_contribs, lightgbm pred_contrib, shap.TreeExplainer),
 //! plus `tools/tree_fixtures_old_xgboost.py` (the `xgb17_*` / `xgb21_*` cases from xgboost 1.7 / 2.1).
 
-use embex_host_sim::cmd::{convert, explain_trees, predict};
-use embex_host_sim::import::forest::TreeFormat;
-use embex_tests::{assert_close, fixtures, read_attributions};
+use embex_io::explain::{TreeAlgorithm, TreeJob};
+use embex_io::trees::{self, TreeFormat, TreeModel};
+use embex_tests::{assert_close, fixtures, from_rows, read_attributions};
 use std::path::{Path, PathBuf};
 
 /// Attribution tolerance relative to the case's largest |attribution| (the contract).
@@ -20,30 +20,28 @@ fn model_file(dir: &Path) -> PathBuf {
     ["model.json", "model.txt"].iter().map(|f| dir.join(f)).find(|p| p.exists()).expect("model file")
 }
 
+/// The library-made model of `case` (or `model` in `format`) explained over its data rows.
 fn explain_with(
     case: &str,
     model: Option<&Path>,
     format: Option<TreeFormat>,
-    algorithm: explain_trees::Algorithm,
+    algorithm: TreeAlgorithm,
 ) -> embex_tests::Expected {
     let dir = case_dir(case);
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("phi.csv");
     let background = dir.join("background.csv");
-    let args = explain_trees::ExplainTreesArgs {
-        model: model.map(Path::to_path_buf).unwrap_or_else(|| model_file(&dir)),
-        format,
-        data: dir.join("data.csv"),
-        background: background.exists().then_some(background),
-        algorithm,
-        out: out.clone(),
+    let run = || -> embex_io::Result<embex_tests::Expected> {
+        let model = trees::load(&model.map(Path::to_path_buf).unwrap_or_else(|| model_file(&dir)), format)?;
+        let (data, _) = trees::load_data(&model, &dir.join("data.csv"))?;
+        let background =
+            if background.exists() { Some(trees::load_data(&model, &background)?.0) } else { None };
+        let job = TreeJob::new(model, data, background, algorithm)?;
+        Ok(from_rows(&job.data.names, &job.run()?))
     };
-    explain_trees::run(&args).unwrap_or_else(|e| panic!("{case}: {e}"));
-    read_attributions(&out)
+    run().unwrap_or_else(|e| panic!("{case}: {e}"))
 }
 
 fn explain(case: &str, model: Option<&Path>, format: Option<TreeFormat>) -> embex_tests::Expected {
-    explain_with(case, model, format, explain_trees::Algorithm::Fast)
+    explain_with(case, model, format, TreeAlgorithm::Fast)
 }
 
 fn check_attributions(case: &str) {
@@ -51,7 +49,7 @@ fn check_attributions(case: &str) {
     let got = explain(case, None, None);
     let worst = assert_close(case, &expected, &got, PHI_TOL);
     // The classic algorithm meets the same tolerance (interventional cases ignore it).
-    let classic = explain_with(case, None, None, explain_trees::Algorithm::Classic);
+    let classic = explain_with(case, None, None, TreeAlgorithm::Classic);
     assert_close(&format!("{case} (classic)"), &expected, &classic, PHI_TOL);
     // Efficiency in our own output: base + sum(phi) == prediction (f32 rounding).
     for l in &got.lines {
@@ -63,20 +61,25 @@ fn check_attributions(case: &str) {
 
 fn check_predictions(case: &str) {
     let dir = case_dir(case);
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("pred.csv");
-    predict::run(&predict::PredictArgs {
-        model: model_file(&dir),
-        format: None,
-        data: dir.join("data.csv"),
-        out: out.clone(),
-    })
-    .unwrap_or_else(|e| panic!("{case}: {e}"));
+    let model = trees::load(&model_file(&dir), None).unwrap_or_else(|e| panic!("{case}: {e}"));
+    let (data, _) = trees::load_data(&model, &dir.join("data.csv")).unwrap();
+    let m = model.view().unwrap();
+    let g = m.groups();
+    let (mut margin, mut prob) = (vec![0.0; g], vec![0.0; g]);
+    let mut ours = Vec::new();
+    for r in 0..data.rows() {
+        m.predict_margin(data.row(r), &mut margin).unwrap();
+        prob.copy_from_slice(&margin);
+        m.apply_link(&mut prob);
+        for j in 0..g {
+            ours.push(vec![r as f64, j as f64, f64::from(margin[j]), f64::from(prob[j])]);
+        }
+    }
     let read = |p: &Path| -> Vec<Vec<f64>> {
         let mut r = csv::Reader::from_path(p).unwrap();
         r.records().map(|rec| rec.unwrap().iter().map(|v| v.parse().unwrap()).collect()).collect()
     };
-    let (want, got) = (read(&dir.join("predictions.csv")), read(&out));
+    let (want, got) = (read(&dir.join("predictions.csv")), ours);
     assert_eq!(want.len(), got.len(), "{case}: prediction count");
     for (w, g) in want.iter().zip(&got) {
         assert_eq!((w[0], w[1]), (g[0], g[1]), "{case}: order");
@@ -151,26 +154,21 @@ fn unused_feature_is_exactly_zero() {
     }
 }
 
-/// `embex convert --blob` round-trips: the blob explains to the same bytes as the source file.
+/// The blob round-trips: it explains to the same values as the source file; the Rust source
+/// declares the constructor the firmware calls.
 #[test]
 fn blob_round_trip_is_identical() {
     for case in ["xgb_categorical", "lgb_binary_missing", "sk_rf_iris"] {
         let dir = case_dir(case);
         let tmp = tempfile::tempdir().unwrap();
         let blob = tmp.path().join("m.embex");
-        let rust = tmp.path().join("m.rs");
-        convert::run(&convert::ConvertArgs {
-            model: model_file(&dir),
-            format: None,
-            activation: None,
-            blob: Some(blob.clone()),
-            rust: Some(rust.clone()),
-        })
-        .unwrap();
+        let model = trees::load(&model_file(&dir), None).unwrap();
+        std::fs::write(&blob, model.to_blob().unwrap()).unwrap();
+        assert_eq!(TreeModel::from_blob(&blob, &std::fs::read(&blob).unwrap()).unwrap().value, model.value);
         let a = explain(case, None, None);
         let b = explain(case, Some(&blob), Some(TreeFormat::Embex));
         assert_eq!(a, b, "{case}");
-        let src = std::fs::read_to_string(&rust).unwrap();
+        let src = embex_io::codegen::trees_to_rust(&model);
         assert!(src.contains("pub fn model() -> Result<Ensemble<'static>, TreeError>"), "{case}");
     }
 }

@@ -42,7 +42,7 @@
 //! LightGBM given f64 data compares in f64, which f32 cannot always follow: two f64 values on
 //! either side of `t` may round to the same f32. The host therefore does not round a LightGBM
 //! input to nearest; it picks, per feature, the f32 that falls on the same side of every
-//! threshold of that feature as the f64 value does (`embex-host-sim`'s `import::grid`), which
+//! threshold of that feature as the f64 value does (`embex-io`'s `trees::grid`), which
 //! exists unless two thresholds of the feature round down to the same f32 with the value
 //! between them; then the host warns, naming the feature and the rows.
 //!

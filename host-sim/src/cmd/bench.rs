@@ -7,11 +7,11 @@
 //! `tools/bench_mlp.py` takes for the reference tools, and one that a pass slowed by another
 //! process does not move); the line before it also gives the mean.
 
-use crate::cmd::explain_mlp::{ExplainMlpArgs, Job};
-use crate::cmd::explain_trees::{ExplainTreesArgs, Job as TreesJob};
-use crate::error::{Error, Result};
-use crate::table::{render_attributions, write_atomic};
+use crate::cmd::explain_mlp::{self, ExplainMlpArgs};
+use crate::cmd::explain_trees::{self, ExplainTreesArgs};
 use clap::{Args, Subcommand};
+use embex_io::error::{Error, Result};
+use embex_io::table::{render_attributions, write_atomic};
 use std::time::Instant;
 
 /// What to benchmark.
@@ -115,8 +115,10 @@ impl Passes {
 }
 
 fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
-    let job = TreesJob::load(&args.explain)?;
-    let (rows, passes) = timed(args.threads, args.seconds, |parallel| job.run(parallel))?;
+    let job = explain_trees::load(&args.explain)?;
+    let (rows, passes) = timed(args.threads, args.seconds, |parallel| {
+        if parallel { explain_trees::run_parallel(&job) } else { job.run() }
+    })?;
     write_atomic(&args.explain.out, render_attributions(&job.data.names, &rows).as_bytes())?;
     let m = job.model.view()?;
     let n = job.data.rows();
@@ -139,12 +141,18 @@ fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
     if args.threads == 0 {
         return Err(Error::usage("--threads must be at least 1"));
     }
-    let job = Job::load(&args.explain)?;
+    let job = explain_mlp::load(&args.explain)?;
     let mlp = job.model.view()?;
     // The reference cache is built once, as on the device when states enter the buffer.
     let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
     let refs = job.references(&mlp, &mut traces)?;
-    let (rows, passes) = timed(args.threads, args.seconds, |parallel| job.run_with(&mlp, &refs, parallel))?;
+    let (rows, passes) = timed(args.threads, args.seconds, |parallel| {
+        if parallel {
+            explain_mlp::run_parallel(&job, &mlp, &refs)
+        } else {
+            job.explain_rows(&mlp, &refs, 0..job.data.rows())
+        }
+    })?;
     write_atomic(&args.explain.out, render_attributions(&job.data.names, &rows).as_bytes())?;
     let n = job.data.rows();
     println!(

@@ -1,9 +1,9 @@
 //! `embex decode`: record frames (from the firmware or `embex demo`) to JSON lines.
 
-use crate::error::{Error, Result};
-use crate::frames::{decode_stream, record_json};
-use crate::table::write_atomic;
 use clap::Args;
+use embex_io::error::{Error, Result};
+use embex_io::frames::{decode_stream, record_json};
+use embex_io::table::write_atomic;
 use std::path::PathBuf;
 
 /// Arguments of `embex decode`.

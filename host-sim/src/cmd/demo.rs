@@ -9,16 +9,16 @@
 
 use crate::demo::{self, BASELINES, Config, Demo};
 use crate::env::EnvId;
-use crate::error::{Error, Result};
-use crate::frames::record_json;
-use crate::import::safetensors::{load_mlp, parse_mlp};
-use crate::model::MlpModel;
 use crate::plot::{self, Decision, Names};
-use crate::table::write_atomic;
 use crate::task::Task;
 use clap::{Args, ValueEnum};
 use embex_core::background::Admission;
 use embex_core::explain::frame;
+use embex_io::error::{Error, Result};
+use embex_io::frames::record_json;
+use embex_io::mlp::MlpModel;
+use embex_io::mlp::{load as load_mlp, parse as parse_mlp};
+use embex_io::table::write_atomic;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};

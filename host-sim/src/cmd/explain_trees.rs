@@ -3,18 +3,17 @@
 //! Path-dependent TreeSHAP by default (what XGBoost's `pred_contribs`, LightGBM's
 //! `pred_contrib` and `shap.TreeExplainer` compute); with `--background`, interventional
 //! TreeSHAP against those rows. Output per the CLI contract: `row,output,base_value,prediction,
-//! <features>` in margin space, `base_value + sum(features) == prediction`.
+//! <features>` in margin space, `base_value + sum(features) == prediction`. The work is
+//! [`embex_io::explain::TreeJob`]'s; this command spreads blocks of rows over the rayon pool.
 
-use crate::error::{Error, Result};
-use crate::import::forest::{self, TreeFormat, TreeModel};
-use crate::import::grid::InputGrid;
-use crate::table::{AttributionRow, Table, render_attributions, write_atomic};
+use crate::cmd::{algorithm_arg, format_arg};
 use clap::Args;
-use embex_core::shap::Attribution;
-use embex_core::trees::Ensemble;
-use embex_core::trees::shap::{TreeShap, explain_classic, interventional};
+use embex_io::Result;
+use embex_io::explain::{TreeAlgorithm, TreeJob};
+use embex_io::table::{AttributionRow, Table, render_attributions, write_atomic};
+use embex_io::trees::{self, TreeFormat, TreeModel};
 use rayon::prelude::*;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `embex explain-trees`.
 #[derive(Debug, Clone, Args)]
@@ -23,7 +22,7 @@ pub struct ExplainTreesArgs {
     #[arg(long)]
     pub model: PathBuf,
     /// The model's format (detected from the file when omitted).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = format_arg())]
     pub format: Option<TreeFormat>,
     /// Rows to explain (CSV with a header of feature names; empty or `nan` = missing).
     #[arg(long)]
@@ -31,143 +30,50 @@ pub struct ExplainTreesArgs {
     /// Reference rows: explain with interventional TreeSHAP against them.
     #[arg(long)]
     pub background: Option<PathBuf>,
-    /// Path-dependent algorithm: the fast exact quadrature walk, or the classic O(L D^2) one
-    /// (the same values; for comparison).
-    #[arg(long, value_enum, default_value_t = Algorithm::Fast)]
-    pub algorithm: Algorithm,
+    /// Path-dependent algorithm: `fast`, the exact quadrature walk, or `classic`, the
+    /// O(L D^2) one XGBoost runs (the same values; for comparison).
+    #[arg(long, value_parser = algorithm_arg(), default_value_t = TreeAlgorithm::Fast)]
+    pub algorithm: TreeAlgorithm,
     /// Output CSV: `row,output,base_value,prediction,<features>`.
     #[arg(long)]
     pub out: PathBuf,
 }
 
-/// Path-dependent TreeSHAP algorithms.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Algorithm {
-    /// Gauss-Legendre quadrature of the path polynomial, order from each tree's depth (exact).
-    Fast,
-    /// Lundberg et al.'s Algorithm 2 (what XGBoost's pred_contribs runs).
-    Classic,
-}
-
-/// A loaded and checked explanation job.
-pub struct Job {
-    /// The model.
-    pub model: TreeModel,
-    /// Rows to explain.
-    pub data: Table,
-    /// Interventional background, if any.
-    pub background: Option<Table>,
-    /// Path-dependent algorithm.
-    pub algorithm: Algorithm,
-    shap: TreeShap,
-}
-
-/// Loads the data table, checks it against `model`, and puts every value on the model's input
-/// grid ([`InputGrid`]: the f32 that splits as the training library splits the file's number),
-/// warning on stderr, one line per feature, where no f32 can.
-pub fn load_data(model: &TreeModel, path: &std::path::Path) -> Result<Table> {
-    let mut data = Table::read(path)?;
-    data.expect_width(model.features, &format!("the model ({})", model.path.display()))?;
-    for u in InputGrid::new(model).apply(&mut data) {
+/// Reads a table for `model` (see [`embex_io::trees::load_data`]), printing one warning line
+/// per feature whose values float32 cannot route as the training library does.
+pub fn load_data(model: &TreeModel, path: &Path) -> Result<Table> {
+    let (data, unresolved) = trees::load_data(model, path)?;
+    for u in unresolved {
         eprintln!("{}", u.message(&data));
     }
     Ok(data)
 }
 
-impl Job {
-    /// Loads and checks the files named by `args`.
-    pub fn load(args: &ExplainTreesArgs) -> Result<Job> {
-        let model = forest::load(&args.model, args.format)?;
-        let data = load_data(&model, &args.data)?;
-        let background = match &args.background {
-            Some(p) => {
-                let b = load_data(&model, p)?;
-                if b.rows() == 0 {
-                    return Err(Error::file(p, "no rows"));
-                }
-                Some(b)
-            }
-            None => None,
-        };
-        Ok(Job { model, data, background, algorithm: args.algorithm, shap: TreeShap::new() })
-    }
+/// Loads and checks the files named by `args`.
+pub fn load(args: &ExplainTreesArgs) -> Result<TreeJob> {
+    let model = trees::load(&args.model, args.format)?;
+    let data = load_data(&model, &args.data)?;
+    let background = args.background.as_deref().map(|p| load_data(&model, p)).transpose()?;
+    TreeJob::new(model, data, background, args.algorithm)
+}
 
-    /// Attributions for every row and output, in row order (`parallel`: over the rayon pool).
-    /// Path-dependent rows go through [`TreeShap::explain_rows`] in blocks.
-    pub fn run(&self, parallel: bool) -> Result<Vec<AttributionRow>> {
-        let m = self.model.view()?;
-        let rows: Vec<usize> = (0..self.data.rows()).collect();
-        let block = |chunk: &[usize]| -> Result<Vec<AttributionRow>> {
-            match (&self.background, self.algorithm) {
-                (None, Algorithm::Fast) => self.explain_block(&m, chunk),
-                _ => Ok(chunk.iter().map(|&r| self.explain_row(&m, r)).collect::<Result<Vec<_>>>()?.concat()),
-            }
-        };
-        const CHUNK: usize = 4 * embex_core::trees::shap::BATCH;
-        let per_block: Vec<Result<Vec<AttributionRow>>> = if parallel {
-            rows.par_chunks(CHUNK).map(block).collect()
-        } else {
-            rows.chunks(CHUNK).map(block).collect()
-        };
-        let mut out = Vec::with_capacity(rows.len() * m.groups());
-        for r in per_block {
-            out.extend(r?);
-        }
-        Ok(out)
+/// Every row of `job`, blocks of rows spread over the rayon pool, in row order.
+pub fn run_parallel(job: &TreeJob) -> Result<Vec<AttributionRow>> {
+    let rows = job.data.rows();
+    let blocks: Vec<usize> = (0..rows).step_by(TreeJob::BLOCK).collect();
+    let per_block: Vec<Result<Vec<AttributionRow>>> =
+        blocks.par_iter().map(|&s| job.explain_rows(s..(s + TreeJob::BLOCK).min(rows))).collect();
+    let mut out = Vec::with_capacity(rows * job.model.groups);
+    for r in per_block {
+        out.extend(r?);
     }
-
-    /// Path-dependent attributions of consecutive rows `chunk`.
-    fn explain_block(&self, m: &Ensemble<'_>, chunk: &[usize]) -> Result<Vec<AttributionRow>> {
-        let (f, g) = (m.features(), m.groups());
-        let (Some(&first), n) = (chunk.first(), chunk.len()) else { return Ok(Vec::new()) };
-        let xs = &self.data.values[first * f..(first + n) * f];
-        let (mut phi, mut base, mut pred) = (vec![0.0; n * g * f], vec![0.0; g], vec![0.0; n * g]);
-        self.shap
-            .explain_rows(m, xs, &mut phi, &mut base, &mut pred)
-            .map_err(|e| Error::file(&self.data.path, format!("rows {first}..{}: {e}", first + n)))?;
-        let mut out = Vec::with_capacity(n * g);
-        for (i, &row) in chunk.iter().enumerate() {
-            for j in 0..g {
-                out.push(AttributionRow {
-                    row,
-                    output: j,
-                    base_value: base[j],
-                    prediction: pred[i * g + j],
-                    phi: phi[(i * g + j) * f..(i * g + j + 1) * f].to_vec(),
-                });
-            }
-        }
-        Ok(out)
-    }
-
-    /// Attributions of one row for every output.
-    pub fn explain_row(&self, m: &Ensemble<'_>, row: usize) -> Result<Vec<AttributionRow>> {
-        let (f, g) = (m.features(), m.groups());
-        let (mut phi, mut base, mut pred) = (vec![0.0; f * g], vec![0.0; g], vec![0.0; g]);
-        let mut out = Attribution::new(g, f, &mut phi, &mut base, &mut pred).map_err(Error::usage)?;
-        let x = self.data.row(row);
-        let r = match (&self.background, self.algorithm) {
-            (None, Algorithm::Fast) => self.shap.explain(m, x, &mut out),
-            (None, Algorithm::Classic) => explain_classic(m, x, &mut out),
-            (Some(b), _) => interventional(m, x, &b.values, &mut out),
-        };
-        r.map_err(|e| Error::file(&self.data.path, format!("row {row}: {e}")))?;
-        Ok((0..g)
-            .map(|j| AttributionRow {
-                row,
-                output: j,
-                base_value: out.base()[j],
-                prediction: out.prediction()[j],
-                phi: out.phi(j).to_vec(),
-            })
-            .collect())
-    }
+    Ok(out)
 }
 
 /// Runs `embex explain-trees`.
 pub fn run(args: &ExplainTreesArgs) -> Result<()> {
-    let job = Job::load(args)?;
-    let rows = job.run(true)?;
+    let job = load(args)?;
+    let rows = run_parallel(&job)?;
     write_atomic(&args.out, render_attributions(&job.data.names, &rows).as_bytes())?;
     let m = job.model.view()?;
     eprintln!(

@@ -12,16 +12,16 @@
 //! guest instructions per explained step (act + DeepSHAP + exact Shapley + sentence) under
 //! `qemu -icount shift=0`, counted with SysTick (40 instructions per tick).
 
-use crate::codegen::mlp_to_rust;
-use crate::error::{Error, Result};
-use crate::frames::decode_stream;
-use crate::import::safetensors::load_mlp;
 use clap::{Args, Subcommand};
 use embex_core::background::Admission;
 use embex_core::control::sim::{CartPolePlant, Rig};
 use embex_core::control::{self, CARTPOLE_CHECK, Controller, Mode};
 use embex_core::explain::Record;
 use embex_core::shap::deep::DeepBackground;
+use embex_io::codegen::mlp_to_rust;
+use embex_io::error::{Error, Result};
+use embex_io::frames::decode_stream;
+use embex_io::mlp::load as load_mlp;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -55,7 +55,7 @@ pub struct CheckArgs {
 }
 
 fn repo() -> PathBuf {
-    crate::codegen::repo_root()
+    embex_io::codegen::repo_root()
 }
 
 /// Runs a firmware command.
@@ -122,12 +122,12 @@ fn check(args: &CheckArgs) -> Result<()> {
     }
     // The compiled-in models must be the model files'.
     let model = load_mlp(&args.policy, None)?;
-    let policy_rs = mlp_to_rust(&model, &crate::codegen::source_label(&args.policy));
+    let policy_rs = mlp_to_rust(&model, &embex_io::codegen::source_label(&args.policy));
     check_generated(&args.firmware.join("src/model.rs"), &policy_rs, &args.policy)?;
-    let tree = crate::import::forest::load(&args.tree, None)?;
+    let tree = embex_io::trees::load(&args.tree, None)?;
     check_generated(
         &args.firmware.join("src/danger.rs"),
-        &crate::cmd::convert::rust_source(&tree),
+        &embex_io::codegen::trees_to_rust(&tree),
         &args.tree,
     )?;
 
@@ -237,7 +237,7 @@ fn check_generated(generated: &Path, expected: &str, source: &Path) -> Result<()
         format!(
             "not generated from {}: run embex convert --model {} --rust {}",
             source.display(),
-            crate::codegen::source_label(source),
+            embex_io::codegen::source_label(source),
             generated.display()
         ),
     ))
@@ -372,10 +372,7 @@ fn parse_stats(text: &str) -> Option<DeviceStats> {
 
 /// The firmware's run, on the host: every record, in the order the device numbers them
 /// (per step: DeepSHAP, exact Shapley, then TreeSHAP of the tree model).
-pub fn host_run(
-    model: &crate::model::MlpModel,
-    tree: &crate::import::forest::TreeModel,
-) -> Result<Vec<Record>> {
+pub fn host_run(model: &embex_io::mlp::MlpModel, tree: &embex_io::trees::TreeModel) -> Result<Vec<Record>> {
     let danger = tree.view()?;
     let tree_shap = embex_core::trees::shap::TreeShap::new();
     const F: usize = 4;

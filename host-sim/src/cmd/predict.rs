@@ -4,10 +4,10 @@
 //! model's link applied to the margins (logistic, softmax over outputs, exp, or identity).
 
 use crate::cmd::explain_trees::load_data;
-use crate::error::{Error, Result};
-use crate::import::forest::{self, TreeFormat};
-use crate::table::write_atomic;
 use clap::Args;
+use embex_io::error::{Error, Result};
+use embex_io::table::write_atomic;
+use embex_io::trees::{self, TreeFormat};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -30,7 +30,7 @@ pub struct PredictArgs {
 
 /// Runs `embex predict`.
 pub fn run(args: &PredictArgs) -> Result<()> {
-    let model = forest::load(&args.model, args.format)?;
+    let model = trees::load(&args.model, args.format)?;
     let data = load_data(&model, &args.data)?;
     let m = model.view()?;
     let g = m.groups();

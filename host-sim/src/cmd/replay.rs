@@ -24,11 +24,11 @@
 #[cfg(feature = "lunarlander")]
 use crate::env::lunarlander::{LunarLander, Thrust};
 use crate::env::{EnvId, LibcTrig};
-use crate::error::{Error, Result};
-use crate::table::write_atomic;
 use clap::{Args, ValueEnum};
 use embex_core::env::cartpole::{CartPole, Push};
 use embex_core::env::{Environment, LibmTrig, Trig};
+use embex_io::error::{Error, Result};
+use embex_io::table::write_atomic;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 

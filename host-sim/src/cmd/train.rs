@@ -2,12 +2,12 @@
 //! see [`crate::train`]) and write it as a safetensors `nn.Sequential` state dict.
 
 use crate::env::EnvId;
-use crate::error::{Error, Result};
-use crate::table::write_atomic;
 use crate::task::Task;
 use crate::train::{self, Config, EVAL_EPISODES, TEST_SEED};
 use clap::Args;
 use embex_core::mlp::Activation;
+use embex_io::error::{Error, Result};
+use embex_io::table::write_atomic;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -23,7 +23,7 @@ pub struct TrainArgs {
     #[arg(long, default_value = "32,32", value_delimiter = ',')]
     pub hidden: Vec<usize>,
     /// Hidden activation (identity, relu, tanh, sigmoid).
-    #[arg(long, default_value = "tanh", value_parser = crate::cmd::explain_mlp::parse_activation)]
+    #[arg(long, default_value = "tanh", value_parser = crate::cmd::parse_activation)]
     pub activation: Activation,
     /// Seed of every random draw (the run is reproducible for a seed, whatever the threads).
     #[arg(long, default_value_t = 0)]

@@ -1,9 +1,9 @@
 //! `embex triage simulate|demo`: the thesis's search-and-rescue triage (chapter 4) missions.
 
-use crate::error::{Error, Result};
-use crate::table::write_atomic;
 use crate::triage::{demo, features};
 use clap::{Args, Subcommand};
+use embex_io::error::{Error, Result};
+use embex_io::table::write_atomic;
 use std::path::PathBuf;
 
 /// `embex triage` subcommands.

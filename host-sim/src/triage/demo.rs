@@ -16,17 +16,17 @@
 
 use super::features::{self, FEATURES, Row, WIDTH};
 use super::sim::Mission;
-use crate::error::{Error, Result};
-use crate::import::forest::TreeModel;
-use crate::import::xgboost;
 use crate::plot;
-use crate::table::write_atomic;
 use clap::Args;
 use embex_core::explain::triage::{KNOWLEDGE, Label, NEXT_TRIAGE, write_line};
 use embex_core::explain::{Method, Record};
 use embex_core::shap::Attribution;
 use embex_core::trees::Ensemble;
 use embex_core::trees::shap::TreeShap;
+use embex_io::error::{Error, Result};
+use embex_io::table::write_atomic;
+use embex_io::trees::TreeModel;
+use embex_io::trees::xgboost;
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -1,6 +1,6 @@
-//! Tree ensembles loaded at run time: the importers' common form ([`RawModel`]), its checked
-//! conversion into the core's pre-order arrays ([`TreeModel`]), format detection, and the
-//! compact postcard blob `embex convert` writes.
+//! The importers' common form of a tree ensemble ([`RawModel`]), its checked conversion into
+//! the core's pre-order arrays ([`TreeModel`]), and the compact postcard blob `embex convert`
+//! writes. Every parser produces a [`RawModel`]; none of them is imported here.
 //!
 //! Every importer parses its file into [`RawModel`] (nodes numbered as in the file), then
 //! [`TreeModel::build`] walks each tree from its root with an explicit stack, rejecting child
@@ -137,19 +137,6 @@ pub struct TreeModel {
     /// Per node, its number in the file: the node id for XGBoost and scikit-learn, the split
     /// index or leaf index for LightGBM (what each library's `pred_leaf` / `apply` reports).
     pub file_node: Vec<u32>,
-}
-
-/// The model file formats `embex` reads.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum TreeFormat {
-    /// XGBoost `save_model("m.json")` (1.x to 3.x).
-    Xgboost,
-    /// LightGBM `save_model("m.txt")`.
-    Lightgbm,
-    /// scikit-learn through `tools/export_sklearn.py`.
-    Sklearn,
-    /// The postcard blob `embex convert --blob` writes.
-    Embex,
 }
 
 /// Most output groups (classes) an importer accepts: a larger count in a file is corrupt, and
@@ -392,41 +379,6 @@ impl TreeModel {
         m.view()?;
         Ok(m)
     }
-}
-
-/// Guesses the format from the file name and first bytes.
-pub fn detect(path: &Path, bytes: &[u8]) -> Result<TreeFormat> {
-    if bytes.starts_with(BLOB_MAGIC) {
-        return Ok(TreeFormat::Embex);
-    }
-    let head = String::from_utf8_lossy(bytes.get(..bytes.len().min(4096)).unwrap_or(bytes));
-    let trimmed = head.trim_start();
-    if trimmed.starts_with('{') {
-        if head.contains("\"embex-sklearn-trees\"") {
-            return Ok(TreeFormat::Sklearn);
-        }
-        return Ok(TreeFormat::Xgboost);
-    }
-    if trimmed.starts_with("tree") || head.contains("\nTree=") || head.contains("num_tree_per_iteration") {
-        return Ok(TreeFormat::Lightgbm);
-    }
-    Err(Error::file(path, "cannot tell the model format; pass --format xgboost|lightgbm|sklearn|embex"))
-}
-
-/// Loads a tree model in `format` (detected when `None`).
-pub fn load(path: &Path, format: Option<TreeFormat>) -> Result<TreeModel> {
-    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
-    let format = match format {
-        Some(f) => f,
-        None => detect(path, &bytes)?,
-    };
-    let raw = match format {
-        TreeFormat::Embex => return TreeModel::from_blob(path, &bytes),
-        TreeFormat::Xgboost => super::xgboost::parse(path, &bytes)?,
-        TreeFormat::Lightgbm => super::lightgbm::parse(path, &bytes)?,
-        TreeFormat::Sklearn => super::sklearn::parse(path, &bytes)?,
-    };
-    TreeModel::build(path, &raw)
 }
 
 #[cfg(test)]

@@ -1,4 +1,12 @@
-//! Models loaded at run time, owning their parameters, viewed as embex-core models.
+//! Dense networks read from files, owning their parameters, viewed as embex-core models.
+//!
+//! [`load`] reads a safetensors state dict ([`safetensors`]: `nn.Sequential`, stable-baselines3
+//! PPO and DQN policies) into an [`MlpModel`], checked by the core's constructors; [`MlpModel::view`]
+//! is the [`Mlp`] the core (and the firmware) runs.
+
+pub mod safetensors;
+
+pub use safetensors::{load_mlp as load, parse_mlp as parse};
 
 use crate::error::{Error, Result};
 use embex_core::mlp::{Activation, Layer, Mlp};

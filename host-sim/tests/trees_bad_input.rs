@@ -2,8 +2,12 @@
 //! (the binary turns it into a non-zero exit; see host-sim/tests/cli_trees.rs), no panic, and
 //! no output file.
 
-use embex_host_sim::cmd::explain_trees::{Algorithm, ExplainTreesArgs, run};
-use embex_tests::fixtures;
+use embex_host_sim::cmd::explain_trees::{ExplainTreesArgs, run};
+use embex_io::explain::TreeAlgorithm as Algorithm;
+/// The repository's `fixtures/` folder.
+fn fixtures() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("fixtures")
+}
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
@@ -64,7 +68,10 @@ fn truncated_and_invalid_files() {
     assert!(e.starts_with("DIR/m.txt: truncated"), "{e}");
     let e = fails("m.bin", b"\x00\x01garbage", &case("xgb_binary_missing").join("data.csv"));
     assert!(e.starts_with("DIR/m.bin: cannot tell the model format"), "{e}");
-    let e = fails("m.embex", b"EMBXTREE\x01\x00\xff\xff", &case("xgb_binary_missing").join("data.csv"));
+    let head =
+        [embex_io::trees::BLOB_MAGIC.as_slice(), &embex_io::trees::BLOB_VERSION.to_le_bytes()].concat();
+    let e =
+        fails("m.embex", &[head, vec![0xff, 0xff]].concat(), &case("xgb_binary_missing").join("data.csv"));
     assert!(e.starts_with("DIR/m.embex: invalid blob"), "{e}");
 }
 

@@ -9,7 +9,7 @@
 //! `missing_go_to_left`, `value` (this tree's output group) and `weighted_n_node_samples`
 //! (the cover), plus `group`.
 
-use super::forest::{Numbering, RawModel, RawNode, RawSplit, RawTree};
+use super::raw::{Numbering, RawModel, RawNode, RawSplit, RawTree};
 use crate::error::{Error, Result};
 use embex_core::trees::{Link, Source};
 use serde::Deserialize;

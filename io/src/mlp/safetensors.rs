@@ -13,8 +13,8 @@
 //! rejected. Any tensor name outside the layout is rejected, so a mistyped export cannot load
 //! half a network.
 
+use super::{DenseParams, MlpModel};
 use crate::error::{Error, Result};
-use crate::model::{DenseParams, MlpModel};
 use embex_core::mlp::Activation;
 use safetensors::{Dtype, SafeTensors};
 use std::collections::BTreeMap;

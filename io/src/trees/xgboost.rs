@@ -10,7 +10,7 @@
 //! Categorical splits (`split_type` 1) send the listed categories right. DART boosters are
 //! rejected (their tree weights are not supported yet).
 
-use super::forest::{Numbering, RawModel, RawNode, RawSplit, RawTree};
+use super::raw::{Numbering, RawModel, RawNode, RawSplit, RawTree};
 use crate::error::{Error, Result};
 use embex_core::trees::{Link, Source};
 use serde_json::Value;
@@ -71,7 +71,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
         return Err(Error::file(path, "multi-target models (num_target > 1) are not supported"));
     }
     let groups = num_class.max(1);
-    super::forest::check_groups(path, "num_class", groups)?;
+    super::raw::check_groups(path, "num_class", groups)?;
     let objective = learner
         .get("objective")
         .and_then(|o| o.get("name"))

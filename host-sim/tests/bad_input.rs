@@ -6,10 +6,19 @@
 //! More detailed cases (exact messages per tree and node) are in `trees_bad_input.rs` and
 //! `host-sim/tests/cli_mlp.rs`; this table is the one place to add a new hostile input.
 
-use embex_host_sim::cmd::explain_mlp::{self, ExplainMlpArgs, MlpMethod};
-use embex_host_sim::cmd::explain_trees::{self, Algorithm, ExplainTreesArgs};
-use embex_tests::fixtures;
+use embex_host_sim::cmd::explain_mlp::{self, ExplainMlpArgs};
+use embex_host_sim::cmd::explain_trees::{self, ExplainTreesArgs};
+use embex_io::explain::{MlpMethod, TreeAlgorithm as Algorithm};
+/// The repository's `fixtures/` folder.
+fn fixtures() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("fixtures")
+}
 use std::path::Path;
+
+/// The blob's magic and the current layout version.
+fn blob_head() -> Vec<u8> {
+    [embex_io::trees::BLOB_MAGIC.as_slice(), &embex_io::trees::BLOB_VERSION.to_le_bytes()].concat()
+}
 
 /// A safetensors file written by hand: `tensors` are (name, dtype, shape, bytes); `patch`
 /// rewrites the JSON header (for offsets past the end).
@@ -273,9 +282,15 @@ fn cases() -> Vec<Case> {
         ),
         trees(
             "invalid blob",
-            vec![("m.embex", b"EMBXTREE\x01\x00\xff\xff".to_vec())],
+            vec![("m.embex", [blob_head(), vec![0xff, 0xff]].concat())],
             "m.embex",
             "invalid blob",
+        ),
+        trees(
+            "blob of an older layout",
+            vec![("m.embex", b"EMBXTREE\x01\x00\xff\xff".to_vec())],
+            "m.embex",
+            "blob version [1, 0], expected 2",
         ),
         trees(
             "csv width differs from num_feature",
@@ -324,12 +339,13 @@ fn cases() -> Vec<Case> {
         trees(
             "blob with an absurd feature count",
             vec![("m.embex", {
-                let mut b = b"EMBXTREE\x01\x00".to_vec();
+                let mut b = blob_head();
                 b.extend_from_slice(&[
                     0x00, 0x00, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x12, 0x02, 0x02, 0x03, 0x02,
                     0xff, 0x76, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x02, 0x00, 0x93, 0x01, 0x00, 0x00,
                     0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00,
                 ]);
+                b.extend_from_slice(&[0x00, 0x00]); // no file thresholds, no file node numbers
                 b
             })],
             "m.embex",
@@ -489,7 +505,7 @@ fn every_bad_input_is_rejected_with_a_message_naming_file_and_problem() {
 }
 
 #[test]
-fn the_table_covers_both_issues() {
+fn the_table_covers_networks_and_trees() {
     let c = cases();
     assert!(c.iter().filter(|c| matches!(c.cmd, Cmd::Mlp)).count() >= 20);
     assert!(c.iter().filter(|c| matches!(c.cmd, Cmd::Trees)).count() >= 10);

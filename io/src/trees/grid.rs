@@ -16,7 +16,7 @@
 //! LightGBM's `Zero` missing type (`|x| <= 1e-35` is missing) and its categorical splits
 //! (truncation toward zero; `x <= -1` and `x >= 2^31` go right) are followed the same way.
 
-use super::forest::TreeModel;
+use super::TreeModel;
 use crate::table::Table;
 use embex_core::trees::{LIGHTGBM_ZERO, Source, flags};
 

@@ -10,7 +10,7 @@
 //! values go right. Trees with linear leaves are rejected. In messages, splits are `node N` and
 //! leaves `leaf N`, as in the file.
 
-use super::forest::{Numbering, RawModel, RawNode, RawSplit, RawTree};
+use super::raw::{Numbering, RawModel, RawNode, RawSplit, RawTree};
 use crate::error::{Error, Result};
 use embex_core::trees::{Link, Source, flags};
 use std::collections::HashMap;
@@ -82,7 +82,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
     };
     let average = header.lines().any(|l| l.trim() == "average_output");
     let groups = per_iter.max(num_class).max(1);
-    super::forest::check_groups(path, "num_class/num_tree_per_iteration", groups)?;
+    super::raw::check_groups(path, "num_class/num_tree_per_iteration", groups)?;
     let feature_names = h.get("feature_names").map(|s| s.split_whitespace().map(str::to_string).collect());
 
     let mut trees = Vec::new();

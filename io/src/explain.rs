@@ -1,0 +1,347 @@
+//! A model and a table of inputs to attribution rows, with the core's algorithms.
+//!
+//! [`MlpJob`] explains a dense network (DeepSHAP, integrated gradients, gradients, exact
+//! Shapley values) against a background table; [`TreeJob`] a tree ensemble (path-dependent
+//! TreeSHAP, or interventional against a background). Each checks its inputs once in `new`
+//! (widths, finite values, method limits) and then explains any range of rows; rows are
+//! independent, so a caller may hand ranges to threads (the `embex` CLI does, with rayon). The
+//! result is one [`AttributionRow`] per (row, output), in row order, in the model's raw output
+//! space: `base_value + sum(phi) == prediction` for the additive methods.
+
+use crate::error::{Error, Result};
+use crate::mlp::MlpModel;
+use crate::table::{AttributionRow, Table};
+use crate::trees::TreeModel;
+use embex_core::mlp::Mlp;
+use embex_core::shap::{self, Attribution, deep::References};
+use embex_core::trees::Ensemble;
+use embex_core::trees::shap::{BATCH, TreeShap, explain_classic, interventional};
+use std::fmt;
+use std::ops::Range;
+use std::str::FromStr;
+
+/// Attribution methods for dense networks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MlpMethod {
+    /// DeepSHAP (DeepLIFT rescale averaged over the background); additive.
+    Deepshap,
+    /// Integrated gradients from the baseline (Gauss-Legendre quadrature); additive up to the
+    /// quadrature error.
+    Ig,
+    /// Plain gradients at each row (not additive).
+    Grad,
+    /// Gradient times input (not additive).
+    Gradxinput,
+    /// Exact interventional Shapley values (at most [`shap::exact::MAX_FEATURES`] features);
+    /// additive.
+    Exact,
+}
+
+impl MlpMethod {
+    /// Every method, by its command-line name.
+    pub const ALL: [MlpMethod; 5] =
+        [MlpMethod::Deepshap, MlpMethod::Ig, MlpMethod::Grad, MlpMethod::Gradxinput, MlpMethod::Exact];
+
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            MlpMethod::Deepshap => "deepshap",
+            MlpMethod::Ig => "ig",
+            MlpMethod::Grad => "grad",
+            MlpMethod::Gradxinput => "gradxinput",
+            MlpMethod::Exact => "exact",
+        }
+    }
+}
+
+impl fmt::Display for MlpMethod {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for MlpMethod {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<MlpMethod> {
+        MlpMethod::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
+            Error::usage(format!("'{s}' is not a method (deepshap, ig, grad, gradxinput, exact)"))
+        })
+    }
+}
+
+/// A dense network, its background and the rows to explain, checked.
+#[derive(Debug, Clone)]
+pub struct MlpJob {
+    /// The network.
+    pub model: MlpModel,
+    /// Reference rows.
+    pub background: Table,
+    /// Rows to explain.
+    pub data: Table,
+    /// Integrated-gradients (and gradient) baseline: a given row, or the background mean.
+    pub baseline: Vec<f32>,
+    /// Method.
+    pub method: MlpMethod,
+    /// Quadrature points of integrated gradients.
+    pub steps: usize,
+}
+
+impl MlpJob {
+    /// Checks that every table has the model's width and finite values, that `steps` is in
+    /// `1..=`[`embex_core::quadrature::MAX_POINTS`] and that exact Shapley values are feasible.
+    /// `baseline` is a table whose first row is the baseline (default: the background mean).
+    pub fn new(
+        model: MlpModel,
+        background: Table,
+        data: Table,
+        baseline: Option<Table>,
+        method: MlpMethod,
+        steps: usize,
+    ) -> Result<MlpJob> {
+        let n = model.inputs();
+        let what = format!("the model ({})", model.path.display());
+        for t in [Some(&background), Some(&data), baseline.as_ref()].into_iter().flatten() {
+            t.expect_width(n, &what)?;
+            t.expect_finite()?;
+        }
+        if background.rows() == 0 {
+            return Err(Error::file(&background.path, "no rows"));
+        }
+        let baseline = match baseline {
+            Some(t) => t.row(0).to_vec(),
+            None => background.column_means(),
+        };
+        if method == MlpMethod::Exact && n > shap::exact::MAX_FEATURES {
+            return Err(Error::usage(format!(
+                "--method exact enumerates 2^features coalitions: the model has {n} features, at most {} are supported",
+                shap::exact::MAX_FEATURES
+            )));
+        }
+        if steps == 0 || steps > embex_core::quadrature::MAX_POINTS {
+            return Err(Error::usage(format!(
+                "--steps {steps}: expected 1 to {}",
+                embex_core::quadrature::MAX_POINTS
+            )));
+        }
+        Ok(MlpJob { model, background, data, baseline, method, steps })
+    }
+
+    /// Attributions of every row, in row order, on this thread.
+    pub fn run(&self) -> Result<Vec<AttributionRow>> {
+        let mlp = self.model.view()?;
+        let mut traces = vec![0.0; self.background.rows() * mlp.trace_len()];
+        let refs = self.references(&mlp, &mut traces)?;
+        self.explain_rows(&mlp, &refs, 0..self.data.rows())
+    }
+
+    /// The background with its forward passes cached in `traces` (`background rows *
+    /// mlp.trace_len()` values): DeepSHAP's reference cache, built once for every row.
+    pub fn references<'t>(&'t self, mlp: &Mlp<'_>, traces: &'t mut [f32]) -> Result<References<'t>> {
+        References::build(mlp, &self.background.values, traces)
+            .map_err(|e| Error::file(&self.background.path, e))
+    }
+
+    /// Attributions of data rows `rows` against already built references.
+    pub fn explain_rows(
+        &self,
+        mlp: &Mlp<'_>,
+        refs: &References<'_>,
+        rows: Range<usize>,
+    ) -> Result<Vec<AttributionRow>> {
+        let mut out = Vec::with_capacity(rows.len() * mlp.outputs());
+        for row in rows {
+            out.extend(self.explain_row(mlp, refs, row)?);
+        }
+        Ok(out)
+    }
+
+    /// Attributions of one data row for every output.
+    pub fn explain_row(
+        &self,
+        mlp: &Mlp<'_>,
+        refs: &References<'_>,
+        row: usize,
+    ) -> Result<Vec<AttributionRow>> {
+        let (f, o) = (mlp.inputs(), mlp.outputs());
+        let x = self.data.row(row);
+        let (mut phi, mut base, mut pred) = (vec![0.0; f * o], vec![0.0; o], vec![0.0; o]);
+        let mut out = Attribution::new(o, f, &mut phi, &mut base, &mut pred).map_err(Error::usage)?;
+        let result = match self.method {
+            MlpMethod::Deepshap => {
+                let mut scratch = vec![0.0; shap::deep::scratch_len(mlp)];
+                shap::deep::deep_shap(mlp, refs, x, &mut out, &mut scratch)
+            }
+            MlpMethod::Ig => {
+                let mut scratch = vec![0.0; shap::gradient::scratch_len(mlp)];
+                shap::gradient::integrated_gradients(
+                    mlp,
+                    x,
+                    &self.baseline,
+                    self.steps,
+                    &mut out,
+                    &mut scratch,
+                )
+            }
+            MlpMethod::Grad | MlpMethod::Gradxinput => {
+                let mut scratch = vec![0.0; shap::gradient::scratch_len(mlp)];
+                let times_input = self.method == MlpMethod::Gradxinput;
+                shap::gradient::gradients(mlp, x, &self.baseline, times_input, &mut out, &mut scratch)
+            }
+            MlpMethod::Exact => {
+                let mut scratch = vec![0.0; shap::exact::scratch_len(mlp)];
+                shap::exact::exact_shapley(mlp, refs.inputs(), x, &mut out, &mut scratch)
+            }
+        };
+        result.map_err(|e| Error::file(&self.data.path, format!("row {row}: {e}")))?;
+        Ok(rows_of(row, &out))
+    }
+}
+
+/// Path-dependent TreeSHAP algorithms (both exact; the same values).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TreeAlgorithm {
+    /// Gauss-Legendre quadrature of the path polynomial, order from each tree's depth.
+    Fast,
+    /// Lundberg et al.'s Algorithm 2 (what XGBoost's `pred_contribs` runs).
+    Classic,
+}
+
+impl TreeAlgorithm {
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            TreeAlgorithm::Fast => "fast",
+            TreeAlgorithm::Classic => "classic",
+        }
+    }
+}
+
+impl fmt::Display for TreeAlgorithm {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for TreeAlgorithm {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<TreeAlgorithm> {
+        [TreeAlgorithm::Fast, TreeAlgorithm::Classic]
+            .into_iter()
+            .find(|a| a.name() == s)
+            .ok_or_else(|| Error::usage(format!("'{s}' is not an algorithm (fast, classic)")))
+    }
+}
+
+/// A tree ensemble, the rows to explain and an optional interventional background, checked.
+#[derive(Debug, Clone)]
+pub struct TreeJob {
+    /// The model.
+    pub model: TreeModel,
+    /// Rows to explain (on the model's input grid: [`crate::trees::load_data`]).
+    pub data: Table,
+    /// Interventional background, if any.
+    pub background: Option<Table>,
+    /// Path-dependent algorithm.
+    pub algorithm: TreeAlgorithm,
+    shap: TreeShap,
+}
+
+impl TreeJob {
+    /// Rows consecutive rows are explained together by [`TreeJob::run`] (the fast algorithm
+    /// reads each tree once per [`BATCH`] rows).
+    pub const BLOCK: usize = 4 * BATCH;
+
+    /// Checks the tables' widths against the model and that a background has rows.
+    pub fn new(
+        model: TreeModel,
+        data: Table,
+        background: Option<Table>,
+        algorithm: TreeAlgorithm,
+    ) -> Result<TreeJob> {
+        let what = format!("the model ({})", model.path.display());
+        data.expect_width(model.features, &what)?;
+        if let Some(b) = &background {
+            b.expect_width(model.features, &what)?;
+            if b.rows() == 0 {
+                return Err(Error::file(&b.path, "no rows"));
+            }
+        }
+        model.view()?;
+        Ok(TreeJob { model, data, background, algorithm, shap: TreeShap::new() })
+    }
+
+    /// Attributions of every row, in row order, on this thread.
+    pub fn run(&self) -> Result<Vec<AttributionRow>> {
+        let mut out = Vec::with_capacity(self.data.rows() * self.model.groups);
+        let rows = self.data.rows();
+        for start in (0..rows).step_by(Self::BLOCK) {
+            out.extend(self.explain_rows(start..(start + Self::BLOCK).min(rows))?);
+        }
+        Ok(out)
+    }
+
+    /// Attributions of rows `rows` for every output (path-dependent rows in blocks of
+    /// [`BATCH`]).
+    pub fn explain_rows(&self, rows: Range<usize>) -> Result<Vec<AttributionRow>> {
+        let m = self.model.view()?;
+        match (&self.background, self.algorithm) {
+            (None, TreeAlgorithm::Fast) => self.explain_block(&m, rows),
+            _ => Ok(rows.map(|r| self.explain_row(&m, r)).collect::<Result<Vec<_>>>()?.concat()),
+        }
+    }
+
+    /// Path-dependent attributions of consecutive rows, with the batched fast algorithm.
+    fn explain_block(&self, m: &Ensemble<'_>, rows: Range<usize>) -> Result<Vec<AttributionRow>> {
+        let (f, g, n, first) = (m.features(), m.groups(), rows.len(), rows.start);
+        let xs = self.data.values.get(first * f..rows.end * f).ok_or_else(|| {
+            Error::file(&self.data.path, format!("rows {first}..{} out of range", rows.end))
+        })?;
+        let (mut phi, mut base, mut pred) = (vec![0.0; n * g * f], vec![0.0; g], vec![0.0; n * g]);
+        self.shap
+            .explain_rows(m, xs, &mut phi, &mut base, &mut pred)
+            .map_err(|e| Error::file(&self.data.path, format!("rows {first}..{}: {e}", rows.end)))?;
+        let mut out = Vec::with_capacity(n * g);
+        for (i, row) in rows.enumerate() {
+            for j in 0..g {
+                out.push(AttributionRow {
+                    row,
+                    output: j,
+                    base_value: base[j],
+                    prediction: pred[i * g + j],
+                    phi: phi[(i * g + j) * f..(i * g + j + 1) * f].to_vec(),
+                });
+            }
+        }
+        Ok(out)
+    }
+
+    /// Attributions of one row for every output.
+    pub fn explain_row(&self, m: &Ensemble<'_>, row: usize) -> Result<Vec<AttributionRow>> {
+        let (f, g) = (m.features(), m.groups());
+        let (mut phi, mut base, mut pred) = (vec![0.0; f * g], vec![0.0; g], vec![0.0; g]);
+        let mut out = Attribution::new(g, f, &mut phi, &mut base, &mut pred).map_err(Error::usage)?;
+        let x = self.data.row(row);
+        let r = match (&self.background, self.algorithm) {
+            (None, TreeAlgorithm::Fast) => self.shap.explain(m, x, &mut out),
+            (None, TreeAlgorithm::Classic) => explain_classic(m, x, &mut out),
+            (Some(b), _) => interventional(m, x, &b.values, &mut out),
+        };
+        r.map_err(|e| Error::file(&self.data.path, format!("row {row}: {e}")))?;
+        Ok(rows_of(row, &out))
+    }
+}
+
+/// One [`AttributionRow`] per output of `out`.
+fn rows_of(row: usize, out: &Attribution<'_>) -> Vec<AttributionRow> {
+    (0..out.base().len())
+        .map(|j| AttributionRow {
+            row,
+            output: j,
+            base_value: out.base()[j],
+            prediction: out.prediction()[j],
+            phi: out.phi(j).to_vec(),
+        })
+        .collect()
+}

@@ -1,0 +1,132 @@
+//! Tree ensembles from XGBoost, LightGBM and scikit-learn files, and embex's own blob.
+//!
+//! [`load`] reads a file, detects its format ([`detect`]) unless told, parses it with the
+//! format's parser into a [`RawModel`] (nodes as the file numbers them) and checks it into a
+//! [`TreeModel`], the core's validated pre-order arrays. [`grid::InputGrid`] turns a table's
+//! f64 values into the f32 values the core routes as the training library does.
+//!
+//! ```
+//! use embex_io::trees;
+//! # let dir = std::env::temp_dir().join(format!("embex-io-doc-{}", std::process::id()));
+//! # std::fs::create_dir_all(&dir).unwrap();
+//! # let path = dir.join("stump.txt");
+//! // A LightGBM stump: x <= 1.9600000000000002 -> -1, else 1.
+//! std::fs::write(&path, "tree\nversion=v4\nnum_class=1\nnum_tree_per_iteration=1\n\
+//!     max_feature_idx=0\nobjective=regression\nfeature_names=x\n\n\
+//!     Tree=0\nnum_leaves=2\nnum_cat=0\nsplit_feature=0\nthreshold=1.9600000000000002\n\
+//!     decision_type=2\nleft_child=-1\nright_child=-2\nleaf_value=-1 1\nleaf_count=3 3\n\
+//!     internal_count=6\n\nend of trees\n").unwrap();
+//! let model = trees::load(&path, None)?;
+//! let ensemble = model.view()?;
+//! let mut margin = [0.0];
+//! ensemble.predict_margin(&[1.5], &mut margin).unwrap();
+//! assert_eq!(margin, [-1.0]);
+//! # Ok::<(), embex_io::Error>(())
+//! ```
+
+pub mod grid;
+pub mod lightgbm;
+mod raw;
+pub mod sklearn;
+pub mod xgboost;
+
+pub use raw::{
+    BLOB_MAGIC, BLOB_VERSION, MAX_GROUPS, Numbering, RawModel, RawNode, RawSplit, RawTree, TreeModel,
+    check_groups,
+};
+
+use crate::error::{Error, Result};
+use std::fmt;
+use std::path::Path;
+use std::str::FromStr;
+
+/// The model file formats `embex` reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TreeFormat {
+    /// XGBoost `save_model("m.json")` (1.x to 3.x).
+    Xgboost,
+    /// LightGBM `save_model("m.txt")`.
+    Lightgbm,
+    /// scikit-learn through `tools/export_sklearn.py`.
+    Sklearn,
+    /// The postcard blob `embex convert --blob` writes.
+    Embex,
+}
+
+impl TreeFormat {
+    /// Every format, by its command-line name.
+    pub const ALL: [TreeFormat; 4] =
+        [TreeFormat::Xgboost, TreeFormat::Lightgbm, TreeFormat::Sklearn, TreeFormat::Embex];
+
+    /// The name on the command line (`xgboost`, `lightgbm`, `sklearn`, `embex`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TreeFormat::Xgboost => "xgboost",
+            TreeFormat::Lightgbm => "lightgbm",
+            TreeFormat::Sklearn => "sklearn",
+            TreeFormat::Embex => "embex",
+        }
+    }
+}
+
+impl fmt::Display for TreeFormat {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for TreeFormat {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<TreeFormat> {
+        TreeFormat::ALL.into_iter().find(|f| f.name() == s).ok_or_else(|| {
+            Error::usage(format!("'{s}' is not a tree format (xgboost, lightgbm, sklearn, embex)"))
+        })
+    }
+}
+
+/// Guesses the format from the file name and first bytes.
+pub fn detect(path: &Path, bytes: &[u8]) -> Result<TreeFormat> {
+    if bytes.starts_with(BLOB_MAGIC) {
+        return Ok(TreeFormat::Embex);
+    }
+    let head = String::from_utf8_lossy(bytes.get(..bytes.len().min(4096)).unwrap_or(bytes));
+    let trimmed = head.trim_start();
+    if trimmed.starts_with('{') {
+        if head.contains("\"embex-sklearn-trees\"") {
+            return Ok(TreeFormat::Sklearn);
+        }
+        return Ok(TreeFormat::Xgboost);
+    }
+    if trimmed.starts_with("tree") || head.contains("\nTree=") || head.contains("num_tree_per_iteration") {
+        return Ok(TreeFormat::Lightgbm);
+    }
+    Err(Error::file(path, "cannot tell the model format; pass --format xgboost|lightgbm|sklearn|embex"))
+}
+
+/// Loads a tree model in `format` (detected when `None`).
+pub fn load(path: &Path, format: Option<TreeFormat>) -> Result<TreeModel> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let format = match format {
+        Some(f) => f,
+        None => detect(path, &bytes)?,
+    };
+    let raw = match format {
+        TreeFormat::Embex => return TreeModel::from_blob(path, &bytes),
+        TreeFormat::Xgboost => xgboost::parse(path, &bytes)?,
+        TreeFormat::Lightgbm => lightgbm::parse(path, &bytes)?,
+        TreeFormat::Sklearn => sklearn::parse(path, &bytes)?,
+    };
+    TreeModel::build(path, &raw)
+}
+
+/// Reads the CSV table at `path` for `model`: checks its width and puts every value on the
+/// model's input grid ([`grid::InputGrid`]: the f32 that splits as the training library splits
+/// the file's number). Returns the cells no f32 can route that way, one entry per feature, for
+/// the caller to report ([`grid::Unresolved::message`]).
+pub fn load_data(model: &TreeModel, path: &Path) -> Result<(crate::table::Table, Vec<grid::Unresolved>)> {
+    let mut data = crate::table::Table::read(path)?;
+    data.expect_width(model.features, &format!("the model ({})", model.path.display()))?;
+    let unresolved = grid::InputGrid::new(model).apply(&mut data);
+    Ok((data, unresolved))
+}
