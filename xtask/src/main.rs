@@ -52,8 +52,10 @@ fn test() -> Result<(), String> {
     )?;
     run("doc tests", cargo().args(["test", "--workspace", "--doc"]))?;
     run(
-        "core docs (warnings are errors)",
-        cargo().args(["doc", "-p", "embex-core", "--no-deps"]).env("RUSTDOCFLAGS", "-D warnings"),
+        "core and io docs (warnings are errors)",
+        cargo()
+            .args(["doc", "-p", "embex-core", "-p", "embex-io", "--no-deps"])
+            .env("RUSTDOCFLAGS", "-D warnings"),
     )?;
     run(
         "core tests with the micromath backend",
