@@ -23,14 +23,14 @@ mod logger;
 mod model;
 mod stack;
 
-use core::cell::{Cell, RefCell};
+use core::cell::RefCell;
 use cortex_m::peripheral::{SYST, syst::SystClkSource};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
 use critical_section::Mutex;
 use embex_core::background::Admission;
 use embex_core::control::sim::{CartPolePlant, Rig};
-use embex_core::control::{self, CARTPOLE_CHECK, Controller, Mode, Phase, Report};
+use embex_core::control::{self, CARTPOLE_CHECK, CheckObserver, Controller, FaultReport, Phase, StepReport};
 use embex_core::env::cartpole::{ACTION_NAMES, SENTENCES};
 use embex_core::explain::frame;
 use embex_core::explain::sentence::SentenceTable;
@@ -93,173 +93,189 @@ struct Stats {
     steps: u32,
 }
 
-fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32], tree_shap: &TreeShap) -> bool {
-    let Some(mut core) = cortex_m::Peripherals::take() else { return false };
-    core.SYST.set_clock_source(SystClkSource::Core);
-    core.SYST.set_reload(0x00FF_FFFF);
-    core.SYST.clear_current();
-    core.SYST.enable_counter();
+/// What the device does with each step of the check run: time it, put it into sentences, log
+/// it with defmt and write its records as frames.
+struct Device<'m> {
+    danger: &'m embex_core::trees::Ensemble<'static>,
+    table: SentenceTable<'static>,
+    frames: Option<hostfile::HostFile>,
+    /// SysTick at the start of the step, after acting, after DeepSHAP, after exact Shapley.
+    marks: [u32; 4],
+    stats: Stats,
+}
 
-    let policy = match model::policy() {
-        Ok(p) => p,
-        Err(e) => {
-            defmt::error!("policy rejected: {}", e);
-            return false;
-        }
-    };
-    let danger = match danger::model() {
-        Ok(m) => m,
-        Err(e) => {
-            defmt::error!("danger model rejected: {}", e);
-            return false;
-        }
-    };
-    let check = CARTPOLE_CHECK;
-    let (inputs, traces) = store.slices();
-    let background =
-        match DeepBackground::new(&policy, inputs, traces, Admission::Reservoir, check.reservoir_seed) {
-            Ok(b) => b,
-            Err(e) => {
-                defmt::error!("reference buffer: {}", e);
-                return false;
-            }
-        };
-    let mut ctl: Controller<'_, '_, F> = match Controller::new(policy, background, scratch) {
-        Ok(c) => c,
-        Err(e) => {
-            defmt::error!("controller: {}", e);
-            return false;
-        }
-    };
-    let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(u128::from(check.warmup_seed)));
-    let mut devices = rig.devices::<F>();
-
-    for i in 0..check.warmup_episodes {
-        rig.replace(CartPolePlant::new(u128::from(check.warmup_seed + i)));
-        let mut log_fault = |r: &Report<F>| {
-            if let Report::Fault(f) = r {
-                defmt::warn!("warm-up step {=u32}: fault {}, action {=usize}", f.step, f.fault, f.action);
-            }
-        };
-        match control::run_episode(
-            &mut devices,
-            &mut ctl,
-            Mode::WarmUp,
-            check.max_steps,
-            &mut |_| {},
-            &mut log_fault,
-        ) {
-            Ok(s) => {
-                defmt::info!("warm-up episode {=u32}: return {=u32}, {=u32} faults", i, s.steps, s.faults)
-            }
-            Err(e) => {
-                defmt::error!("warm-up episode {=u32} failed: {}", i, e);
-                return false;
-            }
-        }
+impl Device<'_> {
+    /// Step timing from the phase marks (SysTick counts down), in instructions: the whole step
+    /// (act, DeepSHAP, exact Shapley, TreeSHAP, sentences, frames), act + DeepSHAP, DeepSHAP.
+    fn time_step(&mut self) {
+        let m = self.marks;
+        let step = insn_since(m[0]);
+        let act_deep = (m[0].wrapping_sub(m[2]) & 0x00FF_FFFF) * INSN_PER_TICK;
+        let deep = (m[1].wrapping_sub(m[2]) & 0x00FF_FFFF) * INSN_PER_TICK;
+        let s = &mut self.stats;
+        s.steps += 1;
+        s.step_max = s.step_max.max(step);
+        s.step_sum += u64::from(step);
+        s.act_deep_max = s.act_deep_max.max(act_deep);
+        s.deep_max = s.deep_max.max(deep);
     }
-    defmt::info!(
-        "reference buffer: {=usize} of {=u64} visited states (reservoir)",
-        ctl.background().len(),
-        ctl.background().admitter().seen()
-    );
 
-    let mut frames = hostfile::HostFile::create(b"embex-frames.bin\0");
-    if frames.is_none() {
-        defmt::warn!("cannot open embex-frames.bin on the host: records are only logged");
+    /// Writes one record as a frame numbered by the record count; counts what could not be written.
+    fn write_frame(&mut self, rec: &embex_core::explain::Record) {
+        let mut buf = [0u8; frame::MAX_FRAME];
+        let written = match (frame::encode(self.stats.records, rec, &mut buf), self.frames.as_mut()) {
+            (Ok(bytes), Some(f)) => f.write_all(bytes),
+            _ => false,
+        };
+        if !written {
+            self.stats.dropped += 1;
+        }
+        self.stats.records += 1;
     }
-    let table = SentenceTable::new(&SENTENCES);
-    let marks = Cell::new([0u32; 4]);
-    let mut stats = Stats::default();
-    let mut hook = |phase: Phase| {
-        let mut m = marks.get();
-        let now = SYST::get_current();
+}
+
+impl CheckObserver for Device<'_> {
+    fn warmup_fault(&mut self, _episode: u32, f: &FaultReport<F>) {
+        defmt::warn!("warm-up step {=u32}: fault {}, action {=usize}", f.step, f.fault, f.action);
+    }
+
+    fn warmup_done(&mut self, episode: u32, s: &control::Summary) {
+        defmt::info!("warm-up episode {=u32}: return {=u32}, {=u32} faults", episode, s.steps, s.faults);
+    }
+
+    fn phase(&mut self, phase: Phase) {
         let slot = match phase {
             Phase::Start => 0,
             Phase::Acted => 1,
             Phase::DeepShap => 2,
             Phase::Exact => 3,
         };
-        if let Some(s) = m.get_mut(slot) {
-            *s = now;
+        if let Some(s) = self.marks.get_mut(slot) {
+            *s = SYST::get_current();
         }
-        marks.set(m);
-    };
-    let mut sink = |r: &Report<F>| {
-        let r = match r {
-            Report::Explained(r) => r,
-            Report::Fault(f) => {
-                // A fault is logged, not framed: frames carry attributions, and there are none.
-                stats.faults += 1;
-                defmt::warn!(
-                    "step {=u32}: fault {}, action {=usize} (held: {=bool})",
-                    f.step,
-                    f.fault,
-                    f.action,
-                    f.held
-                );
-                return;
-            }
-        };
+    }
+
+    fn explained(
+        &mut self,
+        r: &StepReport<F>,
+        tree: Result<embex_core::explain::Record, control::ControlError>,
+    ) {
+        self.log_and_frame(r, tree);
+        // After the sentences, TreeSHAP and the frames: the figure is the whole step.
+        self.time_step();
+    }
+
+    fn fault(&mut self, f: &FaultReport<F>) {
+        // A fault is logged, not framed: frames carry attributions, and there are none.
+        self.stats.faults += 1;
+        defmt::warn!(
+            "step {=u32}: fault {}, action {=usize} (held: {=bool})",
+            f.step,
+            f.fault,
+            f.action,
+            f.held
+        );
+    }
+}
+
+impl Device<'_> {
+    /// The step's sentences (policy and tree model) logged with defmt, its three records framed.
+    fn log_and_frame(
+        &mut self,
+        r: &StepReport<F>,
+        tree: Result<embex_core::explain::Record, control::ControlError>,
+    ) {
         let mut sentence: heapless::String<160> = heapless::String::new();
-        let _ = table.write_because(&r.deep.attributions, &r.state, &mut sentence);
-        let m = marks.get();
-        let step_insn = insn_since(m[0]);
-        let act_deep = m[0].wrapping_sub(m[2]) & 0x00FF_FFFF;
-        let deep = m[1].wrapping_sub(m[2]) & 0x00FF_FFFF;
-        stats.steps += 1;
-        stats.step_max = stats.step_max.max(step_insn);
-        stats.step_sum += u64::from(step_insn);
-        stats.act_deep_max = stats.act_deep_max.max(act_deep * INSN_PER_TICK);
-        stats.deep_max = stats.deep_max.max(deep * INSN_PER_TICK);
+        let _ = self.table.write_because(&r.deep.attributions, &r.state, &mut sentence);
         let action = ACTION_NAMES.get(usize::from(r.deep.action)).copied().unwrap_or("?");
         defmt::info!("step {=u32}: {=str} because {=str}", r.deep.step, action, sentence.as_str());
         // The tree model: will the pole pass 0.1 rad within 10 steps? TreeSHAP on the state.
-        let tree = control::explain_tree(r.deep.step, &danger, tree_shap, &r.state);
         let tree = match tree {
             Ok(t) => t,
             Err(e) => {
                 defmt::error!("tree explanation failed: {}", e);
-                stats.dropped += 1;
+                self.stats.dropped += 1;
                 return;
             }
         };
         let mut p = [0f32; 1];
-        let _ = danger.predict(&r.state, &mut p);
+        let _ = self.danger.predict(&r.state, &mut p);
         sentence.clear();
-        let _ = table.write_because(&tree.attributions, &r.state, &mut sentence);
+        let _ = self.table.write_because(&tree.attributions, &r.state, &mut sentence);
         defmt::info!("  danger p={=f32} because {=str}", p[0], sentence.as_str());
         defmt::debug!("deep {} exact {} tree {}", r.deep, r.exact, tree);
         for rec in [&r.deep, &r.exact, &tree] {
-            let mut buf = [0u8; frame::MAX_FRAME];
-            let written = match (frame::encode(stats.records, rec, &mut buf), frames.as_mut()) {
-                (Ok(bytes), Some(f)) => f.write_all(bytes),
-                _ => false,
-            };
-            if !written {
-                stats.dropped += 1;
-            }
-            stats.records += 1;
+            self.write_frame(rec);
         }
+    }
+}
+
+/// Logs why the run cannot go on; returns `false` (the run's result).
+fn rejected(what: &str, e: impl defmt::Format) -> bool {
+    defmt::error!("{=str}: {}", what, e);
+    false
+}
+
+/// Starts SysTick as a free-running 24-bit down-counter of core cycles.
+fn start_clock() -> bool {
+    let Some(mut core) = cortex_m::Peripherals::take() else { return false };
+    core.SYST.set_clock_source(SystClkSource::Core);
+    core.SYST.set_reload(0x00FF_FFFF);
+    core.SYST.clear_current();
+    core.SYST.enable_counter();
+    true
+}
+
+/// The check run (`embex_core::control::CARTPOLE_CHECK`, the run the host repeats), then the
+/// stats line the host reads. `true` when every record was written.
+fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32], tree_shap: &TreeShap) -> bool {
+    if !start_clock() {
+        return false;
+    }
+    let check = CARTPOLE_CHECK;
+    let policy = match model::policy() {
+        Ok(p) => p,
+        Err(e) => return rejected("policy rejected", e),
     };
-    rig.replace(CartPolePlant::new(u128::from(check.explain_seed)));
-    let summary = match control::run_episode(
-        &mut devices,
-        &mut ctl,
-        Mode::Explain,
-        check.max_steps,
-        &mut hook,
-        &mut sink,
-    ) {
+    let danger = match danger::model() {
+        Ok(m) => m,
+        Err(e) => return rejected("danger model rejected", e),
+    };
+    let (inputs, traces) = store.slices();
+    let background =
+        match DeepBackground::new(&policy, inputs, traces, Admission::Reservoir, check.reservoir_seed) {
+            Ok(b) => b,
+            Err(e) => return rejected("reference buffer", e),
+        };
+    let mut ctl: Controller<'_, '_, F> = match Controller::new(policy, background, scratch) {
+        Ok(c) => c,
+        Err(e) => return rejected("controller", e),
+    };
+    let frames = hostfile::HostFile::create(b"embex-frames.bin\0");
+    if frames.is_none() {
+        defmt::warn!("cannot open embex-frames.bin on the host: records are only logged");
+    }
+    let mut device = Device {
+        danger: &danger,
+        table: SentenceTable::new(&SENTENCES),
+        frames,
+        marks: [0; 4],
+        stats: Stats::default(),
+    };
+    let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(u128::from(check.warmup_seed)));
+    let summary = match check.run(&rig, &mut ctl, &danger, tree_shap, &mut device) {
         Ok(s) => s,
-        Err(e) => {
-            defmt::error!("explained episode failed: {}", e);
-            return false;
-        }
+        Err(e) => return rejected("check run failed", e),
     };
     if cfg!(feature = "refs-sweep") {
         refs_sweep(&mut ctl);
     }
+    report(&device.stats, &summary);
+    device.stats.dropped == 0
+}
+
+/// The closing lines: the explained episode, then `stats ...` (parsed by `embex firmware check`).
+fn report(stats: &Stats, summary: &control::Summary) {
     let mean = stats.step_sum / u64::from(stats.steps.max(1));
     defmt::info!(
         "explained episode: return {=u32}, {=u32} records, {=u32} dropped, {=u32} faults",
@@ -280,7 +296,6 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32], tree_shap: &
         stats.deep_max,
         REFS
     );
-    stats.dropped == 0
 }
 
 /// DeepSHAP alone over the first 8, 16, 32 and 64 references, mean instructions over a few

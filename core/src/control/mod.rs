@@ -18,7 +18,10 @@
 //! [`Controller::safe_action`] before the first), the sink gets a [`Report::Fault`] naming the
 //! fault, and the loop goes on with the next period. Sensor and actuator failures still end it.
 
+mod check;
 pub mod sim;
+
+pub use check::{CARTPOLE_CHECK, CheckError, CheckObserver, CheckRun};
 
 use crate::explain::{ExplainError, Method, Record};
 use crate::mlp::{Mlp, MlpError};
@@ -531,35 +534,6 @@ where
     }
     Ok(Summary { steps, faults, status })
 }
-
-/// The run both the firmware and the host's `embex firmware check` perform, so that they can
-/// be compared record for record: warm-up episodes fill a reservoir buffer (Algorithm 1 on the
-/// device), then one episode is explained at every step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct CheckRun {
-    /// Warm-up episodes.
-    pub warmup_episodes: u32,
-    /// Gymnasium seed of warm-up episode `i` is `warmup_seed + i`.
-    pub warmup_seed: u32,
-    /// Seed of the explained episode.
-    pub explain_seed: u32,
-    /// Seed of the reservoir's choices.
-    pub reservoir_seed: u64,
-    /// Steps per episode at most (CartPole-v1 truncates at 500).
-    pub max_steps: u32,
-    /// Capacity of the reference buffer.
-    pub refs: usize,
-}
-
-/// The CartPole check run.
-pub const CARTPOLE_CHECK: CheckRun = CheckRun {
-    warmup_episodes: 3,
-    warmup_seed: 1000,
-    explain_seed: 2000,
-    reservoir_seed: 7,
-    max_steps: 500,
-    refs: 32,
-};
 
 /// [`Controller::scratch_needed`] as a `const fn` of the network's shape, to size a `static`.
 pub const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {

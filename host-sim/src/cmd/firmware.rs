@@ -15,7 +15,7 @@
 use clap::{Args, Subcommand};
 use embex_core::background::Admission;
 use embex_core::control::sim::{CartPolePlant, Rig};
-use embex_core::control::{self, CARTPOLE_CHECK, Controller, Mode};
+use embex_core::control::{self, CARTPOLE_CHECK, Controller};
 use embex_core::explain::Record;
 use embex_core::shap::deep::DeepBackground;
 use embex_io::codegen::mlp_to_rust;
@@ -370,9 +370,30 @@ fn parse_stats(text: &str) -> Option<DeviceStats> {
     })
 }
 
-/// The firmware's run, on the host: every record, in the order the device numbers them
-/// (per step: DeepSHAP, exact Shapley, then TreeSHAP of the tree model).
+/// The firmware's run, on the host: the same [`CARTPOLE_CHECK`] run (`CheckRun::run`, the
+/// core code the firmware calls), every record in the order the device numbers them (per step:
+/// DeepSHAP, exact Shapley, then TreeSHAP of the tree model).
 pub fn host_run(model: &embex_io::mlp::MlpModel, tree: &embex_io::trees::TreeModel) -> Result<Vec<Record>> {
+    /// Collects what the device frames: the three records of each explained step.
+    struct Collect {
+        records: Vec<Record>,
+        tree_error: Option<control::ControlError>,
+    }
+    impl control::CheckObserver for Collect {
+        fn explained(
+            &mut self,
+            r: &control::StepReport<4>,
+            tree: core::result::Result<Record, control::ControlError>,
+        ) {
+            // The firmware writes no frame for a fault (it logs it), so neither does the host.
+            self.records.push(r.deep.clone());
+            self.records.push(r.exact.clone());
+            match tree {
+                Ok(t) => self.records.push(t),
+                Err(e) => self.tree_error = Some(e),
+            }
+        }
+    }
     let danger = tree.view()?;
     let tree_shap = embex_core::trees::shap::TreeShap::new();
     const F: usize = 4;
@@ -387,31 +408,12 @@ pub fn host_run(model: &embex_io::mlp::MlpModel, tree: &embex_io::trees::TreeMod
     let mut ctl: Controller<'_, '_, F> =
         Controller::new(policy, background, &mut scratch).map_err(|e| Error::file(&model.path, e))?;
     let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(u128::from(check.warmup_seed)));
-    let mut devices = rig.devices::<F>();
-    for i in 0..check.warmup_episodes {
-        rig.replace(CartPolePlant::new(u128::from(check.warmup_seed + i)));
-        control::run_episode(&mut devices, &mut ctl, Mode::WarmUp, check.max_steps, &mut |_| {}, &mut |_| {})
-            .map_err(|e| Error::file(&model.path, e))?;
-    }
-    rig.replace(CartPolePlant::new(u128::from(check.explain_seed)));
-    let mut records = Vec::new();
-    let mut tree_error = None;
-    control::run_episode(&mut devices, &mut ctl, Mode::Explain, check.max_steps, &mut |_| {}, &mut |r| {
-        // The firmware writes no frame for a fault (it logs it), so neither does the host.
-        if let control::Report::Explained(r) = r {
-            records.push(r.deep.clone());
-            records.push(r.exact.clone());
-            match control::explain_tree(r.deep.step, &danger, &tree_shap, &r.state) {
-                Ok(t) => records.push(t),
-                Err(e) => tree_error = Some(e),
-            }
-        }
-    })
-    .map_err(|e| Error::file(&model.path, e))?;
-    if let Some(e) = tree_error {
+    let mut collect = Collect { records: Vec::new(), tree_error: None };
+    check.run(&rig, &mut ctl, &danger, &tree_shap, &mut collect).map_err(|e| Error::file(&model.path, e))?;
+    if let Some(e) = collect.tree_error {
         return Err(Error::file(&tree.path, e));
     }
-    Ok(records)
+    Ok(collect.records)
 }
 
 #[cfg(test)]
