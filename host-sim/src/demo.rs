@@ -171,6 +171,41 @@ impl Buffer {
 pub fn run(task: &Task, model: &MlpModel, config: &Config, progress: impl Fn(u64) + Sync) -> Result<Demo> {
     let policy = model.view()?;
     task.check_policy(&policy, &model.path)?;
+    check_config(config)?;
+    let shap_err = |e: embex_core::shap::ShapError| Error::file(&model.path, e);
+    let rollouts = fill_buffers(task, &policy, config).map_err(|e| e.map_shap(shap_err))?;
+    let reference = match config.admission {
+        Admission::Ring => rollouts.ring.clone(),
+        Admission::Reservoir => rollouts.reservoir.clone(),
+    };
+    let baseline_sets = baseline_sets(&rollouts, &reference, policy.inputs());
+
+    // 2. The explained episode: its states, then every state explained.
+    let explained_seed = config.seed + config.episodes as u64;
+    let mut visited: Vec<(Vec<f32>, Vec<f32>, usize)> = Vec::new();
+    let ep =
+        task.episode(&policy, explained_seed, |obs, out, a| visited.push((obs.to_vec(), out.to_vec(), a)))?;
+    if let Some(m) = config.max_steps {
+        visited.truncate(m.max(1));
+    }
+    let steps = explain_steps(&policy, &baseline_sets, &visited, config, &progress).map_err(shap_err)?;
+
+    // 3. How far the baselines agree.
+    let (agreement, baseline_importance) = agreement(&steps, policy.inputs());
+    Ok(Demo {
+        returns: rollouts.returns,
+        states_seen: rollouts.states_seen,
+        explained_seed,
+        explained_return: ep.ret,
+        steps,
+        reference,
+        agreement,
+        baseline_importance,
+    })
+}
+
+/// Rejects a configuration that would explain nothing.
+fn check_config(config: &Config) -> Result<()> {
     if config.buffer == 0 {
         return Err(Error::usage("--buffer: at least one state"));
     }
@@ -180,106 +215,140 @@ pub fn run(task: &Task, model: &MlpModel, config: &Config, progress: impl Fn(u64
     if config.exact_every == 0 {
         return Err(Error::usage("--exact-every: at least 1"));
     }
-    let f = policy.inputs();
-    let outputs = policy.outputs();
-    let shap_err = |e: embex_core::shap::ShapError| Error::file(&model.path, e);
+    Ok(())
+}
 
-    // 1. Rollouts into both buffers (Algorithm 1).
-    let mut ring = Buffer::new(&policy, config.buffer, Admission::Ring, config.seed);
-    let mut reservoir = Buffer::new(&policy, config.buffer, Admission::Reservoir, config.seed);
+/// What the rollouts left: their returns, how many states were offered, and the filled
+/// prefixes of the ring and reservoir buffers (row-major states).
+struct Rollouts {
+    returns: Vec<f64>,
+    states_seen: u64,
+    ring: Vec<f32>,
+    reservoir: Vec<f32>,
+}
+
+/// A failure of the rollouts: the environment's, or the buffer's (mapped to the model's file).
+enum RolloutError {
+    Task(Error),
+    Shap(embex_core::shap::ShapError),
+}
+
+impl RolloutError {
+    fn map_shap(self, f: impl Fn(embex_core::shap::ShapError) -> Error) -> Error {
+        match self {
+            RolloutError::Task(e) => e,
+            RolloutError::Shap(e) => f(e),
+        }
+    }
+}
+
+/// Step 1 (Algorithm 1 of the thesis, chapter 3): `config.episodes` greedy rollouts, every
+/// visited state offered to a ring and a reservoir buffer of `config.buffer` states.
+fn fill_buffers(
+    task: &Task,
+    policy: &Mlp<'_>,
+    config: &Config,
+) -> std::result::Result<Rollouts, RolloutError> {
+    let f = policy.inputs();
+    let mut ring = Buffer::new(policy, config.buffer, Admission::Ring, config.seed);
+    let mut reservoir = Buffer::new(policy, config.buffer, Admission::Reservoir, config.seed);
     let mut returns = Vec::with_capacity(config.episodes);
-    let states_seen;
-    let (ring_refs, reservoir_refs) = {
+    let (states_seen, lens) = {
         let mut bufs = Vec::new();
         for b in [&mut ring, &mut reservoir] {
             bufs.push(
-                DeepBackground::new(&policy, &mut b.inputs, &mut b.traces, b.admission, b.seed)
-                    .map_err(shap_err)?,
+                DeepBackground::new(policy, &mut b.inputs, &mut b.traces, b.admission, b.seed)
+                    .map_err(RolloutError::Shap)?,
             );
         }
         let mut failure = None;
         for e in 0..config.episodes as u64 {
-            let ep = task.episode(&policy, config.seed + e, |obs, _, _| {
-                for b in bufs.iter_mut() {
-                    if let Err(err) = b.observe(&policy, obs) {
-                        failure.get_or_insert(err);
+            let ep = task
+                .episode(policy, config.seed + e, |obs, _, _| {
+                    for b in bufs.iter_mut() {
+                        if let Err(err) = b.observe(policy, obs) {
+                            failure.get_or_insert(err);
+                        }
                     }
-                }
-            })?;
+                })
+                .map_err(RolloutError::Task)?;
             returns.push(ep.ret);
         }
         if let Some(err) = failure {
-            return Err(shap_err(err));
+            return Err(RolloutError::Shap(err));
         }
-        states_seen = bufs[0].admitter().seen();
-        let lens: Vec<usize> = bufs.iter().map(|b| b.len()).collect();
-        (lens[0], lens[1])
+        (bufs[0].admitter().seen(), [bufs[0].len(), bufs[1].len()])
     };
-    // The filled prefixes, as plain reference sets.
-    let ring_states = ring.inputs[..ring_refs * f].to_vec();
-    let reservoir_states = reservoir.inputs[..reservoir_refs * f].to_vec();
-    let reference = match config.admission {
-        Admission::Ring => ring_states.clone(),
-        Admission::Reservoir => reservoir_states.clone(),
-    };
+    Ok(Rollouts {
+        returns,
+        states_seen,
+        ring: ring.inputs[..lens[0] * f].to_vec(),
+        reservoir: reservoir.inputs[..lens[1] * f].to_vec(),
+    })
+}
+
+/// The four reference sets of the baseline study, in [`BASELINES`] order: the zero state, the
+/// mean of `reference`, the ring buffer, the reservoir buffer.
+fn baseline_sets(rollouts: &Rollouts, reference: &[f32], f: usize) -> [Vec<f32>; 4] {
     let mean: Vec<f32> = (0..f)
         .map(|i| {
             let col = reference.chunks_exact(f).map(|r| f64::from(r[i]));
             (col.sum::<f64>() / (reference.len() / f).max(1) as f64) as f32
         })
         .collect();
-    let baseline_sets: [Vec<f32>; 4] = [vec![0.0; f], mean, ring_states, reservoir_states];
+    [vec![0.0; f], mean, rollouts.ring.clone(), rollouts.reservoir.clone()]
+}
 
-    // 2. The explained episode.
-    let explained_seed = config.seed + config.episodes as u64;
-    let mut visited: Vec<(Vec<f32>, Vec<f32>, usize)> = Vec::new();
-    let ep =
-        task.episode(&policy, explained_seed, |obs, out, a| visited.push((obs.to_vec(), out.to_vec(), a)))?;
-    if let Some(m) = config.max_steps {
-        visited.truncate(m.max(1));
-    }
-
+/// Explains every visited state (in parallel): DeepSHAP against the configured buffer, exact
+/// Shapley every `exact_every` steps, and the chosen action's DeepSHAP row against each
+/// baseline set.
+fn explain_steps(
+    policy: &Mlp<'_>,
+    baseline_sets: &[Vec<f32>; 4],
+    visited: &[(Vec<f32>, Vec<f32>, usize)],
+    config: &Config,
+    progress: &(impl Fn(u64) + Sync),
+) -> std::result::Result<Vec<StepExplained>, embex_core::shap::ShapError> {
+    let (f, outputs) = (policy.inputs(), policy.outputs());
     let mut traces: Vec<Vec<f32>> =
         baseline_sets.iter().map(|b| vec![0.0; b.len() / f * policy.trace_len()]).collect();
     let refs: Vec<References<'_>> = baseline_sets
         .iter()
         .zip(traces.iter_mut())
-        .map(|(b, t)| References::build(&policy, b, t))
-        .collect::<std::result::Result<_, _>>()
-        .map_err(shap_err)?;
+        .map(|(b, t)| References::build(policy, b, t))
+        .collect::<std::result::Result<_, _>>()?;
     let main = match config.admission {
         Admission::Ring => refs[2],
         Admission::Reservoir => refs[3],
     };
-
-    let steps: Vec<StepExplained> = visited
+    let explain = |method: Method,
+                   r: &References<'_>,
+                   state: &[f32]|
+     -> std::result::Result<Explained, embex_core::shap::ShapError> {
+        let (mut phi, mut base, mut pred) = (vec![0.0; outputs * f], vec![0.0; outputs], vec![0.0; outputs]);
+        let mut att = Attribution::new(outputs, f, &mut phi, &mut base, &mut pred)?;
+        if method == Method::ExactShapley {
+            let mut scratch = vec![0.0; exact::scratch_len(policy)];
+            exact::exact_shapley(policy, r.inputs(), state, &mut att, &mut scratch)?;
+        } else {
+            let mut scratch = vec![0.0; deep::scratch_len(policy)];
+            deep::deep_shap(policy, r, state, &mut att, &mut scratch)?;
+        }
+        Ok(Explained { base, phi, prediction: pred })
+    };
+    visited
         .par_iter()
         .enumerate()
         .map(|(step, (state, out, action))| {
-            let explain = |method: Method, r: &References<'_>| -> Result<Explained> {
-                let (mut phi, mut base, mut pred) =
-                    (vec![0.0; outputs * f], vec![0.0; outputs], vec![0.0; outputs]);
-                let mut att =
-                    Attribution::new(outputs, f, &mut phi, &mut base, &mut pred).map_err(shap_err)?;
-                if method == Method::ExactShapley {
-                    let mut scratch = vec![0.0; exact::scratch_len(&policy)];
-                    exact::exact_shapley(&policy, r.inputs(), state, &mut att, &mut scratch)
-                        .map_err(shap_err)?;
-                } else {
-                    let mut scratch = vec![0.0; deep::scratch_len(&policy)];
-                    deep::deep_shap(&policy, r, state, &mut att, &mut scratch).map_err(shap_err)?;
-                }
-                Ok(Explained { base, phi, prediction: pred })
-            };
-            let deep_e = explain(Method::DeepShap, &main)?;
+            let deep_e = explain(Method::DeepShap, &main, state)?;
             let exact_e = if step % config.exact_every == 0 {
-                Some(explain(Method::ExactShapley, &main)?)
+                Some(explain(Method::ExactShapley, &main, state)?)
             } else {
                 None
             };
             let mut baselines = Vec::with_capacity(refs.len());
             for r in &refs {
-                baselines.push(explain(Method::DeepShap, r)?.row(*action, f).to_vec());
+                baselines.push(explain(Method::DeepShap, r, state)?.row(*action, f).to_vec());
             }
             progress(1);
             Ok(StepExplained {
@@ -292,14 +361,17 @@ pub fn run(task: &Task, model: &MlpModel, config: &Config, progress: impl Fn(u64
                 baselines,
             })
         })
-        .collect::<Result<_>>()?;
+        .collect()
+}
 
-    // 3. Agreement of the baselines' rankings.
+/// Step 3: for each pair of baselines, how often they name the same top feature and the mean
+/// Kendall tau-b of their |attribution| rankings; and each baseline's mean |attribution| per
+/// feature.
+fn agreement(steps: &[StepExplained], f: usize) -> (Vec<Agreement>, Vec<Vec<f64>>) {
+    let n = steps.len().max(1) as f64;
     let mut agreement = Vec::new();
-    #[allow(clippy::needless_range_loop)] // pairs (a, b) index two parallel tables
-    for a in 0..BASELINES.len() {
-        for b in a + 1..BASELINES.len() {
-            let n = steps.len().max(1) as f64;
+    for (a, name_a) in BASELINES.iter().enumerate() {
+        for (b, name_b) in BASELINES.iter().enumerate().skip(a + 1) {
             let top1 =
                 steps.iter().filter(|s| top_feature(&s.baselines[a]) == top_feature(&s.baselines[b])).count()
                     as f64
@@ -310,34 +382,21 @@ pub fn run(task: &Task, model: &MlpModel, config: &Config, progress: impl Fn(u64
                 .sum::<f64>()
                 / n;
             agreement.push(Agreement {
-                a: BASELINES[a].into(),
-                b: BASELINES[b].into(),
+                a: (*name_a).into(),
+                b: (*name_b).into(),
                 top1,
                 kendall_tau: tau,
             });
         }
     }
-    let baseline_importance = (0..BASELINES.len())
+    let importance = (0..BASELINES.len())
         .map(|k| {
             (0..f)
-                .map(|i| {
-                    steps.iter().map(|s| f64::from(s.baselines[k][i].abs())).sum::<f64>()
-                        / steps.len().max(1) as f64
-                })
+                .map(|i| steps.iter().map(|s| f64::from(s.baselines[k][i].abs())).sum::<f64>() / n)
                 .collect()
         })
         .collect();
-
-    Ok(Demo {
-        returns,
-        states_seen,
-        explained_seed,
-        explained_return: ep.ret,
-        steps,
-        reference,
-        agreement,
-        baseline_importance,
-    })
+    (agreement, importance)
 }
 
 fn abs(v: &[f32]) -> Vec<f32> {

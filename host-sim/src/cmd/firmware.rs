@@ -112,60 +112,17 @@ struct DeviceStats {
 }
 
 fn check(args: &CheckArgs) -> Result<()> {
-    for (tool, install) in [
-        ("qemu-system-arm", "apt-get install qemu-system-arm"),
-        ("defmt-print", "cargo install defmt-print --locked"),
-    ] {
-        if which(tool).is_none() {
-            return Err(Error::usage(format!("{tool} not found; install it with: {install}")));
-        }
-    }
-    // The compiled-in models must be the model files'.
-    let model = load_mlp(&args.policy, None)?;
-    let policy_rs = mlp_to_rust(&model, &embex_io::codegen::source_label(&args.policy));
-    check_generated(&args.firmware.join("src/model.rs"), &policy_rs, &args.policy)?;
-    let tree = embex_io::trees::load(&args.tree, None)?;
-    check_generated(
-        &args.firmware.join("src/danger.rs"),
-        &embex_io::codegen::trees_to_rust(&tree),
-        &args.tree,
-    )?;
-
+    check_tools()?;
+    let (model, tree) = check_models(args)?;
     eprintln!("building the firmware ({})", args.firmware.display());
-    let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
-        .args(["build", "--release", "--quiet"])
-        .current_dir(&args.firmware)
-        .env_remove("CARGO_TARGET_DIR")
-        .env_remove("RUSTFLAGS")
-        .env_remove("CARGO_ENCODED_RUSTFLAGS")
-        .env_remove("CARGO_BUILD_TARGET")
-        .status()
-        .map_err(|e| Error::usage(format!("cannot run cargo: {e}")))?;
-    if !status.success() {
-        return Err(Error::file(
-            &args.firmware,
-            "firmware build failed (a panic path left in the image fails the link)",
-        ));
-    }
-    let elf = args.firmware.join("target/thumbv7em-none-eabihf/release/embex-firmware");
+    let elf = build_firmware(&args.firmware, &[])?;
     let (flash, ram) = elf_sizes(&elf)?;
 
     let tmp =
         tempfile::tempdir().map_err(|e| Error::usage(format!("cannot make a temporary folder: {e}")))?;
     let work = args.keep.clone().unwrap_or_else(|| tmp.path().to_path_buf());
     std::fs::create_dir_all(&work).map_err(|e| Error::file(&work, e))?;
-    eprintln!("running it in qemu-system-arm (mps2-an386, -icount shift=0)");
-    let log = run_qemu(&elf, &work, args.timeout)?;
-    let text = defmt_text(&elf, &log)?;
-    std::fs::write(work.join("defmt.log"), &text).map_err(|e| Error::file(work.join("defmt.log"), e))?;
-    let stats = parse_stats(&text).ok_or_else(|| {
-        let last: Vec<&str> = text.lines().rev().take(3).collect();
-        Error::file(&elf, format!("the firmware did not report its stats; last lines: {}", last.join(" | ")))
-    })?;
-    let frames_path = work.join("embex-frames.bin");
-    let bytes =
-        std::fs::read(&frames_path).map_err(|e| Error::file(&frames_path, format!("cannot read: {e}")))?;
-    let device = decode_stream(&bytes);
+    let (stats, device) = run_device(&elf, &work, args.timeout)?;
 
     eprintln!("running the same episode on the host");
     let host = host_run(&model, &tree)?;
@@ -191,7 +148,71 @@ fn check(args: &CheckArgs) -> Result<()> {
         stats.insn_deepshap_max,
         CARTPOLE_CHECK.refs
     );
-    // DeepSHAP's cost per buffer size, from the 64-reference build.
+    refs_sweep(args, &work)?;
+    if identical != records || device.records.len() != records {
+        let first = host
+            .iter()
+            .enumerate()
+            .find(|(i, h)| !device.records.get(*i).is_some_and(|(_, d)| same_bits(d, h)))
+            .map_or(records, |(i, _)| i);
+        return Err(Error::file(
+            work.join("embex-frames.bin"),
+            format!("record {first} differs between the device and the host"),
+        ));
+    }
+    let over = BUDGET.over(flash, ram, stats.stack, stats.insn_act_deepshap_max);
+    if !over.is_empty() {
+        return Err(Error::file(&elf, over.join("; ")));
+    }
+    Ok(())
+}
+
+/// QEMU and defmt-print are on PATH, or an error that says how to install them.
+fn check_tools() -> Result<()> {
+    for (tool, install) in [
+        ("qemu-system-arm", "apt-get install qemu-system-arm"),
+        ("defmt-print", "cargo install defmt-print --locked"),
+    ] {
+        if which(tool).is_none() {
+            return Err(Error::usage(format!("{tool} not found; install it with: {install}")));
+        }
+    }
+    Ok(())
+}
+
+/// The model files, after checking that the firmware's compiled-in sources were generated
+/// from them.
+fn check_models(args: &CheckArgs) -> Result<(embex_io::mlp::MlpModel, embex_io::trees::TreeModel)> {
+    let model = load_mlp(&args.policy, None)?;
+    let policy_rs = mlp_to_rust(&model, &embex_io::codegen::source_label(&args.policy));
+    check_generated(&args.firmware.join("src/model.rs"), &policy_rs, &args.policy)?;
+    let tree = embex_io::trees::load(&args.tree, None)?;
+    check_generated(
+        &args.firmware.join("src/danger.rs"),
+        &embex_io::codegen::trees_to_rust(&tree),
+        &args.tree,
+    )?;
+    Ok((model, tree))
+}
+
+/// Boots `elf` in QEMU with `work` as its folder; returns the stats line and the decoded frames.
+fn run_device(elf: &Path, work: &Path, timeout: u64) -> Result<(DeviceStats, embex_io::frames::Decoded)> {
+    eprintln!("running it in qemu-system-arm (mps2-an386, -icount shift=0)");
+    let log = run_qemu(elf, work, timeout)?;
+    let text = defmt_text(elf, &log)?;
+    std::fs::write(work.join("defmt.log"), &text).map_err(|e| Error::file(work.join("defmt.log"), e))?;
+    let stats = parse_stats(&text).ok_or_else(|| {
+        let last: Vec<&str> = text.lines().rev().take(3).collect();
+        Error::file(elf, format!("the firmware did not report its stats; last lines: {}", last.join(" | ")))
+    })?;
+    let frames_path = work.join("embex-frames.bin");
+    let bytes =
+        std::fs::read(&frames_path).map_err(|e| Error::file(&frames_path, format!("cannot read: {e}")))?;
+    Ok((stats, decode_stream(&bytes)))
+}
+
+/// DeepSHAP's cost per buffer size, from the 64-reference build; leaves the main image in place.
+fn refs_sweep(args: &CheckArgs, work: &Path) -> Result<()> {
     let sweep_elf = build_firmware(&args.firmware, &["--features", "refs-sweep"])?;
     let sweep_dir = work.join("refs-sweep");
     std::fs::create_dir_all(&sweep_dir).map_err(|e| Error::file(&sweep_dir, e))?;
@@ -205,23 +226,7 @@ fn check(args: &CheckArgs) -> Result<()> {
         })
         .collect();
     eprintln!("DeepSHAP alone, instructions per explanation: {}", sweep.join(" "));
-    // Leave the main image in place (the sweep build replaced it).
     build_firmware(&args.firmware, &[])?;
-    if identical != records || device.records.len() != records {
-        let first = host
-            .iter()
-            .enumerate()
-            .find(|(i, h)| !device.records.get(*i).is_some_and(|(_, d)| same_bits(d, h)))
-            .map_or(records, |(i, _)| i);
-        return Err(Error::file(
-            &frames_path,
-            format!("record {first} differs between the device and the host"),
-        ));
-    }
-    let over = BUDGET.over(flash, ram, stats.stack, stats.insn_act_deepshap_max);
-    if !over.is_empty() {
-        return Err(Error::file(&elf, over.join("; ")));
-    }
     Ok(())
 }
 
