@@ -381,12 +381,7 @@ fn agreement(steps: &[StepExplained], f: usize) -> (Vec<Agreement>, Vec<Vec<f64>
                 .map(|s| kendall_tau_b(&abs(&s.baselines[a]), &abs(&s.baselines[b])))
                 .sum::<f64>()
                 / n;
-            agreement.push(Agreement {
-                a: (*name_a).into(),
-                b: (*name_b).into(),
-                top1,
-                kendall_tau: tau,
-            });
+            agreement.push(Agreement { a: (*name_a).into(), b: (*name_b).into(), top1, kendall_tau: tau });
         }
     }
     let importance = (0..BASELINES.len())

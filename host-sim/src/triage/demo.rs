@@ -241,16 +241,44 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let views = [models.next_triage.view()?, models.knowledge.view()?];
     let missions = features::missions(args.seed, args.missions);
     let shap = TreeShap::new();
+    let (log, phi, values) = explain_missions(&shap, &views, &missions, args.every)?;
+    let explained = values.len();
+    write_atomic(&args.out.join("log.jsonl"), log.as_bytes())?;
+    summaries(&args.out, &phi, &values)?;
+    examples(&args.out, &shap, &views, &missions)?;
+    accuracy(&args.out, &models, &missions)?;
+    let points: u32 = missions.iter().map(|m| m.points).sum();
+    println!(
+        "mean return: {:.1} over {} episodes (mission points)",
+        points as f64 / missions.len() as f64,
+        missions.len()
+    );
+    eprintln!(
+        "wrote log.jsonl ({explained} seconds x 2 labels), accuracy.csv and plots to {}",
+        args.out.display()
+    );
+    Ok(())
+}
 
-    // Explanations of every `every`-th second: the log and the summary plots.
-    type Explanations = (String, [Vec<Vec<f64>>; 2], Vec<Vec<f64>>);
+/// The log lines, the attributions per label and the feature values of every `every`-th
+/// second of every mission.
+type Explanations = (String, [Vec<Vec<f64>>; 2], Vec<Vec<f64>>);
+
+/// Explains every `every`-th second of every mission with both models (missions in parallel),
+/// in mission order.
+fn explain_missions(
+    shap: &TreeShap,
+    views: &[Ensemble<'_>; 2],
+    missions: &[Mission],
+    every: usize,
+) -> Result<Explanations> {
     let explain_mission = |(i, m): (usize, &Mission)| -> Result<Explanations> {
         let mut log = String::new();
         let mut phi: [Vec<Vec<f64>>; 2] = [Vec::new(), Vec::new()];
         let mut values = Vec::new();
-        for row in features::rows(i, m).iter().step_by(args.every) {
+        for row in features::rows(i, m).iter().step_by(every) {
             for (l, label) in LABELS.iter().enumerate() {
-                let e = explain(&shap, &views[l], label, row.x[0] as u32, &row.x)?;
+                let e = explain(shap, &views[l], label, row.x[0] as u32, &row.x)?;
                 phi[l].push(e.record.attributions.iter().map(|a| f64::from(*a)).collect());
                 let line = serde_json::json!({
                     "mission": i,
@@ -270,9 +298,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         Ok((log, phi, values))
     };
     let parts: Vec<Result<Explanations>> = missions.par_iter().enumerate().map(explain_mission).collect();
-    let mut log = String::new();
-    let mut phi: [Vec<Vec<f64>>; 2] = [Vec::new(), Vec::new()];
-    let mut values = Vec::new();
+    let (mut log, mut phi, mut values) = (String::new(), [Vec::new(), Vec::new()], Vec::new());
     for part in parts {
         let (text, p, v) = part?;
         log.push_str(&text);
@@ -281,19 +307,22 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         }
         values.extend(v);
     }
-    let explained = values.len();
-    write_atomic(&args.out.join("log.jsonl"), log.as_bytes())?;
+    Ok((log, phi, values))
+}
+
+/// The summary plot of each label, and its three features of largest mean |attribution|.
+fn summaries(out: &Path, phi: &[Vec<Vec<f64>>; 2], values: &[Vec<f64>]) -> Result<()> {
     for (l, label) in LABELS.iter().enumerate() {
         let summary = plot::Summary {
             names: names(label),
             method: "TreeSHAP",
             quantity: QUANTITY.to_string(),
             phi: phi[l].clone(),
-            values: values.clone(),
+            values: values.to_vec(),
         };
-        summary.save(&args.out, &format!("summary_{}", label.name))?;
+        summary.save(out, &format!("summary_{}", label.name))?;
         let means: Vec<f64> = (0..WIDTH)
-            .map(|f| phi[l].iter().map(|p| p[f].abs()).sum::<f64>() / explained.max(1) as f64)
+            .map(|f| phi[l].iter().map(|p| p[f].abs()).sum::<f64>() / values.len().max(1) as f64)
             .collect();
         let mut order: Vec<usize> = (0..WIDTH).collect();
         order.sort_by(|&a, &b| means[b].total_cmp(&means[a]));
@@ -302,8 +331,11 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         let head = if l == 0 { "top features".to_string() } else { format!("top features ({})", label.name) };
         println!("{head}: {}", top.join(", "));
     }
+    Ok(())
+}
 
-    // Examples: one mission per condition, one second per bin.
+/// Examples: one mission per condition, one second per bin, printed and drawn as force plots.
+fn examples(out: &Path, shap: &TreeShap, views: &[Ensemble<'_>; 2], missions: &[Mission]) -> Result<()> {
     println!("examples:");
     for (b, &(lo, hi, _)) in BINS.iter().enumerate() {
         let mi = b % missions.len();
@@ -311,7 +343,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         let rows = features::rows(mi, &missions[mi]);
         let row = &rows[t.min(rows.len() - 1)];
         for (l, label) in LABELS.iter().enumerate() {
-            let e = explain(&shap, &views[l], label, t as u32, &row.x)?;
+            let e = explain(shap, &views[l], label, t as u32, &row.x)?;
             println!("  mission {mi} t={t}s (truth {}): {}", label.classes[truth(row, l)], e.line);
             let force = plot::Force {
                 names: names(label),
@@ -324,11 +356,16 @@ pub fn run(args: &DemoArgs) -> Result<()> {
                 phi: e.record.attributions.iter().map(|a| f64::from(*a)).collect(),
                 value: f64::from(e.record.prediction()),
             };
-            force.save(&args.out, &format!("force_{}_m{mi}_t{t}", label.name))?;
+            force.save(out, &format!("force_{}_m{mi}_t{t}", label.name))?;
         }
     }
+    Ok(())
+}
 
-    let stats = evaluate(&models, &missions)?;
+/// Accuracy, confidence and the majority baseline per label and time bin: printed, and
+/// written to `accuracy.csv`.
+fn accuracy(out: &Path, models: &Models, missions: &[Mission]) -> Result<()> {
+    let stats = evaluate(models, missions)?;
     let mut csv = String::from("label,bin,rows,accuracy,mean_confidence,majority\n");
     for (l, label) in LABELS.iter().enumerate() {
         for (b, &(_, _, name)) in BINS.iter().enumerate() {
@@ -358,16 +395,5 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             .collect();
         println!("mean confidence {}: {}", label.name, c.join(", "));
     }
-    write_atomic(&args.out.join("accuracy.csv"), csv.as_bytes())?;
-    let points: u32 = missions.iter().map(|m| m.points).sum();
-    println!(
-        "mean return: {:.1} over {} episodes (mission points)",
-        points as f64 / missions.len() as f64,
-        missions.len()
-    );
-    eprintln!(
-        "wrote log.jsonl ({explained} seconds x 2 labels), accuracy.csv and plots to {}",
-        args.out.display()
-    );
-    Ok(())
+    write_atomic(&out.join("accuracy.csv"), csv.as_bytes())
 }
