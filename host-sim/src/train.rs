@@ -204,34 +204,11 @@ pub struct Trained {
 
 /// Runs the cross-entropy method; `progress` is called after every generation.
 pub fn train(task: &Task, config: &Config, mut progress: impl FnMut(&Generation)) -> Result<Trained> {
-    let inputs = task.observation_names().len();
-    let outputs = task.action_names().len();
-    let shapes = shapes(inputs, &config.hidden, outputs);
-    if config.hidden.contains(&0) || config.hidden.len() + 1 > embex_core::mlp::MAX_LAYERS {
-        return Err(Error::usage(format!(
-            "--hidden: expected 0 to {} non-zero widths",
-            embex_core::mlp::MAX_LAYERS - 1
-        )));
-    }
-    if config.population < 2 {
-        return Err(Error::usage("--population: at least 2 candidates"));
-    }
-    let dim: usize = shapes.iter().map(|(i, o)| i * o + o).sum();
+    let shapes = shapes(task.observation_names().len(), &config.hidden, task.action_names().len());
+    check_config(config)?;
     let target = config.target.unwrap_or(task.stop_return());
-
-    // PyTorch's nn.Linear initialisation: uniform(-1/sqrt(fan_in), 1/sqrt(fan_in)).
-    let mut rng = stream(config.seed, u64::MAX, 0);
-    let mut mean: Vec<f64> = Vec::with_capacity(dim);
-    for &(i, o) in &shapes {
-        let bound = 1.0 / (i as f64).sqrt();
-        for _ in 0..(i * o + o) {
-            let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-            mean.push((2.0 * u - 1.0) * bound);
-        }
-    }
-    let mut std = vec![config.initial_std; dim];
-    let to_f32 = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-
+    let mut mean = initial_parameters(&shapes, config.seed);
+    let mut std = vec![config.initial_std; mean.len()];
     let initial = to_f32(&mean);
     let initial_validation = evaluate_flat(task, &shapes, config.activation, &initial)?;
     let mut best = (initial_validation, initial);
@@ -240,44 +217,18 @@ pub fn train(task: &Task, config: &Config, mut progress: impl FnMut(&Generation)
     let mut generations = 0;
     for g in 0..config.generations {
         generations = g + 1;
-        let episode_seeds: Vec<u64> = (0..config.episodes as u64)
-            .map(|k| stream(config.seed, g as u64, 1 << 32 | k).next_u64() >> 32)
-            .collect();
-        let scored: Result<Vec<(f64, Vec<f32>)>> = (0..config.population)
-            .into_par_iter()
-            .map(|c| {
-                let mut r = stream(config.seed, g as u64, c as u64 + 1);
-                let theta: Vec<f32> =
-                    mean.iter().zip(&std).map(|(m, s)| (m + s * gaussian(&mut r)) as f32).collect();
-                let score =
-                    mean_return(task, &shapes, config.activation, &theta, episode_seeds.iter().copied())?;
-                Ok((score, theta))
-            })
-            .collect();
-        let mut scored = scored?;
-        // Stable sort: ties keep candidate order, so the run does not depend on the threads.
-        scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let scored = score_population(task, &shapes, config, g, &mean, &std)?;
         let elites = &scored[..elite];
-        let extra = config.initial_std
-            * config.initial_std
-            * (1.0 - g as f64 / config.generations as f64).max(0.0)
-            * 0.1;
-        for (j, (m, s)) in mean.iter_mut().zip(std.iter_mut()).enumerate() {
-            let mu = elites.iter().map(|e| f64::from(e.1[j])).sum::<f64>() / elite as f64;
-            let var = elites.iter().map(|e| (f64::from(e.1[j]) - mu).powi(2)).sum::<f64>() / elite as f64;
-            *m = mu;
-            *s = (var + extra).sqrt();
-        }
+        refit(&mut mean, &mut std, elites, config, g);
         let center = to_f32(&mean);
         let validation = evaluate_flat(task, &shapes, config.activation, &center)?;
-        let gen_info = Generation {
+        progress(&Generation {
             index: g,
             best: scored[0].0,
             elite_mean: elites.iter().map(|e| e.0).sum::<f64>() / elite as f64,
             population_mean: scored.iter().map(|e| e.0).sum::<f64>() / scored.len() as f64,
             validation,
-        };
-        progress(&gen_info);
+        });
         if validation > best.0 {
             best = (validation, center);
         }
@@ -287,6 +238,82 @@ pub fn train(task: &Task, config: &Config, mut progress: impl FnMut(&Generation)
     }
     let model = model_from_flat(Path::new("trained"), &shapes, config.activation, &best.1)?;
     Ok(Trained { model, validation: best.0, generations, initial_validation })
+}
+
+/// Rejects hidden widths the core cannot hold and a population too small to select from.
+fn check_config(config: &Config) -> Result<()> {
+    if config.hidden.contains(&0) || config.hidden.len() + 1 > embex_core::mlp::MAX_LAYERS {
+        return Err(Error::usage(format!(
+            "--hidden: expected 0 to {} non-zero widths",
+            embex_core::mlp::MAX_LAYERS - 1
+        )));
+    }
+    if config.population < 2 {
+        return Err(Error::usage("--population: at least 2 candidates"));
+    }
+    Ok(())
+}
+
+fn to_f32(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
+}
+
+/// The starting mean: PyTorch's nn.Linear initialisation, uniform(-1/sqrt(fan_in),
+/// 1/sqrt(fan_in)), from the run's seed.
+fn initial_parameters(shapes: &[(usize, usize)], seed: u64) -> Vec<f64> {
+    let mut rng = stream(seed, u64::MAX, 0);
+    let mut mean = Vec::with_capacity(shapes.iter().map(|(i, o)| i * o + o).sum());
+    for &(i, o) in shapes {
+        let bound = 1.0 / (i as f64).sqrt();
+        for _ in 0..(i * o + o) {
+            let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            mean.push((2.0 * u - 1.0) * bound);
+        }
+    }
+    mean
+}
+
+/// Generation `g`'s candidates (mean + std * noise, one seeded stream per candidate), each
+/// scored on the generation's episode seeds in parallel; best first, ties in candidate order.
+fn score_population(
+    task: &Task,
+    shapes: &[(usize, usize)],
+    config: &Config,
+    g: usize,
+    mean: &[f64],
+    std: &[f64],
+) -> Result<Vec<(f64, Vec<f32>)>> {
+    let episode_seeds: Vec<u64> = (0..config.episodes as u64)
+        .map(|k| stream(config.seed, g as u64, 1 << 32 | k).next_u64() >> 32)
+        .collect();
+    let scored: Result<Vec<(f64, Vec<f32>)>> = (0..config.population)
+        .into_par_iter()
+        .map(|c| {
+            let mut r = stream(config.seed, g as u64, c as u64 + 1);
+            let theta: Vec<f32> =
+                mean.iter().zip(std).map(|(m, s)| (m + s * gaussian(&mut r)) as f32).collect();
+            let score = mean_return(task, shapes, config.activation, &theta, episode_seeds.iter().copied())?;
+            Ok((score, theta))
+        })
+        .collect();
+    let mut scored = scored?;
+    // Stable sort: ties keep candidate order, so the run does not depend on the threads.
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    Ok(scored)
+}
+
+/// The new mean and spread: the elites' mean and standard deviation per parameter, plus a
+/// little extra noise that decays over the generations.
+fn refit(mean: &mut [f64], std: &mut [f64], elites: &[(f64, Vec<f32>)], config: &Config, g: usize) {
+    let n = elites.len() as f64;
+    let extra =
+        config.initial_std * config.initial_std * (1.0 - g as f64 / config.generations as f64).max(0.0) * 0.1;
+    for (j, (m, s)) in mean.iter_mut().zip(std.iter_mut()).enumerate() {
+        let mu = elites.iter().map(|e| f64::from(e.1[j])).sum::<f64>() / n;
+        let var = elites.iter().map(|e| (f64::from(e.1[j]) - mu).powi(2)).sum::<f64>() / n;
+        *m = mu;
+        *s = (var + extra).sqrt();
+    }
 }
 
 fn evaluate_flat(
