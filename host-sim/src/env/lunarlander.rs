@@ -230,7 +230,8 @@ impl LunarLander {
         self.elapsed
     }
 
-    /// Gymnasium's `reset` minus the final no-op step: a new world, terrain, lander and legs.
+    /// Gymnasium's `reset` minus the final no-op step: a new world, terrain, lander and legs,
+    /// created in Gymnasium's order (the order decides Box2D's contact order, so the bits).
     #[allow(clippy::type_complexity)]
     fn build(
         rng: &mut Generator,
@@ -238,7 +239,16 @@ impl LunarLander {
         let mut world = b2::World::<Tags>::new(&v(0.0, GRAVITY));
         let contacts = Rc::new(Cell::new(Contacts::default()));
         world.set_contact_listener(Box::new(Detector(Rc::clone(&contacts))));
+        let (chunk_x, smooth_y, helipad_y) = Self::make_terrain(rng);
+        Self::add_moon(&mut world, &chunk_x, &smooth_y);
+        let lander = Self::add_lander(&mut world, rng);
+        Self::add_legs(&mut world, lander);
+        (world, lander, contacts, smooth_y, helipad_y)
+    }
 
+    /// The terrain from the generator (`uniform(0, H/2, size=CHUNKS+1)`, flattened under the
+    /// helipad, smoothed over neighbours): chunk x positions, smoothed heights, helipad height.
+    fn make_terrain(rng: &mut Generator) -> (Vec<f64>, [f64; CHUNKS], f64) {
         let w = VIEWPORT_W / SCALE;
         let h = VIEWPORT_H / SCALE;
         let mut height = [0.0f64; CHUNKS + 1];
@@ -256,64 +266,74 @@ impl LunarLander {
             let prev = if i == 0 { height[CHUNKS] } else { height[i - 1] };
             *s = 0.33 * (prev + height[i] + height[i + 1]);
         }
+        (chunk_x, smooth_y, helipad_y)
+    }
 
+    /// The static moon: the bottom edge, then one edge per terrain chunk.
+    fn add_moon(world: &mut b2::World<Tags>, chunk_x: &[f64], smooth_y: &[f64; CHUNKS]) {
+        let w = VIEWPORT_W / SCALE;
         let moon = world.create_body_with(&b2::BodyDef::new(), Part::Moon);
-        {
-            let mut moon = world.body_mut(moon);
+        let mut moon = world.body_mut(moon);
+        moon.create_fixture(&b2::EdgeShape::new_with(&v(0.0, 0.0), &v(w, 0.0)), &mut b2::FixtureDef::new());
+        for i in 0..CHUNKS - 1 {
+            let edge =
+                b2::EdgeShape::new_with(&v(chunk_x[i], smooth_y[i]), &v(chunk_x[i + 1], smooth_y[i + 1]));
             moon.create_fixture(
-                &b2::EdgeShape::new_with(&v(0.0, 0.0), &v(w, 0.0)),
-                &mut b2::FixtureDef::new(),
+                &edge,
+                &mut b2::FixtureDef { density: 0.0, friction: 0.1, ..b2::FixtureDef::new() },
             );
-            for i in 0..CHUNKS - 1 {
-                let edge =
-                    b2::EdgeShape::new_with(&v(chunk_x[i], smooth_y[i]), &v(chunk_x[i + 1], smooth_y[i + 1]));
-                moon.create_fixture(
-                    &edge,
-                    &mut b2::FixtureDef { density: 0.0, friction: 0.1, ..b2::FixtureDef::new() },
-                );
-            }
         }
+    }
 
-        let initial_y = VIEWPORT_H / SCALE;
-        let initial_x = VIEWPORT_W / SCALE / 2.0;
-        let dynamic = |x: f64, y: f64, angle: f64| b2::BodyDef {
+    /// A dynamic body at `(x, y)` turned by `angle`.
+    fn dynamic(x: f64, y: f64, angle: f64) -> b2::BodyDef {
+        b2::BodyDef {
             body_type: b2::BodyType::Dynamic,
             position: v(x, y),
             angle: angle as f32,
             ..b2::BodyDef::new()
-        };
-        let lander = world.create_body_with(&dynamic(initial_x, initial_y, 0.0), Part::Lander);
-        {
-            let poly: Vec<b2::Vec2> = LANDER_POLY.iter().map(|&(x, y)| v(x / SCALE, y / SCALE)).collect();
-            let mut def = b2::FixtureDef {
-                density: 5.0,
-                friction: 0.1,
-                restitution: 0.0,
-                filter: b2::Filter { category_bits: 0x0010, mask_bits: 0x001, group_index: 0 },
-                ..b2::FixtureDef::new()
-            };
-            let mut body = world.body_mut(lander);
-            body.create_fixture(&b2::PolygonShape::new_with(&poly), &mut def);
-            let fx = rng.uniform(-INITIAL_RANDOM, INITIAL_RANDOM);
-            let fy = rng.uniform(-INITIAL_RANDOM, INITIAL_RANDOM);
-            body.apply_force_to_center(&v(fx, fy), true);
         }
+    }
 
+    /// The lander's hull at the top centre, pushed by the generator's initial random force.
+    fn add_lander(world: &mut b2::World<Tags>, rng: &mut Generator) -> b2::BodyHandle {
+        let lander = world.create_body_with(
+            &Self::dynamic(VIEWPORT_W / SCALE / 2.0, VIEWPORT_H / SCALE, 0.0),
+            Part::Lander,
+        );
+        let poly: Vec<b2::Vec2> = LANDER_POLY.iter().map(|&(x, y)| v(x / SCALE, y / SCALE)).collect();
+        let mut def = b2::FixtureDef {
+            density: 5.0,
+            friction: 0.1,
+            restitution: 0.0,
+            filter: b2::Filter { category_bits: 0x0010, mask_bits: 0x001, group_index: 0 },
+            ..b2::FixtureDef::new()
+        };
+        let mut body = world.body_mut(lander);
+        body.create_fixture(&b2::PolygonShape::new_with(&poly), &mut def);
+        let fx = rng.uniform(-INITIAL_RANDOM, INITIAL_RANDOM);
+        let fy = rng.uniform(-INITIAL_RANDOM, INITIAL_RANDOM);
+        body.apply_force_to_center(&v(fx, fy), true);
+        drop(body);
+        lander
+    }
+
+    /// The two legs, each on a revolute joint with a limit and a spring-like motor.
+    fn add_legs(world: &mut b2::World<Tags>, lander: b2::BodyHandle) {
+        let (initial_x, initial_y) = (VIEWPORT_W / SCALE / 2.0, VIEWPORT_H / SCALE);
         for (k, i) in [-1.0f64, 1.0].into_iter().enumerate() {
             let leg = world.create_body_with(
-                &dynamic(initial_x - i * LEG_AWAY / SCALE, initial_y, i * 0.05),
+                &Self::dynamic(initial_x - i * LEG_AWAY / SCALE, initial_y, i * 0.05),
                 Part::Leg(k),
             );
-            {
-                let mut def = b2::FixtureDef {
-                    density: 1.0,
-                    restitution: 0.0,
-                    filter: b2::Filter { category_bits: 0x0020, mask_bits: 0x001, group_index: 0 },
-                    ..b2::FixtureDef::new()
-                };
-                let shape = b2::PolygonShape::new_box((LEG_W / SCALE) as f32, (LEG_H / SCALE) as f32);
-                world.body_mut(leg).create_fixture(&shape, &mut def);
-            }
+            let mut def = b2::FixtureDef {
+                density: 1.0,
+                restitution: 0.0,
+                filter: b2::Filter { category_bits: 0x0020, mask_bits: 0x001, group_index: 0 },
+                ..b2::FixtureDef::new()
+            };
+            let shape = b2::PolygonShape::new_box((LEG_W / SCALE) as f32, (LEG_H / SCALE) as f32);
+            world.body_mut(leg).create_fixture(&shape, &mut def);
             let (lower, upper) = if k == 0 { (0.9 - 0.5, 0.9) } else { (-0.9, -0.9 + 0.5) };
             // pybox2d's revoluteJointDef(bodyA=, bodyB=) sets referenceAngle to the bodies'
             // angle difference (the legs start at -0.05 and +0.05), unlike Box2D's C++ default 0.
@@ -332,7 +352,6 @@ impl LunarLander {
             };
             world.create_joint(&rjd);
         }
-        (world, lander, contacts, smooth_y, helipad_y)
     }
 
     /// The unwrapped environment's `step`: engines, one Box2D step, state, reward, termination.
