@@ -14,6 +14,7 @@ use super::raw::{Numbering, RawModel, RawNode, RawSplit, RawTree};
 use crate::error::{Error, Result};
 use embex_core::trees::{Link, Source};
 use serde_json::Value;
+use std::collections::HashMap;
 use std::path::Path;
 
 fn get<'v>(v: &'v Value, key: &str, path: &Path, what: &str) -> Result<&'v Value> {
@@ -57,6 +58,38 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
         serde_json::from_slice(bytes).map_err(|e| Error::file(path, format!("invalid JSON: {e}")))?;
     let learner = get(&root, "learner", path, "XGBoost model")?;
     let param = get(learner, "learner_model_param", path, "learner")?;
+    let (features, groups) = counts(path, param)?;
+    let objective = learner
+        .get("objective")
+        .and_then(|o| o.get("name"))
+        .and_then(Value::as_str)
+        .ok_or_else(|| Error::file(path, "learner.objective.name is missing"))?
+        .to_string();
+    let (link, margin_of) = objective_link(path, &objective)?;
+    let base = base_margins(path, param, groups, &objective, margin_of)?;
+    let (trees_json, info) = booster_trees(path, learner)?;
+    let mut trees = Vec::with_capacity(trees_json.len());
+    for (t, (tj, &group)) in trees_json.iter().zip(&info).enumerate() {
+        check_tree_param(path, t, tj, group, groups, features)?;
+        trees.push(parse_tree(path, t, tj, group as usize)?);
+    }
+    Ok(RawModel {
+        features,
+        groups,
+        source: Source::Xgboost,
+        link,
+        base,
+        tree_scale: 1.0,
+        trees,
+        feature_names: feature_names(learner),
+        numbering: Numbering::Plain,
+        description: format!("xgboost {} {objective}", version(&root)),
+    })
+}
+
+/// `(features, groups)` from `learner_model_param`: `num_feature` a count in `1..=1e7`,
+/// `num_class` (0 means 1 group) within the limit, and a single target.
+fn counts(path: &Path, param: &Value) -> Result<(usize, usize)> {
     let pnum = |key: &str| -> Result<f64> {
         num_of(get(param, key, path, "learner_model_param")?)
             .ok_or_else(|| Error::file(path, format!("learner_model_param.{key} is not a number")))
@@ -72,13 +105,16 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
     }
     let groups = num_class.max(1);
     super::raw::check_groups(path, "num_class", groups)?;
-    let objective = learner
-        .get("objective")
-        .and_then(|o| o.get("name"))
-        .and_then(Value::as_str)
-        .ok_or_else(|| Error::file(path, "learner.objective.name is missing"))?
-        .to_string();
-    let (link, margin_of): (Link, fn(f64) -> f64) = match objective.as_str() {
+    Ok((features, groups))
+}
+
+/// Maps a value in an objective's output space to a margin.
+type ToMargin = fn(f64) -> f64;
+
+/// The objective's link and the map from its output space to margins (for the base score);
+/// an objective not listed is rejected.
+fn objective_link(path: &Path, objective: &str) -> Result<(Link, ToMargin)> {
+    Ok(match objective {
         "binary:logistic" | "reg:logistic" => (Link::Logistic, |p| (p / (1.0 - p)).ln()),
         "binary:logitraw" => (Link::Identity, |p| (p / (1.0 - p)).ln()),
         "multi:softprob" | "multi:softmax" => (Link::Softmax, |m| m),
@@ -94,7 +130,18 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
         | "rank:ndcg"
         | "rank:map" => (Link::Identity, |m| m),
         other => return Err(Error::file(path, format!("objective '{other}' is not supported"))),
-    };
+    })
+}
+
+/// `base_score` as one finite margin per group (one value is repeated for every group); a
+/// missing, malformed or mis-sized one is rejected.
+fn base_margins(
+    path: &Path,
+    param: &Value,
+    groups: usize,
+    objective: &str,
+    margin_of: ToMargin,
+) -> Result<Vec<f64>> {
     // Every release writes base_score as a string; a bare JSON number is accepted too. A missing
     // one is an error: a silent default would shift every margin.
     let base_owned = match param.get("base_score") {
@@ -119,7 +166,12 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
             format!("base_score '{base_str}' has no finite margin under {objective}"),
         ));
     }
+    Ok(base)
+}
 
+/// The `gbtree` booster's trees and each one's output group from `tree_info` (all 0 without it;
+/// -1 for an entry that is not a number); other boosters are rejected.
+fn booster_trees<'v>(path: &Path, learner: &'v Value) -> Result<(&'v Vec<Value>, Vec<f64>)> {
     let booster = get(learner, "gradient_booster", path, "learner")?;
     let name = booster.get("name").and_then(Value::as_str).unwrap_or("gbtree");
     if name != "gbtree" {
@@ -139,149 +191,178 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
             format!("tree_info has {} entries for {} trees", info.len(), trees_json.len()),
         ));
     }
-    let mut trees = Vec::with_capacity(trees_json.len());
-    for (t, (tj, &group)) in trees_json.iter().zip(&info).enumerate() {
-        if !(group >= 0.0 && (group as usize) < groups) {
-            return Err(Error::file(
-                path,
-                format!("tree {t}: tree_info group {group} out of range 0..{groups}"),
-            ));
-        }
-        if let Some(nf) = tj.get("tree_param").and_then(|p| p.get("num_feature")).and_then(num_of)
-            && nf as usize != features
-        {
-            return Err(Error::file(
-                path,
-                format!("tree {t}: num_feature {nf} differs from the model's {features}"),
-            ));
-        }
-        if tj
-            .get("tree_param")
-            .and_then(|p| p.get("size_leaf_vector"))
-            .and_then(num_of)
-            .is_some_and(|s| s > 1.0)
-        {
-            return Err(Error::file(path, format!("tree {t}: vector leaves are not supported")));
-        }
-        trees.push(parse_tree(path, t, tj, group as usize)?);
+    Ok((trees_json, info))
+}
+
+/// Checks tree `t` against the model: its group in `0..groups`, its `tree_param` (if any) of
+/// the model's feature count and with scalar leaves.
+fn check_tree_param(
+    path: &Path,
+    t: usize,
+    tj: &Value,
+    group: f64,
+    groups: usize,
+    features: usize,
+) -> Result<()> {
+    if !(group >= 0.0 && (group as usize) < groups) {
+        return Err(Error::file(path, format!("tree {t}: tree_info group {group} out of range 0..{groups}")));
     }
-    let feature_names = learner
+    if let Some(nf) = tj.get("tree_param").and_then(|p| p.get("num_feature")).and_then(num_of)
+        && nf as usize != features
+    {
+        return Err(Error::file(
+            path,
+            format!("tree {t}: num_feature {nf} differs from the model's {features}"),
+        ));
+    }
+    if tj.get("tree_param").and_then(|p| p.get("size_leaf_vector")).and_then(num_of).is_some_and(|s| s > 1.0)
+    {
+        return Err(Error::file(path, format!("tree {t}: vector leaves are not supported")));
+    }
+    Ok(())
+}
+
+/// `learner.feature_names`, if a non-empty array (a non-string entry reads as "").
+fn feature_names(learner: &Value) -> Option<Vec<String>> {
+    learner
         .get("feature_names")
         .and_then(Value::as_array)
         .filter(|a| !a.is_empty())
-        .map(|a| a.iter().map(|v| v.as_str().unwrap_or("").to_string()).collect());
-    let version = root
-        .get("version")
-        .and_then(Value::as_array)
-        .map(|v| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("."))
-        .unwrap_or_else(|| "?".into());
-    Ok(RawModel {
-        features,
-        groups,
-        source: Source::Xgboost,
-        link,
-        base,
-        tree_scale: 1.0,
-        trees,
-        feature_names,
-        numbering: Numbering::Plain,
-        description: format!("xgboost {version} {objective}"),
-    })
+        .map(|a| a.iter().map(|v| v.as_str().unwrap_or("").to_string()).collect())
 }
 
+/// The writer's version as `major.minor.patch`, or `?`.
+fn version(root: &Value) -> String {
+    root.get("version")
+        .and_then(Value::as_array)
+        .map(|v| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("."))
+        .unwrap_or_else(|| "?".into())
+}
+
+/// Tree `t` (of output group `group`) as a raw tree, nodes numbered as in the file.
 fn parse_tree(path: &Path, t: usize, tj: &Value, group: usize) -> Result<RawTree> {
-    let left = numbers(tj, "left_children", path, t)?;
-    let right = numbers(tj, "right_children", path, t)?;
-    let feat = numbers(tj, "split_indices", path, t)?;
-    let cond = numbers(tj, "split_conditions", path, t)?;
-    let dleft = numbers(tj, "default_left", path, t)?;
-    let hess = numbers(tj, "sum_hessian", path, t)?;
-    let n = left.len();
-    for (key, len) in [
-        ("right_children", right.len()),
-        ("split_indices", feat.len()),
-        ("split_conditions", cond.len()),
-        ("default_left", dleft.len()),
-        ("sum_hessian", hess.len()),
-    ] {
-        if len != n {
+    let arrays = TreeArrays::read(path, t, tj)?;
+    let mut cats =
+        if arrays.split_type.contains(&1.0) { category_sets(path, t, tj)? } else { HashMap::new() };
+    let nodes = (0..arrays.left.len()).map(|i| arrays.node(i, &mut cats, path, t)).collect::<Result<_>>()?;
+    Ok(RawTree { group, nodes })
+}
+
+/// A tree's per-node arrays, all as long as `left_children`.
+struct TreeArrays {
+    left: Vec<f64>,
+    right: Vec<f64>,
+    feat: Vec<f64>,
+    cond: Vec<f64>,
+    dleft: Vec<f64>,
+    hess: Vec<f64>,
+    /// 1 at a categorical split (all 0 without `split_type`).
+    split_type: Vec<f64>,
+}
+
+impl TreeArrays {
+    /// Reads the arrays; errors name the first missing, non-numeric or mis-sized one.
+    fn read(path: &Path, t: usize, tj: &Value) -> Result<TreeArrays> {
+        let left = numbers(tj, "left_children", path, t)?;
+        let right = numbers(tj, "right_children", path, t)?;
+        let feat = numbers(tj, "split_indices", path, t)?;
+        let cond = numbers(tj, "split_conditions", path, t)?;
+        let dleft = numbers(tj, "default_left", path, t)?;
+        let hess = numbers(tj, "sum_hessian", path, t)?;
+        let n = left.len();
+        for (key, len) in [
+            ("right_children", right.len()),
+            ("split_indices", feat.len()),
+            ("split_conditions", cond.len()),
+            ("default_left", dleft.len()),
+            ("sum_hessian", hess.len()),
+        ] {
+            if len != n {
+                return Err(Error::file(
+                    path,
+                    format!("tree {t}: '{key}' has {len} entries, left_children has {n}"),
+                ));
+            }
+        }
+        let split_type = match tj.get("split_type") {
+            Some(_) => numbers(tj, "split_type", path, t)?,
+            None => vec![0.0; n],
+        };
+        if split_type.len() != n {
             return Err(Error::file(
                 path,
-                format!("tree {t}: '{key}' has {len} entries, left_children has {n}"),
+                format!("tree {t}: 'split_type' has {} entries, expected {n}", split_type.len()),
             ));
         }
+        Ok(TreeArrays { left, right, feat, cond, dleft, hess, split_type })
     }
-    let split_type = match tj.get("split_type") {
-        Some(_) => numbers(tj, "split_type", path, t)?,
-        None => vec![0.0; n],
-    };
-    if split_type.len() != n {
-        return Err(Error::file(
-            path,
-            format!("tree {t}: 'split_type' has {} entries, expected {n}", split_type.len()),
-        ));
-    }
-    // Category sets: categories_nodes[i] owns categories[segments[i] .. + sizes[i]].
-    let mut cats: std::collections::HashMap<usize, Vec<u32>> = Default::default();
-    if split_type.contains(&1.0) {
-        let nodes = numbers(tj, "categories_nodes", path, t)?;
-        let segs = numbers(tj, "categories_segments", path, t)?;
-        let sizes = numbers(tj, "categories_sizes", path, t)?;
-        let values = numbers(tj, "categories", path, t)?;
-        if segs.len() != nodes.len() || sizes.len() != nodes.len() {
-            return Err(Error::file(path, format!("tree {t}: category arrays differ in length")));
+
+    /// Node `i` as a raw node (a leaf where `left_children` is -1); a categorical split takes
+    /// its set out of `cats`, and must have one.
+    fn node(&self, i: usize, cats: &mut HashMap<usize, Vec<u32>>, path: &Path, t: usize) -> Result<RawNode> {
+        let cover = self.hess[i];
+        if self.left[i] == -1.0 {
+            return Ok(RawNode { split: None, value: self.cond[i], cover });
         }
-        for ((&node, &seg), &size) in nodes.iter().zip(&segs).zip(&sizes) {
-            let (lo, hi) = (seg as usize, seg as usize + size as usize);
-            let set = values.get(lo..hi).ok_or_else(|| {
-                Error::file(path, format!("tree {t} node {node}: category segment {lo}..{hi} out of range"))
-            })?;
-            let mut words: Vec<u32> = Vec::new();
-            for &c in set {
-                if !(0.0..16_777_216.0).contains(&c) {
-                    return Err(Error::file(
-                        path,
-                        format!("tree {t} node {node}: category {c} out of range"),
-                    ));
-                }
-                let c = c as usize;
-                if words.len() <= c / 32 {
-                    words.resize(c / 32 + 1, 0);
-                }
-                words[c / 32] |= 1 << (c % 32);
-            }
-            cats.insert(node as usize, words);
-        }
-    }
-    let mut nodes = Vec::with_capacity(n);
-    for i in 0..n {
-        let cover = hess[i];
-        if left[i] == -1.0 {
-            nodes.push(RawNode { split: None, value: cond[i], cover });
-            continue;
-        }
-        let categories = if split_type[i] == 1.0 {
+        let categories = if self.split_type[i] == 1.0 {
             Some(cats.remove(&i).ok_or_else(|| {
                 Error::file(path, format!("tree {t} node {i}: categorical split without a category set"))
             })?)
         } else {
             None
         };
-        nodes.push(RawNode {
+        Ok(RawNode {
             split: Some(RawSplit {
-                feature: index(feat[i]),
-                threshold: cond[i],
-                left: index(left[i]),
-                right: index(right[i]),
-                default_left: dleft[i] != 0.0,
+                feature: index(self.feat[i]),
+                threshold: self.cond[i],
+                left: index(self.left[i]),
+                right: index(self.right[i]),
+                default_left: self.dleft[i] != 0.0,
                 missing: 0,
                 categories,
             }),
             value: 0.0,
             cover,
-        });
+        })
     }
-    Ok(RawTree { group, nodes })
+}
+
+/// The category bitset of each categorical split: `categories_nodes[i]` owns
+/// `categories[categories_segments[i]..][..categories_sizes[i]]` (a node listed twice: the last).
+fn category_sets(path: &Path, t: usize, tj: &Value) -> Result<HashMap<usize, Vec<u32>>> {
+    let nodes = numbers(tj, "categories_nodes", path, t)?;
+    let segs = numbers(tj, "categories_segments", path, t)?;
+    let sizes = numbers(tj, "categories_sizes", path, t)?;
+    let values = numbers(tj, "categories", path, t)?;
+    if segs.len() != nodes.len() || sizes.len() != nodes.len() {
+        return Err(Error::file(path, format!("tree {t}: category arrays differ in length")));
+    }
+    let mut cats = HashMap::new();
+    for ((&node, &seg), &size) in nodes.iter().zip(&segs).zip(&sizes) {
+        let (lo, hi) = (seg as usize, seg as usize + size as usize);
+        let set = values.get(lo..hi).ok_or_else(|| {
+            Error::file(path, format!("tree {t} node {node}: category segment {lo}..{hi} out of range"))
+        })?;
+        cats.insert(node as usize, bitset(set, node, path, t)?);
+    }
+    Ok(cats)
+}
+
+/// The categories `set` of node `node` as bitset words (bit `c % 32` of word `c / 32`, as
+/// many words as the largest needs); a category outside `0..2^24` is rejected.
+fn bitset(set: &[f64], node: f64, path: &Path, t: usize) -> Result<Vec<u32>> {
+    let mut words: Vec<u32> = Vec::new();
+    for &c in set {
+        if !(0.0..16_777_216.0).contains(&c) {
+            return Err(Error::file(path, format!("tree {t} node {node}: category {c} out of range")));
+        }
+        let c = c as usize;
+        if words.len() <= c / 32 {
+            words.resize(c / 32 + 1, 0);
+        }
+        words[c / 32] |= 1 << (c % 32);
+    }
+    Ok(words)
 }
 
 /// A JSON number as an index (saturating; a fraction maps to `i64::MIN`, out of every range).
