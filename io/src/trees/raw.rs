@@ -183,12 +183,35 @@ impl RawModel {
     }
 }
 
+/// Where a tree's nodes are: messages name the file, the tree and the node (file numbering).
+struct TreeSite<'a> {
+    path: &'a Path,
+    raw: &'a RawModel,
+    t: usize,
+    tree: &'a RawTree,
+}
+
+impl TreeSite<'_> {
+    /// The error `msg` about node `id` of this tree.
+    fn error(&self, id: usize, msg: String) -> Error {
+        Error::file(self.path, format!("tree {} {}: {msg}", self.t, self.raw.label(self.tree, id)))
+    }
+}
+
 impl TreeModel {
     /// Checks and converts what an importer read from `path`.
     pub fn build(path: &Path, raw: &RawModel) -> Result<TreeModel> {
-        let err = |t: usize, tree: &RawTree, id: usize, msg: String| {
-            Error::file(path, format!("tree {t} {}: {msg}", raw.label(tree, id)))
-        };
+        let mut m = TreeModel::header(path, raw)?;
+        for (t, tree) in raw.trees.iter().enumerate() {
+            m.push_tree(&TreeSite { path, raw, t, tree })?;
+        }
+        m.view()?;
+        Ok(m)
+    }
+
+    /// The model without trees, after checking its header: features and outputs, one base
+    /// score per output, base scores and tree scale finite in f32.
+    fn header(path: &Path, raw: &RawModel) -> Result<TreeModel> {
         if raw.features == 0 || raw.groups == 0 {
             return Err(Error::file(path, "model has no features or no outputs"));
         }
@@ -198,7 +221,7 @@ impl TreeModel {
                 format!("base score has {} values for {} outputs", raw.base.len(), raw.groups),
             ));
         }
-        let mut m = TreeModel {
+        let m = TreeModel {
             path: path.to_path_buf(),
             description: raw.description.clone(),
             feature_names: raw.feature_names.clone(),
@@ -225,109 +248,113 @@ impl TreeModel {
         if m.base.iter().any(|b| !b.is_finite()) || !m.tree_scale.is_finite() {
             return Err(Error::file(path, "base score or tree scale is NaN or infinite"));
         }
-        for (t, tree) in raw.trees.iter().enumerate() {
-            if tree.group >= raw.groups {
-                return Err(Error::file(
-                    path,
-                    format!("tree {t}: output group {} of {}", tree.group, raw.groups),
-                ));
-            }
-            if tree.nodes.is_empty() {
-                return Err(Error::file(path, format!("tree {t}: has no nodes")));
-            }
-            let n = tree.nodes.len();
-            let mut seen = vec![false; n];
-            // (file id, depth, global index of the parent whose right child this is)
-            let mut stack: Vec<(usize, usize, Option<usize>)> = vec![(0, 0, None)];
-            let mut depth = 0;
-            while let Some((id, d, patch)) = stack.pop() {
-                let global = m.feature.len();
-                if let Some(p) = patch {
-                    m.right[p] =
-                        u32::try_from(global).map_err(|_| Error::file(path, "more than 2^32 nodes"))?;
-                }
-                if std::mem::replace(&mut seen[id], true) {
-                    return Err(err(t, tree, id, "reached twice (a cycle or a shared child)".into()));
-                }
-                depth = depth.max(d);
-                let node = &tree.nodes[id];
-                if !(node.cover.is_finite() && node.cover >= 0.0) {
-                    return Err(err(t, tree, id, format!("cover {} is negative or not finite", node.cover)));
-                }
-                m.cover.push(node.cover as f32);
-                m.file_node.push(raw.file_number(tree, id));
-                m.file_threshold.push(
-                    node.split.as_ref().filter(|s| s.categories.is_none()).map_or(f64::NAN, |s| s.threshold),
-                );
-                match &node.split {
-                    None => {
-                        let v = node.value as f32;
-                        if !v.is_finite() {
-                            return Err(err(
-                                t,
-                                tree,
-                                id,
-                                format!("leaf value {} is not a finite f32", node.value),
-                            ));
-                        }
-                        m.feature.push(0);
-                        m.value.push(v);
-                        m.right.push(0);
-                        m.flags.push(0);
-                    }
-                    Some(s) => {
-                        if d + 1 > MAX_DEPTH {
-                            return Err(err(t, tree, id, format!("depth exceeds the limit of {MAX_DEPTH}")));
-                        }
-                        if s.feature < 0 || s.feature as u64 >= raw.features as u64 {
-                            return Err(err(
-                                t,
-                                tree,
-                                id,
-                                format!("feature index {} out of range 0..{}", s.feature, raw.features),
-                            ));
-                        }
-                        for (side, c) in [("left", s.left), ("right", s.right)] {
-                            if c < 0 || c as u64 >= n as u64 {
-                                return Err(err(
-                                    t,
-                                    tree,
-                                    id,
-                                    format!("{side} child {c} out of range 0..{n}"),
-                                ));
-                            }
-                        }
-                        let mut fl = s.missing;
-                        if s.default_left {
-                            fl |= flags::DEFAULT_LEFT;
-                        }
-                        let threshold = match &s.categories {
-                            Some(words) => {
-                                fl |= flags::CATEGORICAL;
-                                m.cat_nodes.push(global as u32);
-                                m.cat_words.extend_from_slice(words);
-                                m.cat_bounds.push(m.cat_words.len() as u32);
-                                0.0
-                            }
-                            None => f32_threshold(raw.source, s.threshold).ok_or_else(|| {
-                                err(t, tree, id, format!("threshold {} is NaN or infinite", s.threshold))
-                            })?,
-                        };
-                        m.feature.push(s.feature as u32);
-                        m.value.push(threshold);
-                        m.right.push(0); // patched when the right child is emitted
-                        m.flags.push(fl);
-                        stack.push((s.right as usize, d + 1, Some(global)));
-                        stack.push((s.left as usize, d + 1, None));
-                    }
-                }
-            }
-            m.tree_start.push(m.feature.len() as u32);
-            m.tree_group.push(tree.group as u32);
-            m.tree_depth.push(depth as u8);
-        }
-        m.view()?;
         Ok(m)
+    }
+
+    /// Appends a tree in pre-order (left subtree first, each right child's index patched into
+    /// its parent when it is emitted), walking from the root with an explicit stack; a tree of
+    /// no nodes or of a group out of range, and a node reached twice, are rejected.
+    fn push_tree(&mut self, at: &TreeSite<'_>) -> Result<()> {
+        let (t, tree, groups) = (at.t, at.tree, at.raw.groups);
+        if tree.group >= groups {
+            return Err(Error::file(at.path, format!("tree {t}: output group {} of {groups}", tree.group)));
+        }
+        if tree.nodes.is_empty() {
+            return Err(Error::file(at.path, format!("tree {t}: has no nodes")));
+        }
+        let mut seen = vec![false; tree.nodes.len()];
+        // (file id, depth, global index of the parent whose right child this is)
+        let mut stack: Vec<(usize, usize, Option<usize>)> = vec![(0, 0, None)];
+        let mut depth = 0;
+        while let Some((id, d, patch)) = stack.pop() {
+            let global = self.feature.len();
+            if let Some(p) = patch {
+                self.right[p] =
+                    u32::try_from(global).map_err(|_| Error::file(at.path, "more than 2^32 nodes"))?;
+            }
+            if std::mem::replace(&mut seen[id], true) {
+                return Err(at.error(id, "reached twice (a cycle or a shared child)".into()));
+            }
+            depth = depth.max(d);
+            let node = &tree.nodes[id];
+            self.push_node(at, id, node)?;
+            match &node.split {
+                None => self.push_leaf(at, id, node)?,
+                Some(s) => {
+                    self.push_split(at, id, d, s)?;
+                    stack.push((s.right as usize, d + 1, Some(global)));
+                    stack.push((s.left as usize, d + 1, None));
+                }
+            }
+        }
+        self.tree_start.push(self.feature.len() as u32);
+        self.tree_group.push(tree.group as u32);
+        self.tree_depth.push(depth as u8);
+        Ok(())
+    }
+
+    /// Appends what every node has: its cover (finite, not negative), its file number, and its
+    /// file threshold (NaN at leaves and categorical splits).
+    fn push_node(&mut self, at: &TreeSite<'_>, id: usize, node: &RawNode) -> Result<()> {
+        if !(node.cover.is_finite() && node.cover >= 0.0) {
+            return Err(at.error(id, format!("cover {} is negative or not finite", node.cover)));
+        }
+        self.cover.push(node.cover as f32);
+        self.file_node.push(at.raw.file_number(at.tree, id));
+        self.file_threshold
+            .push(node.split.as_ref().filter(|s| s.categories.is_none()).map_or(f64::NAN, |s| s.threshold));
+        Ok(())
+    }
+
+    /// Appends a leaf: its value, which must be finite in f32.
+    fn push_leaf(&mut self, at: &TreeSite<'_>, id: usize, node: &RawNode) -> Result<()> {
+        let v = node.value as f32;
+        if !v.is_finite() {
+            return Err(at.error(id, format!("leaf value {} is not a finite f32", node.value)));
+        }
+        self.feature.push(0);
+        self.value.push(v);
+        self.right.push(0);
+        self.flags.push(0);
+        Ok(())
+    }
+
+    /// Appends split `s` at depth `d` (its right child left to be patched): the depth within
+    /// [`MAX_DEPTH`], the feature in range, both children in the tree, and a finite threshold
+    /// (as the split rule rounds it to f32) or a category set.
+    fn push_split(&mut self, at: &TreeSite<'_>, id: usize, d: usize, s: &RawSplit) -> Result<()> {
+        let (n, features) = (at.tree.nodes.len(), at.raw.features);
+        if d + 1 > MAX_DEPTH {
+            return Err(at.error(id, format!("depth exceeds the limit of {MAX_DEPTH}")));
+        }
+        if s.feature < 0 || s.feature as u64 >= features as u64 {
+            return Err(at.error(id, format!("feature index {} out of range 0..{features}", s.feature)));
+        }
+        for (side, c) in [("left", s.left), ("right", s.right)] {
+            if c < 0 || c as u64 >= n as u64 {
+                return Err(at.error(id, format!("{side} child {c} out of range 0..{n}")));
+            }
+        }
+        let mut fl = s.missing;
+        if s.default_left {
+            fl |= flags::DEFAULT_LEFT;
+        }
+        let threshold = match &s.categories {
+            Some(words) => {
+                fl |= flags::CATEGORICAL;
+                self.cat_nodes.push(self.feature.len() as u32);
+                self.cat_words.extend_from_slice(words);
+                self.cat_bounds.push(self.cat_words.len() as u32);
+                0.0
+            }
+            None => f32_threshold(at.raw.source, s.threshold)
+                .ok_or_else(|| at.error(id, format!("threshold {} is NaN or infinite", s.threshold)))?,
+        };
+        self.feature.push(s.feature as u32);
+        self.value.push(threshold);
+        self.right.push(0); // patched when the right child is emitted
+        self.flags.push(fl);
+        Ok(())
     }
 
     /// The core view over the arrays (validated again, as on the device).
