@@ -17,7 +17,7 @@ use super::{DenseParams, MlpModel};
 use crate::error::{Error, Result};
 use embex_core::mlp::Activation;
 use safetensors::{Dtype, SafeTensors};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 /// Reads a network from `path`; `activation` overrides the file's hidden activation.
@@ -28,95 +28,137 @@ pub fn load_mlp(path: &Path, activation: Option<Activation>) -> Result<MlpModel>
 
 /// Parses safetensors bytes (see the module doc); `path` is used in messages.
 pub fn parse_mlp(path: &Path, bytes: &[u8], activation: Option<Activation>) -> Result<MlpModel> {
+    let (tensors, metadata) = open(path, bytes)?;
+    let names = sorted_names(&tensors);
+    if names.is_empty() {
+        return Err(Error::file(path, "contains no tensors"));
+    }
+    let activation = activation.or(metadata_activation(path, &metadata)?);
+    let layout = Layout::of(path, &names, activation)?;
+    if layout.prefixes.is_empty() {
+        return Err(Error::file(path, "no layers found"));
+    }
+    let last = layout.prefixes.len() - 1;
+    let layers = layout
+        .prefixes
+        .iter()
+        .enumerate()
+        .map(|(i, prefix)| {
+            read_layer(path, &tensors, prefix, if i == last { Activation::Identity } else { layout.hidden })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    MlpModel::new(path, layout.name, layers)
+}
+
+/// The tensors and the header's metadata (empty if none); a file the safetensors crate
+/// rejects is described in plain words.
+fn open<'b>(path: &Path, bytes: &'b [u8]) -> Result<(SafeTensors<'b>, HashMap<String, String>)> {
     let (_, meta) = SafeTensors::read_metadata(bytes)
         .map_err(|e| Error::file(path, format!("not a valid safetensors file: {}", describe(&e))))?;
     let tensors = SafeTensors::deserialize(bytes)
         .map_err(|e| Error::file(path, format!("not a valid safetensors file: {}", describe(&e))))?;
-    let metadata = meta.metadata().clone().unwrap_or_default();
-    let names: Vec<String> = {
-        let mut n: Vec<String> = tensors.names().into_iter().map(str::to_string).collect();
-        n.sort();
-        n
-    };
-    if names.is_empty() {
-        return Err(Error::file(path, "contains no tensors"));
-    }
-    let meta_activation = match metadata.get("activation") {
-        Some(name) => Some(Activation::from_name(name).ok_or_else(|| {
+    Ok((tensors, meta.metadata().clone().unwrap_or_default()))
+}
+
+/// The tensor names, sorted.
+fn sorted_names(tensors: &SafeTensors<'_>) -> Vec<String> {
+    let mut names: Vec<String> = tensors.names().into_iter().map(str::to_string).collect();
+    names.sort();
+    names
+}
+
+/// The metadata key `activation`, if present; a name that is not an activation is rejected.
+fn metadata_activation(path: &Path, metadata: &HashMap<String, String>) -> Result<Option<Activation>> {
+    match metadata.get("activation") {
+        Some(name) => Ok(Some(Activation::from_name(name).ok_or_else(|| {
             Error::file(
                 path,
                 format!("metadata activation '{name}' is not one of identity, relu, tanh, sigmoid"),
             )
-        })?),
-        None => None,
-    };
-
-    let (layout, prefixes, hidden) = if names.iter().any(|n| n.starts_with("mlp_extractor.policy_net.")) {
-        check_known(
-            path,
-            &names,
-            &[
-                "mlp_extractor.",
-                "action_net.",
-                "value_net.",
-                "log_std",
-                "features_extractor.",
-                "pi_features_extractor.",
-                "vf_features_extractor.",
-            ],
-        )?;
-        let mut prefixes = indexed_prefixes(path, &names, "mlp_extractor.policy_net.")?;
-        prefixes.push("action_net".to_string());
-        ("stable-baselines3 PPO", prefixes, activation.or(meta_activation).unwrap_or(Activation::Tanh))
-    } else if names.iter().any(|n| n.starts_with("q_net.q_net.")) {
-        check_known(
-            path,
-            &names,
-            &[
-                "q_net.q_net.",
-                "q_net_target.",
-                "q_net.features_extractor.",
-                "q_net_target.features_extractor.",
-            ],
-        )?;
-        let prefixes = indexed_prefixes(path, &names, "q_net.q_net.")?;
-        ("stable-baselines3 DQN", prefixes, activation.or(meta_activation).unwrap_or(Activation::Relu))
-    } else {
-        let prefixes = indexed_prefixes(path, &names, "")?;
-        let hidden = activation.or(meta_activation).ok_or_else(|| {
-            Error::file(path, "no hidden activation: pass --activation or set the metadata key 'activation'")
-        })?;
-        ("nn.Sequential", prefixes, hidden)
-    };
-    if prefixes.is_empty() {
-        return Err(Error::file(path, "no layers found"));
+        })?)),
+        None => Ok(None),
     }
-
-    let mut layers = Vec::with_capacity(prefixes.len());
-    let last = prefixes.len() - 1;
-    for (i, prefix) in prefixes.iter().enumerate() {
-        let wname = format!("{prefix}.weight");
-        let bname = format!("{prefix}.bias");
-        let (wshape, weights) = read_f32(path, &tensors, &wname)?;
-        let (bshape, bias) = read_f32(path, &tensors, &bname)?;
-        let [outputs, inputs] = wshape[..] else {
-            return Err(Error::file(
-                path,
-                format!("tensor {wname} has shape {wshape:?}, expected [outputs, inputs]"),
-            ));
-        };
-        if bshape != [outputs] {
-            return Err(Error::file(
-                path,
-                format!("tensor {bname} has shape {bshape:?}, expected [{outputs}]"),
-            ));
-        }
-        let act = if i == last { Activation::Identity } else { hidden };
-        layers.push(DenseParams { name: wname, inputs, outputs, weights, bias, activation: act });
-    }
-    MlpModel::new(path, layout, layers)
 }
 
+/// Which network the tensor names describe.
+struct Layout {
+    /// The layout's name for messages.
+    name: &'static str,
+    /// The layers' tensor name prefixes (`<prefix>.weight`, `<prefix>.bias`), input first.
+    prefixes: Vec<String>,
+    /// The hidden layers' activation.
+    hidden: Activation,
+}
+
+impl Layout {
+    /// Recognises the layout (PPO, DQN, else `nn.Sequential`) and its layers; `activation` (the
+    /// caller's or the metadata's) overrides the layout's default, which `nn.Sequential` lacks.
+    fn of(path: &Path, names: &[String], activation: Option<Activation>) -> Result<Layout> {
+        if names.iter().any(|n| n.starts_with("mlp_extractor.policy_net.")) {
+            check_known(
+                path,
+                names,
+                &[
+                    "mlp_extractor.",
+                    "action_net.",
+                    "value_net.",
+                    "log_std",
+                    "features_extractor.",
+                    "pi_features_extractor.",
+                    "vf_features_extractor.",
+                ],
+            )?;
+            let mut prefixes = indexed_prefixes(path, names, "mlp_extractor.policy_net.")?;
+            prefixes.push("action_net".to_string());
+            let hidden = activation.unwrap_or(Activation::Tanh);
+            Ok(Layout { name: "stable-baselines3 PPO", prefixes, hidden })
+        } else if names.iter().any(|n| n.starts_with("q_net.q_net.")) {
+            check_known(
+                path,
+                names,
+                &[
+                    "q_net.q_net.",
+                    "q_net_target.",
+                    "q_net.features_extractor.",
+                    "q_net_target.features_extractor.",
+                ],
+            )?;
+            let prefixes = indexed_prefixes(path, names, "q_net.q_net.")?;
+            let hidden = activation.unwrap_or(Activation::Relu);
+            Ok(Layout { name: "stable-baselines3 DQN", prefixes, hidden })
+        } else {
+            let prefixes = indexed_prefixes(path, names, "")?;
+            let hidden = activation.ok_or_else(|| {
+                Error::file(
+                    path,
+                    "no hidden activation: pass --activation or set the metadata key 'activation'",
+                )
+            })?;
+            Ok(Layout { name: "nn.Sequential", prefixes, hidden })
+        }
+    }
+}
+
+/// The layer `<prefix>.weight` (`[outputs, inputs]`) and `<prefix>.bias` (`[outputs]`) with
+/// activation `act`; a missing tensor or a shape that does not fit is rejected.
+fn read_layer(path: &Path, tensors: &SafeTensors<'_>, prefix: &str, act: Activation) -> Result<DenseParams> {
+    let wname = format!("{prefix}.weight");
+    let bname = format!("{prefix}.bias");
+    let (wshape, weights) = read_f32(path, tensors, &wname)?;
+    let (bshape, bias) = read_f32(path, tensors, &bname)?;
+    let [outputs, inputs] = wshape[..] else {
+        return Err(Error::file(
+            path,
+            format!("tensor {wname} has shape {wshape:?}, expected [outputs, inputs]"),
+        ));
+    };
+    if bshape != [outputs] {
+        return Err(Error::file(path, format!("tensor {bname} has shape {bshape:?}, expected [{outputs}]")));
+    }
+    Ok(DenseParams { name: wname, inputs, outputs, weights, bias, activation: act })
+}
+
+/// A safetensors error in plain words.
 fn describe(e: &safetensors::SafeTensorError) -> String {
     use safetensors::SafeTensorError as E;
     match e {
