@@ -13,7 +13,9 @@
 use crate::demo::{BASELINES, Demo, Explained};
 use embex_io::error::{Error, Result};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
@@ -97,6 +99,10 @@ pub struct Names<'a> {
 }
 
 type DrawResult = std::result::Result<(), String>;
+/// The pixel area a figure, or a panel of it, is drawn on.
+type Area<DB> = DrawingArea<DB, Shift>;
+/// A chart with an f64 axis each way.
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 fn err<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
@@ -105,7 +111,7 @@ fn err<E: std::fmt::Display>(e: E) -> String {
 /// A figure that can be drawn on any backend.
 trait Figure {
     fn size(&self) -> (u32, u32);
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult;
+    fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult;
 }
 
 /// Saves `fig` as `<dir>/<stem>.svg` and `<dir>/<stem>.png`; returns the two paths.
@@ -158,17 +164,19 @@ fn value_colour(t: f64) -> RGBColor {
     RGBColor(mix(0, 255), mix(138, 0), mix(255, 82))
 }
 
+/// A text style of `size` anchored at `h`, `v` of its position.
+fn anchored(size: u32, h: HPos, v: VPos) -> TextStyle<'static> {
+    font(size).pos(Pos::new(h, v))
+}
+
 /// Draws feature names right-aligned left of the plot, one per row `0..n` (row 0 at the top).
-fn row_labels<DB: DrawingBackend, X: plotters::coord::ranged1d::Ranged<ValueType = f64>>(
-    root: &DrawingArea<DB, Shift>,
-    chart: &ChartContext<'_, DB, Cartesian2d<X, plotters::coord::types::RangedCoordf64>>,
+fn row_labels<DB: DrawingBackend>(
+    root: &Area<DB>,
+    chart: &Chart<'_, DB>,
     x_left: f64,
     labels: &[String],
 ) -> DrawResult {
-    let style = font(15).pos(plotters::style::text_anchor::Pos::new(
-        plotters::style::text_anchor::HPos::Right,
-        plotters::style::text_anchor::VPos::Center,
-    ));
+    let style = anchored(15, HPos::Right, VPos::Center);
     for (i, name) in labels.iter().enumerate() {
         let (px, py) = chart.backend_coord(&(x_left, i as f64));
         root.draw(&Text::new(name.clone(), (px - 8, py), style.clone())).map_err(err)?;
@@ -204,14 +212,10 @@ impl Summary<'_> {
         imp.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         imp
     }
-}
 
-impl Figure for Summary<'_> {
-    fn size(&self) -> (u32, u32) {
-        (1400, 160 + 70 * self.names.features.len() as u32)
-    }
-
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+    /// Clears the canvas, draws the title; returns the areas of the bars, the beeswarm and the
+    /// colour bar, left to right.
+    fn layout<DB: DrawingBackend>(&self, root: &Area<DB>) -> std::result::Result<[Area<DB>; 3], String> {
         root.fill(&WHITE).map_err(err)?;
         let title = format!(
             "{}: {} attributions over one episode ({} steps)",
@@ -220,14 +224,22 @@ impl Figure for Summary<'_> {
             self.phi.len()
         );
         let root_t = root.titled(&title, font(24)).map_err(err)?;
-        let (left, right) = root_t.split_horizontally(560);
-        let order = self.order();
-        let labels: Vec<String> = order.iter().map(|(i, _)| self.names.features[*i].to_string()).collect();
-        let n = order.len() as f64;
+        let (bars, rest) = root_t.split_horizontally(560);
+        let (swarm, legend) = rest.split_horizontally(760);
+        Ok([bars, swarm, legend])
+    }
 
-        // Bars: mean |phi|, largest on top.
+    /// Left panel: mean |phi| per feature in `order` as bars, largest on top, each with its value.
+    fn bars<DB: DrawingBackend>(
+        &self,
+        root: &Area<DB>,
+        area: &Area<DB>,
+        order: &[(usize, f64)],
+        labels: &[String],
+    ) -> DrawResult {
+        let n = order.len() as f64;
         let max = order.iter().map(|o| o.1).fold(0.0, f64::max).max(1e-9);
-        let mut chart = ChartBuilder::on(&left)
+        let mut chart = ChartBuilder::on(area)
             .margin(20)
             .margin_left(210)
             .x_label_area_size(55)
@@ -255,14 +267,28 @@ impl Figure for Summary<'_> {
                 Text::new(format!("{v:.3}"), (*v + max * 0.01, row as f64 - 0.1), font(13))
             }))
             .map_err(err)?;
-        row_labels(root, &chart, 0.0, &labels)?;
+        row_labels(root, &chart, 0.0, labels)
+    }
 
-        // Beeswarm.
-        let all: Vec<f64> = self.phi.iter().flatten().copied().collect();
-        let lo = all.iter().copied().fold(f64::INFINITY, f64::min).min(0.0);
-        let hi = all.iter().copied().fold(f64::NEG_INFINITY, f64::max).max(0.0);
-        let (right_plot, legend) = right.split_horizontally(760);
-        let mut chart = ChartBuilder::on(&right_plot)
+    /// The smallest and the largest phi of any step and feature, widened to take in 0.
+    fn phi_range(&self) -> (f64, f64) {
+        let all = self.phi.iter().flatten().copied();
+        let lo = all.clone().fold(f64::INFINITY, f64::min).min(0.0);
+        let hi = all.fold(f64::NEG_INFINITY, f64::max).max(0.0);
+        (lo, hi)
+    }
+
+    /// Right panel: one beeswarm row per feature in `order`, a dot per step at its phi.
+    fn beeswarm<DB: DrawingBackend>(
+        &self,
+        root: &Area<DB>,
+        area: &Area<DB>,
+        order: &[(usize, f64)],
+        labels: &[String],
+    ) -> DrawResult {
+        let n = order.len() as f64;
+        let (lo, hi) = self.phi_range();
+        let mut chart = ChartBuilder::on(area)
             .margin(20)
             .margin_left(210)
             .x_label_area_size(55)
@@ -287,38 +313,68 @@ impl Figure for Summary<'_> {
             .map_err(err)?;
         let span = (hi - lo).max(1e-9);
         for (row, (i, _)) in order.iter().enumerate() {
-            let vals: Vec<f64> = self.values.iter().map(|v| v[*i]).collect();
-            let (vmin, vmax) =
-                vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
-            let offsets = swarm(&self.phi.iter().map(|p| p[*i]).collect::<Vec<_>>(), lo, span);
-            chart
-                .draw_series(self.phi.iter().zip(&vals).zip(offsets).map(|((p, v), dy)| {
-                    let t = if vmax > vmin { (v - vmin) / (vmax - vmin) } else { 0.5 };
-                    Circle::new((p[*i], row as f64 + dy), 3, value_colour(t).mix(0.85).filled())
-                }))
-                .map_err(err)?;
+            self.swarm_row(&mut chart, row, *i, lo, span)?;
         }
-        row_labels(root, &chart, padded(lo, hi).start, &labels)?;
+        row_labels(root, &chart, padded(lo, hi).start, labels)
+    }
 
-        // Colour bar.
-        let (w, h) = legend.dim_in_pixel();
-        let (x0, top, bottom) = (20i32, 80i32, h as i32 - 90);
-        for k in 0..=100 {
-            let y = bottom - (bottom - top) * k / 100;
-            legend
-                .draw(&Rectangle::new(
-                    [(x0, y - 2), (x0 + 18, y + 2)],
-                    value_colour(f64::from(k) / 100.0).filled(),
-                ))
-                .map_err(err)?;
-        }
-        let _ = w;
-        legend.draw(&Text::new("high", (x0 + 24, top - 6), font(14))).map_err(err)?;
-        legend.draw(&Text::new("low", (x0 + 24, bottom - 6), font(14))).map_err(err)?;
-        legend.draw(&Text::new("feature", (x0 - 6, top - 46), font(14))).map_err(err)?;
-        legend.draw(&Text::new("value", (x0 - 6, top - 28), font(14))).map_err(err)?;
+    /// Row `row` of the beeswarm: feature `i`'s phi at every step, coloured by its value from the
+    /// feature's lowest (blue) to its highest (red).
+    fn swarm_row<DB: DrawingBackend>(
+        &self,
+        chart: &mut Chart<'_, DB>,
+        row: usize,
+        i: usize,
+        lo: f64,
+        span: f64,
+    ) -> DrawResult {
+        let vals: Vec<f64> = self.values.iter().map(|v| v[i]).collect();
+        let (vmin, vmax) =
+            vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        let offsets = swarm(&self.phi.iter().map(|p| p[i]).collect::<Vec<_>>(), lo, span);
+        chart
+            .draw_series(self.phi.iter().zip(&vals).zip(offsets).map(|((p, v), dy)| {
+                let t = if vmax > vmin { (v - vmin) / (vmax - vmin) } else { 0.5 };
+                Circle::new((p[i], row as f64 + dy), 3, value_colour(t).mix(0.85).filled())
+            }))
+            .map_err(err)?;
         Ok(())
     }
+}
+
+impl Figure for Summary<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1400, 160 + 70 * self.names.features.len() as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult {
+        let [bars, swarm, legend] = self.layout(root)?;
+        let order = self.order();
+        let labels: Vec<String> = order.iter().map(|(i, _)| self.names.features[*i].to_string()).collect();
+        self.bars(root, &bars, &order, &labels)?;
+        self.beeswarm(root, &swarm, &order, &labels)?;
+        colour_bar(&legend)
+    }
+}
+
+/// The colour bar of the summary plot in `legend`: feature value from low (bottom) to high (top).
+fn colour_bar<DB: DrawingBackend>(legend: &Area<DB>) -> DrawResult {
+    let (_, h) = legend.dim_in_pixel();
+    let (x0, top, bottom) = (20i32, 80i32, h as i32 - 90);
+    for k in 0..=100 {
+        let y = bottom - (bottom - top) * k / 100;
+        legend
+            .draw(&Rectangle::new(
+                [(x0, y - 2), (x0 + 18, y + 2)],
+                value_colour(f64::from(k) / 100.0).filled(),
+            ))
+            .map_err(err)?;
+    }
+    legend.draw(&Text::new("high", (x0 + 24, top - 6), font(14))).map_err(err)?;
+    legend.draw(&Text::new("low", (x0 + 24, bottom - 6), font(14))).map_err(err)?;
+    legend.draw(&Text::new("feature", (x0 - 6, top - 46), font(14))).map_err(err)?;
+    legend.draw(&Text::new("value", (x0 - 6, top - 28), font(14))).map_err(err)?;
+    Ok(())
 }
 
 /// Vertical offsets for a beeswarm row: points in the same x bin are spread alternately up and
@@ -361,19 +417,20 @@ pub struct Force<'a> {
     pub value: f64,
 }
 
+/// A waterfall row: feature index, where its bar starts and where it ends.
+type Bar = (usize, f64, f64);
+
 impl Force<'_> {
     /// Saves the plot as `<dir>/<stem>.svg` and `<dir>/<stem>.png`; returns the two paths.
     pub fn save(&self, dir: &Path, stem: &str) -> Result<Vec<std::path::PathBuf>> {
         save(self, dir, stem)
     }
-}
 
-impl Figure for Force<'_> {
-    fn size(&self) -> (u32, u32) {
-        (1200, 260 + 70 * self.phi.len() as u32)
-    }
-
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+    /// Clears the canvas, draws the title; returns the plot area and the footnote strip below it.
+    fn layout<DB: DrawingBackend>(
+        &self,
+        root: &Area<DB>,
+    ) -> std::result::Result<(Area<DB>, Area<DB>), String> {
         root.fill(&WHITE).map_err(err)?;
         let action = self.names.actions.get(self.action).copied().unwrap_or("?");
         let title = format!(
@@ -381,33 +438,47 @@ impl Figure for Force<'_> {
             self.names.env, self.step, self.method
         );
         let root_t = root.titled(&title, font(24)).map_err(err)?;
-        let (plot, foot) = root_t.split_vertically(root_t.dim_in_pixel().1 - 50);
+        Ok(root_t.split_vertically(root_t.dim_in_pixel().1 - 50))
+    }
+
+    /// The rows, largest |phi| first: each bar starts where the one above it ended, the first at
+    /// the base value, so the last ends at the output.
+    fn waterfall(&self) -> Vec<Bar> {
         let mut order: Vec<usize> = (0..self.phi.len()).collect();
         order.sort_by(|a, b| self.phi[*b].abs().total_cmp(&self.phi[*a].abs()).then(a.cmp(b)));
-        // Rows: each feature in order, starting at the base value.
         let mut cum = self.base;
         let mut bars = Vec::new();
         for &i in &order {
             bars.push((i, cum, cum + self.phi[i]));
             cum += self.phi[i];
         }
-        let lo =
-            bars.iter().flat_map(|b| [b.1, b.2]).chain([self.base, self.value]).fold(f64::INFINITY, f64::min);
-        let hi = bars
-            .iter()
-            .flat_map(|b| [b.1, b.2])
-            .chain([self.base, self.value])
-            .fold(f64::NEG_INFINITY, f64::max);
-        let n = bars.len() as f64;
+        bars
+    }
+
+    /// The x range: every bar end, the base and the output, padded, with room on the right for
+    /// the bars' "+0.123" labels.
+    fn x_range(&self, bars: &[Bar]) -> std::ops::Range<f64> {
+        let ends = || bars.iter().flat_map(|b| [b.1, b.2]).chain([self.base, self.value]);
+        let lo = ends().fold(f64::INFINITY, f64::min);
+        let hi = ends().fold(f64::NEG_INFINITY, f64::max);
         let x = padded(lo, hi);
-        // Room right of the bars for their "+0.123" labels.
-        let x = x.start..x.end + 0.08 * (x.end - x.start);
-        let mut chart = ChartBuilder::on(&plot)
+        x.start..x.end + 0.08 * (x.end - x.start)
+    }
+
+    /// The chart over `x` with `rows` rows, its grid and its x axis.
+    fn axes<'p, DB: DrawingBackend>(
+        &self,
+        plot: &'p Area<DB>,
+        x: std::ops::Range<f64>,
+        rows: usize,
+    ) -> std::result::Result<Chart<'p, DB>, String> {
+        let n = rows as f64;
+        let mut chart = ChartBuilder::on(plot)
             .margin(20)
             .margin_left(300)
             .margin_top(40)
             .x_label_area_size(55)
-            .build_cartesian_2d(x.clone(), (n - 0.5)..-0.5)
+            .build_cartesian_2d(x, (n - 0.5)..-0.5)
             .map_err(err)?;
         chart
             .configure_mesh()
@@ -419,6 +490,17 @@ impl Figure for Force<'_> {
             .axis_desc_style(font(15))
             .draw()
             .map_err(err)?;
+        Ok(chart)
+    }
+
+    /// The base value and the output as vertical lines over `rows` rows, labelled above the plot.
+    fn reference_lines<DB: DrawingBackend>(
+        &self,
+        root: &Area<DB>,
+        chart: &mut Chart<'_, DB>,
+        rows: usize,
+    ) -> DrawResult {
+        let n = rows as f64;
         for (value, label, colour) in [
             (self.base, format!("base value {:.3}", self.base), GREY),
             (self.value, format!("output {:.3}", self.value), BLACK),
@@ -430,13 +512,20 @@ impl Figure for Force<'_> {
                 )))
                 .map_err(err)?;
             let (px, py) = chart.backend_coord(&(value, -0.5));
-            let style = font(15).pos(plotters::style::text_anchor::Pos::new(
-                plotters::style::text_anchor::HPos::Center,
-                plotters::style::text_anchor::VPos::Bottom,
-            ));
+            let style = anchored(15, HPos::Center, VPos::Bottom);
             let dy = if label.starts_with("base") { 22 } else { 4 };
             root.draw(&Text::new(label, (px, py - dy), style)).map_err(err)?;
         }
+        Ok(())
+    }
+
+    /// Each row's bar, red where phi raises the value and blue where it lowers it, with its phi.
+    fn bars<DB: DrawingBackend>(
+        &self,
+        root: &Area<DB>,
+        chart: &mut Chart<'_, DB>,
+        bars: &[Bar],
+    ) -> DrawResult {
         for (row, &(i, from, to)) in bars.iter().enumerate() {
             let y = row as f64;
             let colour = if to >= from { RED } else { BLUE };
@@ -450,17 +539,38 @@ impl Figure for Force<'_> {
             root.draw(&Text::new(format!("{:+.3}", self.phi[i]), (px + 6, py - 8), font(14).color(&colour)))
                 .map_err(err)?;
         }
-        let labels: Vec<String> = bars
-            .iter()
-            .map(|(i, _, _)| format!("{} = {:.3}", self.names.features[*i], self.state[*i]))
-            .collect();
-        row_labels(root, &chart, x.start, &labels)?;
+        Ok(())
+    }
+
+    /// The line below the plot that says which colour pushes which way.
+    fn footnote<DB: DrawingBackend>(&self, foot: &Area<DB>) -> DrawResult {
         let legend = match self.names.actions {
             [a, b] => format!("red: pushes towards {b}; blue: pushes towards {a}"),
             _ => "red: raises the chosen action's output; blue: lowers it".to_string(),
         };
         foot.draw(&Text::new(legend, (300, 10), font(16))).map_err(err)?;
         Ok(())
+    }
+}
+
+impl Figure for Force<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1200, 260 + 70 * self.phi.len() as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult {
+        let (plot, foot) = self.layout(root)?;
+        let bars = self.waterfall();
+        let x = self.x_range(&bars);
+        let mut chart = self.axes(&plot, x.clone(), bars.len())?;
+        self.reference_lines(root, &mut chart, bars.len())?;
+        self.bars(root, &mut chart, &bars)?;
+        let labels: Vec<String> = bars
+            .iter()
+            .map(|(i, _, _)| format!("{} = {:.3}", self.names.features[*i], self.state[*i]))
+            .collect();
+        row_labels(root, &chart, x.start, &labels)?;
+        self.footnote(&foot)
     }
 }
 
@@ -480,39 +590,58 @@ pub struct Trajectory<'a> {
     pub actions: Vec<usize>,
 }
 
-impl Figure for Trajectory<'_> {
-    fn size(&self) -> (u32, u32) {
-        (1200, 760)
-    }
-
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+impl Trajectory<'_> {
+    /// Clears the canvas, draws the title; returns the attribution panel and the value panel.
+    fn layout<DB: DrawingBackend>(
+        &self,
+        root: &Area<DB>,
+    ) -> std::result::Result<(Area<DB>, Area<DB>), String> {
         root.fill(&WHITE).map_err(err)?;
         let name = self.names.features[self.feature];
         let title = format!("{}: {name} over the explained episode", self.names.env);
         let root_t = root.titled(&title, font(24)).map_err(err)?;
-        let (top, bottom) = root_t.split_vertically(400);
+        Ok(root_t.split_vertically(400))
+    }
+
+    /// A panel over every step (x) and `y`, with its caption, grid and axes.
+    fn panel<'p, DB: DrawingBackend>(
+        &self,
+        area: &'p Area<DB>,
+        caption: String,
+        y: std::ops::Range<f64>,
+        y_desc: &str,
+    ) -> std::result::Result<Chart<'p, DB>, String> {
         let steps = self.values.len().max(1) as f64;
-        let all: Vec<f64> = self.phi.iter().flat_map(|p| p.1.iter().map(|v| v.1)).collect();
-        let lo = all.iter().copied().fold(0.0, f64::min);
-        let hi = all.iter().copied().fold(0.0, f64::max);
-        let mut chart = ChartBuilder::on(&top)
+        let mut chart = ChartBuilder::on(area)
             .margin(15)
             .margin_right(30)
             .x_label_area_size(45)
             .y_label_area_size(80)
-            .caption(format!("attribution of {name} to {}", self.quantity), font(17))
-            .build_cartesian_2d(0.0..steps, padded(lo, hi))
+            .caption(caption, font(17))
+            .build_cartesian_2d(0.0..steps, y)
             .map_err(err)?;
         chart
             .configure_mesh()
             .light_line_style(RGBColor(245, 245, 245))
             .x_desc("step")
             .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc("phi")
+            .y_desc(y_desc)
             .label_style(font(13))
             .axis_desc_style(font(15))
             .draw()
             .map_err(err)?;
+        Ok(chart)
+    }
+
+    /// Top panel: the feature's phi per step, one line per method (the first thick and red).
+    fn attribution_panel<DB: DrawingBackend>(&self, area: &Area<DB>) -> DrawResult {
+        let name = self.names.features[self.feature];
+        let steps = self.values.len().max(1) as f64;
+        let all = self.phi.iter().flat_map(|p| p.1.iter().map(|v| v.1));
+        let lo = all.clone().fold(0.0, f64::min);
+        let hi = all.fold(0.0, f64::max);
+        let caption = format!("attribution of {name} to {}", self.quantity);
+        let mut chart = self.panel(area, caption, padded(lo, hi), "phi")?;
         chart
             .draw_series(std::iter::once(PathElement::new(
                 vec![(0.0, 0.0), (steps, 0.0)],
@@ -520,58 +649,51 @@ impl Figure for Trajectory<'_> {
             )))
             .map_err(err)?;
         for (k, (method, phi)) in self.phi.iter().enumerate() {
-            let colour = if k == 0 { RED } else { BLACK };
-            let width = if k == 0 { 3 } else { 1 };
-            let sparse = phi.len() < self.values.len();
-            let label = if sparse {
-                format!("{method} ({} of {} steps)", phi.len(), self.values.len())
-            } else {
-                method.to_string()
-            };
-            chart
-                .draw_series(LineSeries::new(
-                    phi.iter().map(|(s, v)| (*s as f64, *v)),
-                    colour.stroke_width(width),
-                ))
-                .map_err(err)?
-                .label(label)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(width))
-                });
-            if sparse {
-                chart
-                    .draw_series(phi.iter().map(|(s, v)| Circle::new((*s as f64, *v), 3, colour.filled())))
-                    .map_err(err)?;
-            }
+            self.method_series(&mut chart, k, method, phi)?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(GREY)
-            .label_font(font(14))
-            .draw()
-            .map_err(err)?;
+        series_legend(&mut chart)
+    }
 
+    /// The `k`-th method's phi as a line; a method that explained only some steps gets a dot
+    /// on each, and its legend says how many.
+    fn method_series<DB: DrawingBackend>(
+        &self,
+        chart: &mut Chart<'_, DB>,
+        k: usize,
+        method: &str,
+        phi: &[(usize, f64)],
+    ) -> DrawResult {
+        let colour = if k == 0 { RED } else { BLACK };
+        let width = if k == 0 { 3 } else { 1 };
+        let sparse = phi.len() < self.values.len();
+        let label = if sparse {
+            format!("{method} ({} of {} steps)", phi.len(), self.values.len())
+        } else {
+            method.to_string()
+        };
+        chart
+            .draw_series(LineSeries::new(
+                phi.iter().map(|(s, v)| (*s as f64, *v)),
+                colour.stroke_width(width),
+            ))
+            .map_err(err)?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(width)));
+        if sparse {
+            chart
+                .draw_series(phi.iter().map(|(s, v)| Circle::new((*s as f64, *v), 3, colour.filled())))
+                .map_err(err)?;
+        }
+        Ok(())
+    }
+
+    /// Bottom panel: the feature's value per step, with a dot per step coloured by the action.
+    fn value_panel<DB: DrawingBackend>(&self, area: &Area<DB>) -> DrawResult {
+        let name = self.names.features[self.feature];
         let lo = self.values.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = self.values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let mut chart = ChartBuilder::on(&bottom)
-            .margin(15)
-            .margin_right(30)
-            .x_label_area_size(45)
-            .y_label_area_size(80)
-            .caption(format!("value of {name} (dots: action taken)"), font(17))
-            .build_cartesian_2d(0.0..steps, padded(lo, hi))
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .light_line_style(RGBColor(245, 245, 245))
-            .x_desc("step")
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc(name)
-            .label_style(font(13))
-            .axis_desc_style(font(15))
-            .draw()
-            .map_err(err)?;
+        let caption = format!("value of {name} (dots: action taken)");
+        let mut chart = self.panel(area, caption, padded(lo, hi), name)?;
         chart
             .draw_series(LineSeries::new(
                 self.values.iter().enumerate().map(|(s, v)| (s as f64, *v)),
@@ -593,16 +715,30 @@ impl Figure for Trajectory<'_> {
                 .label(*action)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
         }
-        if !self.names.actions.is_empty() {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.9))
-                .border_style(GREY)
-                .label_font(font(14))
-                .draw()
-                .map_err(err)?;
-        }
-        Ok(())
+        if self.names.actions.is_empty() { Ok(()) } else { series_legend(&mut chart) }
+    }
+}
+
+/// The boxed legend of the series drawn on `chart`.
+fn series_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(GREY)
+        .label_font(font(14))
+        .draw()
+        .map_err(err)
+}
+
+impl Figure for Trajectory<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1200, 760)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult {
+        let (top, bottom) = self.layout(root)?;
+        self.attribution_panel(&top)?;
+        self.value_panel(&bottom)
     }
 }
 
@@ -626,12 +762,19 @@ pub struct Baselines<'a> {
     pub demo: &'a Demo,
 }
 
-impl Figure for Baselines<'_> {
-    fn size(&self) -> (u32, u32) {
-        (1500, 620)
-    }
+/// The colour of each reference, in the order of [`BASELINES`].
+const REFERENCE_COLOURS: [RGBColor; 4] =
+    [RGBColor(90, 90, 90), RGBColor(240, 160, 30), RGBColor(20, 130, 230), RGBColor(230, 35, 80)];
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+/// Short names of the references for the agreement matrix, in the order of [`BASELINES`].
+const REFERENCE_SHORT: [&str; 4] = ["zero", "mean", "ring", "reservoir"];
+
+impl Baselines<'_> {
+    /// Clears the canvas, draws the title; returns the bars' area and the matrix's area.
+    fn layout<DB: DrawingBackend>(
+        &self,
+        root: &Area<DB>,
+    ) -> std::result::Result<(Area<DB>, Area<DB>), String> {
         root.fill(&WHITE).map_err(err)?;
         let title = format!(
             "{}: DeepSHAP against four references (chosen action's output, {} steps)",
@@ -639,13 +782,15 @@ impl Figure for Baselines<'_> {
             self.demo.steps.len()
         );
         let root_t = root.titled(&title, font(24)).map_err(err)?;
-        let (left, right) = root_t.split_horizontally(820);
+        Ok(root_t.split_horizontally(820))
+    }
+
+    /// Left panel: mean |phi| per feature, a bar per reference, with the references' legend.
+    fn importance_bars<DB: DrawingBackend>(&self, root: &Area<DB>, area: &Area<DB>) -> DrawResult {
         let f = self.names.features.len();
         let k = BASELINES.len();
-        let colours =
-            [RGBColor(90, 90, 90), RGBColor(240, 160, 30), RGBColor(20, 130, 230), RGBColor(230, 35, 80)];
         let max = self.demo.baseline_importance.iter().flatten().copied().fold(0.0, f64::max).max(1e-9);
-        let mut chart = ChartBuilder::on(&left)
+        let mut chart = ChartBuilder::on(area)
             .margin(20)
             .margin_left(220)
             .x_label_area_size(55)
@@ -664,7 +809,7 @@ impl Figure for Baselines<'_> {
             .map_err(err)?;
         let h = 0.8 / k as f64;
         for (b, imp) in self.demo.baseline_importance.iter().enumerate() {
-            let colour = colours[b % colours.len()];
+            let colour = REFERENCE_COLOURS[b % REFERENCE_COLOURS.len()];
             chart
                 .draw_series(imp.iter().enumerate().map(|(i, v)| {
                     let y0 = i as f64 - 0.4 + b as f64 * h;
@@ -683,73 +828,87 @@ impl Figure for Baselines<'_> {
             .draw()
             .map_err(err)?;
         let labels: Vec<String> = self.names.features.iter().map(|s| s.to_string()).collect();
-        row_labels(root, &chart, 0.0, &labels)?;
+        row_labels(root, &chart, 0.0, &labels)
+    }
 
-        // Agreement matrix: Kendall tau (colour and first line) and top-1 agreement.
+    /// `(Kendall tau-b, top-1 agreement)` of references `a` and `b`; NaN where the demo has none.
+    fn agreement(&self, a: usize, b: usize) -> (f64, f64) {
+        if a == b {
+            return (1.0, 1.0);
+        }
+        self.demo
+            .agreement
+            .iter()
+            .find(|g| {
+                (g.a == BASELINES[a] && g.b == BASELINES[b]) || (g.a == BASELINES[b] && g.b == BASELINES[a])
+            })
+            .map_or((f64::NAN, f64::NAN), |g| (g.kendall_tau, g.top1))
+    }
+
+    /// Right panel: the agreement of every pair of references, a cell per pair.
+    fn agreement_matrix<DB: DrawingBackend>(&self, right: &Area<DB>) -> DrawResult {
+        let k = BASELINES.len();
         let (w, _) = right.dim_in_pixel();
         let cell = ((w as i32 - 200) / k as i32).min(150);
         let (x0, y0) = (150i32, 90i32);
         right
             .draw(&Text::new("ranking agreement (Kendall tau-b; top-1 agreement)", (20, 20), font(18)))
             .map_err(err)?;
-        let tau = |a: usize, b: usize| -> (f64, f64) {
-            if a == b {
-                return (1.0, 1.0);
-            }
-            self.demo
-                .agreement
-                .iter()
-                .find(|g| {
-                    (g.a == BASELINES[a] && g.b == BASELINES[b])
-                        || (g.a == BASELINES[b] && g.b == BASELINES[a])
-                })
-                .map_or((f64::NAN, f64::NAN), |g| (g.kendall_tau, g.top1))
-        };
-        let centred = |size: u32| {
-            font(size).pos(plotters::style::text_anchor::Pos::new(
-                plotters::style::text_anchor::HPos::Center,
-                plotters::style::text_anchor::VPos::Center,
-            ))
-        };
-        let short = ["zero", "mean", "ring", "reservoir"];
-        for (a, label) in short.iter().enumerate().take(k) {
+        for (a, label) in REFERENCE_SHORT.iter().enumerate().take(k) {
             right
                 .draw(&Text::new(
                     *label,
                     (x0 - 10, y0 + cell * a as i32 + cell / 2),
-                    font(15).pos(plotters::style::text_anchor::Pos::new(
-                        plotters::style::text_anchor::HPos::Right,
-                        plotters::style::text_anchor::VPos::Center,
-                    )),
+                    anchored(15, HPos::Right, VPos::Center),
                 ))
                 .map_err(err)?;
             right
-                .draw(&Text::new(*label, (x0 + cell * a as i32 + cell / 2, y0 - 14), centred(15)))
+                .draw(&Text::new(
+                    *label,
+                    (x0 + cell * a as i32 + cell / 2, y0 - 14),
+                    anchored(15, HPos::Center, VPos::Center),
+                ))
                 .map_err(err)?;
             for b in 0..k {
-                let (t, top1) = tau(a, b);
-                let shade = ((1.0 - t.clamp(-1.0, 1.0)) / 2.0 * 200.0) as u8;
-                let colour = RGBColor(255 - shade / 3, 255 - shade, 255 - shade);
-                let (cx, cy) = (x0 + cell * b as i32, y0 + cell * a as i32);
-                right
-                    .draw(&Rectangle::new([(cx, cy), (cx + cell, cy + cell)], colour.filled()))
-                    .map_err(err)?;
-                right
-                    .draw(&Rectangle::new([(cx, cy), (cx + cell, cy + cell)], GREY.stroke_width(1)))
-                    .map_err(err)?;
-                right
-                    .draw(&Text::new(format!("{t:.2}"), (cx + cell / 2, cy + cell / 2 - 10), centred(17)))
-                    .map_err(err)?;
-                right
-                    .draw(&Text::new(
-                        format!("{:.0}%", top1 * 100.0),
-                        (cx + cell / 2, cy + cell / 2 + 14),
-                        centred(14),
-                    ))
-                    .map_err(err)?;
+                let corner = (x0 + cell * b as i32, y0 + cell * a as i32);
+                matrix_cell(right, corner, cell, self.agreement(a, b))?;
             }
         }
         Ok(())
+    }
+}
+
+/// One cell of the agreement matrix at `(cx, cy)`, `cell` pixels wide: shaded by tau (white at
+/// 1), tau above and the top-1 agreement below.
+fn matrix_cell<DB: DrawingBackend>(
+    right: &Area<DB>,
+    (cx, cy): (i32, i32),
+    cell: i32,
+    (t, top1): (f64, f64),
+) -> DrawResult {
+    let centred = |size| anchored(size, HPos::Center, VPos::Center);
+    let shade = ((1.0 - t.clamp(-1.0, 1.0)) / 2.0 * 200.0) as u8;
+    let colour = RGBColor(255 - shade / 3, 255 - shade, 255 - shade);
+    right.draw(&Rectangle::new([(cx, cy), (cx + cell, cy + cell)], colour.filled())).map_err(err)?;
+    right.draw(&Rectangle::new([(cx, cy), (cx + cell, cy + cell)], GREY.stroke_width(1))).map_err(err)?;
+    right
+        .draw(&Text::new(format!("{t:.2}"), (cx + cell / 2, cy + cell / 2 - 10), centred(17)))
+        .map_err(err)?;
+    right
+        .draw(&Text::new(format!("{:.0}%", top1 * 100.0), (cx + cell / 2, cy + cell / 2 + 14), centred(14)))
+        .map_err(err)?;
+    Ok(())
+}
+
+impl Figure for Baselines<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1500, 620)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult {
+        let (left, right) = self.layout(root)?;
+        self.importance_bars(root, &left)?;
+        self.agreement_matrix(&right)
     }
 }
 
