@@ -357,17 +357,32 @@ impl Figure for Summary<'_> {
     }
 }
 
+/// Width of the colour bar, pixels.
+const BAR_WIDTH: i32 = 18;
+
+/// Where the colour bar sits in a legend area `h` pixels tall: `(left, top, bottom)`, bottom
+/// exclusive.
+fn colour_bar_span(h: u32) -> (i32, i32, i32) {
+    (20, 80, h as i32 - 90)
+}
+
 /// The colour bar of the summary plot in `legend`: feature value from low (bottom) to high (top).
+///
+/// Bands of colour tile `top..bottom` exactly (at most 256, one per shade the 8-bit colour
+/// map has, never thinner than a pixel), so neither backend leaves a gap at any size; each band
+/// reaches one pixel into the next so that anti-aliasing SVG viewers show no seams.
 fn colour_bar<DB: DrawingBackend>(legend: &Area<DB>) -> DrawResult {
     let (_, h) = legend.dim_in_pixel();
-    let (x0, top, bottom) = (20i32, 80i32, h as i32 - 90);
-    for k in 0..=100 {
-        let y = bottom - (bottom - top) * k / 100;
+    let (x0, top, bottom) = colour_bar_span(h);
+    let height = bottom - top;
+    let bands = height.min(256);
+    let edge = |k: i32| top + height * k / bands.max(1);
+    for k in 0..bands {
+        let (y0, y1) = (edge(k), (edge(k + 1) + 1).min(bottom));
+        // The top band is the highest value's colour, the bottom band the lowest's.
+        let t = if bands > 1 { 1.0 - f64::from(k) / f64::from(bands - 1) } else { 0.5 };
         legend
-            .draw(&Rectangle::new(
-                [(x0, y - 2), (x0 + 18, y + 2)],
-                value_colour(f64::from(k) / 100.0).filled(),
-            ))
+            .draw(&Rectangle::new([(x0, y0), (x0 + BAR_WIDTH, y1)], value_colour(t).filled()))
             .map_err(err)?;
     }
     legend.draw(&Text::new("high", (x0 + 24, top - 6), font(14))).map_err(err)?;
@@ -998,4 +1013,76 @@ pub fn force_steps(deep: &[(f64, Vec<f64>, f64)]) -> Vec<usize> {
     steps.sort_unstable();
     steps.dedup();
     steps
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Legend heights from the smallest summary plot up to one far taller than any demo draws.
+    const HEIGHTS: [u32; 7] = [200, 333, 410, 517, 720, 1181, 3001];
+
+    #[test]
+    fn the_colour_bar_has_no_gap_in_svg_at_any_height() {
+        register_font();
+        for h in HEIGHTS {
+            let (x0, top, bottom) = colour_bar_span(h);
+            let mut svg = String::new();
+            {
+                let root = SVGBackend::with_string(&mut svg, (80, h)).into_drawing_area();
+                colour_bar(&root).unwrap();
+                root.present().unwrap();
+            }
+            let doc = roxmltree::Document::parse(&svg).unwrap();
+            let int = |n: &roxmltree::Node, a: &str| n.attribute(a).unwrap().parse::<i32>().unwrap();
+            let mut bands: Vec<(i32, i32)> = doc
+                .descendants()
+                .filter(|n| n.has_tag_name("rect"))
+                .map(|n| {
+                    assert_eq!((int(&n, "x"), int(&n, "width")), (x0, BAR_WIDTH), "height {h}");
+                    (int(&n, "y"), int(&n, "y") + int(&n, "height"))
+                })
+                .collect();
+            bands.sort_unstable();
+            assert_eq!(bands.first().map(|b| b.0), Some(top), "height {h}");
+            assert_eq!(bands.iter().map(|b| b.1).max(), Some(bottom), "height {h}");
+            for pair in bands.windows(2) {
+                assert!(pair[1].0 <= pair[0].1, "height {h}: gap between {:?} and {:?}", pair[0], pair[1]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_colour_bar_has_no_gap_in_png_at_any_height() {
+        register_font();
+        for h in HEIGHTS {
+            let (x0, top, bottom) = colour_bar_span(h);
+            let w = 80u32;
+            let mut rgb = vec![255u8; (w * h * 3) as usize];
+            {
+                let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+                colour_bar(&root).unwrap();
+                root.present().unwrap();
+            }
+            let pixel = |x: i32, y: i32| {
+                let at = ((y as u32 * w + x as u32) * 3) as usize;
+                (rgb[at], rgb[at + 1], rgb[at + 2])
+            };
+            for x in [x0, x0 + BAR_WIDTH / 2, x0 + BAR_WIDTH - 1] {
+                assert_eq!(pixel(x, top - 1), (255, 255, 255), "height {h}: above the bar");
+                assert_eq!(pixel(x, bottom), (255, 255, 255), "height {h}: below the bar");
+                // Red (the high end) fades from top to bottom with no white row between.
+                let mut red = u8::MAX;
+                for y in top..bottom {
+                    let p = pixel(x, y);
+                    assert_ne!(p, (255, 255, 255), "height {h}: gap at row {y}");
+                    assert!(p.0 <= red, "height {h}: row {y} redder than the row above");
+                    red = p.0;
+                }
+                let rgb = |c: RGBColor| (c.0, c.1, c.2);
+                assert_eq!(pixel(x, top), rgb(value_colour(1.0)), "height {h}: top");
+                assert_eq!(pixel(x, bottom - 1), rgb(value_colour(0.0)), "height {h}: bottom");
+            }
+        }
+    }
 }
