@@ -12,7 +12,9 @@
 
 use crate::demo::{BASELINES, Demo, Explained};
 use embex_io::error::{Error, Result};
+use plotters::chart::MeshStyle;
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::Ranged;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -164,6 +166,20 @@ fn value_colour(t: f64) -> RGBColor {
     RGBColor(mix(0, 255), mix(138, 0), mix(255, 82))
 }
 
+/// Most labelled ticks per axis. plotters steps them by 1, 2 or 5 times a power of ten, so an
+/// axis gets 4 to 10, each with a grid line: enough to read values off, few enough to stay quiet.
+const TICKS: usize = 10;
+
+/// The grid lines' colour: light enough that bars and points stand out.
+const GRID: RGBColor = RGBColor(232, 232, 232);
+
+/// The grid every chart uses: a light line at each labelled tick and no minor lines.
+fn light_grid<'m, 'a, 'b, X: Ranged, Y: Ranged, DB: DrawingBackend>(
+    mesh: &'m mut MeshStyle<'a, 'b, X, Y, DB>,
+) -> &'m mut MeshStyle<'a, 'b, X, Y, DB> {
+    mesh.max_light_lines(0).bold_line_style(GRID).x_labels(TICKS).y_labels(TICKS)
+}
+
 /// A text style of `size` anchored at `h`, `v` of its position.
 fn anchored(size: u32, h: HPos, v: VPos) -> TextStyle<'static> {
     font(size).pos(Pos::new(h, v))
@@ -239,16 +255,15 @@ impl Summary<'_> {
     ) -> DrawResult {
         let n = order.len() as f64;
         let max = order.iter().map(|o| o.1).fold(0.0, f64::max).max(1e-9);
+        let x = 0.0..max * 1.15;
         let mut chart = ChartBuilder::on(area)
             .margin(20)
             .margin_left(210)
             .x_label_area_size(55)
             .caption("mean |attribution| per feature", font(18))
-            .build_cartesian_2d(0.0..max * 1.15, (n - 0.5)..-0.5)
+            .build_cartesian_2d(x, (n - 0.5)..-0.5)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .light_line_style(RGBColor(245, 245, 245))
+        light_grid(&mut chart.configure_mesh())
             .disable_y_mesh()
             .disable_y_axis()
             .x_desc(format!("mean |phi| ({})", self.quantity))
@@ -295,9 +310,7 @@ impl Summary<'_> {
             .caption("attribution of every step, coloured by feature value", font(18))
             .build_cartesian_2d(padded(lo, hi), (n - 0.5)..-0.5)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .light_line_style(RGBColor(245, 245, 245))
+        light_grid(&mut chart.configure_mesh())
             .disable_y_mesh()
             .disable_y_axis()
             .x_desc(format!("phi: {} (pushes the value up >0)", self.quantity))
@@ -495,9 +508,7 @@ impl Force<'_> {
             .x_label_area_size(55)
             .build_cartesian_2d(x, (n - 0.5)..-0.5)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .light_line_style(RGBColor(245, 245, 245))
+        light_grid(&mut chart.configure_mesh())
             .disable_y_mesh()
             .disable_y_axis()
             .x_desc(self.quantity.clone())
@@ -635,9 +646,7 @@ impl Trajectory<'_> {
             .caption(caption, font(17))
             .build_cartesian_2d(0.0..steps, y)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .light_line_style(RGBColor(245, 245, 245))
+        light_grid(&mut chart.configure_mesh())
             .x_desc("step")
             .x_label_formatter(&|x| format!("{x:.0}"))
             .y_desc(y_desc)
@@ -805,16 +814,15 @@ impl Baselines<'_> {
         let f = self.names.features.len();
         let k = BASELINES.len();
         let max = self.demo.baseline_importance.iter().flatten().copied().fold(0.0, f64::max).max(1e-9);
+        let x = 0.0..max * 1.2;
         let mut chart = ChartBuilder::on(area)
             .margin(20)
             .margin_left(220)
             .x_label_area_size(55)
             .caption("mean |attribution| per feature, by reference", font(18))
-            .build_cartesian_2d(0.0..max * 1.2, (f as f64 - 0.5)..-0.5)
+            .build_cartesian_2d(x, (f as f64 - 0.5)..-0.5)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .light_line_style(RGBColor(245, 245, 245))
+        light_grid(&mut chart.configure_mesh())
             .disable_y_mesh()
             .disable_y_axis()
             .x_desc("mean |phi|")
