@@ -180,6 +180,49 @@ fn light_grid<'m, 'a, 'b, X: Ranged, Y: Ranged, DB: DrawingBackend>(
     mesh.max_light_lines(0).bold_line_style(GRID).x_labels(TICKS).y_labels(TICKS)
 }
 
+/// Tick labels for an axis over `range`: every tick with the decimals that the step plotters
+/// picks for [`TICKS`] needs, and `0` for a value that rounds to zero (never `-0.0`).
+fn tick_labels(range: &std::ops::Range<f64>) -> impl Fn(&f64) -> String + use<> {
+    let ticks = RangedCoordf64::from(range.clone()).key_points(TICKS);
+    let step = match ticks.as_slice() {
+        [a, b, ..] => (b - a).abs(),
+        _ => (range.end - range.start).abs(),
+    };
+    // A step of 5, 2 or 1 times 10^-d needs d decimals.
+    let decimals = if step.is_finite() && step > 0.0 {
+        (-step.log10() - 1e-9).ceil().clamp(0.0, 9.0) as usize
+    } else {
+        3
+    };
+    move |v| tick_label(*v, decimals)
+}
+
+/// `v` with `decimals` decimals, or `0` where that would print zero with or without a sign.
+fn tick_label(v: f64, decimals: usize) -> String {
+    let s = fixed(v, decimals);
+    if is_zero(&s) { "0".to_string() } else { s }
+}
+
+/// `v` with `decimals` decimals, without a sign where it prints as zero (never `-0.000`).
+fn fixed(v: f64, decimals: usize) -> String {
+    let s = format!("{v:.decimals$}");
+    match s.strip_prefix('-') {
+        Some(zero) if is_zero(zero) => zero.to_string(),
+        _ => s,
+    }
+}
+
+/// [`fixed`] with a `+` before a positive value.
+fn signed(v: f64, decimals: usize) -> String {
+    let s = fixed(v, decimals);
+    if s.starts_with('-') || is_zero(&s) { s } else { format!("+{s}") }
+}
+
+/// Whether a formatted number is all zeros (ignoring a sign).
+fn is_zero(s: &str) -> bool {
+    s.trim_start_matches('-').bytes().all(|c| c == b'0' || c == b'.')
+}
+
 /// A text style of `size` anchored at `h`, `v` of its position.
 fn anchored(size: u32, h: HPos, v: VPos) -> TextStyle<'static> {
     font(size).pos(Pos::new(h, v))
@@ -256,6 +299,7 @@ impl Summary<'_> {
         let n = order.len() as f64;
         let max = order.iter().map(|o| o.1).fold(0.0, f64::max).max(1e-9);
         let x = 0.0..max * 1.15;
+        let x_ticks = tick_labels(&x);
         let mut chart = ChartBuilder::on(area)
             .margin(20)
             .margin_left(210)
@@ -264,6 +308,7 @@ impl Summary<'_> {
             .build_cartesian_2d(x, (n - 0.5)..-0.5)
             .map_err(err)?;
         light_grid(&mut chart.configure_mesh())
+            .x_label_formatter(&x_ticks)
             .disable_y_mesh()
             .disable_y_axis()
             .x_desc(format!("mean |phi| ({})", self.quantity))
@@ -303,6 +348,7 @@ impl Summary<'_> {
     ) -> DrawResult {
         let n = order.len() as f64;
         let (lo, hi) = self.phi_range();
+        let x_ticks = tick_labels(&padded(lo, hi));
         let mut chart = ChartBuilder::on(area)
             .margin(20)
             .margin_left(210)
@@ -311,6 +357,7 @@ impl Summary<'_> {
             .build_cartesian_2d(padded(lo, hi), (n - 0.5)..-0.5)
             .map_err(err)?;
         light_grid(&mut chart.configure_mesh())
+            .x_label_formatter(&x_ticks)
             .disable_y_mesh()
             .disable_y_axis()
             .x_desc(format!("phi: {} (pushes the value up >0)", self.quantity))
@@ -501,6 +548,7 @@ impl Force<'_> {
         rows: usize,
     ) -> std::result::Result<Chart<'p, DB>, String> {
         let n = rows as f64;
+        let x_ticks = tick_labels(&x);
         let mut chart = ChartBuilder::on(plot)
             .margin(20)
             .margin_left(300)
@@ -509,6 +557,7 @@ impl Force<'_> {
             .build_cartesian_2d(x, (n - 0.5)..-0.5)
             .map_err(err)?;
         light_grid(&mut chart.configure_mesh())
+            .x_label_formatter(&x_ticks)
             .disable_y_mesh()
             .disable_y_axis()
             .x_desc(self.quantity.clone())
@@ -528,8 +577,8 @@ impl Force<'_> {
     ) -> DrawResult {
         let n = rows as f64;
         for (value, label, colour) in [
-            (self.base, format!("base value {:.3}", self.base), GREY),
-            (self.value, format!("output {:.3}", self.value), BLACK),
+            (self.base, format!("base value {}", fixed(self.base, 3)), GREY),
+            (self.value, format!("output {}", fixed(self.value, 3)), BLACK),
         ] {
             chart
                 .draw_series(std::iter::once(PathElement::new(
@@ -562,7 +611,7 @@ impl Force<'_> {
                 )))
                 .map_err(err)?;
             let (px, py) = chart.backend_coord(&(from.max(to), y));
-            root.draw(&Text::new(format!("{:+.3}", self.phi[i]), (px + 6, py - 8), font(14).color(&colour)))
+            root.draw(&Text::new(signed(self.phi[i], 3), (px + 6, py - 8), font(14).color(&colour)))
                 .map_err(err)?;
         }
         Ok(())
@@ -593,7 +642,7 @@ impl Figure for Force<'_> {
         self.bars(root, &mut chart, &bars)?;
         let labels: Vec<String> = bars
             .iter()
-            .map(|(i, _, _)| format!("{} = {:.3}", self.names.features[*i], self.state[*i]))
+            .map(|(i, _, _)| format!("{} = {}", self.names.features[*i], fixed(self.state[*i], 3)))
             .collect();
         row_labels(root, &chart, x.start, &labels)?;
         self.footnote(&foot)
@@ -638,6 +687,7 @@ impl Trajectory<'_> {
         y_desc: &str,
     ) -> std::result::Result<Chart<'p, DB>, String> {
         let steps = self.values.len().max(1) as f64;
+        let y_ticks = tick_labels(&y);
         let mut chart = ChartBuilder::on(area)
             .margin(15)
             .margin_right(30)
@@ -649,6 +699,7 @@ impl Trajectory<'_> {
         light_grid(&mut chart.configure_mesh())
             .x_desc("step")
             .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&y_ticks)
             .y_desc(y_desc)
             .label_style(font(13))
             .axis_desc_style(font(15))
@@ -815,6 +866,7 @@ impl Baselines<'_> {
         let k = BASELINES.len();
         let max = self.demo.baseline_importance.iter().flatten().copied().fold(0.0, f64::max).max(1e-9);
         let x = 0.0..max * 1.2;
+        let x_ticks = tick_labels(&x);
         let mut chart = ChartBuilder::on(area)
             .margin(20)
             .margin_left(220)
@@ -823,6 +875,7 @@ impl Baselines<'_> {
             .build_cartesian_2d(x, (f as f64 - 0.5)..-0.5)
             .map_err(err)?;
         light_grid(&mut chart.configure_mesh())
+            .x_label_formatter(&x_ticks)
             .disable_y_mesh()
             .disable_y_axis()
             .x_desc("mean |phi|")
@@ -914,9 +967,7 @@ fn matrix_cell<DB: DrawingBackend>(
     let colour = RGBColor(255 - shade / 3, 255 - shade, 255 - shade);
     right.draw(&Rectangle::new([(cx, cy), (cx + cell, cy + cell)], colour.filled())).map_err(err)?;
     right.draw(&Rectangle::new([(cx, cy), (cx + cell, cy + cell)], GREY.stroke_width(1))).map_err(err)?;
-    right
-        .draw(&Text::new(format!("{t:.2}"), (cx + cell / 2, cy + cell / 2 - 10), centred(17)))
-        .map_err(err)?;
+    right.draw(&Text::new(fixed(t, 2), (cx + cell / 2, cy + cell / 2 - 10), centred(17))).map_err(err)?;
     right
         .draw(&Text::new(format!("{:.0}%", top1 * 100.0), (cx + cell / 2, cy + cell / 2 + 14), centred(14)))
         .map_err(err)?;
@@ -1026,6 +1077,53 @@ pub fn force_steps(deep: &[(f64, Vec<f64>, f64)]) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tick_that_rounds_to_zero_prints_0() {
+        assert_eq!(tick_label(-1.3877787807814457e-17, 1), "0");
+        assert_eq!(tick_label(-0.04, 1), "0");
+        assert_eq!(tick_label(0.0, 2), "0");
+        assert_eq!(tick_label(-0.0, 0), "0");
+        assert_eq!(tick_label(-0.05, 1), "-0.1");
+        assert_eq!(tick_label(0.30000000000000004, 1), "0.3");
+        assert_eq!(tick_label(-2.0, 0), "-2");
+    }
+
+    #[test]
+    fn a_value_label_that_rounds_to_zero_has_no_sign() {
+        assert_eq!(fixed(-0.0004, 3), "0.000");
+        assert_eq!(fixed(-0.0, 2), "0.00");
+        assert_eq!(fixed(-0.0006, 3), "-0.001");
+        assert_eq!(signed(-0.0004, 3), "0.000");
+        assert_eq!(signed(0.0004, 3), "0.000");
+        assert_eq!(signed(0.931, 3), "+0.931");
+        assert_eq!(signed(-0.829, 3), "-0.829");
+    }
+
+    #[test]
+    fn every_tick_of_an_axis_has_the_decimals_of_its_step_and_zero_is_0() {
+        use plotters::coord::ranged1d::ValueFormatter;
+        // Axes of the demos' plots: a phi axis of a LunarLander trajectory, the LunarLander
+        // beeswarm, a CartPole value axis, a bar chart's.
+        let cases = [
+            (
+                padded(-0.51, 1.05),
+                ["-0.6", "-0.4", "-0.2", "0", "0.2", "0.4", "0.6", "0.8", "1.0"].as_slice(),
+            ),
+            (padded(-10.2, 8.8), &["-10", "-8", "-6", "-4", "-2", "0", "2", "4", "6", "8"]),
+            (padded(-0.026, 0.033), &["-0.02", "-0.01", "0", "0.01", "0.02", "0.03"]),
+            (0.0..2.3, &["0", "0.5", "1.0", "1.5", "2.0"]),
+        ];
+        for (range, want) in cases.clone() {
+            let format = tick_labels(&range);
+            let ticks = RangedCoordf64::from(range.clone()).key_points(TICKS);
+            let got: Vec<String> = ticks.iter().map(format).collect();
+            assert_eq!(got, want, "{range:?}");
+        }
+        // The first axis's zero tick is a hair below zero: plotters' own labels print "-0.0".
+        let ticks = RangedCoordf64::from(cases[0].0.clone()).key_points(TICKS);
+        assert!(ticks.iter().any(|t| RangedCoordf64::format(t) == "-0.0"));
+    }
 
     /// Legend heights from the smallest summary plot up to one far taller than any demo draws.
     const HEIGHTS: [u32; 7] = [200, 333, 410, 517, 720, 1181, 3001];

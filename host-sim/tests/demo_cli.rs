@@ -70,6 +70,15 @@ fn check_files(dir: &Path, records: usize, features: usize, actions: &[&str], mi
             let doc = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             assert_eq!(doc.root_element().tag_name().name(), "svg");
             assert!(doc.descendants().any(|n| n.has_tag_name("text")), "{}", path.display());
+            // No label is a signed zero ("-0", "-0.0", ...).
+            for text in doc.descendants().filter(|n| n.has_tag_name("text")).filter_map(|n| n.text()) {
+                let digits = text.trim().strip_prefix('-').unwrap_or("x");
+                assert!(
+                    !digits.bytes().all(|c| c == b'0' || c == b'.'),
+                    "{}: label {text:?}",
+                    path.display()
+                );
+            }
             let png_path = path.with_extension("png");
             let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png_path).unwrap()));
             let mut reader = decoder.read_info().unwrap();
