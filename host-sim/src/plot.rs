@@ -324,7 +324,8 @@ impl Summary<'_> {
             .map_err(err)?;
         chart
             .draw_series(order.iter().enumerate().map(|(row, (_, v))| {
-                Text::new(format!("{v:.3}"), (*v + max * 0.01, row as f64 - 0.1), font(13))
+                let label = Text::new(format!("{v:.3}"), (6, 0), anchored(13, HPos::Left, VPos::Center));
+                EmptyElement::at((*v, row as f64)) + label
             }))
             .map_err(err)?;
         row_labels(root, &chart, 0.0, labels)
@@ -452,21 +453,28 @@ fn colour_bar<DB: DrawingBackend>(legend: &Area<DB>) -> DrawResult {
     Ok(())
 }
 
-/// Vertical offsets for a beeswarm row: points in the same x bin are spread alternately up and
-/// down, within +-0.4 of the row.
+/// Vertical offsets for a beeswarm row: points in the same x bin are stacked alternately up and
+/// down, 0.035 of a row apart, or closer where the fullest bin would otherwise pass +-0.4 (so a
+/// dense row shows its density instead of flattening against its edges).
 fn swarm(xs: &[f64], lo: f64, span: f64) -> Vec<f64> {
     const BINS: f64 = 90.0;
+    const GAP: f64 = 0.035;
+    const HALF_ROW: f64 = 0.4;
     let mut count = std::collections::HashMap::<i64, usize>::new();
-    xs.iter()
+    let levels: Vec<f64> = xs
+        .iter()
         .map(|x| {
             let bin = ((x - lo) / span * BINS).floor() as i64;
             let k = count.entry(bin).or_insert(0);
             let level = (*k).div_ceil(2) as f64;
             let sign = if *k % 2 == 1 { -1.0 } else { 1.0 };
             *k += 1;
-            (sign * level * 0.035).clamp(-0.4, 0.4)
+            sign * level
         })
-        .collect()
+        .collect();
+    let widest = levels.iter().fold(0.0, |m: f64, l| m.max(l.abs()));
+    let gap = if widest * GAP > HALF_ROW { HALF_ROW / widest } else { GAP };
+    levels.iter().map(|l| l * gap).collect()
 }
 
 /// A force (waterfall) plot of one decision: from the base value, each feature's push, to the
@@ -1123,6 +1131,18 @@ mod tests {
         // The first axis's zero tick is a hair below zero: plotters' own labels print "-0.0".
         let ticks = RangedCoordf64::from(cases[0].0.clone()).key_points(TICKS);
         assert!(ticks.iter().any(|t| RangedCoordf64::format(t) == "-0.0"));
+    }
+
+    #[test]
+    fn a_beeswarm_row_stays_within_its_row_and_keeps_its_spacing_when_sparse() {
+        // Three points in one bin: one on the row, one above, one below, 0.035 apart.
+        assert_eq!(swarm(&[0.5, 0.5, 0.5], 0.0, 1.0), [0.0, -0.035, 0.035]);
+        // A thousand in one bin fill the row to its edges without piling up on them.
+        let dense = swarm(&[0.5; 1000], 0.0, 1.0);
+        let (min, max) = dense.iter().fold((0.0f64, 0.0f64), |(a, b), v| (a.min(*v), b.max(*v)));
+        assert!((min + 0.4).abs() < 1e-9 && max <= 0.4 && max > 0.39, "{min} {max}");
+        // No pile-up on the edge: a single point sits at the lowest offset.
+        assert_eq!(dense.iter().filter(|v| (**v - min).abs() < 1e-9).count(), 1);
     }
 
     /// Legend heights from the smallest summary plot up to one far taller than any demo draws.
