@@ -538,14 +538,15 @@ impl Force<'_> {
         bars
     }
 
-    /// The x range: every bar end, the base and the output, padded, with room on the right for
-    /// the bars' "+0.123" labels.
+    /// The x range: every bar end, the base and the output, padded, with room either side for
+    /// the "+0.123" label of a bar too narrow to hold it.
     fn x_range(&self, bars: &[Bar]) -> std::ops::Range<f64> {
         let ends = || bars.iter().flat_map(|b| [b.1, b.2]).chain([self.base, self.value]);
         let lo = ends().fold(f64::INFINITY, f64::min);
         let hi = ends().fold(f64::NEG_INFINITY, f64::max);
         let x = padded(lo, hi);
-        x.start..x.end + 0.08 * (x.end - x.start)
+        let room = 0.08 * (x.end - x.start);
+        x.start - room..x.end + room
     }
 
     /// The chart over `x` with `rows` rows, its grid and its x axis.
@@ -560,7 +561,7 @@ impl Force<'_> {
         let mut chart = ChartBuilder::on(plot)
             .margin(20)
             .margin_left(300)
-            .margin_top(40)
+            .margin_top(60)
             .x_label_area_size(55)
             .build_cartesian_2d(x, (n - 0.5)..-0.5)
             .map_err(err)?;
@@ -596,7 +597,8 @@ impl Force<'_> {
                 .map_err(err)?;
             let (px, py) = chart.backend_coord(&(value, -0.5));
             let style = anchored(15, HPos::Center, VPos::Bottom);
-            let dy = if label.starts_with("base") { 22 } else { 4 };
+            // Two lines of labels, so the two never overlap however close the values are.
+            let dy = if label.starts_with("base") { 24 } else { 4 };
             root.draw(&Text::new(label, (px, py - dy), style)).map_err(err)?;
         }
         Ok(())
@@ -618,9 +620,8 @@ impl Force<'_> {
                     colour.filled(),
                 )))
                 .map_err(err)?;
-            let (px, py) = chart.backend_coord(&(from.max(to), y));
-            root.draw(&Text::new(signed(self.phi[i], 3), (px + 6, py - 8), font(14).color(&colour)))
-                .map_err(err)?;
+            let ends = (chart.backend_coord(&(from, y)), chart.backend_coord(&(to, y)));
+            bar_label(root, ends, signed(self.phi[i], 3), colour)?;
         }
         Ok(())
     }
@@ -655,6 +656,29 @@ impl Figure for Force<'_> {
         row_labels(root, &chart, x.start, &labels)?;
         self.footnote(&foot)
     }
+}
+
+/// Labels a waterfall bar running from pixel `from` to pixel `to` (its row's centre): inside in
+/// white where the text fits, otherwise past the bar's end in its direction, on a white patch
+/// so that a reference line behind it does not run through the digits.
+fn bar_label<DB: DrawingBackend>(
+    root: &Area<DB>,
+    (from, to): ((i32, i32), (i32, i32)),
+    text: String,
+    colour: RGBColor,
+) -> DrawResult {
+    let inside = anchored(14, HPos::Center, VPos::Center).color(&WHITE);
+    let (w, h) = root.estimate_text_size(&text, &inside).map_err(err)?;
+    let (w, h) = (w as i32, h as i32);
+    let y = from.1;
+    if (to.0 - from.0).abs() >= w + 12 {
+        return root.draw(&Text::new(text, ((from.0 + to.0) / 2, y), inside)).map_err(err);
+    }
+    let (x, h_pos) = if to.0 >= from.0 { (to.0 + 6, HPos::Left) } else { (to.0 - 6, HPos::Right) };
+    let left = if to.0 >= from.0 { x } else { x - w };
+    root.draw(&Rectangle::new([(left - 3, y - h / 2 - 3), (left + w + 3, y + h / 2 + 3)], WHITE.filled()))
+        .map_err(err)?;
+    root.draw(&Text::new(text, (x, y), anchored(14, h_pos, VPos::Center).color(&colour))).map_err(err)
 }
 
 /// One feature over the episode: its attribution (top) and its value (bottom) at every step.
