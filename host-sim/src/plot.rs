@@ -710,22 +710,26 @@ impl Trajectory<'_> {
         Ok(root_t.split_vertically(400))
     }
 
-    /// A panel over every step (x) and `y`, with its caption, grid and axes.
+    /// A panel's caption over `area`; returns the area below it, for [`Trajectory::panel`].
+    fn caption<DB: DrawingBackend>(area: &Area<DB>, caption: &str) -> std::result::Result<Area<DB>, String> {
+        captioned(area, caption, 17, 15, (15, 30))
+    }
+
+    /// A panel over every step (x) and `y` in `below` (from [`Trajectory::caption`]): room for
+    /// a legend row, the grid and the axes.
     fn panel<'p, DB: DrawingBackend>(
         &self,
-        area: &'p Area<DB>,
-        caption: String,
+        below: &'p Area<DB>,
         y: std::ops::Range<f64>,
         y_desc: &str,
     ) -> std::result::Result<Chart<'p, DB>, String> {
         let steps = self.values.len().max(1) as f64;
         let y_ticks = tick_labels(&y);
-        let mut chart = ChartBuilder::on(area)
-            .margin(15)
-            .margin_right(30)
+        let mut chart = ChartBuilder::on(below)
+            .margin_top(LEGEND_ROW)
+            .margin_bottom(15)
             .x_label_area_size(45)
             .y_label_area_size(80)
-            .caption(caption, font(17))
             .build_cartesian_2d(0.0..steps, y)
             .map_err(err)?;
         light_grid(&mut chart.configure_mesh())
@@ -747,29 +751,30 @@ impl Trajectory<'_> {
         let all = self.phi.iter().flat_map(|p| p.1.iter().map(|v| v.1));
         let lo = all.clone().fold(0.0, f64::min);
         let hi = all.fold(0.0, f64::max);
-        let caption = format!("attribution of {name} to {}", self.quantity);
-        let mut chart = self.panel(area, caption, padded(lo, hi), "phi")?;
+        let below = Self::caption(area, &format!("attribution of {name} to {}", self.quantity))?;
+        let mut chart = self.panel(&below, padded(lo, hi), "phi")?;
         chart
             .draw_series(std::iter::once(PathElement::new(
                 vec![(0.0, 0.0), (steps, 0.0)],
                 GREY.stroke_width(1),
             )))
             .map_err(err)?;
+        let mut entries = Vec::new();
         for (k, (method, phi)) in self.phi.iter().enumerate() {
-            self.method_series(&mut chart, k, method, phi)?;
+            entries.push(self.method_series(&mut chart, k, method, phi)?);
         }
-        series_legend(&mut chart)
+        legend_above(&below, &chart, &entries)
     }
 
     /// The `k`-th method's phi as a line; a method that explained only some steps gets a dot
-    /// on each, and its legend says how many.
+    /// on each, and its legend entry (returned) says how many.
     fn method_series<DB: DrawingBackend>(
         &self,
         chart: &mut Chart<'_, DB>,
         k: usize,
         method: &str,
         phi: &[(usize, f64)],
-    ) -> DrawResult {
+    ) -> std::result::Result<(String, Mark), String> {
         let colour = if k == 0 { RED } else { BLACK };
         let width = if k == 0 { 3 } else { 1 };
         let sparse = phi.len() < self.values.len();
@@ -783,15 +788,13 @@ impl Trajectory<'_> {
                 phi.iter().map(|(s, v)| (*s as f64, *v)),
                 colour.stroke_width(width),
             ))
-            .map_err(err)?
-            .label(label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(width)));
+            .map_err(err)?;
         if sparse {
             chart
                 .draw_series(phi.iter().map(|(s, v)| Circle::new((*s as f64, *v), 3, colour.filled())))
                 .map_err(err)?;
         }
-        Ok(())
+        Ok((label, Mark::Line { colour, width, dot: sparse }))
     }
 
     /// Bottom panel: the feature's value per step, with a dot per step coloured by the action.
@@ -799,15 +802,15 @@ impl Trajectory<'_> {
         let name = self.names.features[self.feature];
         let lo = self.values.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = self.values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let caption = format!("value of {name} (dots: action taken)");
-        let mut chart = self.panel(area, caption, padded(lo, hi), name)?;
+        let below = Self::caption(area, &format!("value of {name} (dots: action taken)"))?;
+        let mut chart = self.panel(&below, padded(lo, hi), name)?;
         chart
             .draw_series(LineSeries::new(
                 self.values.iter().enumerate().map(|(s, v)| (s as f64, *v)),
                 BLACK.stroke_width(2),
             ))
             .map_err(err)?;
-        for (a, action) in self.names.actions.iter().enumerate() {
+        for a in 0..self.names.actions.len() {
             let colour = action_colour(a, self.names.actions.len());
             chart
                 .draw_series(
@@ -818,23 +821,71 @@ impl Trajectory<'_> {
                         .filter(|(_, (_, act))| **act == a)
                         .map(|(s, (v, _))| Circle::new((s as f64, *v), 2, colour.filled())),
                 )
-                .map_err(err)?
-                .label(*action)
-                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+                .map_err(err)?;
         }
-        if self.names.actions.is_empty() { Ok(()) } else { series_legend(&mut chart) }
+        let entries: Vec<(String, Mark)> = (self.names.actions.iter().enumerate())
+            .map(|(a, action)| (action.to_string(), Mark::Dot(action_colour(a, self.names.actions.len()))))
+            .collect();
+        legend_above(&below, &chart, &entries)
     }
 }
 
-/// The boxed legend of the series drawn on `chart`.
-fn series_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> DrawResult {
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.9))
-        .border_style(GREY)
-        .label_font(font(14))
-        .draw()
-        .map_err(err)
+/// Pixels between a chart's caption and its plot, where its legend row goes.
+const LEGEND_ROW: u32 = 40;
+
+/// The sample drawn before a legend entry's text.
+#[derive(Debug, Clone, Copy)]
+enum Mark {
+    /// A line segment `width` pixels thick, with a dot in its middle if `dot`.
+    Line { colour: RGBColor, width: u32, dot: bool },
+    /// A dot.
+    Dot(RGBColor),
+    /// A small filled square.
+    Block(RGBColor),
+}
+
+/// Draws `caption` in `size` points centred over `area` less `top`, `left` and `right` pixels of
+/// margin (where plotters puts a chart's own caption); returns the area below the caption.
+fn captioned<DB: DrawingBackend>(
+    area: &Area<DB>,
+    caption: &str,
+    size: u32,
+    top: i32,
+    (left, right): (i32, i32),
+) -> std::result::Result<Area<DB>, String> {
+    area.margin(top, 0, left, right).titled(caption, font(size)).map_err(err)
+}
+
+/// Draws `entries` in one row above `chart`'s plot, starting at its left edge, in the gap of
+/// [`LEGEND_ROW`] pixels that the chart leaves below its caption, so no entry covers data.
+fn legend_above<DB: DrawingBackend>(
+    area: &Area<DB>,
+    chart: &Chart<'_, DB>,
+    entries: &[(String, Mark)],
+) -> DrawResult {
+    let (px, py) = chart.plotting_area().get_base_pixel();
+    let (ax, ay) = area.get_base_pixel();
+    let (mut x, y) = (px - ax, py - ay - LEGEND_ROW as i32 / 2);
+    let style = anchored(14, HPos::Left, VPos::Center);
+    for (label, mark) in entries {
+        match *mark {
+            Mark::Line { colour, width, dot } => {
+                area.draw(&PathElement::new(vec![(x, y), (x + 22, y)], colour.stroke_width(width)))
+                    .map_err(err)?;
+                if dot {
+                    area.draw(&Circle::new((x + 11, y), 3, colour.filled())).map_err(err)?;
+                }
+            }
+            Mark::Dot(colour) => area.draw(&Circle::new((x + 11, y), 4, colour.filled())).map_err(err)?,
+            Mark::Block(colour) => {
+                area.draw(&Rectangle::new([(x + 4, y - 7), (x + 18, y + 7)], colour.filled())).map_err(err)?
+            }
+        }
+        area.draw(&Text::new(label.clone(), (x + 28, y), style.clone())).map_err(err)?;
+        let (w, _) = area.estimate_text_size(label, &style).map_err(err)?;
+        x += 28 + w as i32 + 28;
+    }
+    Ok(())
 }
 
 impl Figure for Trajectory<'_> {
@@ -892,18 +943,18 @@ impl Baselines<'_> {
         Ok(root_t.split_horizontally(820))
     }
 
-    /// Left panel: mean |phi| per feature, a bar per reference, with the references' legend.
+    /// Left panel: mean |phi| per feature, a bar per reference, with the references' legend above.
     fn importance_bars<DB: DrawingBackend>(&self, root: &Area<DB>, area: &Area<DB>) -> DrawResult {
         let f = self.names.features.len();
         let k = BASELINES.len();
         let max = self.demo.baseline_importance.iter().flatten().copied().fold(0.0, f64::max).max(1e-9);
         let x = 0.0..max * 1.2;
         let x_ticks = tick_labels(&x);
-        let mut chart = ChartBuilder::on(area)
-            .margin(20)
-            .margin_left(220)
+        let below = captioned(area, "mean |attribution| per feature, by reference", 18, 20, (220, 20))?;
+        let mut chart = ChartBuilder::on(&below)
+            .margin_top(LEGEND_ROW)
+            .margin_bottom(20)
             .x_label_area_size(55)
-            .caption("mean |attribution| per feature, by reference", font(18))
             .build_cartesian_2d(x, (f as f64 - 0.5)..-0.5)
             .map_err(err)?;
         light_grid(&mut chart.configure_mesh())
@@ -923,18 +974,12 @@ impl Baselines<'_> {
                     let y0 = i as f64 - 0.4 + b as f64 * h;
                     Rectangle::new([(0.0, y0 + 0.02), (*v, y0 + h - 0.02)], colour.filled())
                 }))
-                .map_err(err)?
-                .label(BASELINES[b])
-                .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], colour.filled()));
+                .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(GREY)
-            .label_font(font(14))
-            .draw()
-            .map_err(err)?;
+        let entries: Vec<(String, Mark)> = (BASELINES.iter().zip(REFERENCE_COLOURS))
+            .map(|(name, colour)| (name.to_string(), Mark::Block(colour)))
+            .collect();
+        legend_above(&below, &chart, &entries)?;
         let labels: Vec<String> = self.names.features.iter().map(|s| s.to_string()).collect();
         row_labels(root, &chart, 0.0, &labels)
     }
