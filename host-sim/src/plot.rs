@@ -272,8 +272,7 @@ impl Summary<'_> {
         imp
     }
 
-    /// Clears the canvas, draws the title; returns the areas of the bars, the beeswarm and the
-    /// colour bar, left to right.
+    /// Clears the canvas, draws the title; returns the bars', beeswarm's and colour bar's areas.
     fn layout<DB: DrawingBackend>(&self, root: &Area<DB>) -> std::result::Result<[Area<DB>; 3], String> {
         root.fill(&WHITE).map_err(err)?;
         let title = format!(
@@ -379,8 +378,7 @@ impl Summary<'_> {
         row_labels(root, &chart, padded(lo, hi).start, labels)
     }
 
-    /// Row `row` of the beeswarm: feature `i`'s phi at every step, coloured by its value from the
-    /// feature's lowest (blue) to its highest (red).
+    /// Beeswarm row `row`: feature `i`'s phi per step, blue (its lowest value) to red (highest).
     fn swarm_row<DB: DrawingBackend>(
         &self,
         chart: &mut Chart<'_, DB>,
@@ -524,8 +522,7 @@ impl Force<'_> {
         Ok(root_t.split_vertically(root_t.dim_in_pixel().1 - 50))
     }
 
-    /// The rows, largest |phi| first: each bar starts where the one above it ended, the first at
-    /// the base value, so the last ends at the output.
+    /// The rows, largest |phi| first, each starting where the one above ended (first: the base).
     fn waterfall(&self) -> Vec<Bar> {
         let mut order: Vec<usize> = (0..self.phi.len()).collect();
         order.sort_by(|a, b| self.phi[*b].abs().total_cmp(&self.phi[*a].abs()).then(a.cmp(b)));
@@ -538,8 +535,7 @@ impl Force<'_> {
         bars
     }
 
-    /// The x range: every bar end, the base and the output, padded, with room either side for
-    /// the "+0.123" label of a bar too narrow to hold it.
+    /// The x range: every bar end, base and output, with room either side for an outside label.
     fn x_range(&self, bars: &[Bar]) -> std::ops::Range<f64> {
         let ends = || bars.iter().flat_map(|b| [b.1, b.2]).chain([self.base, self.value]);
         let lo = ends().fold(f64::INFINITY, f64::min);
@@ -658,9 +654,9 @@ impl Figure for Force<'_> {
     }
 }
 
-/// Labels a waterfall bar running from pixel `from` to pixel `to` (its row's centre): inside in
-/// white where the text fits, otherwise past the bar's end in its direction, on a white patch
-/// so that a reference line behind it does not run through the digits.
+/// Labels the bar from pixel `from` to `to`: inside if it fits, else past its end on a white patch.
+///
+/// The patch keeps a reference line behind the label from running through its digits.
 fn bar_label<DB: DrawingBackend>(
     root: &Area<DB>,
     (from, to): ((i32, i32), (i32, i32)),
@@ -715,8 +711,7 @@ impl Trajectory<'_> {
         captioned(area, caption, 17, 15, (15, 30))
     }
 
-    /// A panel over every step (x) and `y` in `below` (from [`Trajectory::caption`]): room for
-    /// a legend row, the grid and the axes.
+    /// A chart over every step and `y` below a [`Trajectory::caption`], with a legend row's room.
     fn panel<'p, DB: DrawingBackend>(
         &self,
         below: &'p Area<DB>,
@@ -766,8 +761,7 @@ impl Trajectory<'_> {
         legend_above(&below, &chart, &entries)
     }
 
-    /// The `k`-th method's phi as a line; a method that explained only some steps gets a dot
-    /// on each, and its legend entry (returned) says how many.
+    /// The `k`-th method's phi as a line (dotted where sparse); returns its legend entry.
     fn method_series<DB: DrawingBackend>(
         &self,
         chart: &mut Chart<'_, DB>,
@@ -1031,8 +1025,7 @@ impl Baselines<'_> {
     }
 }
 
-/// One cell of the agreement matrix at `(cx, cy)`, `cell` pixels wide: shaded by tau (white at
-/// 1), tau above and the top-1 agreement below.
+/// An agreement cell at `(cx, cy)`, shaded by tau (white at 1), with tau and the top-1 agreement.
 fn matrix_cell<DB: DrawingBackend>(
     right: &Area<DB>,
     (cx, cy): (i32, i32),
