@@ -44,13 +44,12 @@
 //! # Ok::<(), embex_core::shap::ShapError>(())
 //! ```
 
+pub use super::rescale::RESCALE_EPSILON;
+use super::rescale::rescale;
 use super::{Attribution, Scratch, ShapError, check_background, shared};
 use crate::background::{Admission, Admitter};
 use crate::mlp::{Activation, Mlp, PANEL_ROWS};
 use crate::slices::{copy, rows, rows_mut};
-
-/// Below this `|z - z_ref|` a unit uses its derivative (shap's threshold).
-pub const RESCALE_EPSILON: f32 = 1e-6;
 
 /// A reference set with the cached forward passes of each reference.
 #[derive(Debug, Clone, Copy)]
@@ -253,36 +252,6 @@ fn panels(
     }
     let n = count.max(1) as f32;
     phi.iter_mut().for_each(|p| *p /= n);
-}
-
-/// DeepLIFT's rescale multipliers of one layer for one reference, written to `m`.
-///
-/// Both the ratio and the derivative are computed for every unit and one is selected, with
-/// the activation chosen outside the loop, so the loop compiles to vector code.
-#[inline(always)]
-pub(super) fn rescale(act: Activation, m: &mut [f32], z: &[f32], a: &[f32], zr: &[f32], ar: &[f32]) {
-    #[inline(always)]
-    fn each(
-        m: &mut [f32],
-        z: &[f32],
-        a: &[f32],
-        zr: &[f32],
-        ar: &[f32],
-        derivative: impl Fn(f32, f32) -> f32,
-    ) {
-        for (mu, (((&z, &a), &zr), &ar)) in m.iter_mut().zip(z.iter().zip(a).zip(zr).zip(ar)) {
-            let dz = z - zr;
-            let ratio = (a - ar) / dz;
-            let slope = derivative(zr, ar);
-            *mu = if crate::math::abs(dz) < RESCALE_EPSILON { slope } else { ratio };
-        }
-    }
-    match act {
-        Activation::Identity => m.fill(1.0),
-        Activation::Relu => each(m, z, a, zr, ar, |zr, _| if zr > 0.0 { 1.0 } else { 0.0 }),
-        Activation::Tanh => each(m, z, a, zr, ar, |_, ar| 1.0 - ar * ar),
-        Activation::Sigmoid => each(m, z, a, zr, ar, |_, ar| ar * (1.0 - ar)),
-    }
 }
 
 /// Storage of a [`DeepBackground`]: `N` references of `F` features and their `T` trace values

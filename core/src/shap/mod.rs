@@ -15,6 +15,7 @@
 pub mod deep;
 pub mod exact;
 pub mod gradient;
+mod rescale;
 mod shared;
 
 use crate::mlp::MlpError;

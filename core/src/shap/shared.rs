@@ -23,6 +23,7 @@
 //! differs), at a cost per reference that grows with the number of disagreeing units rather
 //! than with the weights: for a trained Q-network most units agree.
 
+use super::rescale::rescale;
 use crate::mlp::{Activation, MAX_LAYERS, Mlp, axpy};
 use crate::slices::copy;
 
@@ -260,7 +261,7 @@ pub(crate) fn explain(
                 // e = m - s for every unit (vector code), then 64 units at a time: a mask of
                 // the non-zero corrections and a visit of its bits.
                 let e = m.get_mut(..width).unwrap_or(&mut []);
-                super::deep::rescale(Activation::Relu, e, z, a, zr, ar);
+                rescale(Activation::Relu, e, z, a, zr, ar);
                 for (e, &s) in e.iter_mut().zip(s_of(l)) {
                     *e -= s;
                 }
