@@ -110,32 +110,116 @@ pub(crate) fn scratch_len_of(mlp: &Mlp<'_>) -> usize {
     scratch_len(n[0], n.get(1..=depth).unwrap_or(&[]))
 }
 
-/// The listed corrections of layer `l`: `layer_end[l - 1]..layer_end[l]`.
-fn span(layer_end: &[usize; MAX_LAYERS + 1], l: usize) -> (usize, usize) {
-    let end = |l: usize| layer_end.get(l).copied().unwrap_or(0);
-    (end(l.saturating_sub(1)), end(l))
+/// Sizes and offsets of one network, worked out once per explanation.
+struct Layout {
+    /// Units of layer `0` (the inputs) to `depth`.
+    n: [usize; MAX_LAYERS + 1],
+    /// Layers, not counting the inputs.
+    depth: usize,
+    /// First unit of layer `l` in the unit-indexed buffers.
+    first: [usize; MAX_LAYERS + 2],
+    /// Where layer `l`'s `z` starts in a trace.
+    trace_at: [usize; MAX_LAYERS + 1],
+    /// Where each stored `R_{j,i}` starts in the back-projection buffer ([`offsets`]).
+    at: [[usize; MAX_LAYERS + 1]; MAX_LAYERS + 1],
+    /// Values of the back-projection buffer.
+    shared_len: usize,
+    /// Hidden and output units.
+    units: usize,
+    /// Units of the output layer.
+    outputs: usize,
+    /// Values per unit in the (unit, output) buffers ([`padded`] outputs).
+    op: usize,
 }
 
-/// `R_{j,i}` as rows of `n_j` values, one row per unit of layer `i`.
-fn rows_of<'r>(
-    mlp: &Mlp<'r>,
-    shared: &'r [f32],
-    at: &[[usize; MAX_LAYERS + 1]; MAX_LAYERS + 1],
-    n: &[usize; MAX_LAYERS + 1],
-    j: usize,
-    i: usize,
-) -> &'r [f32] {
-    if i == j + 1 {
-        return mlp.layers().get(j).map(|l| l.weights()).unwrap_or(&[]);
+impl Layout {
+    /// The layout of `mlp`.
+    fn of(mlp: &Mlp<'_>) -> Self {
+        let (n, depth) = sizes(mlp);
+        let (at, shared_len) = offsets(&n, depth);
+        let mut first = [0usize; MAX_LAYERS + 2];
+        let mut trace_at = [0usize; MAX_LAYERS + 1];
+        let mut offset = 0;
+        for l in 1..=depth {
+            let width = n.get(l).copied().unwrap_or(0);
+            let start = first.get(l).copied().unwrap_or(0);
+            if let Some(f) = first.get_mut(l + 1) {
+                *f = start + width;
+            }
+            if let Some(t) = trace_at.get_mut(l) {
+                *t = offset;
+            }
+            offset += 2 * width;
+        }
+        let units = n.iter().skip(1).sum();
+        let outputs = mlp.outputs();
+        Layout { n, depth, first, trace_at, at, shared_len, units, outputs, op: padded(outputs) }
     }
-    let start = at.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0);
-    let len = n.get(i).copied().unwrap_or(0) * n.get(j).copied().unwrap_or(0);
-    shared.get(start..start + len).unwrap_or(&[])
+
+    /// Units of layer `l` (0 past the last).
+    #[inline(always)]
+    fn width(&self, l: usize) -> usize {
+        self.n.get(l).copied().unwrap_or(0)
+    }
+
+    /// First unit of layer `l` in the unit-indexed buffers.
+    #[inline(always)]
+    fn first(&self, l: usize) -> usize {
+        self.first.get(l).copied().unwrap_or(0)
+    }
+
+    /// Where `R_{j,i}` (`i >= j + 2`) starts in the back-projection buffer.
+    #[inline(always)]
+    fn at(&self, j: usize, i: usize) -> usize {
+        self.at.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0)
+    }
+
+    /// Layer `l`'s part of a unit-indexed buffer holding `per` values a unit.
+    #[inline(always)]
+    fn of_layer<'b>(&self, buf: &'b [f32], l: usize, per: usize) -> &'b [f32] {
+        let start = self.first(l) * per;
+        buf.get(start..start + per * self.width(l)).unwrap_or(&[])
+    }
+}
+
+/// The caller's scratch, split into the buffers of one explanation.
+struct Parts<'s> {
+    /// The input's pattern `s`, one value a unit.
+    pattern: &'s mut [f32],
+    /// The stored back-projections `R_{j,i}` (`i >= j + 2`), at [`Layout::at`].
+    shared: &'s mut [f32],
+    /// Per listed correction `q`, `op` values: `e_q t_i[u_q][o]`.
+    sums: &'s mut [f32],
+    /// Per unit, `op` values: the shared term of `t_i`.
+    sigma: &'s mut [f32],
+    /// Sum over references of `x - r`.
+    sum_dx: &'s mut [f32],
+    /// One layer's multipliers.
+    m: &'s mut [f32],
+}
+
+impl<'s> Parts<'s> {
+    /// Splits `scratch` (of [`scratch_len`] values) for a network of this layout.
+    fn split(scratch: &'s mut [f32], layout: &Layout) -> Self {
+        let (units, op) = (layout.units, layout.op);
+        let (pattern, rest) = scratch.split_at_mut(units.min(scratch.len()));
+        let (shared, rest) = rest.split_at_mut(layout.shared_len.min(rest.len()));
+        let (sums, rest) = rest.split_at_mut((units * op).min(rest.len()));
+        let (sigma, rest) = rest.split_at_mut((op * units).min(rest.len()));
+        let (sum_dx, m) = rest.split_at_mut(layout.width(0).min(rest.len()));
+        Parts { pattern, shared, sums, sigma, sum_dx, m }
+    }
 }
 
 /// DeepSHAP of `x` (its trace in `x_trace`) against the references (`inputs`, `traces`) into
 /// `phi` (`outputs x features`, row-major), through the shared pattern. The caller checked the
 /// shapes, that [`applies`] holds and that `scratch` has [`scratch_len`] values.
+///
+/// Once per explanation: [`input_pattern`] (`s`), [`Active::of`], the rows `R_{j,L}`
+/// ([`Down::fill_outputs`]) and [`shared_terms`]. Per reference: [`Corrections::list`] (`e`),
+/// the rows of `R` those corrections first need ([`Down::fill_corrected`]), [`propagate`]
+/// (`t_i` at the corrected units) and [`accumulate`] (their part of `phi`). Last,
+/// [`add_shared_term`] and the mean over references.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn explain(
     mlp: &Mlp<'_>,
@@ -147,76 +231,127 @@ pub(crate) fn explain(
     phi: &mut [f32],
     scratch: &mut [f32],
 ) {
-    let (n, depth) = sizes(mlp);
-    let (features, outputs) = (n[0], mlp.outputs());
-    let units: usize = n.iter().skip(1).sum();
-    let (at, shared_len) = offsets(&n, depth);
-    let (pattern, rest) = scratch.split_at_mut(units.min(scratch.len()));
-    let (shared, rest) = rest.split_at_mut(shared_len.min(rest.len()));
-    let mut corr = [0f32; MAX_UNITS]; // the listed corrections' e
-    let op = padded(outputs);
-    let (sums, rest) = rest.split_at_mut((units * op).min(rest.len()));
-    let (sigma, rest) = rest.split_at_mut((op * units).min(rest.len()));
-    let (sum_dx, m) = rest.split_at_mut(features.min(rest.len()));
+    let layout = Layout::of(mlp);
+    let features = layout.width(0);
+    let Parts { pattern, shared, sums, sigma, sum_dx, m } = Parts::split(scratch, &layout);
 
-    // The input's pattern: 1 where a ReLU unit is on, and for identity layers.
-    let mut first = [0usize; MAX_LAYERS + 2]; // first unit of layer l in unit-indexed buffers
-    let mut offset = 0; // of layer l's z in a trace
-    let mut trace_at = [0usize; MAX_LAYERS + 1];
-    for l in 1..=depth {
-        let width = n.get(l).copied().unwrap_or(0);
-        let start = first.get(l).copied().unwrap_or(0);
-        if let Some(f) = first.get_mut(l + 1) {
-            *f = start + width;
+    // Once per explanation. Rows of R_{j,i} below the outputs wait until a reference first
+    // corrects their unit: most are never needed.
+    input_pattern(mlp, &layout, x_trace, pattern);
+    let pattern = &*pattern;
+    let active = Active::of(&layout, pattern);
+    let down = Down { mlp, layout: &layout, active: &active };
+    down.fill_outputs(shared);
+    shared_terms(&Projections { mlp, layout: &layout, stored: shared }, pattern, sigma);
+    let sigma = &*sigma;
+
+    // Per reference.
+    phi.fill(0.0);
+    sum_dx.fill(0.0);
+    let t = trace_len.max(1);
+    let count = (traces.len() / t).min(inputs.len() / features.max(1));
+    let mut corrections = Corrections::new();
+    let mut ready = [false; MAX_UNITS];
+    let mut row_at = [0usize; MAX_UNITS];
+    for (r_in, r_trace) in inputs.chunks_exact(features.max(1)).zip(traces.chunks_exact(t)).take(count) {
+        corrections.list(mlp, &layout, pattern, x_trace, r_trace, m);
+        down.fill_corrected(shared, &mut ready, &corrections);
+        let projections = Projections { mlp, layout: &layout, stored: shared };
+        propagate(&projections, sigma, &corrections, &mut row_at, sums);
+        accumulate(&projections, &corrections, sums, x, r_in, phi);
+        for (s, (xi, ri)) in sum_dx.iter_mut().zip(x.iter().zip(r_in)) {
+            *s += xi - ri;
         }
-        if let Some(t) = trace_at.get_mut(l) {
-            *t = offset;
-        }
+    }
+
+    add_shared_term(&Projections { mlp, layout: &layout, stored: shared }, pattern, sum_dx, phi);
+    let k = count.max(1) as f32;
+    phi.iter_mut().for_each(|p| *p /= k);
+}
+
+/// The input's pattern `s` into `pattern` (one value a unit): 1 where a ReLU unit is on, and
+/// for identity layers; 0 elsewhere.
+#[inline(always)]
+fn input_pattern(mlp: &Mlp<'_>, layout: &Layout, x_trace: &[f32], pattern: &mut [f32]) {
+    for l in 1..=layout.depth {
+        let width = layout.width(l);
         let act = mlp.layers().get(l - 1).map(|la| la.activation()).unwrap_or(Activation::Identity);
+        let offset = layout.trace_at.get(l).copied().unwrap_or(0);
         let (z, _) = Mlp::trace_at(x_trace, offset, width);
-        for (s, &z) in pattern.iter_mut().skip(start).take(width).zip(z) {
+        for (s, &z) in pattern.iter_mut().skip(layout.first(l)).take(width).zip(z) {
             *s = if act == Activation::Identity || z > 0.0 { 1.0 } else { 0.0 };
         }
-        offset += 2 * width;
     }
-    let pattern = &*pattern;
-    let s_of = |l: usize| -> &[f32] {
-        let start = first.get(l).copied().unwrap_or(0);
-        pattern.get(start..start + n.get(l).copied().unwrap_or(0)).unwrap_or(&[])
-    };
+}
 
-    // The input's active units, layer by layer (the only ones R sums over).
-    let mut active = [0u16; MAX_UNITS];
-    let mut active_end = [0usize; MAX_LAYERS + 1];
-    let mut count_active = 0;
-    for l in 1..=depth {
-        for (u, &s) in (0u16..).zip(s_of(l)) {
-            if let Some(slot) = active.get_mut(count_active) {
-                *slot = u;
+/// The input's active units (pattern 1), layer after layer: the only ones `R` sums over.
+struct Active {
+    /// Unit index within its layer.
+    units: [u16; MAX_UNITS],
+    /// Layer `l`'s active units end at `end[l]`.
+    end: [usize; MAX_LAYERS + 1],
+}
+
+impl Active {
+    /// Lists the units where `pattern` is 1.
+    fn of(layout: &Layout, pattern: &[f32]) -> Self {
+        let mut active = Active { units: [0; MAX_UNITS], end: [0; MAX_LAYERS + 1] };
+        let mut count = 0;
+        for l in 1..=layout.depth {
+            for (u, &s) in (0u16..).zip(layout.of_layer(pattern, l, 1)) {
+                if let Some(slot) = active.units.get_mut(count) {
+                    *slot = u;
+                }
+                count += usize::from(s != 0.0);
             }
-            count_active += usize::from(s != 0.0);
+            if let Some(end) = active.end.get_mut(l) {
+                *end = count;
+            }
         }
-        if let Some(end) = active_end.get_mut(l) {
-            *end = count_active;
-        }
+        active
     }
-    let down = Down { mlp, n: &n, at: &at, active: &active, active_end: &active_end };
-    // Rows of R_{j,L} for the outputs now (the shared terms need them); rows of R_{j,i} for
-    // lower layers when a reference first corrects their unit.
-    if depth >= 2 {
-        for v in 0..n.get(depth).copied().unwrap_or(0) {
-            down.fill(shared, depth, v);
-        }
-    }
-    let mut ready = [false; MAX_UNITS];
 
-    // The shared term of t_i, s_L[o] R_{i,L}[o], for every layer, unit-major (n_i runs of
-    // `op`, so the outputs of one unit are adjacent; at the top, t_L = e_o), layer after layer.
+    /// Layer `l`'s active units.
+    #[inline(always)]
+    fn of_layer(&self, l: usize) -> &[u16] {
+        let (lo, hi) =
+            (self.end.get(l.saturating_sub(1)).copied().unwrap_or(0), self.end.get(l).copied().unwrap_or(0));
+        self.units.get(lo.min(hi)..hi).unwrap_or(&[])
+    }
+}
+
+/// The back-projections `R_{j,i}` as read: `W_{j+1}` for `i == j + 1`, the stored rows above.
+struct Projections<'p, 'm> {
+    mlp: &'p Mlp<'m>,
+    layout: &'p Layout,
+    /// The stored `R_{j,i}` (`i >= j + 2`).
+    stored: &'p [f32],
+}
+
+impl<'p> Projections<'p, '_> {
+    /// `R_{j,i}` as rows of `n_j` values, one row per unit of layer `i`.
+    #[inline(always)]
+    fn rows(&self, j: usize, i: usize) -> &'p [f32] {
+        if i == j + 1 {
+            return self.mlp.layers().get(j).map(|l| l.weights()).unwrap_or(&[]);
+        }
+        let start = self.layout.at(j, i);
+        let len = self.layout.width(i) * self.layout.width(j);
+        self.stored.get(start..start + len).unwrap_or(&[])
+    }
+}
+
+/// The shared term of every `t_i`, `s_L[o] R_{i,L}[o]` (at the top, `t_L = e_o`), into
+/// `sigma`: unit-major, `op` values a unit, so the outputs of one unit are adjacent.
+#[inline(always)]
+fn shared_terms(projections: &Projections<'_, '_>, pattern: &[f32], sigma: &mut [f32]) {
+    let layout = projections.layout;
+    let (depth, op) = (layout.depth, layout.op);
     sigma.fill(0.0);
-    let s_out = s_of(depth);
+    let s_out = layout.of_layer(pattern, depth, 1);
     for i in 1..=depth {
-        let n_i = n.get(i).copied().unwrap_or(0);
-        let start = first.get(i).copied().unwrap_or(0) * op;
+        let n_i = layout.width(i);
+        let start = layout.first(i) * op;
         let Some(dst) = sigma.get_mut(start..start + op * n_i) else { continue };
         if i == depth {
             for (o, d) in dst.chunks_exact_mut(op).enumerate() {
@@ -225,7 +360,7 @@ pub(crate) fn explain(
                 }
             }
         } else {
-            let top = rows_of(mlp, shared, &at, &n, i, depth);
+            let top = projections.rows(i, depth);
             for (o, (r, &s)) in top.chunks_exact(n_i.max(1)).zip(s_out).enumerate() {
                 for (d, &r) in dst.chunks_exact_mut(op).zip(r) {
                     if let Some(d) = d.get_mut(o) {
@@ -235,34 +370,50 @@ pub(crate) fn explain(
             }
         }
     }
-    let sigma = &*sigma;
-    let sigma_of = |i: usize| -> &[f32] {
-        let start = first.get(i).copied().unwrap_or(0) * op;
-        sigma.get(start..start + op * n.get(i).copied().unwrap_or(0)).unwrap_or(&[])
-    };
+}
 
-    phi.fill(0.0);
-    sum_dx.fill(0.0);
-    let t = trace_len.max(1);
-    let count = (traces.len() / t).min(inputs.len() / features.max(1));
-    let mut listed = [0u16; MAX_UNITS];
-    let mut row_at = [0usize; MAX_UNITS]; // where a listed correction's row of R_{i,k} starts
-    let mut layer_end = [0usize; MAX_LAYERS + 1]; // listed corrections of layers 1..=l end here
-    for (r_in, r_trace) in inputs.chunks_exact(features.max(1)).zip(traces.chunks_exact(t)).take(count) {
-        // The corrections e = m - s of this reference, layer by layer.
+/// One reference's corrections `e = m - s`: the units where its multiplier differs from the
+/// input's pattern, listed layer after layer.
+struct Corrections {
+    /// Unit index within its layer.
+    units: [u16; MAX_UNITS],
+    /// The correction `e`.
+    values: [f32; MAX_UNITS],
+    /// Corrections of layers `1..=l` end at `end[l]`.
+    end: [usize; MAX_LAYERS + 1],
+}
+
+impl Corrections {
+    /// An empty list.
+    fn new() -> Self {
+        Corrections { units: [0; MAX_UNITS], values: [0.0; MAX_UNITS], end: [0; MAX_LAYERS + 1] }
+    }
+
+    /// Lists the corrections of the reference with trace `r_trace` (`m` holds one layer's
+    /// multipliers).
+    #[inline(always)]
+    fn list(
+        &mut self,
+        mlp: &Mlp<'_>,
+        layout: &Layout,
+        pattern: &[f32],
+        x_trace: &[f32],
+        r_trace: &[f32],
+        m: &mut [f32],
+    ) {
         let mut q = 0usize;
-        for l in 1..=depth {
-            let width = n.get(l).copied().unwrap_or(0);
+        for l in 1..=layout.depth {
+            let width = layout.width(l);
             let layer = mlp.layers().get(l - 1);
             if layer.is_some_and(|la| la.activation() == Activation::Relu) {
-                let off = trace_at.get(l).copied().unwrap_or(0);
+                let off = layout.trace_at.get(l).copied().unwrap_or(0);
                 let (z, a) = Mlp::trace_at(x_trace, off, width);
                 let (zr, ar) = Mlp::trace_at(r_trace, off, width);
                 // e = m - s for every unit (vector code), then 64 units at a time: a mask of
                 // the non-zero corrections and a visit of its bits.
                 let e = m.get_mut(..width).unwrap_or(&mut []);
                 rescale(Activation::Relu, e, z, a, zr, ar);
-                for (e, &s) in e.iter_mut().zip(s_of(l)) {
+                for (e, &s) in e.iter_mut().zip(layout.of_layer(pattern, l, 1)) {
                     *e -= s;
                 }
                 for (c0, ec) in (0u16..).step_by(64).zip(e.chunks(64)) {
@@ -281,9 +432,10 @@ pub(crate) fn explain(
                         };
                         // q never reaches MAX_UNITS (a power of two): the mask only spares
                         // the bounds checks.
-                        if let (Some(slot), Some(c)) =
-                            (listed.get_mut(q & (MAX_UNITS - 1)), corr.get_mut(q & (MAX_UNITS - 1)))
-                        {
+                        if let (Some(slot), Some(c)) = (
+                            self.units.get_mut(q & (MAX_UNITS - 1)),
+                            self.values.get_mut(q & (MAX_UNITS - 1)),
+                        ) {
                             *slot = c0 + k as u16;
                             *c = e;
                         }
@@ -291,117 +443,139 @@ pub(crate) fn explain(
                     }
                 }
             }
-            if let Some(end) = layer_end.get_mut(l) {
+            if let Some(end) = self.end.get_mut(l) {
                 *end = q;
             }
         }
-        for i in 2..depth {
-            let (lo, hi) = span(&layer_end, i);
-            let start = first.get(i).copied().unwrap_or(0);
-            for &v in listed.get(lo..hi).unwrap_or(&[]) {
-                let v = usize::from(v);
-                if let Some(flag) = ready.get_mut(start + v)
-                    && !*flag
-                {
-                    down.fill(shared, i, v);
-                    *flag = true;
-                }
-            }
+    }
+
+    /// Where layer `l`'s corrections are listed: `end[l - 1]..end[l]`.
+    #[inline(always)]
+    fn span(&self, l: usize) -> (usize, usize) {
+        let end = |l: usize| self.end.get(l).copied().unwrap_or(0);
+        (end(l.saturating_sub(1)), end(l))
+    }
+
+    /// Layer `l`'s corrected units.
+    #[inline(always)]
+    fn units_of(&self, l: usize) -> &[u16] {
+        let (lo, hi) = self.span(l);
+        self.units.get(lo..hi).unwrap_or(&[])
+    }
+}
+
+/// `t_i` at the corrected units, top down, into `sums` (`sums[q][o] = e_q t_i[u_q][o]`): the
+/// shared term plus `R_{i,k}[v][u]` times each correction above, four outputs at a time in
+/// registers.
+#[inline(always)]
+fn propagate(
+    projections: &Projections<'_, '_>,
+    sigma: &[f32],
+    corrections: &Corrections,
+    row_at: &mut [usize; MAX_UNITS],
+    sums: &mut [f32],
+) {
+    let layout = projections.layout;
+    let (depth, op) = (layout.depth, layout.op);
+    let total = corrections.end.get(depth).copied().unwrap_or(0);
+    for i in (1..=depth).rev() {
+        let (lo, hi) = corrections.span(i);
+        if lo == hi {
+            continue;
         }
-        let shared = &*shared;
-        // t_i at the corrected units, top down, four outputs at a time in registers: the shared
-        // term plus R_{i,k}[v][u] times each correction above; sums[q][o] = e_q t_i[u_q][o].
-        // Corrections of layer i + 1 read W_{i+1}, those further up the stored R_{i,k}: where
-        // each one's row starts is worked out once per layer.
-        let total = layer_end.get(depth).copied().unwrap_or(0);
-        for i in (1..=depth).rev() {
-            let (lo, hi) = span(&layer_end, i);
-            if lo == hi {
-                continue;
-            }
-            let n_i = n.get(i).copied().unwrap_or(0);
-            let mid =
-                if i < depth { layer_end.get(i + 1).copied().unwrap_or(hi).max(hi).min(total) } else { hi };
-            for k in i + 1..=depth {
-                let start =
-                    if k == i + 1 { 0 } else { at.get(i).and_then(|r| r.get(k)).copied().unwrap_or(0) };
-                let (klo, khi) = span(&layer_end, k);
-                for (slot, &v) in row_at.iter_mut().zip(listed.iter()).take(khi).skip(klo) {
-                    *slot = start + usize::from(v) * n_i;
-                }
-            }
-            let w_next = rows_of(mlp, shared, &at, &n, i, i + 1);
-            let base = sigma_of(i);
-            let (head, above) = sums.split_at_mut((hi * op).min(sums.len()));
-            let above = &*above;
-            let ids = listed.get(lo..hi).unwrap_or(&[]);
-            let es = corr.get(lo..hi).unwrap_or(&[]);
-            let head = head.get_mut(lo * op..).unwrap_or(&mut []);
-            let rows = Rows {
-                narrow: n_i <= 256,
-                next: w_next,
-                next_at: row_at.get(hi..mid).unwrap_or(&[]),
-                far: shared,
-                far_at: row_at.get(mid..total).unwrap_or(&[]),
-            };
-            match op {
-                4 => cross::<4>(head, ids, es, base, above, &rows),
-                8 => cross::<8>(head, ids, es, base, above, &rows),
-                _ => {
-                    for ((h, &u), &e) in head.chunks_exact_mut(op).zip(ids).zip(es) {
-                        let u = usize::from(u);
-                        copy(h, base.get(u * op..(u + 1) * op).unwrap_or(&[]));
-                        let at = rows.next_at.iter().map(|&at| (rows.next, at));
-                        let at = at.chain(rows.far_at.iter().map(|&at| (rows.far, at)));
-                        for ((src, at), c) in at.zip(above.chunks_exact(op)) {
-                            let r = src.get(at + u).copied().unwrap_or(0.0);
-                            for (h, &c) in h.iter_mut().zip(c) {
-                                *h += r * c;
-                            }
-                        }
-                        h.iter_mut().for_each(|v| *v *= e);
-                    }
-                }
-            }
-        }
-        // phi[o] += (x - r) * sum over corrected units of sums[q][o] R_{0,i}[v], in blocks of
-        // 4 outputs by 8 inputs held in registers over every correction.
-        for o0 in (0..outputs).step_by(4) {
-            for f0 in (0..features).step_by(8) {
-                let (mut a0, mut a1, mut a2, mut a3) = ([0f32; 8], [0f32; 8], [0f32; 8], [0f32; 8]);
-                for i in 1..=depth {
-                    let r_0i = rows_of(mlp, shared, &at, &n, 0, i);
-                    let (lo, hi) = span(&layer_end, i);
-                    let ids = listed.get(lo..hi).unwrap_or(&[]);
-                    let cs = sums.get(lo * op..hi * op).unwrap_or(&[]);
-                    for (&v, c) in ids.iter().zip(cs.chunks_exact(op)) {
-                        let row = load::<8>(r_0i, usize::from(v) * features + f0, features - f0);
-                        let [c0, c1, c2, c3] = load::<4>(c, o0, op - o0);
-                        axpy(&mut a0, c0, &row);
-                        axpy(&mut a1, c1, &row);
-                        axpy(&mut a2, c2, &row);
-                        axpy(&mut a3, c3, &row);
-                    }
-                }
-                let dx: [f32; 8] = core::array::from_fn(|j| {
-                    let i = f0 + j;
-                    x.get(i).copied().unwrap_or(0.0) - r_in.get(i).copied().unwrap_or(0.0)
-                });
-                for (k, a) in [a0, a1, a2, a3].iter().enumerate().take(outputs - o0) {
-                    let start = (o0 + k) * features + f0;
-                    let end = (start + 8).min((o0 + k + 1) * features);
-                    for ((p, a), d) in phi.get_mut(start..end).unwrap_or(&mut []).iter_mut().zip(a).zip(dx) {
-                        *p += d * a;
-                    }
-                }
-            }
-        }
-        for (s, (xi, ri)) in sum_dx.iter_mut().zip(x.iter().zip(r_in)) {
-            *s += xi - ri;
+        let n_i = layout.width(i);
+        let mid =
+            if i < depth { corrections.end.get(i + 1).copied().unwrap_or(hi).max(hi).min(total) } else { hi };
+        row_starts(layout, corrections, i, row_at);
+        let base = layout.of_layer(sigma, i, op);
+        let (head, above) = sums.split_at_mut((hi * op).min(sums.len()));
+        let above = &*above;
+        let ids = corrections.units.get(lo..hi).unwrap_or(&[]);
+        let es = corrections.values.get(lo..hi).unwrap_or(&[]);
+        let head = head.get_mut(lo * op..).unwrap_or(&mut []);
+        let rows = Rows {
+            narrow: n_i <= 256,
+            next: projections.rows(i, i + 1),
+            next_at: row_at.get(hi..mid).unwrap_or(&[]),
+            far: projections.stored,
+            far_at: row_at.get(mid..total).unwrap_or(&[]),
+        };
+        match op {
+            4 => cross::<4>(head, ids, es, base, above, &rows),
+            8 => cross::<8>(head, ids, es, base, above, &rows),
+            _ => cross_any(op, head, ids, es, base, above, &rows),
         }
     }
-    // The shared term, the same for every reference: s_L[o] R_{0,L}[o] times the sum of x - r.
-    let top = rows_of(mlp, &*shared, &at, &n, 0, depth);
+}
+
+/// Where each correction above layer `i` finds its row of `R_{i,k}`, into `row_at` (in
+/// listing order): in `W_{i+1}` for those of layer `i + 1`, in the stored `R` for the rest.
+#[inline(always)]
+fn row_starts(layout: &Layout, corrections: &Corrections, i: usize, row_at: &mut [usize; MAX_UNITS]) {
+    let n_i = layout.width(i);
+    for k in i + 1..=layout.depth {
+        let start = if k == i + 1 { 0 } else { layout.at(i, k) };
+        let (klo, khi) = corrections.span(k);
+        for (slot, &v) in row_at.iter_mut().zip(corrections.units.iter()).take(khi).skip(klo) {
+            *slot = start + usize::from(v) * n_i;
+        }
+    }
+}
+
+/// `phi[o] += (x - r) * sum over corrected units of sums[q][o] R_{0,i}[v]` for one reference
+/// `r_in`, in blocks of 4 outputs by 8 inputs held in registers over every correction.
+#[inline(always)]
+fn accumulate(
+    projections: &Projections<'_, '_>,
+    corrections: &Corrections,
+    sums: &[f32],
+    x: &[f32],
+    r_in: &[f32],
+    phi: &mut [f32],
+) {
+    let layout = projections.layout;
+    let (depth, op) = (layout.depth, layout.op);
+    let (features, outputs) = (layout.width(0), layout.outputs);
+    for o0 in (0..outputs).step_by(4) {
+        for f0 in (0..features).step_by(8) {
+            let (mut a0, mut a1, mut a2, mut a3) = ([0f32; 8], [0f32; 8], [0f32; 8], [0f32; 8]);
+            for i in 1..=depth {
+                let r_0i = projections.rows(0, i);
+                let (lo, hi) = corrections.span(i);
+                let ids = corrections.units_of(i);
+                let cs = sums.get(lo * op..hi * op).unwrap_or(&[]);
+                for (&v, c) in ids.iter().zip(cs.chunks_exact(op)) {
+                    let row = load::<8>(r_0i, usize::from(v) * features + f0, features - f0);
+                    let [c0, c1, c2, c3] = load::<4>(c, o0, op - o0);
+                    axpy(&mut a0, c0, &row);
+                    axpy(&mut a1, c1, &row);
+                    axpy(&mut a2, c2, &row);
+                    axpy(&mut a3, c3, &row);
+                }
+            }
+            let dx: [f32; 8] = core::array::from_fn(|j| {
+                let i = f0 + j;
+                x.get(i).copied().unwrap_or(0.0) - r_in.get(i).copied().unwrap_or(0.0)
+            });
+            for (k, a) in [a0, a1, a2, a3].iter().enumerate().take(outputs - o0) {
+                let start = (o0 + k) * features + f0;
+                let end = (start + 8).min((o0 + k + 1) * features);
+                for ((p, a), d) in phi.get_mut(start..end).unwrap_or(&mut []).iter_mut().zip(a).zip(dx) {
+                    *p += d * a;
+                }
+            }
+        }
+    }
+}
+
+/// The shared first term, the same for every reference and so applied once:
+/// `phi[o] += s_L[o] R_{0,L}[o] * sum_r (x - r)`.
+#[inline(always)]
+fn add_shared_term(projections: &Projections<'_, '_>, pattern: &[f32], sum_dx: &[f32], phi: &mut [f32]) {
+    let layout = projections.layout;
+    let (features, depth) = (layout.width(0), layout.depth);
+    let s_out = layout.of_layer(pattern, depth, 1);
+    let top = projections.rows(0, depth);
     for (o, p) in phi.chunks_exact_mut(features.max(1)).enumerate() {
         let s = s_out.get(o).copied().unwrap_or(0.0);
         let row = top.get(o * features..(o + 1) * features).unwrap_or(&[]);
@@ -409,8 +583,6 @@ pub(crate) fn explain(
             *p += dx * (s * r);
         }
     }
-    let k = count.max(1) as f32;
-    phi.iter_mut().for_each(|p| *p /= k);
 }
 
 /// `N` values of `s` from `start` (`len` of them at most; the rest 0).
@@ -513,31 +685,80 @@ fn cross<const B: usize>(
     }
 }
 
+/// [`cross`] for any `op` (more than eight outputs), one unit at a time.
+#[inline(always)]
+fn cross_any(
+    op: usize,
+    head: &mut [f32],
+    ids: &[u16],
+    es: &[f32],
+    base: &[f32],
+    above: &[f32],
+    rows: &Rows<'_>,
+) {
+    for ((h, &u), &e) in head.chunks_exact_mut(op).zip(ids).zip(es) {
+        let u = usize::from(u);
+        copy(h, base.get(u * op..(u + 1) * op).unwrap_or(&[]));
+        let at = rows.next_at.iter().map(|&at| (rows.next, at));
+        let at = at.chain(rows.far_at.iter().map(|&at| (rows.far, at)));
+        for ((src, at), c) in at.zip(above.chunks_exact(op)) {
+            let r = src.get(at + u).copied().unwrap_or(0.0);
+            for (h, &c) in h.iter_mut().zip(c) {
+                *h += r * c;
+            }
+        }
+        h.iter_mut().for_each(|v| *v *= e);
+    }
+}
+
 /// Computes rows of the input's back-projections `R_{j,i}` top down from the weights.
 struct Down<'d, 'm> {
     mlp: &'d Mlp<'m>,
-    n: &'d [usize; MAX_LAYERS + 1],
-    at: &'d [[usize; MAX_LAYERS + 1]; MAX_LAYERS + 1],
-    /// The input's active units, layer after layer; layer `l`'s end at `active_end[l]`.
-    active: &'d [u16],
-    active_end: &'d [usize; MAX_LAYERS + 1],
+    layout: &'d Layout,
+    /// The input's active units.
+    active: &'d Active,
 }
 
 impl Down<'_, '_> {
+    /// The rows of `R_{j,L}` of every output `v`, into `shared` (the shared terms need them).
+    #[inline(always)]
+    fn fill_outputs(&self, shared: &mut [f32]) {
+        let depth = self.layout.depth;
+        if depth >= 2 {
+            for v in 0..self.layout.width(depth) {
+                self.fill(shared, depth, v);
+            }
+        }
+    }
+
+    /// The rows of `R_{j,i}` of every unit `corrections` lists that no earlier reference did
+    /// (`ready` marks those done), into `shared`.
+    #[inline(always)]
+    fn fill_corrected(&self, shared: &mut [f32], ready: &mut [bool; MAX_UNITS], corrections: &Corrections) {
+        for i in 2..self.layout.depth {
+            let start = self.layout.first(i);
+            for &v in corrections.units_of(i) {
+                let v = usize::from(v);
+                if let Some(flag) = ready.get_mut(start + v)
+                    && !*flag
+                {
+                    self.fill(shared, i, v);
+                    *flag = true;
+                }
+            }
+        }
+    }
+
     /// Row `v` of `R_{j,i}` for every `j <= i - 2`, into `shared`: from `R_{i-1,i}[v] = W_i[v]`
     /// down, `R_{j,i}[v] = sum over the active units w of layer j + 1 of R_{j+1,i}[v][w]
     /// W_{j+1}[w]`.
     fn fill(&self, shared: &mut [f32], i: usize, v: usize) {
-        let size = |l: usize| self.n.get(l).copied().unwrap_or(0);
+        let size = |l: usize| self.layout.width(l);
         let weights = |l: usize| self.mlp.layers().get(l).map(|la| la.weights()).unwrap_or(&[]);
-        let start = |j: usize| self.at.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0);
+        let start = |j: usize| self.layout.at(j, i);
         for j in (0..i.saturating_sub(1)).rev() {
             let (n_j, n_up) = (size(j), size(j + 1));
-            let (lo, hi) = (
-                self.active_end.get(j).copied().unwrap_or(0),
-                self.active_end.get(j + 1).copied().unwrap_or(0),
-            );
-            let act = self.active.get(lo.min(hi)..hi).unwrap_or(&[]);
+            let act = self.active.of_layer(j + 1);
             let below = weights(j);
             // R_{j+1,i}[v]: W_i's row for the first step, else the row just written.
             let (dst, prev): (&mut [f32], &[f32]) = if j + 2 == i {
