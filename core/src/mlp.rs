@@ -537,9 +537,22 @@ pub struct Mlp<'a> {
     len: usize,
 }
 
-/// Scratch values [`Mlp::forward`] needs for a network with these layer output sizes.
-///
-/// A `const fn`, so firmware can size a stack array: `[0.0; trace_len(&[64, 64, 2])]`.
+/// The widest of the inputs and every layer (`Mlp::max_width` of a network of these sizes),
+/// as a `const fn`.
+pub const fn max_width(inputs: usize, layer_outputs: &[usize]) -> usize {
+    let mut width = inputs;
+    let mut rest = layer_outputs;
+    while let [first, tail @ ..] = rest {
+        if *first > width {
+            width = *first;
+        }
+        rest = tail;
+    }
+    width
+}
+
+/// Values of one forward trace (`z` and `a` of every layer) for these layer sizes, as a
+/// `const fn` ([`Mlp::trace_len`] of a network of these sizes).
 pub const fn trace_len(layer_outputs: &[usize]) -> usize {
     let mut total = 0;
     let mut rest = layer_outputs;

@@ -537,20 +537,12 @@ where
 
 /// [`Controller::scratch_needed`] as a `const fn` of the network's shape, to size a `static`.
 pub const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {
-    let trace = crate::mlp::trace_len(layer_outputs);
-    let mut width = inputs;
-    let mut outputs = 0;
-    let mut rest = layer_outputs;
-    while let [first, tail @ ..] = rest {
-        if *first > width {
-            width = *first;
-        }
-        outputs = *first;
-        rest = tail;
-    }
+    let outputs = match layer_outputs.last() {
+        Some(o) => *o,
+        None => 0,
+    };
     let deep = deep::scratch_len_for(inputs, layer_outputs);
-    let coalitions = if inputs <= exact::MAX_FEATURES { 1usize << inputs } else { 0 };
-    let exact = inputs + trace + coalitions * outputs;
+    let exact = exact::scratch_len_for(inputs, crate::mlp::trace_len(layer_outputs), outputs);
     if deep > exact { deep } else { exact }
 }
 
@@ -574,6 +566,44 @@ mod tests {
         // Make the pole angle dominate through unit 0.
         w2[8] = 2.0;
         (w1, b1, w2, vec![0.0, 0.0])
+    }
+
+    /// The `const fn` sizes are the runtime sizes (one formula per method): equal for ReLU
+    /// networks, at least as large for any other activation.
+    #[test]
+    fn const_scratch_sizes_cover_the_runtime_ones() {
+        let shapes: [&[usize]; 5] = [&[2], &[8, 2], &[64, 64, 2], &[128, 64, 32, 4], &[300, 5]];
+        for inputs in [1usize, 4, 8, 13] {
+            for outputs in shapes {
+                let mut layers = Vec::new();
+                let mut params = Vec::new();
+                let mut width = inputs;
+                for &n in outputs {
+                    params.push((vec![0.0f32; width * n], vec![0.0f32; n], width, n));
+                    width = n;
+                }
+                for activation in [Activation::Relu, Activation::Tanh] {
+                    layers.clear();
+                    for (i, (w, b, fan_in, n)) in params.iter().enumerate() {
+                        let act = if i + 1 == params.len() { Activation::Identity } else { activation };
+                        layers.push(Layer::new(*fan_in, *n, w, b, act).unwrap());
+                    }
+                    let mlp = Mlp::new(&layers).unwrap();
+                    let (runtime_deep, const_deep) =
+                        (deep::scratch_len(&mlp), deep::scratch_len_for(inputs, outputs));
+                    assert!(const_deep >= runtime_deep, "{inputs} {outputs:?}");
+                    if activation == Activation::Relu || !cfg!(feature = "shared-pattern") {
+                        assert_eq!(const_deep, runtime_deep, "{inputs} {outputs:?} {activation:?}");
+                    }
+                    let trace = crate::mlp::trace_len(outputs);
+                    assert_eq!(
+                        exact::scratch_len(&mlp),
+                        exact::scratch_len_for(inputs, trace, mlp.outputs())
+                    );
+                    assert!(scratch_len(inputs, outputs) >= Controller::<4>::scratch_needed(&mlp));
+                }
+            }
+        }
     }
 
     #[test]

@@ -135,29 +135,26 @@ fn expected_value(mlp: &Mlp<'_>, traces: &[f32], trace_len: usize, out: &mut [f3
     Ok(())
 }
 
+/// The one formula of DeepSHAP's scratch: a trace, plus the larger of the panel path's three
+/// panels of the widest layer and the shared-pattern path's buffers (`shared_path`, 0 when that
+/// path is not taken).
+const fn scratch_of(trace: usize, width: usize, shared_path: usize) -> usize {
+    let panel = 3 * PANEL_ROWS * width;
+    trace + if panel > shared_path { panel } else { shared_path }
+}
+
 /// Scratch values [`deep_shap`] needs for this network.
 pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
-    let panel = 3 * PANEL_ROWS * mlp.max_width();
     let path = if shared::applies(mlp) { shared::scratch_len_of(mlp) } else { 0 };
-    mlp.trace_len() + panel.max(path)
+    scratch_of(mlp.trace_len(), mlp.max_width(), path)
 }
 
 /// [`scratch_len`] for any network of these sizes (whatever its activations), as a `const fn`
-/// (to size a `static`).
+/// (to size a `static`); at least [`scratch_len`] of every such network.
 pub const fn scratch_len_for(inputs: usize, layer_outputs: &[usize]) -> usize {
-    let trace = crate::mlp::trace_len(layer_outputs);
-    let mut width = inputs;
-    let mut rest = layer_outputs;
-    while let [n, tail @ ..] = rest {
-        if *n > width {
-            width = *n;
-        }
-        rest = tail;
-    }
-    let panel = 3 * PANEL_ROWS * width;
     // Without the feature no network takes the shared-pattern path.
     let path = if cfg!(feature = "shared-pattern") { shared::scratch_len(inputs, layer_outputs) } else { 0 };
-    trace + if panel > path { panel } else { path }
+    scratch_of(crate::mlp::trace_len(layer_outputs), crate::mlp::max_width(inputs, layer_outputs), path)
 }
 
 /// DeepSHAP attributions of `x` against `refs`, for every output. Rejects NaN/Inf in `x`.

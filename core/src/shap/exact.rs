@@ -18,8 +18,14 @@ pub const MAX_FEATURES: usize = 12;
 
 /// Scratch values [`exact_shapley`] needs for this network.
 pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
-    let coalitions = 1usize << mlp.inputs().min(MAX_FEATURES);
-    mlp.inputs() + mlp.trace_len() + coalitions * mlp.outputs()
+    scratch_len_for(mlp.inputs(), mlp.trace_len(), mlp.outputs())
+}
+
+/// [`scratch_len`] from the network's sizes, as a `const fn` (to size a `static`): the input,
+/// one trace, and every coalition's outputs.
+pub const fn scratch_len_for(inputs: usize, trace: usize, outputs: usize) -> usize {
+    let coalitions = 1usize << if inputs < MAX_FEATURES { inputs } else { MAX_FEATURES };
+    inputs + trace + coalitions * outputs
 }
 
 /// Exact interventional Shapley values of `x` against `background` (`rows x inputs`), for every
