@@ -337,7 +337,8 @@ impl TreeShap {
     }
 
     /// The walk with a `Q`-point rule over `L = 2Q + 1` levels (trees of depth up to `2Q`) for
-    /// `R` rows. Not inlined: one tight function per order keeps the frames in registers.
+    /// `R` rows. Not inlined: one tight function per order keeps the frames in registers (its
+    /// steps are `#[inline(always)]` so that this stays one function).
     #[inline(never)]
     #[allow(clippy::too_many_arguments)]
     fn walk<const Q: usize, const L: usize, const R: usize>(
@@ -350,15 +351,8 @@ impl TreeShap {
         phi: &mut [f32],
     ) -> f64 {
         let f = m.features();
-        let g_len = m.groups() * f;
-        let mut t = [0.0; Q];
-        let mut w = [0.0; Q];
-        if let (Some(nodes), Some(weights)) = (self.nodes.get(Q - 1), self.weights.get(Q - 1)) {
-            t.iter_mut().zip(nodes).for_each(|(a, b)| *a = *b);
-            w.iter_mut().zip(weights).for_each(|(a, b)| *a = *b);
-        }
-        // 1 / (1 - t_q): a cold edge's factor is p (1 - t), so its reciprocal needs one division.
-        let inv_1mt = t.map(|tq| 1.0 / (1.0 - tq));
+        let row_len = m.groups() * f;
+        let rule = Rule::<Q>::of(self);
         let mut levels = [Frame::<Q, R>::EMPTY; L];
         // Edge features per level, apart from the frames so the repeat search stays in one line.
         let mut feats = [u32::MAX; L];
@@ -371,29 +365,10 @@ impl TreeShap {
             let node = cur.node as usize;
             let child = match m.right(node) {
                 None => {
-                    let v = f64::from(m.value(node));
-                    mean += v * cur.cover_product;
-                    for (hr, gr) in cur.h.iter_mut().zip(&cur.g) {
-                        *hr = gr.map(|gq| v * gq);
-                    }
+                    mean += cur.leaf(f64::from(m.value(node)));
                     None
                 }
-                Some(r) if cur.state < 2 => {
-                    cur.state += 1;
-                    if cur.state == 1 {
-                        let mut mask = 0u32;
-                        for (i, x) in crate::slices::rows(xs, f).take(R).enumerate() {
-                            if m.goes_left(node, x) {
-                                mask |= 1 << i;
-                            }
-                        }
-                        cur.x_left = mask;
-                        Some((node + 1, mask))
-                    } else {
-                        Some((r, !cur.x_left))
-                    }
-                }
-                Some(_) => None,
+                Some(r) => cur.next_child(m, node, r, xs, f),
             };
             if let Some((c, hot)) = child {
                 let feature = m.feature(node) as u32;
@@ -402,53 +377,11 @@ impl TreeShap {
                 // see it, and a plain split would leave a panic path in the firmware.
                 let Some((head, tail)) = levels.split_at_mut_checked(d + 1) else { break };
                 let (Some(parent), Some(next)) = (head.last(), tail.first_mut()) else { break };
-                // The previous edge of the same feature on the path holds its cumulative factor.
-                let prev = feats
-                    .get(1..=d)
-                    .and_then(|fs| fs.iter().rposition(|&pf| pf == feature))
-                    .and_then(|i| head.get(i + 1).map(|l| (i + 1, l)));
-                let (prev_one, prev_zero) = prev.map_or((u32::MAX, 1.0), |(_, l)| (l.one, l.zero));
+                let prev = previous_edge(&feats, head, d, feature);
                 if let Some(slot) = feats.get_mut(d + 1) {
                     *slot = feature;
                 }
-                let zero = prev_zero * ratio;
-                let one = prev_one & hot;
-                next.node = c as u32;
-                next.state = 0;
-                next.prev = prev.map_or(NONE, |(i, _)| i as u8);
-                next.feature = feature;
-                next.one = one;
-                next.zero = zero;
-                next.cover_product = parent.cover_product * ratio;
-                let inv_zero = if zero == 0.0 { 0.0 } else { 1.0 / zero };
-                for ((ih, ic), (tq, iq)) in
-                    next.inv_hot.iter_mut().zip(&mut next.inv_cold).zip(t.iter().zip(&inv_1mt))
-                {
-                    *ih = 1.0 / (zero + (1.0 - zero) * tq);
-                    *ic = inv_zero * iq;
-                }
-                // This edge's factor per row: hot p + (1 - p) t, cold p (1 - t), divided by the
-                // factor the previous edge of the feature (if any) put into g. Only four cases
-                // (this edge hot/cold x previous hot/cold), so they are computed once for all rows.
-                let f_sel = [t.map(|tq| zero * (1.0 - tq)), t.map(|tq| zero + (1.0 - zero) * tq)];
-                let mut mult = [f_sel, f_sel];
-                if let Some((_, pl)) = prev {
-                    for (m2, pinv) in mult.iter_mut().zip([&pl.inv_cold, &pl.inv_hot]) {
-                        for mv in m2.iter_mut() {
-                            mv.iter_mut().zip(pinv).for_each(|(a, b)| *a *= b);
-                        }
-                    }
-                }
-                let prev_one_bits = prev.map_or(0, |(_, pl)| pl.one);
-                for (r, (gr, pg)) in next.g.iter_mut().zip(&parent.g).enumerate() {
-                    let b = ((one >> r) & 1) as usize;
-                    let pb = ((prev_one_bits >> r) & 1) as usize;
-                    let Some(mv) = mult.get(pb).and_then(|m2| m2.get(b)) else { continue };
-                    for ((gq, pq), fq) in gr.iter_mut().zip(pg).zip(mv) {
-                        *gq = pq * fq;
-                    }
-                }
-                next.h = [[0.0; Q]; R];
+                next.enter(Edge { child: c as u32, feature, ratio, hot }, parent, prev, &rule);
                 d += 1;
                 continue;
             }
@@ -458,40 +391,236 @@ impl TreeShap {
             }
             let Some((head, tail)) = levels.split_at_mut_checked(d) else { break };
             let Some(done) = tail.first() else { break };
-            let pl = head.get(usize::from(done.prev));
-            // w_q (diff / f - prev_diff / prev_f) at the nodes, for the four hot/cold cases.
-            let this = [(-done.zero, &done.inv_cold), (1.0 - done.zero, &done.inv_hot)];
+            let prev = head.get(usize::from(done.prev));
             let mut coef = [[[0.0; Q]; 2]; 2];
-            for (pb, c2) in coef.iter_mut().enumerate() {
-                let (pdiff, pinv) = match (pl, pb) {
-                    (None, _) => (0.0, &done.inv_hot),
-                    (Some(pl), 0) => (-pl.zero, &pl.inv_cold),
-                    (Some(pl), _) => (1.0 - pl.zero, &pl.inv_hot),
-                };
-                for (c, (diff, inv)) in c2.iter_mut().zip(this) {
-                    for (((cq, wq), iq), piq) in c.iter_mut().zip(&w).zip(inv).zip(pinv) {
-                        *cq = wq * (diff * iq - pdiff * piq);
-                    }
-                }
-            }
-            let prev_one_bits = pl.map_or(0, |pl| pl.one);
-            for (r, (hr, ph)) in done.h.iter().zip(rows_mut(phi, g_len)).enumerate() {
-                let b = ((done.one >> r) & 1) as usize;
-                let pb = ((prev_one_bits >> r) & 1) as usize;
-                let Some(c) = coef.get(pb).and_then(|c2| c2.get(b)) else { continue };
-                let acc: f64 = hr.iter().zip(c).map(|(hq, cq)| hq * cq).sum();
-                if let Some(p) = ph.get_mut(group * f + done.feature as usize) {
-                    *p += (scale * acc) as f32;
-                }
-            }
+            done.credit_coefficients(prev, &rule.w, &mut coef);
+            done.credit(prev, &coef, phi, row_len, group * f, scale);
             if let Some(parent) = head.last_mut() {
-                for (pr, dr) in parent.h.iter_mut().zip(&done.h) {
-                    pr.iter_mut().zip(dr).for_each(|(a, b)| *a += b);
-                }
+                parent.absorb(done);
             }
             d -= 1;
         }
         mean
+    }
+}
+
+/// A `Q`-point Gauss-Legendre rule on `[0, 1]`, copied to the stack for one walk.
+struct Rule<const Q: usize> {
+    /// The nodes `t_q`.
+    t: [f64; Q],
+    /// The weights `w_q`.
+    w: [f64; Q],
+    /// `1 / (1 - t_q)`: a cold edge's factor is `p (1 - t)`, so its reciprocal needs one division.
+    inv_1mt: [f64; Q],
+}
+
+impl<const Q: usize> Rule<Q> {
+    /// The `Q`-point rule of `shap` (zeros for a `Q` above [`MAX_POINTS`], which the dispatch
+    /// rules out).
+    #[inline(always)]
+    fn of(shap: &TreeShap) -> Self {
+        let mut t = [0.0; Q];
+        let mut w = [0.0; Q];
+        if let (Some(nodes), Some(weights)) = (shap.nodes.get(Q - 1), shap.weights.get(Q - 1)) {
+            t.iter_mut().zip(nodes).for_each(|(a, b)| *a = *b);
+            w.iter_mut().zip(weights).for_each(|(a, b)| *a = *b);
+        }
+        let inv_1mt = t.map(|tq| 1.0 / (1.0 - tq));
+        Rule { t, w, inv_1mt }
+    }
+}
+
+/// An edge the walk enters: the child, the split's feature, the cover fraction
+/// `cover(child) / cover(node)`, and the rows that follow it (bit `r`).
+#[derive(Debug, Clone, Copy)]
+struct Edge {
+    child: u32,
+    feature: u32,
+    ratio: f64,
+    hot: u32,
+}
+
+/// Bit `i`: row `i` of `xs` (`R` rows of `f` features) goes left at `node`.
+#[inline(always)]
+fn left_rows<const R: usize>(m: &Ensemble<'_>, node: usize, xs: &[f32], f: usize) -> u32 {
+    let mut mask = 0u32;
+    for (i, x) in rows(xs, f).take(R).enumerate() {
+        if m.goes_left(node, x) {
+            mask |= 1 << i;
+        }
+    }
+    mask
+}
+
+/// The level and frame of the previous edge of `feature` on the path to level `d` (edges are
+/// at levels `1..=d`; `head` holds the frames `0..=d`), if any.
+#[inline(always)]
+fn previous_edge<'a, const Q: usize, const R: usize>(
+    feats: &[u32],
+    head: &'a [Frame<Q, R>],
+    d: usize,
+    feature: u32,
+) -> Option<(usize, &'a Frame<Q, R>)> {
+    feats
+        .get(1..=d)
+        .and_then(|fs| fs.iter().rposition(|&pf| pf == feature))
+        .and_then(|i| head.get(i + 1).map(|l| (i + 1, l)))
+}
+
+impl<const Q: usize, const R: usize> Frame<Q, R> {
+    /// At a leaf of value `v`: `h = v g` for every row; returns `v` times the cover product
+    /// (the leaf's share of the tree's mean).
+    #[inline(always)]
+    fn leaf(&mut self, v: f64) -> f64 {
+        let share = v * self.cover_product;
+        for (hr, gr) in self.h.iter_mut().zip(&self.g) {
+            *hr = gr.map(|gq| v * gq);
+        }
+        share
+    }
+
+    /// At split `node` with right child `r`: the next child to enter and the rows that go to it
+    /// (the left child first, then the right), or `None` once both were entered.
+    #[inline(always)]
+    fn next_child(
+        &mut self,
+        m: &Ensemble<'_>,
+        node: usize,
+        r: usize,
+        xs: &[f32],
+        f: usize,
+    ) -> Option<(usize, u32)> {
+        if self.state >= 2 {
+            return None;
+        }
+        self.state += 1;
+        if self.state == 1 {
+            self.x_left = left_rows::<R>(m, node, xs, f);
+            Some((node + 1, self.x_left))
+        } else {
+            Some((r, !self.x_left))
+        }
+    }
+
+    /// Makes this the frame below `parent` across `edge`, merged with `prev`, the previous edge
+    /// of its feature on the path (zero fractions multiply, one fractions and): then the
+    /// reciprocals, `g` extended by the edge's factor, and `h` cleared.
+    #[inline(always)]
+    fn enter(&mut self, edge: Edge, parent: &Self, prev: Option<(usize, &Self)>, rule: &Rule<Q>) {
+        let (prev_one, prev_zero) = prev.map_or((u32::MAX, 1.0), |(_, l)| (l.one, l.zero));
+        let zero = prev_zero * edge.ratio;
+        self.node = edge.child;
+        self.state = 0;
+        self.prev = prev.map_or(NONE, |(i, _)| i as u8);
+        self.feature = edge.feature;
+        self.one = prev_one & edge.hot;
+        self.zero = zero;
+        self.cover_product = parent.cover_product * edge.ratio;
+        self.set_reciprocals(rule);
+        let prev = prev.map(|(_, l)| l);
+        // `factors` and `credit_coefficients` fill the caller's arrays: returned by value, they
+        // were copied once more (the walk on xgb_forest about 3% slower, measured).
+        let mut mult = [[[0.0; Q]; 2]; 2];
+        Self::factors(zero, prev, &rule.t, &mut mult);
+        self.extend_products(parent, prev, &mult);
+        self.h = [[0.0; Q]; R];
+    }
+
+    /// `inv_hot` and `inv_cold` from this edge's cumulative zero fraction (see the fields).
+    #[inline(always)]
+    fn set_reciprocals(&mut self, rule: &Rule<Q>) {
+        let zero = self.zero;
+        let inv_zero = if zero == 0.0 { 0.0 } else { 1.0 / zero };
+        for ((ih, ic), (tq, iq)) in
+            self.inv_hot.iter_mut().zip(&mut self.inv_cold).zip(rule.t.iter().zip(&rule.inv_1mt))
+        {
+            *ih = 1.0 / (zero + (1.0 - zero) * tq);
+            *ic = inv_zero * iq;
+        }
+    }
+
+    /// Fills `mult` with the edge's factor at each `t_q`, `[previous][this]` for the hot (1) /
+    /// cold (0) cases: hot `p + (1 - p) t`, cold `p (1 - t)`, divided by the factor the previous
+    /// edge of the feature (if any) put into `g`. Four cases, so computed once for all rows.
+    #[inline(always)]
+    fn factors(zero: f64, prev: Option<&Self>, t: &[f64; Q], mult: &mut [[[f64; Q]; 2]; 2]) {
+        let f_sel = [t.map(|tq| zero * (1.0 - tq)), t.map(|tq| zero + (1.0 - zero) * tq)];
+        *mult = [f_sel, f_sel];
+        if let Some(pl) = prev {
+            for (m2, pinv) in mult.iter_mut().zip([&pl.inv_cold, &pl.inv_hot]) {
+                for mv in m2.iter_mut() {
+                    mv.iter_mut().zip(pinv).for_each(|(a, b)| *a *= b);
+                }
+            }
+        }
+    }
+
+    /// Per row, `g` = the parent's `g` times the row's case of the edge factors (`factors`).
+    #[inline(always)]
+    fn extend_products(&mut self, parent: &Self, prev: Option<&Self>, mult: &[[[f64; Q]; 2]; 2]) {
+        let one = self.one;
+        let prev_one_bits = prev.map_or(0, |pl| pl.one);
+        for (r, (gr, pg)) in self.g.iter_mut().zip(&parent.g).enumerate() {
+            let b = ((one >> r) & 1) as usize;
+            let pb = ((prev_one_bits >> r) & 1) as usize;
+            let Some(mv) = mult.get(pb).and_then(|m2| m2.get(b)) else { continue };
+            for ((gq, pq), fq) in gr.iter_mut().zip(pg).zip(mv) {
+                *gq = pq * fq;
+            }
+        }
+    }
+
+    /// Fills `coef` with `w_q (diff / f - prev_diff / prev_f)` at each `t_q`, `[previous][this]`
+    /// for the hot / cold cases: what `h` is weighed by to credit this edge's feature
+    /// (`diff = o - p`, `f` the cumulative factor, the previous edge of the feature, if any,
+    /// taken back out).
+    #[inline(always)]
+    fn credit_coefficients(&self, prev: Option<&Self>, w: &[f64; Q], coef: &mut [[[f64; Q]; 2]; 2]) {
+        let this = [(-self.zero, &self.inv_cold), (1.0 - self.zero, &self.inv_hot)];
+        for (pb, c2) in coef.iter_mut().enumerate() {
+            let (pdiff, pinv) = match (prev, pb) {
+                (None, _) => (0.0, &self.inv_hot),
+                (Some(pl), 0) => (-pl.zero, &pl.inv_cold),
+                (Some(pl), _) => (1.0 - pl.zero, &pl.inv_hot),
+            };
+            for (c, (diff, inv)) in c2.iter_mut().zip(this) {
+                for (((cq, wq), iq), piq) in c.iter_mut().zip(w).zip(inv).zip(pinv) {
+                    *cq = wq * (diff * iq - pdiff * piq);
+                }
+            }
+        }
+    }
+
+    /// Adds `scale * sum_q h_q coef_q` (the row's case) to each row's attribution of this
+    /// edge's feature: value `group_col + feature` of the row's `row_len` values in `phi`.
+    #[inline(always)]
+    fn credit(
+        &self,
+        prev: Option<&Self>,
+        coef: &[[[f64; Q]; 2]; 2],
+        phi: &mut [f32],
+        row_len: usize,
+        group_col: usize,
+        scale: f64,
+    ) {
+        let prev_one_bits = prev.map_or(0, |pl| pl.one);
+        for (r, (hr, ph)) in self.h.iter().zip(rows_mut(phi, row_len)).enumerate() {
+            let b = ((self.one >> r) & 1) as usize;
+            let pb = ((prev_one_bits >> r) & 1) as usize;
+            let Some(c) = coef.get(pb).and_then(|c2| c2.get(b)) else { continue };
+            let acc: f64 = hr.iter().zip(c).map(|(hq, cq)| hq * cq).sum();
+            if let Some(p) = ph.get_mut(group_col + self.feature as usize) {
+                *p += (scale * acc) as f32;
+            }
+        }
+    }
+
+    /// Adds a finished child's `h` into this frame's.
+    #[inline(always)]
+    fn absorb(&mut self, child: &Self) {
+        for (pr, dr) in self.h.iter_mut().zip(&child.h) {
+            pr.iter_mut().zip(dr).for_each(|(a, b)| *a += b);
+        }
     }
 }
 
