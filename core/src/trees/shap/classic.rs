@@ -154,53 +154,25 @@ fn tree<const P: usize, const L: usize>(
     while let Some(&lv) = levels.get(l) {
         let node = lv.node;
         let Some(right) = m.right(node) else {
-            // Leaf: credit every feature of the path.
             let v = f64::from(m.value(node));
             mean += v * lv.cover;
-            let path = paths.get(offset(l)..offset(l + 1)).unwrap_or(&[]);
-            let depth = lv.depth;
-            for i in 1..=depth {
-                let Some(e) = path.get(i) else { continue };
-                let w = unwound_sum(path, depth, i);
-                if let Some(p) = phi.get_mut(e.feature as usize) {
-                    *p += (scale * w * (e.one - e.zero) * v) as f32;
-                }
-            }
+            credit_leaf(paths.get(offset(l)..offset(l + 1)).unwrap_or(&[]), lv.depth, v, scale, phi);
             if l == 0 {
                 break;
             }
             l -= 1;
             continue;
         };
-        if lv.state == 0 {
-            // First visit: unwind a repeat of the split feature, then go hot.
-            let feature = m.feature(node) as u32;
-            let left = node + 1;
-            let (hot, cold) = if m.goes_left(node, x) { (left, right) } else { (right, left) };
+        let lv = if lv.state == 0 {
             let path = paths.get_mut(offset(l)..offset(l + 1)).unwrap_or(&mut []);
-            let mut depth = lv.depth;
-            let (mut iz, mut io) = (1.0, 1.0);
-            if let Some(k) = path.get(..=depth).and_then(|p| p.iter().position(|e| e.feature == feature)) {
-                if let Some(e) = path.get(k) {
-                    (iz, io) = (e.zero, e.one);
-                }
-                unwind(path, depth, k);
-                depth -= 1;
-            }
+            let entered = enter_split(m, x, lv, right, path);
             if let Some(cur) = levels.get_mut(l) {
-                *cur = Level {
-                    node,
-                    state: 1,
-                    depth,
-                    incoming_zero: iz,
-                    incoming_one: io,
-                    hot,
-                    cold,
-                    cover: lv.cover,
-                };
+                *cur = entered;
             }
-        }
-        let Some(&lv) = levels.get(l) else { break };
+            entered
+        } else {
+            lv
+        };
         if lv.state == 3 {
             if l == 0 {
                 break;
@@ -212,14 +184,9 @@ fn tree<const P: usize, const L: usize>(
         let child = if hot_edge { lv.hot } else { lv.cold };
         let ratio = f64::from(m.cover(child)) / f64::from(m.cover(node));
         let (zero, one) = (ratio * lv.incoming_zero, if hot_edge { lv.incoming_one } else { 0.0 });
-        // The child's path: a copy of this level's (unwound) path, extended by the edge.
-        let Some((head, tail)) = paths.split_at_mut_checked(offset(l + 1)) else { return mean };
-        let src = head.get(offset(l)..offset(l) + lv.depth + 1).unwrap_or(&[]);
-        let dst = tail.get_mut(..offset(l + 2) - offset(l + 1)).unwrap_or(&mut []);
-        for (d, s) in dst.iter_mut().zip(src) {
-            *d = *s;
+        if !push_edge(&mut paths, l, lv.depth, zero, one, m.feature(node) as u32) {
+            return mean;
         }
-        extend(dst, lv.depth + 1, zero, one, m.feature(node) as u32);
         if let Some(cur) = levels.get_mut(l) {
             cur.state += 1;
         }
@@ -229,6 +196,54 @@ fn tree<const P: usize, const L: usize>(
         }
     }
     mean
+}
+
+/// At a leaf of value `v` with the unique `path` of `depth` features (after the dummy element
+/// 0): adds `scale * w * (o - p) * v` to each one's attribution, `w` its unwound path weight.
+#[inline(always)]
+fn credit_leaf(path: &[Element], depth: usize, v: f64, scale: f64, phi: &mut [f32]) {
+    for i in 1..=depth {
+        let Some(e) = path.get(i) else { continue };
+        let w = unwound_sum(path, depth, i);
+        if let Some(p) = phi.get_mut(e.feature as usize) {
+            *p += (scale * w * (e.one - e.zero) * v) as f32;
+        }
+    }
+}
+
+/// The first visit of split `lv.node` (right child `right`): unwinds an earlier edge of its
+/// feature from the level's `path` (its fractions carry over to the new edge) and orders the
+/// children hot (the one `x` takes), then cold.
+#[inline(always)]
+fn enter_split(m: &Ensemble<'_>, x: &[f32], lv: Level, right: usize, path: &mut [Element]) -> Level {
+    let node = lv.node;
+    let feature = m.feature(node) as u32;
+    let left = node + 1;
+    let (hot, cold) = if m.goes_left(node, x) { (left, right) } else { (right, left) };
+    let mut depth = lv.depth;
+    let (mut iz, mut io) = (1.0, 1.0);
+    if let Some(k) = path.get(..=depth).and_then(|p| p.iter().position(|e| e.feature == feature)) {
+        if let Some(e) = path.get(k) {
+            (iz, io) = (e.zero, e.one);
+        }
+        unwind(path, depth, k);
+        depth -= 1;
+    }
+    Level { node, state: 1, depth, incoming_zero: iz, incoming_one: io, hot, cold, cover: lv.cover }
+}
+
+/// Level `l + 1`'s path: a copy of level `l`'s (unwound, `depth` features), extended by the
+/// edge of `feature` with fractions `zero` and `one`; false if the buffer is too small.
+#[inline(always)]
+fn push_edge(paths: &mut [Element], l: usize, depth: usize, zero: f64, one: f64, feature: u32) -> bool {
+    let Some((head, tail)) = paths.split_at_mut_checked(offset(l + 1)) else { return false };
+    let src = head.get(offset(l)..offset(l) + depth + 1).unwrap_or(&[]);
+    let dst = tail.get_mut(..offset(l + 2) - offset(l + 1)).unwrap_or(&mut []);
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d = *s;
+    }
+    extend(dst, depth + 1, zero, one, feature);
+    true
 }
 
 #[cfg(test)]
