@@ -159,42 +159,44 @@ pub const BLOB_MAGIC: &[u8; 8] = b"EMBXTREE";
 /// Blob layout version (2: the file's f64 thresholds and node numbers are kept).
 pub const BLOB_VERSION: u16 = 2;
 
-impl RawModel {
-    /// Node `id`'s number as the library reports it (LightGBM numbers leaves apart from splits).
-    fn file_number(&self, tree: &RawTree, id: usize) -> u32 {
-        let id = match self.numbering {
-            Numbering::Plain => id,
-            Numbering::Lightgbm => {
-                let splits = tree.nodes.iter().take_while(|n| n.split.is_some()).count();
-                if id < splits { id } else { id - splits }
-            }
-        };
-        u32::try_from(id).unwrap_or(u32::MAX)
-    }
-
-    fn label(&self, tree: &RawTree, id: usize) -> String {
-        match self.numbering {
-            Numbering::Plain => format!("node {id}"),
-            Numbering::Lightgbm => {
-                let splits = tree.nodes.iter().take_while(|n| n.split.is_some()).count();
-                if id < splits { format!("node {id}") } else { format!("leaf {}", id - splits) }
-            }
-        }
-    }
-}
-
 /// Where a tree's nodes are: messages name the file, the tree and the node (file numbering).
 struct TreeSite<'a> {
     path: &'a Path,
     raw: &'a RawModel,
     t: usize,
     tree: &'a RawTree,
+    /// LightGBM numbering: the tree's split count (its leaves are numbered from 0 after them).
+    splits: usize,
 }
 
-impl TreeSite<'_> {
+impl<'a> TreeSite<'a> {
+    fn new(path: &'a Path, raw: &'a RawModel, t: usize, tree: &'a RawTree) -> TreeSite<'a> {
+        let splits = match raw.numbering {
+            Numbering::Plain => 0,
+            Numbering::Lightgbm => tree.nodes.iter().take_while(|n| n.split.is_some()).count(),
+        };
+        TreeSite { path, raw, t, tree, splits }
+    }
+
+    /// Whether node `id` is a LightGBM leaf, and its number as the library reports it.
+    fn number(&self, id: usize) -> (bool, usize) {
+        match self.raw.numbering {
+            Numbering::Plain => (false, id),
+            Numbering::Lightgbm if id >= self.splits => (true, id - self.splits),
+            Numbering::Lightgbm => (false, id),
+        }
+    }
+
+    /// Node `id`'s number as the library reports it (`pred_leaf`, `apply`).
+    fn file_number(&self, id: usize) -> u32 {
+        u32::try_from(self.number(id).1).unwrap_or(u32::MAX)
+    }
+
     /// The error `msg` about node `id` of this tree.
     fn error(&self, id: usize, msg: String) -> Error {
-        Error::file(self.path, format!("tree {} {}: {msg}", self.t, self.raw.label(self.tree, id)))
+        let (leaf, n) = self.number(id);
+        let kind = if leaf { "leaf" } else { "node" };
+        Error::file(self.path, format!("tree {} {kind} {n}: {msg}", self.t))
     }
 }
 
@@ -203,7 +205,7 @@ impl TreeModel {
     pub fn build(path: &Path, raw: &RawModel) -> Result<TreeModel> {
         let mut m = TreeModel::header(path, raw)?;
         for (t, tree) in raw.trees.iter().enumerate() {
-            m.push_tree(&TreeSite { path, raw, t, tree })?;
+            m.push_tree(&TreeSite::new(path, raw, t, tree))?;
         }
         m.view()?;
         Ok(m)
@@ -300,7 +302,7 @@ impl TreeModel {
             return Err(at.error(id, format!("cover {} is negative or not finite", node.cover)));
         }
         self.cover.push(node.cover as f32);
-        self.file_node.push(at.raw.file_number(at.tree, id));
+        self.file_node.push(at.file_number(id));
         self.file_threshold
             .push(node.split.as_ref().filter(|s| s.categories.is_none()).map_or(f64::NAN, |s| s.threshold));
         Ok(())
