@@ -249,7 +249,7 @@ pub struct TreeJob {
 }
 
 impl TreeJob {
-    /// Rows consecutive rows are explained together by [`TreeJob::run`] (the fast algorithm
+    /// Consecutive rows explained together by [`TreeJob::run`] (the fast algorithm
     /// reads each tree once per [`BATCH`] rows).
     pub const BLOCK: usize = 4 * BATCH;
 
@@ -274,21 +274,21 @@ impl TreeJob {
 
     /// Attributions of every row, in row order, on this thread.
     pub fn run(&self) -> Result<Vec<AttributionRow>> {
+        let m = self.model.view()?;
         let mut out = Vec::with_capacity(self.data.rows() * self.model.groups);
         let rows = self.data.rows();
         for start in (0..rows).step_by(Self::BLOCK) {
-            out.extend(self.explain_rows(start..(start + Self::BLOCK).min(rows))?);
+            out.extend(self.explain_rows(&m, start..(start + Self::BLOCK).min(rows))?);
         }
         Ok(out)
     }
 
     /// Attributions of rows `rows` for every output (path-dependent rows in blocks of
-    /// [`BATCH`]).
-    pub fn explain_rows(&self, rows: Range<usize>) -> Result<Vec<AttributionRow>> {
-        let m = self.model.view()?;
+    /// [`BATCH`]); `m` is the model's view, made once by the caller (`self.model.view()`).
+    pub fn explain_rows(&self, m: &Ensemble<'_>, rows: Range<usize>) -> Result<Vec<AttributionRow>> {
         match (&self.background, self.algorithm) {
-            (None, TreeAlgorithm::Fast) => self.explain_block(&m, rows),
-            _ => Ok(rows.map(|r| self.explain_row(&m, r)).collect::<Result<Vec<_>>>()?.concat()),
+            (None, TreeAlgorithm::Fast) => self.explain_block(m, rows),
+            _ => Ok(rows.map(|r| self.explain_row(m, r)).collect::<Result<Vec<_>>>()?.concat()),
         }
     }
 

@@ -59,10 +59,11 @@ pub fn load(args: &ExplainTreesArgs) -> Result<TreeJob> {
 
 /// Every row of `job`, blocks of rows spread over the rayon pool, in row order.
 pub fn run_parallel(job: &TreeJob) -> Result<Vec<AttributionRow>> {
+    let m = job.model.view()?;
     let rows = job.data.rows();
     let blocks: Vec<usize> = (0..rows).step_by(TreeJob::BLOCK).collect();
     let per_block: Vec<Result<Vec<AttributionRow>>> =
-        blocks.par_iter().map(|&s| job.explain_rows(s..(s + TreeJob::BLOCK).min(rows))).collect();
+        blocks.par_iter().map(|&s| job.explain_rows(&m, s..(s + TreeJob::BLOCK).min(rows))).collect();
     let mut out = Vec::with_capacity(rows * job.model.groups);
     for r in per_block {
         out.extend(r?);
