@@ -1,6 +1,7 @@
 //! embex's TreeSHAP and predictions against the libraries' own, on the fixtures written by
 //! `tools/tree_fixtures.py` (xgboost pred_contribs, lightgbm pred_contrib, shap.TreeExplainer),
-//! plus `tools/tree_fixtures_old_xgboost.py` (the `xgb17_*` / `xgb21_*` cases from xgboost 1.7 / 2.1).
+//! plus `tools/tree_fixtures_old_xgboost.py` (the `xgb17_*` / `xgb21_*` cases from xgboost 1.7 / 2.1)
+//! and `tools/catboost_fixtures.py` (the `cb_*` cases, CatBoost's ShapValues).
 
 use embex_io::explain::{TreeAlgorithm, TreeJob};
 use embex_io::trees::{self, TreeFormat, TreeModel};
@@ -130,6 +131,12 @@ cases!(
     sk_gbc_binary,
     sk_extratrees,
     sk_decision_tree,
+    // CatBoost oblivious trees (tools/catboost_fixtures.py): NaN as nan_mode Min and Max,
+    // rows at split borders, zero-weight leaves.
+    cb_binary_nan_min,
+    cb_binary_nan_max,
+    cb_multiclass,
+    cb_regression,
 );
 
 /// The fixtures cover what the issue asks for: depth >= 10, a 500-tree depth-7 forest.

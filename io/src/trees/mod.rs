@@ -1,4 +1,4 @@
-//! Tree ensembles from XGBoost, LightGBM and scikit-learn files, and embex's own blob.
+//! Tree ensembles from XGBoost, LightGBM, CatBoost and scikit-learn files, and embex's own blob.
 //!
 //! [`load`] reads a file, detects its format ([`detect`]) unless told, parses it with the
 //! format's parser into a [`RawModel`] (nodes as the file numbers them) and checks it into a
@@ -24,6 +24,7 @@
 //! # Ok::<(), embex_io::Error>(())
 //! ```
 
+pub mod catboost;
 pub mod grid;
 pub mod lightgbm;
 mod raw;
@@ -49,21 +50,29 @@ pub enum TreeFormat {
     Lightgbm,
     /// scikit-learn through `tools/export_sklearn.py`.
     Sklearn,
+    /// CatBoost `save_model("m.json", format="json")`: oblivious trees over float features.
+    Catboost,
     /// The postcard blob `embex convert --blob` writes.
     Embex,
 }
 
 impl TreeFormat {
     /// Every format, by its command-line name.
-    pub const ALL: [TreeFormat; 4] =
-        [TreeFormat::Xgboost, TreeFormat::Lightgbm, TreeFormat::Sklearn, TreeFormat::Embex];
+    pub const ALL: [TreeFormat; 5] = [
+        TreeFormat::Xgboost,
+        TreeFormat::Lightgbm,
+        TreeFormat::Sklearn,
+        TreeFormat::Catboost,
+        TreeFormat::Embex,
+    ];
 
-    /// The name on the command line (`xgboost`, `lightgbm`, `sklearn`, `embex`).
+    /// The name on the command line (`xgboost`, `lightgbm`, `sklearn`, `catboost`, `embex`).
     pub fn name(self) -> &'static str {
         match self {
             TreeFormat::Xgboost => "xgboost",
             TreeFormat::Lightgbm => "lightgbm",
             TreeFormat::Sklearn => "sklearn",
+            TreeFormat::Catboost => "catboost",
             TreeFormat::Embex => "embex",
         }
     }
@@ -80,12 +89,14 @@ impl FromStr for TreeFormat {
 
     fn from_str(s: &str) -> Result<TreeFormat> {
         TreeFormat::ALL.into_iter().find(|f| f.name() == s).ok_or_else(|| {
-            Error::usage(format!("'{s}' is not a tree format (xgboost, lightgbm, sklearn, embex)"))
+            Error::usage(format!("'{s}' is not a tree format (xgboost, lightgbm, sklearn, catboost, embex)"))
         })
     }
 }
 
-/// Guesses the format from the file name and first bytes.
+/// Guesses the format from the first bytes: the blob's magic, a JSON object with the
+/// `"embex-sklearn-trees"` tag (scikit-learn) or CatBoost's first key `"features_info"`
+/// (any other JSON object is taken for XGBoost), LightGBM's `tree` header.
 pub fn detect(path: &Path, bytes: &[u8]) -> Result<TreeFormat> {
     if bytes.starts_with(BLOB_MAGIC) {
         return Ok(TreeFormat::Embex);
@@ -96,12 +107,18 @@ pub fn detect(path: &Path, bytes: &[u8]) -> Result<TreeFormat> {
         if head.contains("\"embex-sklearn-trees\"") {
             return Ok(TreeFormat::Sklearn);
         }
+        if head.contains("\"features_info\"") || head.contains("\"oblivious_trees\"") {
+            return Ok(TreeFormat::Catboost);
+        }
         return Ok(TreeFormat::Xgboost);
     }
     if trimmed.starts_with("tree") || head.contains("\nTree=") || head.contains("num_tree_per_iteration") {
         return Ok(TreeFormat::Lightgbm);
     }
-    Err(Error::file(path, "cannot tell the model format; pass --format xgboost|lightgbm|sklearn|embex"))
+    Err(Error::file(
+        path,
+        "cannot tell the model format; pass --format xgboost|lightgbm|sklearn|catboost|embex",
+    ))
 }
 
 /// Loads a tree model in `format` (detected when `None`).
@@ -116,6 +133,7 @@ pub fn load(path: &Path, format: Option<TreeFormat>) -> Result<TreeModel> {
         TreeFormat::Xgboost => xgboost::parse(path, &bytes)?,
         TreeFormat::Lightgbm => lightgbm::parse(path, &bytes)?,
         TreeFormat::Sklearn => sklearn::parse(path, &bytes)?,
+        TreeFormat::Catboost => catboost::parse(path, &bytes)?,
     };
     TreeModel::build(path, &raw)
 }
