@@ -219,11 +219,33 @@ def regression_case():
                verbatim=True)
 
 
+def small_case():
+    """A small model for the converter's snapshot (tests/tests/generated/cb_small.rs)."""
+    ds = datasets.load_breast_cancer()
+    X = f32(ds.data[:, [0, 1, 7, 20]])
+    names = ["mean_radius", "mean_texture", "mean_concave_points", "worst_radius"]
+    X = with_nans(X, [1], 0.2, seed=6)
+    y = ds.target
+    params = dict(iterations=8, depth=3, learning_rate=0.3, loss_function="Logloss", nan_mode="Max",
+                  random_seed=0, thread_count=1, verbose=0, allow_writing_files=False)
+    m = CatBoostClassifier(**params).fit(X, y)
+    acc = (m.predict(X) == y).mean()
+    tmp = os.path.join(ROOT, "cb_small.tmp.json")
+    m.save_model(tmp, format="json")
+    with open(tmp) as f:
+        mj = json.load(f)
+    os.remove(tmp)
+    Xe = rows_to_explain(X, mj, 12, 6, 4, [1], seed=7)
+    write_case("cb_small", m, names, Xe, True, params,
+               f"breast cancer, 4 features, NaN in training in feature 1 (nan_mode Max); train accuracy {acc:.3f}")
+
+
 def main():
     binary_case("cb_binary_nan_min", "Min")
     binary_case("cb_binary_nan_max", "Max")
     multiclass_case()
     regression_case()
+    small_case()
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ struct Cli {
 enum Command {
     /// Explain a dense network (safetensors) on every row of a CSV.
     ExplainMlp(cmd::explain_mlp::ExplainMlpArgs),
-    /// Explain a tree ensemble (XGBoost, LightGBM, scikit-learn) with TreeSHAP on every row.
+    /// Explain a tree ensemble (XGBoost, LightGBM, CatBoost, scikit-learn) with TreeSHAP on every row.
     ExplainTrees(cmd::explain_trees::ExplainTreesArgs),
     /// Margins and probabilities of a tree ensemble on every row.
     Predict(cmd::predict::PredictArgs),

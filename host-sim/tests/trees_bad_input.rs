@@ -193,3 +193,82 @@ fn bad_leaf_value_and_cover() {
     tree0(&mut m)["sum_hessian"][3] = json!(-1.0);
     assert_eq!(xgb_fails(&m), "DIR/m.json: tree 0 node 3: cover -1 is negative or not finite");
 }
+
+fn cb_model() -> Value {
+    serde_json::from_slice(&std::fs::read(case("cb_regression").join("model.json")).unwrap()).unwrap()
+}
+
+fn cb_fails(m: &Value) -> String {
+    fails("m.json", &serde_json::to_vec(m).unwrap(), &case("cb_regression").join("data.csv"))
+}
+
+#[test]
+fn catboost_bad_files() {
+    // As CatBoost writes it, cut in half: still detected as CatBoost (its first key), then invalid.
+    let json = std::fs::read(case("cb_regression").join("model.json")).unwrap();
+    let e = fails("m.json", &json[..json.len() / 2], &case("cb_regression").join("data.csv"));
+    assert!(e.starts_with("DIR/m.json: invalid JSON"), "{e}");
+
+    let mut m = cb_model();
+    m["oblivious_trees"][0]["leaf_values"].as_array_mut().unwrap().pop();
+    assert_eq!(
+        cb_fails(&m),
+        "DIR/m.json: tree 0: leaf_values has 63 entries, expected 64 (2^6 leaves x 1 outputs)"
+    );
+    let mut m = cb_model();
+    m["oblivious_trees"][1]["leaf_weights"].as_array_mut().unwrap().push(json!(1));
+    assert_eq!(cb_fails(&m), "DIR/m.json: tree 1: leaf_weights has 65 entries, expected 64");
+
+    let mut m = cb_model();
+    m["oblivious_trees"][0]["splits"][2]["float_feature_index"] = json!(17);
+    assert_eq!(cb_fails(&m), "DIR/m.json: tree 0 split 2: float_feature_index 17 is not a float feature");
+
+    // 33 splits: rejected before anything is sized by 2^33.
+    let mut m = cb_model();
+    let split = m["oblivious_trees"][0]["splits"][0].clone();
+    m["oblivious_trees"][0]["splits"] = json!(vec![split; 33]);
+    assert_eq!(cb_fails(&m), "DIR/m.json: tree 0: depth 33 exceeds the limit of 32");
+
+    let mut m = cb_model();
+    m["oblivious_trees"][0]["splits"][0]["border"] = json!(1e39);
+    assert_eq!(
+        cb_fails(&m),
+        "DIR/m.json: tree 0 split 0: border 1000000000000000000000000000000000000000 is not a finite f32"
+    );
+}
+
+#[test]
+fn catboost_unsupported_models() {
+    // Categorical features, as CatBoost lists them (and their splits).
+    let mut m = cb_model();
+    m["features_info"]["categorical_features"] =
+        json!([{"feature_id": "c", "feature_index": 0, "flat_feature_index": 6}]);
+    assert_eq!(cb_fails(&m), "DIR/m.json: 1 categorical feature(s): only float features are supported");
+    let mut m = cb_model();
+    m["oblivious_trees"][0]["splits"][1] =
+        json!({"cat_feature_index": 0, "value": 7, "split_type": "OneHotFeature"});
+    assert_eq!(cb_fails(&m), "DIR/m.json: tree 0 split 1: split type OneHotFeature is not supported");
+    let mut m = cb_model();
+    m["features_info"]["text_features"] = json!([{"feature_id": "t", "feature_index": 0}]);
+    assert_eq!(cb_fails(&m), "DIR/m.json: 1 text feature(s): only float features are supported");
+
+    // Depthwise / Lossguide models keep their trees under "trees".
+    let mut m = cb_model();
+    let trees = m.as_object_mut().unwrap().remove("oblivious_trees").unwrap();
+    m["trees"] = trees;
+    m["model_info"]["params"]["tree_learner_options"]["grow_policy"] = json!("Depthwise");
+    assert_eq!(
+        cb_fails(&m),
+        "DIR/m.json: non-symmetric trees (grow_policy Depthwise) are not supported; only SymmetricTree"
+    );
+
+    let mut m = cb_model();
+    m["model_info"]["params"]["loss_function"]["type"] = json!("YetiRank");
+    assert_eq!(cb_fails(&m), "DIR/m.json: loss function 'YetiRank' is not supported");
+    let mut m = cb_model();
+    m["features_info"]["float_features"][3]["nan_value_treatment"] = json!("AsMaybe");
+    assert_eq!(
+        cb_fails(&m),
+        "DIR/m.json: float feature 3: nan_value_treatment 'AsMaybe' is not AsIs, AsFalse or AsTrue"
+    );
+}

@@ -9,7 +9,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`mlp`] | dense networks: safetensors (`nn.Sequential`, stable-baselines3 PPO/DQN) |
-//! | [`trees`] | XGBoost JSON, LightGBM text, scikit-learn (`tools/export_sklearn.py`), embex's blob; the input grid |
+//! | [`trees`] | XGBoost JSON, LightGBM text, CatBoost JSON (oblivious trees), scikit-learn (`tools/export_sklearn.py`), embex's blob; the input grid |
 //! | [`table`] | CSV tables in, attribution tables out (atomic writes) |
 //! | [`explain`] | a model and a table to attribution rows (DeepSHAP, IG, gradients, exact Shapley, TreeSHAP) |
 //! | [`frames`] | the firmware's record frames, with missing sequence numbers reported |

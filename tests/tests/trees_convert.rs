@@ -3,19 +3,27 @@
 //! the converter's output for `fixtures/trees/xgb_categorical/model.json`, run from the
 //! repository root (`embex convert --model fixtures/trees/xgb_categorical/model.json --rust
 //! tests/tests/generated/xgb_categorical.rs`); the first test fails if the converter changes.
+//! `generated/cb_small.rs` is the same for the CatBoost model `fixtures/trees/cb_small/model.json`
+//! (oblivious trees expanded, NaN sent right by `nan_mode` Max).
 
 #[allow(dead_code)]
 mod generated {
     include!("generated/xgb_categorical.rs");
 }
 
+#[allow(dead_code)]
+mod generated_catboost {
+    include!("generated/cb_small.rs");
+}
+
 use embex_core::shap::Attribution;
 use embex_core::trees::shap::TreeShap;
 use embex_io::codegen::trees_to_rust;
-use embex_io::trees;
+use embex_io::trees::{self, TreeFormat};
 use std::path::Path;
 
 const MODEL: &str = "fixtures/trees/xgb_categorical/model.json";
+const CB_MODEL: &str = "fixtures/trees/cb_small/model.json";
 
 fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
@@ -28,6 +36,15 @@ fn snapshot_is_current() {
     let model = trees::load(Path::new(MODEL), None).unwrap();
     std::env::set_current_dir(dir).unwrap();
     let want = std::fs::read_to_string(root().join("tests/tests/generated/xgb_categorical.rs")).unwrap();
+    assert_eq!(trees_to_rust(&model), want);
+}
+
+/// The CatBoost snapshot (the source names the model by its path from the repository root,
+/// wherever it is loaded from).
+#[test]
+fn catboost_snapshot_is_current() {
+    let model = trees::load(&root().join(CB_MODEL), None).unwrap();
+    let want = std::fs::read_to_string(root().join("tests/tests/generated/cb_small.rs")).unwrap();
     assert_eq!(trees_to_rust(&model), want);
 }
 
@@ -48,4 +65,39 @@ fn compiled_in_model_matches_the_loaded_one() {
         };
         assert_eq!(run(&flash), run(&host), "row {r}");
     }
+}
+
+/// Predictions and path-dependent TreeSHAP of `flash` and `host` on every row of `data`, bit
+/// for bit.
+fn same_on_rows(flash: &embex_core::trees::Ensemble<'_>, host: &embex_core::trees::Ensemble<'_>, data: &str) {
+    let data = embex_io::table::Table::read(&root().join(data)).unwrap();
+    let (g, f) = (host.groups(), host.features());
+    let shap = TreeShap::new();
+    for r in 0..data.rows() {
+        let x = data.row(r);
+        let run = |m: &embex_core::trees::Ensemble<'_>| {
+            let (mut phi, mut base, mut pred) = (vec![0.0; g * f], vec![0.0; g], vec![0.0; g]);
+            let mut out = Attribution::new(g, f, &mut phi, &mut base, &mut pred).unwrap();
+            shap.explain(m, x, &mut out).unwrap();
+            (phi, base, pred)
+        };
+        assert_eq!(run(flash), run(host), "row {r}");
+    }
+}
+
+/// A CatBoost model: the compiled-in source and the blob predict and explain as the JSON file.
+#[test]
+fn catboost_model_converts() {
+    let loaded = trees::load(&root().join(CB_MODEL), None).unwrap();
+    assert!(loaded.description.starts_with("catboost 1.2.10 Logloss"), "{}", loaded.description);
+    let host = loaded.view().unwrap();
+    let flash = generated_catboost::model().unwrap();
+    same_on_rows(&flash, &host, "fixtures/trees/cb_small/data.csv");
+    let tmp = tempfile::tempdir().unwrap();
+    let blob = tmp.path().join("m.embex");
+    std::fs::write(&blob, loaded.to_blob().unwrap()).unwrap();
+    let back = trees::load(&blob, Some(TreeFormat::Embex)).unwrap();
+    // Detected by its magic; the same bytes again (the models hold NaN, so compare encodings).
+    assert_eq!(trees::load(&blob, None).unwrap().to_blob().unwrap(), back.to_blob().unwrap());
+    same_on_rows(&back.view().unwrap(), &host, "fixtures/trees/cb_small/data.csv");
 }

@@ -137,6 +137,7 @@ cases!(
     cb_binary_nan_max,
     cb_multiclass,
     cb_regression,
+    cb_small,
 );
 
 /// The fixtures cover what the issue asks for: depth >= 10, a 500-tree depth-7 forest.

@@ -18,7 +18,8 @@ use std::path::{Path, PathBuf};
 /// Arguments of `embex explain-trees`.
 #[derive(Debug, Clone, Args)]
 pub struct ExplainTreesArgs {
-    /// The model file (XGBoost JSON, LightGBM text, exported scikit-learn JSON, embex blob).
+    /// The model file (XGBoost JSON, LightGBM text, CatBoost JSON, exported scikit-learn JSON,
+    /// embex blob).
     #[arg(long)]
     pub model: PathBuf,
     /// The model's format (detected from the file when omitted).

@@ -7,10 +7,12 @@
 //! and `CrossEntropy` logistic, `MultiClass` softmax, `MultiClassOneVsAll` logistic per class,
 //! `Poisson` and `Tweedie` exp, the regression losses (`RMSE`, `MAE`, `Quantile`, ...) identity.
 //!
-//! An oblivious tree of depth `D` applies split `i` (`x > border` sets bit `i` of the leaf
-//! index) at every node of level `i`; it is expanded here into an ordinary binary tree with
-//! split 0 at the root, as CatBoost's own TreeSHAP walks it. Leaf `k`'s value for output `g` is
-//! `leaf_values[k * outputs + g]`; a node's cover is the sum of its leaves' `leaf_weights`. A
+//! An oblivious tree of depth `D` applies all its splits to every input (`x > border` at split
+//! `i` sets bit `i` of the leaf index). It is expanded here into an ordinary binary tree with
+//! the file's last split at the root and split 0 just above the leaves, the order CatBoost's
+//! own TreeSHAP walks (the order leaves predictions alone but changes path-dependent
+//! attributions). Leaf `k`'s value for output `g` is `leaf_values[k * outputs + g]`; a node's
+//! cover is the sum of its leaves' `leaf_weights`. A
 //! subtree of zero weight (no training row reached it) is one leaf of cover 0: CatBoost's
 //! TreeSHAP skips such subtrees, and its leaves are all 0 (a file where they differ is
 //! rejected, as no cover could weigh them).
@@ -24,6 +26,29 @@
 //! Rejected, each with one line naming it: categorical, text and embedding features (and any
 //! split that is not a `FloatFeature`), non-symmetric trees (`grow_policy` Depthwise or
 //! Lossguide, saved under `trees`), loss functions not listed above.
+//!
+//! ```
+//! use embex_io::trees::{self, TreeFormat};
+//! # let dir = std::env::temp_dir().join(format!("embex-io-cb-doc-{}", std::process::id()));
+//! # std::fs::create_dir_all(&dir).unwrap();
+//! # let path = dir.join("stump.json");
+//! // One split, x0 > 0.5 (NaN: AsTrue, right); margin = 0.5 + 2 * leaf.
+//! std::fs::write(&path, r#"{"features_info":{"float_features":[{"borders":[0.5],
+//!     "feature_index":0,"flat_feature_index":0,"nan_value_treatment":"AsTrue"}]},
+//!   "model_info":{"params":{"loss_function":{"type":"Logloss"}}},
+//!   "oblivious_trees":[{"leaf_values":[-1,1],"leaf_weights":[3,5],
+//!     "splits":[{"border":0.5,"float_feature_index":0,"split_type":"FloatFeature"}]}],
+//!   "scale_and_bias":[2,[0.5]]}"#).unwrap();
+//! let model = trees::load(&path, None)?;
+//! assert_eq!(trees::detect(&path, &std::fs::read(&path).unwrap())?, TreeFormat::Catboost);
+//! let ensemble = model.view()?;
+//! let mut margin = [0.0];
+//! ensemble.predict_margin(&[0.5], &mut margin).unwrap();
+//! assert_eq!(margin, [-1.5]);
+//! ensemble.predict_margin(&[f32::NAN], &mut margin).unwrap();
+//! assert_eq!(margin, [2.5]);
+//! # Ok::<(), embex_io::Error>(())
+//! ```
 
 use super::raw::{Numbering, RawModel, RawNode, RawSplit, RawTree};
 use crate::error::{Error, Result};
@@ -234,13 +259,13 @@ fn version(model_info: &Value) -> String {
         .to_string()
 }
 
-/// An oblivious tree's checked splits and its subtree weights.
+/// An oblivious tree's checked splits, root first, and its subtree weights.
 struct Shape {
-    /// Per level: the split's input column, its border as the f32 CatBoost compares with, and
-    /// whether NaN goes left.
+    /// Per level from the root: the split's input column, its border as the f32 CatBoost
+    /// compares with, and whether NaN goes left. Level `d` is split `D - 1 - d` of the file.
     levels: Vec<(usize, f64, bool)>,
-    /// `weights[d][q]`: the weight of the node of level `d` that the leaves `k` with
-    /// `k % 2^d == q` share (level `D` holds `leaf_weights`).
+    /// `weights[d][p]`: the weight of the node of level `d` whose leaves are those whose top `d`
+    /// bits are `p` (level `D` holds `leaf_weights`).
     weights: Vec<Vec<f64>>,
     /// Outputs per leaf.
     groups: usize,
@@ -265,7 +290,7 @@ impl Shape {
             ));
         }
         let mut levels = Vec::with_capacity(depth);
-        for (i, s) in tree.splits.iter().enumerate() {
+        for (i, s) in tree.splits.iter().enumerate().rev() {
             let kind = s.split_type.as_deref().unwrap_or("FloatFeature");
             if kind != "FloatFeature" {
                 return Err(Error::file(
@@ -316,10 +341,12 @@ impl Shape {
                 format!("tree {t}: leaf_weights has {} entries, expected {leaves}", leaf_weights.len()),
             ));
         }
+        // Level d - 1 sums the pairs of level d (leaves 2p and 2p + 1 differ in bit 0, the
+        // file's split 0, which is the deepest level).
         let mut weights = vec![leaf_weights.clone()];
-        for d in (0..depth).rev() {
+        for _ in 0..depth {
             let below = weights.last().map_or(&[][..], Vec::as_slice);
-            let level = (0..1usize << d).map(|q| below[q] + below[q | 1 << d]).collect();
+            let level = below.chunks_exact(2).map(|pair| pair[0] + pair[1]).collect();
             weights.push(level);
         }
         weights.reverse();
@@ -327,23 +354,27 @@ impl Shape {
     }
 
     /// Tree `t`'s output `g` as a binary tree (nodes numbered depth first, the root 0): the
-    /// node of level `d` reached by leaf bits `q` splits on `levels[d]`, its right child adds
-    /// bit `d`; a zero-weight subtree is a leaf (its values must agree).
+    /// node of level `d` splits on `levels[d]` (the file's split `D - 1 - d`) and its right
+    /// child sets leaf bit `D - 1 - d`; a zero-weight subtree is a leaf (its values must agree).
     fn expand(&self, path: &Path, t: usize, tree: &Tree, g: usize) -> Result<RawTree> {
         let depth = self.levels.len();
         let value = |leaf: usize| tree.leaf_values[leaf * self.groups + g];
         let mut nodes = vec![RawNode { split: None, value: 0.0, cover: 0.0 }];
-        // (node id, level, leaf bits so far)
+        // (node id, level, leaf bits so far: the top `level` bits)
         let mut stack = vec![(0usize, 0usize, 0usize)];
         while let Some((id, d, q)) = stack.pop() {
-            let cover = self.weights[d][q];
-            if d == depth || cover == 0.0 {
+            let below = depth - d;
+            let cover = self.weights[d][q >> below];
+            if below == 0 || cover == 0.0 {
+                // The leaves below are q..q + 2^below; with no weight they must agree.
                 let v = value(q);
-                // The leaves below: q plus any higher bits.
-                if (1..1usize << (depth - d)).any(|k| value(q | k << d) != v) {
+                if (q..q + (1usize << below)).any(|leaf| value(leaf) != v) {
                     return Err(Error::file(
                         path,
-                        format!("tree {t}: leaves of zero weight (level {d}, bits {q}) differ in value"),
+                        format!(
+                            "tree {t}: leaves {q}..{} have no weight and differ in value",
+                            q + (1 << below)
+                        ),
                     ));
                 }
                 nodes[id] = RawNode { split: None, value: v, cover };
@@ -366,7 +397,7 @@ impl Shape {
                 value: 0.0,
                 cover,
             };
-            stack.push((left + 1, d + 1, q | 1 << d));
+            stack.push((left + 1, d + 1, q | 1 << (below - 1)));
             stack.push((left, d + 1, q));
         }
         Ok(RawTree { group: g, nodes })
@@ -421,11 +452,14 @@ mod tests {
 
     #[test]
     fn zero_weight_subtrees_are_leaves() {
-        // Leaves 1 and 3 (x0 > 0.5) never saw a row: the root's right child is one leaf.
-        let raw = parse(Path::new("m.json"), model("[2,0,1,0]", "[5,0,7,0]", "AsIs").as_bytes()).unwrap();
-        assert_eq!(raw.trees[0].nodes.len(), 5);
-        assert_eq!(raw.trees[0].nodes[0].cover, 3.0);
-        let err = parse(Path::new("m.json"), model("[2,0,1,0]", "[5,1,7,0]", "AsIs").as_bytes()).unwrap_err();
-        assert!(err.to_string().contains("differ in value"), "{err}");
+        // The root splits on the file's last split (x1 > 1.5); leaves 2 and 3 (x1 > 1.5) never
+        // saw a row, so the root's right child is one leaf.
+        let raw = parse(Path::new("m.json"), model("[2,1,0,0]", "[5,7,0,0]", "AsIs").as_bytes()).unwrap();
+        let nodes = &raw.trees[0].nodes;
+        assert_eq!(nodes.len(), 5);
+        assert_eq!((nodes[0].split.as_ref().unwrap().feature, nodes[0].cover), (1, 3.0));
+        assert_eq!((nodes[2].split.as_ref().map(|_| ()), nodes[2].cover), (None, 0.0));
+        let err = parse(Path::new("m.json"), model("[2,1,0,0]", "[5,7,1,0]", "AsIs").as_bytes()).unwrap_err();
+        assert!(err.to_string().contains("have no weight and differ in value"), "{err}");
     }
 }
