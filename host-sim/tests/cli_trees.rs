@@ -34,6 +34,35 @@ fn explain_trees_writes_the_contract_header() {
     assert_eq!(text.lines().count(), 1 + 12 * 3);
 }
 
+/// A CatBoost model, told (`--format catboost`) and detected: the same output; as another
+/// format it is a one-line error.
+#[test]
+fn explain_trees_catboost() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = fixture("cb_multiclass", "model.json");
+    let data = fixture("cb_multiclass", "data.csv");
+    let run = |format: Option<&str>, out: &Path| {
+        let mut args = vec!["explain-trees", "--model", model.to_str().unwrap()];
+        if let Some(f) = format {
+            args.extend(["--format", f]);
+        }
+        args.extend(["--data", data.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        embex(&args)
+    };
+    let (told, detected) = (dir.path().join("told.csv"), dir.path().join("detected.csv"));
+    let o = run(Some("catboost"), &told);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(run(None, &detected).status.success());
+    let text = std::fs::read_to_string(&told).unwrap();
+    assert_eq!(text, std::fs::read_to_string(&detected).unwrap());
+    assert!(text.starts_with("row,output,base_value,prediction,alcohol,malic_acid"), "{text}");
+    assert_eq!(text.lines().count(), 1 + 30 * 3);
+    let o = run(Some("xgboost"), &dir.path().join("x.csv"));
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+}
+
 #[test]
 fn bad_model_exits_non_zero_with_one_line() {
     let dir = tempfile::tempdir().unwrap();
