@@ -321,7 +321,7 @@ impl Shape {
             levels.push((col.flat, f64::from(b32), col.nan_left));
         }
         let leaves = 1usize << depth;
-        let want = leaves.checked_mul(groups).unwrap_or(usize::MAX);
+        let want = leaves.saturating_mul(groups);
         if tree.leaf_values.len() != want {
             return Err(Error::file(
                 path,
