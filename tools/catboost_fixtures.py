@@ -10,6 +10,7 @@ Each case folder holds the same files as tools/tree_fixtures.py writes:
     model.json       model.save_model(..., format="json"), re-serialized compactly by json.dump
                      (same keys and numbers: CatBoost's own indentation made the files 4x larger),
                      except cb_regression, kept byte for byte as CatBoost writes it
+                     (cb_small: the model of tests/tests/generated/cb_small.rs, `embex convert`)
     data.csv         rows to explain (empty cell = missing)
     expected.csv     row,output,base_value,prediction,<features>: get_feature_importance(
                      type="ShapValues") (its last column is the base value), prediction =
