@@ -14,7 +14,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Explain a dense network (safetensors) on every row of a CSV.
+    /// Explain a dense network (safetensors or ONNX) on every row of a CSV.
     ExplainMlp(cmd::explain_mlp::ExplainMlpArgs),
     /// Explain a tree ensemble (XGBoost, LightGBM, CatBoost, scikit-learn) with TreeSHAP on every row.
     ExplainTrees(cmd::explain_trees::ExplainTreesArgs),

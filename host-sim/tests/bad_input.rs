@@ -80,6 +80,122 @@ fn net(skip: Option<&str>, extra: Option<&str>, shape_of: Option<(&str, &'static
     safetensors(&t, Some("relu"), None)
 }
 
+/// A minimal protobuf writer for hand-made ONNX files (field numbers of `onnx.proto`).
+mod pb {
+    fn varint(mut v: u64, out: &mut Vec<u8>) {
+        while v >= 0x80 {
+            out.push((v as u8) | 0x80);
+            v >>= 7;
+        }
+        out.push(v as u8);
+    }
+    /// A varint field.
+    pub fn int(tag: u64, v: i64) -> Vec<u8> {
+        let mut out = Vec::new();
+        varint(tag << 3, &mut out);
+        varint(v as u64, &mut out);
+        out
+    }
+    /// A float field.
+    pub fn float(tag: u64, v: f32) -> Vec<u8> {
+        let mut out = Vec::new();
+        varint((tag << 3) | 5, &mut out);
+        out.extend_from_slice(&v.to_le_bytes());
+        out
+    }
+    /// A length-delimited field (bytes, string or message).
+    pub fn bytes(tag: u64, data: &[u8]) -> Vec<u8> {
+        let mut out = Vec::new();
+        varint((tag << 3) | 2, &mut out);
+        varint(data.len() as u64, &mut out);
+        out.extend_from_slice(data);
+        out
+    }
+}
+
+/// An ONNX attribute: (name, int or float).
+enum OnnxAttr {
+    Int(&'static str, i64),
+    Float(&'static str, f32),
+}
+
+/// An ONNX `NodeProto`.
+fn onnx_node(op: &str, name: &str, inputs: &[&str], output: &str, attrs: &[OnnxAttr]) -> Vec<u8> {
+    let mut n = Vec::new();
+    for i in inputs {
+        n.extend(pb::bytes(1, i.as_bytes()));
+    }
+    n.extend(pb::bytes(2, output.as_bytes()));
+    n.extend(pb::bytes(3, name.as_bytes()));
+    n.extend(pb::bytes(4, op.as_bytes()));
+    for a in attrs {
+        let body = match a {
+            OnnxAttr::Int(k, v) => [pb::bytes(1, k.as_bytes()), pb::int(3, *v), pb::int(20, 2)].concat(),
+            OnnxAttr::Float(k, v) => [pb::bytes(1, k.as_bytes()), pb::float(2, *v), pb::int(20, 1)].concat(),
+        };
+        n.extend(pb::bytes(5, &body));
+    }
+    n
+}
+
+/// An ONNX float `TensorProto` with raw data; `external` moves its data to another file.
+fn onnx_tensor(name: &str, dims: &[i64], data_type: i64, external: bool) -> Vec<u8> {
+    let count: i64 = dims.iter().product();
+    let mut t = Vec::new();
+    for &d in dims {
+        t.extend(pb::int(1, d));
+    }
+    t.extend(pb::int(2, data_type));
+    t.extend(pb::bytes(8, name.as_bytes()));
+    if external {
+        let entry = [pb::bytes(1, b"location"), pb::bytes(2, b"weights.bin")].concat();
+        t.extend(pb::bytes(13, &entry));
+        t.extend(pb::int(14, 1));
+    } else {
+        let width = if data_type == 7 { 8 } else { 4 };
+        t.extend(pb::bytes(9, &f32s(count as usize).repeat(width / 4)));
+    }
+    t
+}
+
+/// An ONNX `ValueInfoProto` of a float tensor `[batch, features]`.
+fn onnx_value(name: &str, features: i64) -> Vec<u8> {
+    let dims = [pb::bytes(1, &pb::bytes(2, b"batch")), pb::bytes(1, &pb::int(1, features))].concat();
+    let tensor = [pb::int(1, 1), pb::bytes(2, &dims)].concat();
+    [pb::bytes(1, name.as_bytes()), pb::bytes(2, &pb::bytes(1, &tensor))].concat()
+}
+
+/// A 2-3-1 network as `torch.onnx.export` writes it: Gemm, Relu, Gemm. `edit` may change the
+/// nodes and the initializers (name, dims, data type, external) before they are written.
+#[allow(clippy::type_complexity)]
+fn onnx_net(edit: impl FnOnce(&mut Vec<Vec<u8>>, &mut Vec<(&'static str, Vec<i64>, i64, bool)>)) -> Vec<u8> {
+    let gemm = |name: &str, x: &str, w: &str, b: &str, y: &str| {
+        onnx_node("Gemm", name, &[x, w, b], y, &[OnnxAttr::Int("transB", 1), OnnxAttr::Float("alpha", 1.0)])
+    };
+    let mut nodes = vec![
+        gemm("/0/Gemm", "obs", "0.weight", "0.bias", "h"),
+        onnx_node("Relu", "/1/Relu", &["h"], "a", &[]),
+        gemm("/2/Gemm", "a", "2.weight", "2.bias", "out"),
+    ];
+    let mut inits = vec![
+        ("0.weight", vec![3, 2], 1, false),
+        ("0.bias", vec![3], 1, false),
+        ("2.weight", vec![1, 3], 1, false),
+        ("2.bias", vec![1], 1, false),
+    ];
+    edit(&mut nodes, &mut inits);
+    let mut g = Vec::new();
+    for n in &nodes {
+        g.extend(pb::bytes(1, n));
+    }
+    for (name, dims, dt, ext) in &inits {
+        g.extend(pb::bytes(5, &onnx_tensor(name, dims, *dt, *ext)));
+    }
+    g.extend(pb::bytes(11, &onnx_value("obs", 2)));
+    g.extend(pb::bytes(12, &onnx_value("out", 1)));
+    [pb::int(1, 8), pb::bytes(2, b"hand"), pb::bytes(7, &g), pb::bytes(8, &pb::int(2, 17))].concat()
+}
+
 enum Cmd {
     Mlp,
     Trees,
@@ -265,6 +381,105 @@ fn cases() -> Vec<Case> {
             )],
             "m.safetensors",
             "tensor 0.weight: value 0 is NaN or infinite",
+        ),
+        // ONNX networks (the good one is accepted: see `the_hand_made_onnx_net_is_good`).
+        mlp(
+            "truncated onnx",
+            vec![("m.onnx", {
+                let g = onnx_net(|_, _| ());
+                g[..g.len() / 2].to_vec()
+            })],
+            "m.onnx",
+            "not a valid ONNX file",
+        ),
+        mlp("empty onnx", vec![("m.onnx", vec![])], "m.onnx", "no graph"),
+        mlp(
+            "onnx unknown op",
+            vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Conv", "Conv_3", &["h"], "a", &[])))],
+            "m.onnx",
+            "node 'Conv_3': op Conv is not supported (Gemm, MatMul+Add, Relu, Tanh, Sigmoid, Identity, Flatten, Softmax at the end)",
+        ),
+        mlp(
+            "onnx external data",
+            vec![("m.onnx", onnx_net(|_, t| t[2].3 = true))],
+            "m.onnx",
+            "node '/2/Gemm': initializer '2.weight' keeps its data in an external file",
+        ),
+        mlp(
+            "onnx shapes do not chain",
+            vec![("m.onnx", onnx_net(|_, t| t[2].1 = vec![1, 4]))],
+            "m.onnx",
+            "node '/2/Gemm': weight '2.weight' takes 4 inputs but 'a' has 3 features",
+        ),
+        mlp(
+            "onnx bias shape",
+            vec![("m.onnx", onnx_net(|_, t| t[1].1 = vec![2]))],
+            "m.onnx",
+            "bias '0.bias' has shape [2], which does not broadcast to [batch, 3]",
+        ),
+        mlp(
+            "onnx int64 weights",
+            vec![("m.onnx", onnx_net(|_, t| t[0].2 = 7))],
+            "m.onnx",
+            "initializer '0.weight' has data type INT64; expected FLOAT",
+        ),
+        mlp(
+            "onnx gemm transA",
+            vec![(
+                "m.onnx",
+                onnx_net(|n, _| {
+                    n[0] = onnx_node(
+                        "Gemm",
+                        "/0/Gemm",
+                        &["obs", "0.weight", "0.bias"],
+                        "h",
+                        &[OnnxAttr::Int("transA", 1)],
+                    )
+                }),
+            )],
+            "m.onnx",
+            "Gemm with transA = 1 is not supported",
+        ),
+        mlp(
+            "onnx softmax in the middle",
+            vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Softmax", "sm", &["h"], "a", &[])))],
+            "m.onnx",
+            "node '/2/Gemm': op Gemm follows the Softmax",
+        ),
+        mlp(
+            "onnx branch",
+            vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Relu", "r", &["obs"], "a", &[])))],
+            "m.onnx",
+            "node 'r': op Relu does not read 'h', the value before it: the graph is not a single chain",
+        ),
+        mlp(
+            "onnx two activations",
+            vec![(
+                "m.onnx",
+                onnx_net(|n, _| {
+                    n[1] = onnx_node("Relu", "r", &["h"], "h2", &[]);
+                    n.insert(2, onnx_node("Tanh", "t", &["h2"], "a", &[]));
+                }),
+            )],
+            "m.onnx",
+            "node 't': op Tanh right after another activation is not supported",
+        ),
+        mlp(
+            "onnx output not at the end",
+            vec![(
+                "m.onnx",
+                onnx_net(|n, _| {
+                    n.pop();
+                }),
+            )],
+            "m.onnx",
+            "the graph output 'out' is not the end of the chain of nodes",
+        ),
+        mlp(
+            "onnx weight not an initializer",
+            vec![("m.onnx", onnx_net(|_, t| t[0].0 = "w0"))],
+            "m.onnx",
+            "op Gemm reads '0.weight', which is neither the value before it ('obs') nor an initializer",
         ),
         // Tree models.
         trees(
@@ -502,6 +717,15 @@ fn every_bad_input_is_rejected_with_a_message_naming_file_and_problem() {
         }
     }
     assert!(failures.is_empty(), "{} cases failed:\n{}", failures.len(), failures.join("\n"));
+}
+
+#[test]
+fn the_hand_made_onnx_net_is_good() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.onnx");
+    std::fs::write(&path, onnx_net(|_, _| ())).unwrap();
+    let model = embex_io::mlp::load(&path, None).unwrap();
+    assert_eq!((model.inputs(), model.outputs(), model.layers.len()), (2, 1, 2));
 }
 
 #[test]

@@ -1,7 +1,8 @@
 //! `embex convert`: a validated model as Rust source for the firmware to compile in, and for
 //! tree models also as a compact postcard blob.
 //!
-//! A `.safetensors` network becomes `static` [`embex_core::mlp::Dense`] layers and a `policy()`
+//! A `.safetensors` or `.onnx` network (see [`embex_io::mlp`]; an ONNX graph's final Softmax is
+//! left out: the compiled network gives logits) becomes `static` [`embex_core::mlp::Dense`] layers and a `policy()`
 //! constructor (see [`embex_io::codegen::mlp_to_rust`]). For tree models:
 //!
 //! The blob (`--blob`) is `EMBXTREE`, a little-endian u16 layout version, then the postcard
@@ -19,7 +20,8 @@ use std::path::PathBuf;
 /// Arguments of `embex convert`.
 #[derive(Debug, Clone, Args)]
 pub struct ConvertArgs {
-    /// The model file.
+    /// The model file: a tree model, or a network (.safetensors, or .onnx from torch.onnx.export;
+    /// a final Softmax is left out, so the compiled network gives logits).
     #[arg(long)]
     pub model: PathBuf,
     /// The model's format (detected when omitted).
@@ -41,7 +43,8 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
     if args.blob.is_none() && args.rust.is_none() {
         return Err(Error::usage("convert: give --blob FILE and/or --rust FILE"));
     }
-    if args.model.extension().is_some_and(|e| e.eq_ignore_ascii_case("safetensors")) {
+    let network = ["safetensors", "onnx"];
+    if args.model.extension().is_some_and(|e| network.iter().any(|n| e.eq_ignore_ascii_case(n))) {
         return convert_mlp(args);
     }
     let model = trees::load(&args.model, args.format)?;
@@ -57,7 +60,7 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
     Ok(())
 }
 
-/// A safetensors network to Rust source.
+/// A safetensors or ONNX network to Rust source.
 fn convert_mlp(args: &ConvertArgs) -> Result<()> {
     if args.blob.is_some() {
         return Err(Error::file(

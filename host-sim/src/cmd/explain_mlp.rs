@@ -16,7 +16,10 @@ use std::path::PathBuf;
 /// Arguments of `embex explain-mlp`.
 #[derive(Debug, Clone, Args)]
 pub struct ExplainMlpArgs {
-    /// The network: a safetensors file (nn.Sequential or stable-baselines3 PPO/DQN state dict).
+    /// The network: a .safetensors file (nn.Sequential or stable-baselines3 PPO/DQN state dict)
+    /// or a .onnx file (torch.onnx.export of a dense network: Gemm or MatMul+Add layers, Relu,
+    /// Tanh, Sigmoid, Identity, Flatten; with a Softmax at the end the explained outputs are the
+    /// softmax's inputs, i.e. the logits).
     #[arg(long)]
     pub model: PathBuf,
     /// Reference states (CSV, one per row): the background of DeepSHAP and exact Shapley, and
@@ -33,7 +36,8 @@ pub struct ExplainMlpArgs {
     /// Quadrature points for integrated gradients.
     #[arg(long, default_value_t = shap::gradient::DEFAULT_STEPS)]
     pub steps: usize,
-    /// Hidden activation, overriding the file's metadata (identity, relu, tanh, sigmoid).
+    /// Hidden activation, overriding a safetensors file's metadata (identity, relu, tanh,
+    /// sigmoid); not for .onnx files, whose graph names its activations.
     #[arg(long, value_parser = parse_activation)]
     pub activation: Option<Activation>,
     /// Integrated-gradients baseline: the first row of this CSV instead of the background mean.

@@ -1,16 +1,32 @@
 //! Dense networks read from files, owning their parameters, viewed as embex-core models.
 //!
 //! [`load`] reads a safetensors state dict ([`safetensors`]: `nn.Sequential`, stable-baselines3
-//! PPO and DQN policies) into an [`MlpModel`], checked by the core's constructors; [`MlpModel::view`]
-//! is the [`Mlp`] the core (and the firmware) runs.
+//! PPO and DQN policies) or an ONNX graph ([`onnx`]: `torch.onnx.export` of a dense network;
+//! with a final Softmax the outputs are its logits) into an [`MlpModel`], checked by the core's
+//! constructors; [`MlpModel::view`] is the [`Mlp`] the core (and the firmware) runs.
 
+pub mod onnx;
 pub mod safetensors;
-
-pub use safetensors::{load_mlp as load, parse_mlp as parse};
 
 use crate::error::{Error, Result};
 use embex_core::mlp::{Activation, Layer, Mlp};
 use std::path::{Path, PathBuf};
+
+/// Reads a network from `path` (format by extension, else by content; see [`parse`]);
+/// `activation` overrides a safetensors file's hidden activation.
+pub fn load(path: &Path, activation: Option<Activation>) -> Result<MlpModel> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    parse(path, &bytes, activation)
+}
+
+/// Parses a network file's bytes: `.onnx` (or protobuf content) as ONNX, anything else as
+/// safetensors; `path` is used in messages and for its extension.
+pub fn parse(path: &Path, bytes: &[u8], activation: Option<Activation>) -> Result<MlpModel> {
+    if onnx::looks_like_onnx(path, bytes) {
+        return onnx::parse_mlp(path, bytes, activation);
+    }
+    safetensors::parse_mlp(path, bytes, activation)
+}
 
 /// One dense layer's parameters.
 #[derive(Debug, Clone, PartialEq)]
