@@ -450,7 +450,7 @@ fn cases() -> Vec<Case> {
             "onnx branch",
             vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Relu", "r", &["obs"], "a", &[])))],
             "m.onnx",
-            "node 'r': op Relu does not read 'h', the value before it: the graph is not a single chain",
+            "node 'r': op Relu reads 'obs', which is neither the value before it ('h') nor an initializer: the graph is not a single chain",
         ),
         mlp(
             "onnx two activations",

@@ -47,6 +47,9 @@ use std::path::Path;
 /// Largest file accepted (policies are kilobytes; protobuf itself stops at 2 GiB).
 pub const MAX_BYTES: usize = 256 << 20;
 
+/// The operators accepted.
+const OPS: [&str; 9] = ["Gemm", "MatMul", "Add", "Relu", "Tanh", "Sigmoid", "Identity", "Flatten", "Softmax"];
+
 /// The operators accepted, as the rejection message lists them.
 const SUPPORTED: &str = "Gemm, MatMul+Add, Relu, Tanh, Sigmoid, Identity, Flatten, Softmax at the end";
 
@@ -174,6 +177,9 @@ impl<'g> Chain<'g> {
         for (k, node) in self.graph.node.iter().enumerate() {
             let n = NodeRef { path: self.path, node, index: k };
             let op = n.op()?;
+            if !OPS.contains(&op) {
+                return Err(n.err(format!("op {op} is not supported ({SUPPORTED})")));
+            }
             n.single_output()?;
             let data = n.data_input(op, value, &self.inits)?;
             if matches!(op, "Relu" | "Tanh" | "Sigmoid" | "Identity" | "Flatten" | "Softmax")
@@ -643,4 +649,41 @@ fn names<'a>(it: impl Iterator<Item = &'a str>) -> String {
 /// A tensor name safe to print on one line (and in a generated Rust comment).
 fn display_name(name: &str) -> String {
     name.escape_debug().to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transpose_swaps_rows_and_columns() {
+        // [[1, 2, 3], [4, 5, 6]] -> [[1, 4], [2, 5], [3, 6]]
+        assert_eq!(transpose(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], 2, 3), [1.0, 4.0, 2.0, 5.0, 3.0, 6.0]);
+        assert!(transpose(&[], 0, 0).is_empty());
+    }
+
+    #[test]
+    fn sniffing_goes_by_extension_then_content() {
+        let st = [&16u64.to_le_bytes()[..], b"{}"].concat();
+        assert!(looks_like_onnx(Path::new("m.ONNX"), b""));
+        assert!(!looks_like_onnx(Path::new("m.safetensors"), &[0x08, 0x08]));
+        assert!(looks_like_onnx(Path::new("m.bin"), &[0x08, 0x08, 0x12]));
+        assert!(!looks_like_onnx(Path::new("m.bin"), &st));
+        let mut st8 = st.clone();
+        st8[0] = 0x08;
+        assert!(!looks_like_onnx(Path::new("m"), &st8));
+    }
+
+    #[test]
+    fn an_activation_override_is_refused() {
+        let e = parse_mlp(Path::new("m.onnx"), b"", Some(Activation::Relu)).unwrap_err();
+        assert!(e.to_string().contains("--activation does not apply to ONNX"), "{e}");
+    }
+
+    #[test]
+    fn garbage_is_a_message_not_a_panic() {
+        for bytes in [&b"\x0a\xff\xff\xff\xff\x0f"[..], b"\x3a\x05\x0a\x03\x0a\x01", b"\xff"] {
+            assert!(parse_mlp(Path::new("m.onnx"), bytes, None).is_err());
+        }
+    }
 }
