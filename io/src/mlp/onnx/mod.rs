@@ -276,15 +276,15 @@ impl<'g> Chain<'g> {
                 ),
             ));
         }
-        if let (Some(expected), Some(found)) = (self.features("output", self.output)?, width) {
-            if expected != found {
-                return Err(Error::file(
-                    self.path,
-                    format!(
-                        "the graph output '{out_name}' has {expected} features but the last layer gives {found}"
-                    ),
-                ));
-            }
+        if let (Some(expected), Some(found)) = (self.features("output", self.output)?, width)
+            && expected != found
+        {
+            return Err(Error::file(
+                self.path,
+                format!(
+                    "the graph output '{out_name}' has {expected} features but the last layer gives {found}"
+                ),
+            ));
         }
         Ok((layers, after == After::Softmax))
     }
@@ -297,16 +297,16 @@ impl<'g> Chain<'g> {
         let Some(t) = &ty.tensor_type else {
             return Err(Error::file(self.path, format!("graph {what} '{name}' is not a tensor")));
         };
-        if let Some(e) = t.elem_type {
-            if e != data_type::FLOAT {
-                return Err(Error::file(
-                    self.path,
-                    format!(
-                        "graph {what} '{name}' has element type {}; expected FLOAT (float32)",
-                        data_type::name(e)
-                    ),
-                ));
-            }
+        if let Some(e) = t.elem_type
+            && e != data_type::FLOAT
+        {
+            return Err(Error::file(
+                self.path,
+                format!(
+                    "graph {what} '{name}' has element type {}; expected FLOAT (float32)",
+                    data_type::name(e)
+                ),
+            ));
         }
         let Some(shape) = &t.shape else { return Ok(None) };
         let dims: Vec<String> = shape
