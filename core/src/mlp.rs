@@ -39,6 +39,10 @@ pub enum Activation {
     Tanh,
     /// `a = 1 / (1 + e^-z)`.
     Sigmoid,
+    /// `a = clamp(z, -1, 1)` (PyTorch's `nn.Hardtanh`); its derivative is 1 strictly inside
+    /// (-1, 1) and 0 elsewhere, as PyTorch takes it. It clips a folded-in observation
+    /// normalization (stable-baselines3's `VecNormalize` with `clip_obs`).
+    HardTanh,
 }
 
 impl Activation {
@@ -56,6 +60,8 @@ impl Activation {
             }
             Activation::Tanh => crate::math::tanh(z),
             Activation::Sigmoid => crate::math::sigmoid(z),
+            // NaN stays NaN (a fault the control loop reports), as in PyTorch.
+            Activation::HardTanh => z.clamp(-1.0, 1.0),
         }
     }
 
@@ -73,6 +79,7 @@ impl Activation {
             }
             Activation::Tanh => 1.0 - a * a,
             Activation::Sigmoid => a * (1.0 - a),
+            Activation::HardTanh => hardtanh_slope(z),
         }
     }
 
@@ -83,15 +90,22 @@ impl Activation {
             Activation::Relu => "relu",
             Activation::Tanh => "tanh",
             Activation::Sigmoid => "sigmoid",
+            Activation::HardTanh => "hardtanh",
         }
     }
 
     /// Parses a name as printed by [`Activation::name`] (ASCII case-insensitive).
     pub fn from_name(name: &str) -> Option<Self> {
-        [Self::Identity, Self::Relu, Self::Tanh, Self::Sigmoid]
+        [Self::Identity, Self::Relu, Self::Tanh, Self::Sigmoid, Self::HardTanh]
             .into_iter()
             .find(|a| a.name().eq_ignore_ascii_case(name))
     }
+}
+
+/// The derivative of [`Activation::HardTanh`] at `z`: 1 strictly inside (-1, 1), else 0.
+#[inline]
+pub(crate) fn hardtanh_slope(z: f32) -> f32 {
+    if z > -1.0 && z < 1.0 { 1.0 } else { 0.0 }
 }
 
 /// Why a network could not be built or run.

@@ -56,6 +56,7 @@ impl Net {
                         Activation::Relu => v.max(0.0),
                         Activation::Tanh => v.tanh(),
                         Activation::Sigmoid => 1.0 / (1.0 + (-v).exp()),
+                        Activation::HardTanh => v.clamp(-1.0, 1.0),
                     })
                     .collect()
             };
@@ -135,7 +136,8 @@ fn activation() -> impl Strategy<Value = Activation> {
         Just(Activation::Relu),
         Just(Activation::Tanh),
         Just(Activation::Sigmoid),
-        Just(Activation::Identity)
+        Just(Activation::Identity),
+        Just(Activation::HardTanh)
     ]
 }
 
