@@ -254,7 +254,32 @@ fn cases() -> Vec<Case> {
     let good = net(None, None, None);
     let xgb_good = serde_json::to_vec(&xgb()).unwrap();
     let n = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
+    let vecnorm = std::fs::read(fixtures().join("mlp/sb3_ppo_cartpole_vecnorm/vec_normalize.pkl")).unwrap();
+    let norm_obs_off = std::fs::read(fixtures().join("mlp/bad/vec_normalize_norm_obs_false.pkl")).unwrap();
     vec![
+        // Observation normalization (VecNormalize pickles).
+        mlp(
+            "truncated VecNormalize pickle",
+            vec![("vn.pkl", vecnorm[..vecnorm.len() / 2].to_vec())],
+            "vn.pkl",
+            "byte",
+        ),
+        mlp(
+            "pickle that is not a VecNormalize",
+            vec![(
+                "vn.pkl",
+                b"\x80\x04\x95\x0a\x00\x00\x00\x00\x00\x00\x00}\x94\x8c\x01a\x94K\x01s.".to_vec(),
+            )],
+            "vn.pkl",
+            "not a stable-baselines3 VecNormalize pickle (found dict)",
+        ),
+        mlp(
+            "VecNormalize of another observation size",
+            vec![("vn.pkl", vecnorm.clone())],
+            "vn.pkl",
+            "normalizes 4 features but the model",
+        ),
+        mlp("VecNormalize without norm_obs", vec![("vn.pkl", norm_obs_off)], "vn.pkl", "norm_obs is False"),
         // MLP inputs.
         mlp("nan input", vec![("x.csv", b"a,b\n0.5,nan\n".to_vec())], "x.csv", "missing or NaN"),
         mlp("empty cell input", vec![("x.csv", b"a,b\n0.5,\n".to_vec())], "x.csv", "missing or NaN"),
@@ -689,6 +714,7 @@ fn every_bad_input_is_rejected_with_a_message_naming_file_and_problem() {
                 method: MlpMethod::Deepshap,
                 steps: 50,
                 activation: None,
+                obs_normalization: case.files.iter().any(|f| f.0 == "vn.pkl").then(|| p("vn.pkl")),
                 baseline: None,
                 out: out.clone(),
             }),

@@ -10,8 +10,12 @@ use embex_tests::{assert_close, fixtures, from_rows, read_attributions};
 
 fn check(case: &str, method: MlpMethod, file: &str) {
     let dir = fixtures().join("mlp").join(case);
+    // Policies trained behind VecNormalize (tools/vecnorm_fixtures.py) ship its statistics; the
+    // references explain the deployed function of the raw observation.
+    let norm = dir.join("vec_normalize.pkl");
     let load = || -> embex_io::Result<MlpJob> {
-        let model = mlp::load(&dir.join("model.safetensors"), None)?;
+        let model =
+            mlp::load_with(&dir.join("model.safetensors"), None, norm.exists().then_some(norm.as_path()))?;
         let background = Table::read(&dir.join("background.csv"))?;
         let data = Table::read(&dir.join("inputs.csv"))?;
         MlpJob::new(model, background, data, None, method, 50)
@@ -65,4 +69,40 @@ conformance! {
     random_tanh_f64_deepshap: "random_tanh_f64", Deepshap, "deepshap.csv";
     random_tanh_f16_deepshap: "random_tanh_f16", Deepshap, "deepshap.csv";
     random_tanh_bf16_deepshap: "random_tanh_bf16", Deepshap, "deepshap.csv";
+    vecnorm_deepshap: "sb3_ppo_cartpole_vecnorm", Deepshap, "deepshap.csv";
+    vecnorm_ig: "sb3_ppo_cartpole_vecnorm", Ig, "ig.csv";
+    vecnorm_grad: "sb3_ppo_cartpole_vecnorm", Grad, "grad.csv";
+    vecnorm_exact: "sb3_ppo_cartpole_vecnorm", Exact, "exact.csv";
+    vecnorm_clip2_deepshap: "sb3_ppo_cartpole_vecnorm_clip2", Deepshap, "deepshap.csv";
+    vecnorm_clip2_ig: "sb3_ppo_cartpole_vecnorm_clip2", Ig, "ig.csv";
+    vecnorm_clip2_grad: "sb3_ppo_cartpole_vecnorm_clip2", Grad, "grad.csv";
+    vecnorm_clip2_exact: "sb3_ppo_cartpole_vecnorm_clip2", Exact, "exact.csv";
+}
+
+/// A policy trained behind VecNormalize, with its statistics folded in, predicts the logits of
+/// the deployed function (torch's float32 Sequential of the fixture script, which agrees with
+/// SB3's own `normalize_obs` + actor to the `sequential_vs_sb3_logits_max_abs_diff` in its
+/// meta.json) within 1e-6 relative.
+#[test]
+fn vecnorm_predictions_are_the_deployed_logits() {
+    for case in ["sb3_ppo_cartpole_vecnorm", "sb3_ppo_cartpole_vecnorm_clip2"] {
+        let dir = fixtures().join("mlp").join(case);
+        let model =
+            mlp::load_with(&dir.join("model.safetensors"), None, Some(&dir.join("vec_normalize.pkl")))
+                .unwrap();
+        let net = model.view().unwrap();
+        let data = Table::read(&dir.join("inputs.csv")).unwrap();
+        let expected = read_attributions(&dir.join("deepshap.csv"));
+        let mut out = vec![0.0; net.outputs()];
+        let mut scratch = vec![0.0; net.trace_len()];
+        let mut worst = 0f64;
+        for line in &expected.lines {
+            net.forward(data.row(line.0), &mut out, &mut scratch).unwrap();
+            let (want, got) = (line.3, f64::from(out[line.1]));
+            let err = (got - want).abs() / want.abs().max(1.0);
+            worst = worst.max(err);
+            assert!(err <= 1e-6, "{case}: row {} output {}: {got} vs {want}", line.0, line.1);
+        }
+        eprintln!("{case}: worst prediction error {worst:.2e} (relative)");
+    }
 }

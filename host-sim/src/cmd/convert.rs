@@ -36,6 +36,10 @@ pub struct ConvertArgs {
     /// A network's hidden activation, overriding the file's metadata.
     #[arg(long, value_parser = crate::cmd::parse_activation)]
     pub activation: Option<embex_core::mlp::Activation>,
+    /// A network's stable-baselines3 `VecNormalize` statistics (`vec_normalize.pkl`), folded in
+    /// as its first stage so the device takes raw observations.
+    #[arg(long, value_name = "VECNORM.pkl")]
+    pub obs_normalization: Option<std::path::PathBuf>,
 }
 
 /// Runs `embex convert`.
@@ -71,7 +75,7 @@ fn convert_mlp(args: &ConvertArgs) -> Result<()> {
     let Some(rust) = &args.rust else {
         return Err(Error::usage("convert: give --rust FILE for a network"));
     };
-    let model = embex_io::mlp::load(&args.model, args.activation)?;
+    let model = embex_io::mlp::load_with(&args.model, args.activation, args.obs_normalization.as_deref())?;
     let source = embex_io::codegen::source_label(&args.model);
     write_atomic(rust, embex_io::codegen::mlp_to_rust(&model, &source).as_bytes())?;
     eprintln!(

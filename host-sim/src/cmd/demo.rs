@@ -17,7 +17,7 @@ use embex_core::explain::frame;
 use embex_io::error::{Error, Result};
 use embex_io::frames::record_json;
 use embex_io::mlp::MlpModel;
-use embex_io::mlp::{load as load_mlp, parse as parse_mlp};
+use embex_io::mlp::parse as parse_mlp;
 use embex_io::table::write_atomic;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
@@ -77,6 +77,10 @@ pub struct DemoArgs {
     /// The policy (safetensors); default: the shipped CartPole PPO policy or LunarLander DQN.
     #[arg(long)]
     pub policy: Option<PathBuf>,
+    /// The policy's stable-baselines3 `VecNormalize` statistics (`vec_normalize.pkl`), folded
+    /// into it as its first stage; attributions stay in raw observation units.
+    #[arg(long, value_name = "VECNORM.pkl", requires = "policy")]
+    pub obs_normalization: Option<PathBuf>,
     /// Reference buffer capacity (states).
     #[arg(long, default_value_t = 100)]
     pub buffer: usize,
@@ -105,7 +109,7 @@ fn env_id(env: DemoEnv) -> Result<EnvId> {
 
 fn load_policy(args: &DemoArgs) -> Result<MlpModel> {
     match (&args.policy, args.env) {
-        (Some(p), _) => load_mlp(p, None),
+        (Some(p), _) => embex_io::mlp::load_with(p, None, args.obs_normalization.as_deref()),
         (None, DemoEnv::Cartpole) => parse_mlp(Path::new(CARTPOLE_PPO_LABEL), CARTPOLE_PPO, None),
         (None, DemoEnv::Lunarlander) => parse_mlp(Path::new(LUNAR_DQN_LABEL), LUNAR_DQN, None),
         (None, DemoEnv::Triage) => Err(Error::usage("demo triage has no policy")),

@@ -40,6 +40,11 @@ pub struct ExplainMlpArgs {
     /// sigmoid); not for .onnx files, whose graph names its activations.
     #[arg(long, value_parser = parse_activation)]
     pub activation: Option<Activation>,
+    /// stable-baselines3 `VecNormalize` statistics (`vec_normalize.pkl`) the policy was trained
+    /// behind: folded into the network as its first stage (normalize, then clip to clip_obs), so
+    /// the data and background are raw observations and attributions are in their units.
+    #[arg(long, value_name = "VECNORM.pkl")]
+    pub obs_normalization: Option<PathBuf>,
     /// Integrated-gradients baseline: the first row of this CSV instead of the background mean.
     #[arg(long)]
     pub baseline: Option<PathBuf>,
@@ -50,7 +55,7 @@ pub struct ExplainMlpArgs {
 
 /// Loads and checks the files named by `args`.
 pub fn load(args: &ExplainMlpArgs) -> Result<MlpJob> {
-    let model = mlp::load(&args.model, args.activation)?;
+    let model = mlp::load_with(&args.model, args.activation, args.obs_normalization.as_deref())?;
     let background = Table::read(&args.background)?;
     let data = Table::read(&args.data)?;
     let baseline = args.baseline.as_deref().map(Table::read).transpose()?;

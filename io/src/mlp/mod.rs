@@ -5,8 +5,11 @@
 //! with a final Softmax the outputs are its logits) into an [`MlpModel`], checked by the core's
 //! constructors; [`MlpModel::view`] is the [`Mlp`] the core (and the firmware) runs.
 
+pub mod normalize;
 pub mod onnx;
 pub mod safetensors;
+
+pub use normalize::ObsNormalization;
 
 use crate::error::{Error, Result};
 use embex_core::mlp::{Activation, Layer, Mlp};
@@ -26,6 +29,20 @@ pub fn parse(path: &Path, bytes: &[u8], activation: Option<Activation>) -> Resul
         return onnx::parse_mlp(path, bytes, activation);
     }
     safetensors::parse_mlp(path, bytes, activation)
+}
+
+/// Reads a network from `path` ([`load`]) and folds in the observation normalization stored
+/// at `obs_normalization` ([`normalize::load`], [`MlpModel::with_obs_normalization`]).
+pub fn load_with(
+    path: &Path,
+    activation: Option<Activation>,
+    obs_normalization: Option<&Path>,
+) -> Result<MlpModel> {
+    let model = load(path, activation)?;
+    match obs_normalization {
+        Some(p) => model.with_obs_normalization(&normalize::load(p)?, p),
+        None => Ok(model),
+    }
 }
 
 /// One dense layer's parameters.
