@@ -29,6 +29,7 @@ pub mod grid;
 pub mod lightgbm;
 mod raw;
 pub mod sklearn;
+pub mod ubjson;
 pub mod xgboost;
 
 pub use raw::{
@@ -44,7 +45,8 @@ use std::str::FromStr;
 /// The model file formats `embex` reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TreeFormat {
-    /// XGBoost `save_model("m.json")` (1.x to 3.x).
+    /// XGBoost `save_model("m.json")` (1.x to 3.x) or `save_model("m.ubj")` (UBJSON, the
+    /// default binary format since 2.1); the content tells the two apart, not the extension.
     Xgboost,
     /// LightGBM `save_model("m.txt")`.
     Lightgbm,
@@ -94,12 +96,16 @@ impl FromStr for TreeFormat {
     }
 }
 
-/// Guesses the format from the first bytes: the blob's magic, a JSON object with the
-/// `"embex-sklearn-trees"` tag (scikit-learn) or CatBoost's first key `"features_info"`
-/// (any other JSON object is taken for XGBoost), LightGBM's `tree` header.
+/// Guesses the format from the first bytes: the blob's magic, an XGBoost UBJSON object
+/// ([`ubjson::is_ubjson`]: `{` then a length marker), a JSON object (`sklearn` when it names
+/// `embex-sklearn-trees`, CatBoost when it has CatBoost's first key `"features_info"`, else
+/// XGBoost), LightGBM's text header.
 pub fn detect(path: &Path, bytes: &[u8]) -> Result<TreeFormat> {
     if bytes.starts_with(BLOB_MAGIC) {
         return Ok(TreeFormat::Embex);
+    }
+    if ubjson::is_ubjson(bytes) {
+        return Ok(TreeFormat::Xgboost);
     }
     let head = String::from_utf8_lossy(bytes.get(..bytes.len().min(4096)).unwrap_or(bytes));
     let trimmed = head.trim_start();

@@ -1,4 +1,11 @@
-//! XGBoost JSON models (`Booster.save_model("m.json")`, format versions 1.x to 3.x).
+//! XGBoost models: JSON (`Booster.save_model("m.json")`, format versions 1.x to 3.x) and
+//! UBJSON (`save_model("m.ubj")`, the default binary format since 2.1, and `save_raw()`).
+//!
+//! The content decides the form ([`super::ubjson::is_ubjson`]); a UBJSON file is decoded into
+//! the same JSON value tree ([`super::ubjson::decode`]) and read by the same code. XGBoost's
+//! UBJSON holds split conditions, leaf values and hessians as float32, which reach the trees
+//! exactly; the JSON form prints the same float32 values as decimals that parse back to them,
+//! so both forms of one booster give bit-identical predictions and attributions.
 //!
 //! Read: `learner.learner_model_param` (`num_feature`, `num_class`, `base_score` as a number
 //! string such as `"5E-1"` or a bracketed list such as `"[5E-1]"` / one value per class),
@@ -52,10 +59,13 @@ pub fn parse_base_score(s: &str) -> Option<Vec<f64>> {
     inner.split(',').map(|p| p.trim().parse::<f64>().ok()).collect()
 }
 
-/// Parses an XGBoost JSON model.
+/// Parses an XGBoost model, JSON or UBJSON.
 pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
-    let root: Value =
-        serde_json::from_slice(bytes).map_err(|e| Error::file(path, format!("invalid JSON: {e}")))?;
+    let root: Value = if super::ubjson::is_ubjson(bytes) {
+        super::ubjson::decode(path, bytes)?
+    } else {
+        serde_json::from_slice(bytes).map_err(|e| Error::file(path, format!("invalid JSON: {e}")))?
+    };
     let learner = get(&root, "learner", path, "XGBoost model")?;
     let param = get(learner, "learner_model_param", path, "learner")?;
     let (features, groups) = counts(path, param)?;
