@@ -84,6 +84,23 @@ fn bad_model_exits_non_zero_with_one_line() {
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.starts_with(&format!("error: {}: invalid JSON", model.display())), "{err}");
     assert!(!out.exists());
+    // A truncated UBJSON model, whatever its name.
+    let good = std::fs::read(fixture("xgb_ubj_binary_missing", "model.ubj")).unwrap();
+    std::fs::write(&model, &good[..good.len() / 3]).unwrap();
+    let o = embex(&[
+        "explain-trees",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        fixture("xgb_ubj_binary_missing", "data.csv").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with(&format!("error: {}: invalid UBJSON at byte ", model.display())), "{err}");
+    assert!(!out.exists());
 }
 
 #[test]
@@ -129,4 +146,19 @@ fn predict_and_convert() {
     assert!(std::fs::read(&blob).unwrap().starts_with(b"EMBXTREE\x02\x00"));
     let o = embex(&["convert", "--model", m]);
     assert_eq!(o.status.code(), Some(1));
+    // A UBJSON model converts like its JSON form.
+    let ubj = fixture("xgb_ubj_multiclass", "model.ubj");
+    let (blob, rust) = (dir.path().join("u.embex"), dir.path().join("u.rs"));
+    let o = embex(&[
+        "convert",
+        "--model",
+        ubj.to_str().unwrap(),
+        "--blob",
+        blob.to_str().unwrap(),
+        "--rust",
+        rust.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(&blob).unwrap().starts_with(b"EMBXTREE\x02\x00"));
+    assert!(std::fs::read_to_string(&rust).unwrap().contains("xgboost 3.2.0 multi:softprob"));
 }

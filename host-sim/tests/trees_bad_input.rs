@@ -270,5 +270,60 @@ fn catboost_unsupported_models() {
     assert_eq!(
         cb_fails(&m),
         "DIR/m.json: float feature 3: nan_value_treatment 'AsMaybe' is not AsIs, AsFalse or AsTrue"
+fn ubj() -> Vec<u8> {
+    std::fs::read(case("xgb_ubj_binary_missing").join("model.ubj")).unwrap()
+}
+
+fn ubj_fails(bytes: &[u8]) -> String {
+    fails("m.ubj", bytes, &case("xgb_ubj_binary_missing").join("data.csv"))
+}
+
+/// Offset of the payload after the first `marker` in `bytes`.
+fn after(bytes: &[u8], marker: &[u8]) -> usize {
+    bytes.windows(marker.len()).position(|w| w == marker).expect("marker in the fixture") + marker.len()
+}
+
+#[test]
+fn ubjson_truncated_or_damaged() {
+    let good = ubj();
+    let e = ubj_fails(&good[..good.len() / 2]);
+    assert!(e.starts_with("DIR/m.ubj: invalid UBJSON at byte ") && e.contains("file ends"), "{e}");
+    // A float32 array whose int64 count is larger than the file.
+    let mut m = good.clone();
+    let at = after(&m, b"[$d#L");
+    m[at..at + 8].copy_from_slice(&(1u64 << 40).to_be_bytes());
+    let e = ubj_fails(&m);
+    assert_eq!(
+        e,
+        format!(
+            "DIR/m.ubj: invalid UBJSON at byte {}: 1099511627776 elements of 4 bytes do not fit in the {} bytes left",
+            at - 1,
+            good.len() - (at + 8)
+        )
+    );
+    // A type marker UBJSON does not have, where the first typed array's element type stands.
+    let mut m = good.clone();
+    let at = after(&m, b"[$");
+    m[at] = b'q';
+    assert_eq!(ubj_fails(&m), format!("DIR/m.ubj: invalid UBJSON at byte {at}: typed containers of 'q' are not supported"));
+    // ... and where a value's marker stands (the value of the first key).
+    let mut m = good.clone();
+    let at = after(&m, b"{L\x00\x00\x00\x00\x00\x00\x00\x07learner");
+    m[at] = b'\x01';
+    assert_eq!(ubj_fails(&m), format!("DIR/m.ubj: invalid UBJSON at byte {at}: unknown type marker 0x01"));
+    // Well-formed UBJSON whose float32 threshold is NaN: the tree check names it.
+    let mut m = good;
+    let at = after(&m, b"split_conditions[$d#L") + 8;
+    m[at..at + 4].copy_from_slice(&f32::NAN.to_be_bytes());
+    assert_eq!(ubj_fails(&m), "DIR/m.ubj: tree 0 node 0: threshold NaN is NaN or infinite");
+}
+
+#[test]
+fn ubjson_that_is_not_an_xgboost_model() {
+    // {"model": "x"} and {"learner": [1]} as UBJSON.
+    assert_eq!(ubj_fails(b"{i\x05modelSi\x01x}"), "DIR/m.ubj: XGBoost model: missing key 'learner'");
+    assert_eq!(
+        ubj_fails(b"{i\x07learner[#i\x01i\x01}"),
+        "DIR/m.ubj: learner: missing key 'learner_model_param'"
     );
 }

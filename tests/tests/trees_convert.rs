@@ -101,3 +101,24 @@ fn catboost_model_converts() {
     assert_eq!(trees::load(&blob, None).unwrap().to_blob().unwrap(), back.to_blob().unwrap());
     same_on_rows(&back.view().unwrap(), &host, "fixtures/trees/cb_small/data.csv");
 }
+/// `embex convert` of an XGBoost UBJSON model: the same Rust source as its JSON form (but for
+/// the file name it cites), and a blob that explains as the UBJSON file does.
+#[test]
+fn ubj_converts_like_its_json_form() {
+    let dir = root().join("fixtures/trees/xgb_ubj_multiclass");
+    let (ubj, json) = (trees::load(&dir.join("model.ubj"), None).unwrap(), trees::load(&dir.join("model.json"), None).unwrap());
+    assert_eq!(trees_to_rust(&ubj).replace("model.ubj", "model.json"), trees_to_rust(&json));
+    let blob = trees::TreeModel::from_blob(Path::new("m.embex"), &ubj.to_blob().unwrap()).unwrap();
+    let data = embex_io::table::Table::read(&dir.join("data.csv")).unwrap();
+    let (a, b) = (ubj.view().unwrap(), blob.view().unwrap());
+    let shap = TreeShap::new();
+    for r in 0..data.rows() {
+        let run = |m: &embex_core::trees::Ensemble<'_>| {
+            let (mut phi, mut base, mut pred) = (vec![0.0; 16], vec![0.0; 4], vec![0.0; 4]);
+            let mut out = Attribution::new(4, 4, &mut phi, &mut base, &mut pred).unwrap();
+            shap.explain(m, data.row(r), &mut out).unwrap();
+            (phi, base, pred)
+        };
+        assert_eq!(run(&a), run(&b), "row {r}");
+    }
+}

@@ -1,7 +1,8 @@
 //! embex's TreeSHAP and predictions against the libraries' own, on the fixtures written by
 //! `tools/tree_fixtures.py` (xgboost pred_contribs, lightgbm pred_contrib, shap.TreeExplainer),
-//! plus `tools/tree_fixtures_old_xgboost.py` (the `xgb17_*` / `xgb21_*` cases from xgboost 1.7 / 2.1)
-//! and `tools/catboost_fixtures.py` (the `cb_*` cases, CatBoost's ShapValues).
+//! plus `tools/tree_fixtures_old_xgboost.py` (the `xgb17_*` / `xgb21_*` cases from xgboost 1.7 / 2.1),
+//! `tools/catboost_fixtures.py` (the `cb_*` cases, CatBoost's ShapValues)
+//! and `tools/ubj_fixtures.py` (the `xgb_ubj_*` cases: one booster saved as UBJSON and JSON).
 
 use embex_io::explain::{TreeAlgorithm, TreeJob};
 use embex_io::trees::{self, TreeFormat, TreeModel};
@@ -61,8 +62,14 @@ fn check_attributions(case: &str) {
 }
 
 fn check_predictions(case: &str) {
+    check_predictions_of(case, &model_file(&case_dir(case)));
+}
+
+/// Checks the predictions of `model` (a model file of `case`) against the library's and returns
+/// ours, `[row, output, margin, probability]` per line.
+fn check_predictions_of(case: &str, model: &Path) -> Vec<Vec<f64>> {
     let dir = case_dir(case);
-    let model = trees::load(&model_file(&dir), None).unwrap_or_else(|e| panic!("{case}: {e}"));
+    let model = trees::load(model, None).unwrap_or_else(|e| panic!("{case}: {e}"));
     let (data, _) = trees::load_data(&model, &dir.join("data.csv")).unwrap();
     let m = model.view().unwrap();
     let g = m.groups();
@@ -82,9 +89,11 @@ fn check_predictions(case: &str) {
     };
     let (want, got) = (read(&dir.join("predictions.csv")), ours);
     assert_eq!(want.len(), got.len(), "{case}: prediction count");
+    let mut worst = 0f64;
     for (w, g) in want.iter().zip(&got) {
         assert_eq!((w[0], w[1]), (g[0], g[1]), "{case}: order");
         for (name, a, b) in [("margin", w[2], g[2]), ("probability", w[3], g[3])] {
+            worst = worst.max((a - b).abs() / a.abs().max(1.0));
             assert!(
                 (a - b).abs() <= PRED_TOL * a.abs().max(1.0),
                 "{case}: row {} output {} {name}: library {a}, embex {b}",
@@ -93,6 +102,8 @@ fn check_predictions(case: &str) {
             );
         }
     }
+    eprintln!("{case}: worst prediction error {worst:.2e} (relative to max(1, |v|))");
+    got
 }
 
 macro_rules! cases {
@@ -178,5 +189,63 @@ fn blob_round_trip_is_identical() {
         assert_eq!(a, b, "{case}");
         let src = embex_io::codegen::trees_to_rust(&model);
         assert!(src.contains("pub fn model() -> Result<Ensemble<'static>, TreeError>"), "{case}");
+    }
+}
+
+/// Every value of an attribution file as bits (so -0 and 0, or NaN, count as different).
+fn bits(e: &embex_tests::Expected) -> Vec<u64> {
+    e.lines.iter().flat_map(|l| [l.2, l.3].into_iter().chain(l.4.iter().copied())).map(f64::to_bits).collect()
+}
+
+/// An XGBoost UBJSON case: `model.ubj` against the library's attributions and predictions, and
+/// bit for bit against `model.json` (the same booster) in embex, the loaded arrays included.
+fn check_ubj(case: &str) {
+    let dir = case_dir(case);
+    let (ubj, json) = (dir.join("model.ubj"), dir.join("model.json"));
+    assert!(embex_io::trees::ubjson::is_ubjson(&std::fs::read(&ubj).unwrap()), "{case}: not UBJSON");
+    let expected = read_attributions(&dir.join("expected.csv"));
+    for algorithm in [TreeAlgorithm::Fast, TreeAlgorithm::Classic] {
+        let from_ubj = explain_with(case, Some(&ubj), None, algorithm);
+        let worst = assert_close(&format!("{case} ({algorithm:?})"), &expected, &from_ubj, PHI_TOL);
+        eprintln!("{case} ({algorithm:?}): worst phi error {worst:.2e} of scale");
+        let from_json = explain_with(case, Some(&json), Some(TreeFormat::Xgboost), algorithm);
+        assert!(bits(&from_ubj) == bits(&from_json), "{case} ({algorithm:?}): UBJSON and JSON differ");
+    }
+    let (p_ubj, p_json) = (check_predictions_of(case, &ubj), check_predictions_of(case, &json));
+    let p_bits = |p: &[Vec<f64>]| p.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert!(p_bits(&p_ubj) == p_bits(&p_json), "{case}: UBJSON and JSON predictions differ");
+    let (a, b) = (trees::load(&ubj, None).unwrap(), trees::load(&json, None).unwrap());
+    let f32_bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(f32_bits(&a.value), f32_bits(&b.value), "{case}: thresholds and leaf values");
+    assert_eq!(f32_bits(&a.cover), f32_bits(&b.cover), "{case}: covers");
+    assert_eq!(f32_bits(&a.base), f32_bits(&b.base), "{case}: base scores");
+    assert_eq!((&a.feature, &a.right, &a.flags), (&b.feature, &b.right, &b.flags), "{case}: structure");
+    assert_eq!((&a.cat_nodes, &a.cat_bounds), (&b.cat_nodes, &b.cat_bounds), "{case}: category sets");
+    assert_eq!((&a.description, &a.feature_names), (&b.description, &b.feature_names), "{case}");
+}
+
+#[test]
+fn xgb_ubj_binary_missing() {
+    check_ubj("xgb_ubj_binary_missing");
+}
+
+#[test]
+fn xgb_ubj_multiclass() {
+    check_ubj("xgb_ubj_multiclass");
+}
+
+/// UBJSON is told from JSON by content, whatever the file is called; `--format xgboost` reads
+/// both.
+#[test]
+fn ubj_detected_by_content() {
+    let dir = case_dir("xgb_ubj_binary_missing");
+    let bytes = std::fs::read(dir.join("model.ubj")).unwrap();
+    assert_eq!(trees::detect(Path::new("m.bin"), &bytes).unwrap(), TreeFormat::Xgboost);
+    let tmp = tempfile::tempdir().unwrap();
+    let renamed = tmp.path().join("model.json");
+    std::fs::write(&renamed, &bytes).unwrap();
+    let want = explain("xgb_ubj_binary_missing", Some(&dir.join("model.ubj")), None);
+    for format in [None, Some(TreeFormat::Xgboost)] {
+        assert_eq!(bits(&explain("xgb_ubj_binary_missing", Some(&renamed), format)), bits(&want));
     }
 }
