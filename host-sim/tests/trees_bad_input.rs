@@ -305,7 +305,10 @@ fn ubjson_truncated_or_damaged() {
     let mut m = good.clone();
     let at = after(&m, b"[$");
     m[at] = b'q';
-    assert_eq!(ubj_fails(&m), format!("DIR/m.ubj: invalid UBJSON at byte {at}: typed containers of 'q' are not supported"));
+    assert_eq!(
+        ubj_fails(&m),
+        format!("DIR/m.ubj: invalid UBJSON at byte {at}: typed containers of 'q' are not supported")
+    );
     // ... and where a value's marker stands (the value of the first key).
     let mut m = good.clone();
     let at = after(&m, b"{L\x00\x00\x00\x00\x00\x00\x00\x07learner");

@@ -10,7 +10,7 @@
 //! |---|---|
 //! | [`mlp`] | dense networks: safetensors (`nn.Sequential`, stable-baselines3 PPO/DQN) |
 //! | [`pickle`] | a safe reader of Python pickles (data only, nothing is called): state dicts, numpy arrays |
-//! | [`trees`] | XGBoost JSON, LightGBM text, CatBoost JSON (oblivious trees), scikit-learn (`tools/export_sklearn.py`), embex's blob; the input grid |
+//! | [`trees`] | XGBoost JSON and UBJSON, LightGBM text, CatBoost JSON (oblivious trees), scikit-learn (`tools/export_sklearn.py`), embex's blob; the input grid |
 //! | [`table`] | CSV tables in, attribution tables out (atomic writes) |
 //! | [`explain`] | a model and a table to attribution rows (DeepSHAP, IG, gradients, exact Shapley, TreeSHAP) |
 //! | [`frames`] | the firmware's record frames, with missing sequence numbers reported |

@@ -106,7 +106,10 @@ fn catboost_model_converts() {
 #[test]
 fn ubj_converts_like_its_json_form() {
     let dir = root().join("fixtures/trees/xgb_ubj_multiclass");
-    let (ubj, json) = (trees::load(&dir.join("model.ubj"), None).unwrap(), trees::load(&dir.join("model.json"), None).unwrap());
+    let (ubj, json) = (
+        trees::load(&dir.join("model.ubj"), None).unwrap(),
+        trees::load(&dir.join("model.json"), None).unwrap(),
+    );
     assert_eq!(trees_to_rust(&ubj).replace("model.ubj", "model.json"), trees_to_rust(&json));
     let blob = trees::TreeModel::from_blob(Path::new("m.embex"), &ubj.to_blob().unwrap()).unwrap();
     let data = embex_io::table::Table::read(&dir.join("data.csv")).unwrap();

@@ -18,8 +18,9 @@ use std::path::{Path, PathBuf};
 /// Arguments of `embex explain-trees`.
 #[derive(Debug, Clone, Args)]
 pub struct ExplainTreesArgs {
-    /// The model file (XGBoost JSON, LightGBM text, CatBoost JSON, exported scikit-learn JSON,
-    /// embex blob).
+    /// The model file (XGBoost JSON or UBJSON, LightGBM text, CatBoost JSON, exported
+    /// scikit-learn JSON, embex blob); the format is detected from the content unless --format
+    /// is given.
     #[arg(long)]
     pub model: PathBuf,
     /// The model's format (detected from the file when omitted).

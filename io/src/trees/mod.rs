@@ -1,4 +1,5 @@
-//! Tree ensembles from XGBoost, LightGBM, CatBoost and scikit-learn files, and embex's own blob.
+//! Tree ensembles from XGBoost (JSON or UBJSON), LightGBM, CatBoost and scikit-learn files, and
+//! embex's own blob.
 //!
 //! [`load`] reads a file, detects its format ([`detect`]) unless told, parses it with the
 //! format's parser into a [`RawModel`] (nodes as the file numbers them) and checks it into a

@@ -96,7 +96,9 @@ impl<'b> Decoder<'b> {
                 self.pos += n;
                 Ok(s)
             }
-            None => self.fail(self.pos, format!("file ends inside a {n}-byte value ({} bytes left)", self.left())),
+            None => {
+                self.fail(self.pos, format!("file ends inside a {n}-byte value ({} bytes left)", self.left()))
+            }
         }
     }
 
@@ -189,7 +191,8 @@ impl<'b> Decoder<'b> {
             self.pos += 1;
             let [t] = self.array::<1>()?;
             if element_size(t).is_none() {
-                return self.fail(self.pos - 1, format!("typed containers of {} are not supported", shown(t)));
+                return self
+                    .fail(self.pos - 1, format!("typed containers of {} are not supported", shown(t)));
             }
             ty = Some(t);
             if self.bytes.get(self.pos) != Some(&b'#') {
@@ -278,8 +281,20 @@ mod tests {
     fn scalars_of_every_type() {
         let doc = b"[Zi\x80U\xffI\x80\x00l\x7f\xff\xff\xffL\xff\xff\xff\xff\xff\xff\xff\xfe\
                     TFCxSi\x03abcHU\x041e99D\x40\x09\x21\xfb\x54\x44\x2d\x18]";
-        let want = json!([null, -128, 255, -32768, 2147483647, -2, true, false, "x", "abc", "1e99",
-                          std::f64::consts::PI]);
+        let want = json!([
+            null,
+            -128,
+            255,
+            -32768,
+            2147483647,
+            -2,
+            true,
+            false,
+            "x",
+            "abc",
+            "1e99",
+            std::f64::consts::PI
+        ]);
         assert_eq!(ok(doc), want);
     }
 
@@ -318,12 +333,24 @@ mod tests {
 
     #[test]
     fn truncated_unknown_and_trailing() {
-        assert_eq!(err(b"{i\x01a[d\x3f"), "t.ubj: invalid UBJSON at byte 6: file ends inside a 4-byte value (1 bytes left)");
-        assert_eq!(err(b"{i\x01a[i\x01"), "t.ubj: invalid UBJSON at byte 7: file ends where a value should start");
+        assert_eq!(
+            err(b"{i\x01a[d\x3f"),
+            "t.ubj: invalid UBJSON at byte 6: file ends inside a 4-byte value (1 bytes left)"
+        );
+        assert_eq!(
+            err(b"{i\x01a[i\x01"),
+            "t.ubj: invalid UBJSON at byte 7: file ends where a value should start"
+        );
         assert_eq!(err(b"[i\x01q]"), "t.ubj: invalid UBJSON at byte 3: unknown type marker 'q'");
-        assert_eq!(err(b"{S\x01a}"), "t.ubj: invalid UBJSON at byte 1: expected an integer length, found marker 'S'");
+        assert_eq!(
+            err(b"{S\x01a}"),
+            "t.ubj: invalid UBJSON at byte 1: expected an integer length, found marker 'S'"
+        );
         assert_eq!(err(b"[]]"), "t.ubj: invalid UBJSON at byte 2: 1 bytes after the document");
-        assert_eq!(err(b"[$i]"), "t.ubj: invalid UBJSON at byte 3: a '$' type must be followed by a '#' count");
+        assert_eq!(
+            err(b"[$i]"),
+            "t.ubj: invalid UBJSON at byte 3: a '$' type must be followed by a '#' count"
+        );
         assert!(err(b"SU\x01\xff").contains("byte 3: string is not UTF-8"));
         assert!(err(b"C\x80").contains("byte 1: char 0x80 is not ASCII"));
     }
