@@ -1,6 +1,7 @@
-"""Export scikit-learn trees and forests as the JSON `embex` reads (`--format sklearn`).
+"""Export scikit-learn trees, forests and (Hist)GradientBoosting as the JSON `embex` reads
+(`--format sklearn`).
 
-Schema (version 1), one object:
+Schema (version 1: trees, forests, GradientBoosting*), one object:
 
     format         "embex-sklearn-trees"
     version        1
@@ -22,6 +23,32 @@ Schema (version 1), one object:
         value                    leaf value per node for this group (class fraction for
                                  classifier forests, raw value for regression/GB)
         weighted_n_node_samples  cover per node (what shap's TreeExplainer weighs paths by)
+
+Schema version 2 (HistGradientBoostingClassifier / Regressor): version 1's keys, and
+
+    version        2
+    input          "float64": the library compares float64 input with float64 thresholds
+                   (HistGradientBoosting converts X to float64), so embex places each input on
+                   the f32 grid it uses for LightGBM; "float32" would mean version 1's rule
+                   (the input cast to float32 first)
+    link           also "exp" (loss poisson / gamma: the raw prediction is the log of the mean)
+    base_score     `_baseline_prediction` (one value per tree of an iteration)
+    tree_scale     1.0 (HistGradientBoosting's leaf values are already shrunk)
+    trees          per iteration, per class / output, one tree from `_predictors[i][k].nodes`:
+        children_left/right      `left` / `right`, -1 at leaves (`is_leaf`)
+        feature                  `feature_idx`, -2 at leaves
+        threshold                `num_threshold` (float64, x <= t goes left)
+        missing_go_to_left       `missing_go_to_left` (NaN follows it)
+        value                    `value` (the leaf's raw contribution)
+        weighted_n_node_samples  `count` (what shap.TreeExplainer weighs paths by)
+        is_categorical           `is_categorical`: embex rejects categorical splits (their
+                                 bitsets are not exported)
+
+Version 1 is written whenever it suffices, so files of trees, forests and GradientBoosting
+are the same as before; version 2 exists so that a version-1 reader refuses a
+HistGradientBoosting file instead of rounding its float64 comparisons to float32. Models with
+categorical features (`categorical_features`, which reorders and encodes columns before the
+trees see them) are refused here, naming the features.
 
 Values are in the space shap.TreeExplainer explains with model_output="raw": class
 probabilities for classifier forests, log-odds / raw scores for gradient boosting.
@@ -58,10 +85,51 @@ def _tree_arrays(t, group, column):
     }
 
 
+def _hgb_tree(predictor, group):
+    nd = predictor.nodes
+    leaf = nd["is_leaf"].astype(bool)
+    return {
+        "group": int(group),
+        "children_left": np.where(leaf, -1, nd["left"].astype(np.int64)).tolist(),
+        "children_right": np.where(leaf, -1, nd["right"].astype(np.int64)).tolist(),
+        "feature": np.where(leaf, -2, nd["feature_idx"].astype(np.int64)).tolist(),
+        "threshold": [float(x) for x in nd["num_threshold"]],
+        "missing_go_to_left": [int(x) for x in nd["missing_go_to_left"]],
+        "value": [float(x) for x in nd["value"]],
+        "weighted_n_node_samples": [float(x) for x in nd["count"]],
+        "is_categorical": [int(x) for x in nd["is_categorical"]],
+    }
+
+
+def _export_hgb(model, out):
+    cat = getattr(model, "is_categorical_", None)
+    if getattr(model, "_preprocessor", None) is not None or (cat is not None and np.any(cat)):
+        idx = [int(i) for i in np.flatnonzero(cat)] if cat is not None else []
+        names = getattr(model, "feature_names_in_", None)
+        which = ", ".join(f"{i} ({names[i]})" if names is not None else str(i) for i in idx)
+        raise TypeError(f"{type(model).__name__}: categorical feature(s) {which} are not supported "
+                        "(embex reads numeric HistGradientBoosting splits only)")
+    k = int(model.n_trees_per_iteration_)
+    trees = [_hgb_tree(p, g) for iteration in model._predictors for g, p in enumerate(iteration)]
+    base = np.asarray(model._baseline_prediction, dtype=np.float64).reshape(-1)
+    if isinstance(model, ensemble.HistGradientBoostingClassifier):
+        link = "logistic" if k == 1 else "softmax"
+    else:
+        link = {"squared_error": "identity", "absolute_error": "identity", "quantile": "identity",
+                "poisson": "exp", "gamma": "exp"}.get(model.loss)
+        if link is None:
+            raise TypeError(f"{type(model).__name__}: loss {model.loss!r} is not supported")
+    out.update(version=2, input="float64", n_outputs=k, link=link, base_score=[float(b) for b in base],
+               tree_scale=1.0, trees=trees)
+    return out
+
+
 def export(model):
     name = type(model).__name__
     out = {"format": "embex-sklearn-trees", "version": 1, "sklearn": sklearn.__version__,
            "estimator": name, "n_features": int(model.n_features_in_)}
+    if isinstance(model, (ensemble.HistGradientBoostingClassifier, ensemble.HistGradientBoostingRegressor)):
+        return _export_hgb(model, out)
     trees = []
     if isinstance(model, (tree.DecisionTreeClassifier, tree.DecisionTreeRegressor)):
         members, scale = [model], 1.0

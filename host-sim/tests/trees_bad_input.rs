@@ -329,4 +329,73 @@ fn ubjson_that_is_not_an_xgboost_model() {
         ubj_fails(b"{i\x07learner[#i\x01i\x01}"),
         "DIR/m.ubj: learner: missing key 'learner_model_param'"
     );
+fn hgb_model() -> Value {
+    serde_json::from_slice(&std::fs::read(case("sk_hgb_binary_missing").join("model.json")).unwrap()).unwrap()
+}
+
+fn hgb_fails(m: &Value) -> String {
+    fails("m.json", &serde_json::to_vec(m).unwrap(), &case("sk_hgb_binary_missing").join("data.csv"))
+}
+
+/// scikit-learn HistGradientBoosting exports (schema version 2): truncated, node arrays of
+/// the wrong length, children out of range, categorical splits, version keys.
+#[test]
+fn sklearn_hist_gradient_boosting() {
+    let json = std::fs::read(case("sk_hgb_binary_missing").join("model.json")).unwrap();
+    let e = fails("m.json", &json[..json.len() / 3], &case("sk_hgb_binary_missing").join("data.csv"));
+    assert!(e.starts_with("DIR/m.json: invalid JSON"), "{e}");
+    let n = hgb_model()["trees"][0]["children_left"].as_array().unwrap().len();
+
+    let mut m = hgb_model();
+    m["trees"][0]["threshold"].as_array_mut().unwrap().pop();
+    assert_eq!(
+        hgb_fails(&m),
+        format!("DIR/m.json: tree 0: 'threshold' has {} entries, children_left has {n}", n - 1)
+    );
+    let mut m = hgb_model();
+    m["trees"][0]["is_categorical"].as_array_mut().unwrap().push(json!(0));
+    assert_eq!(
+        hgb_fails(&m),
+        format!("DIR/m.json: tree 0: 'is_categorical' has {} entries, children_left has {n}", n + 1)
+    );
+
+    let mut m = hgb_model();
+    m["trees"][0]["children_right"][0] = json!(n);
+    assert_eq!(hgb_fails(&m), format!("DIR/m.json: tree 0 node 0: right child {n} out of range 0..{n}"));
+    let mut m = hgb_model();
+    m["trees"][0]["children_left"][1] = json!(0);
+    assert_eq!(hgb_fails(&m), "DIR/m.json: tree 0 node 0: reached twice (a cycle or a shared child)");
+
+    let mut m = hgb_model();
+    m["trees"][0]["is_categorical"][0] = json!(1);
+    let feature = m["trees"][0]["feature"][0].clone();
+    assert_eq!(
+        hgb_fails(&m),
+        format!(
+            "DIR/m.json: tree 0 node 0: categorical split on feature {feature}: HistGradientBoosting categorical features are not supported (encode the feature as numbers, or leave it out of categorical_features)"
+        )
+    );
+
+    let mut m = hgb_model();
+    m.as_object_mut().unwrap().remove("input");
+    assert_eq!(hgb_fails(&m), "DIR/m.json: version 2 needs 'input' (float32 or float64)");
+    let mut m = hgb_model();
+    m["input"] = json!("float16");
+    assert_eq!(hgb_fails(&m), "DIR/m.json: input 'float16' is not float32 or float64");
+    let mut m = hgb_model();
+    m["version"] = json!(1);
+    assert_eq!(hgb_fails(&m), "DIR/m.json: 'input' is a version 2 key, the file says version 1");
+    let mut m = hgb_model();
+    m["version"] = json!(3);
+    assert_eq!(hgb_fails(&m), "DIR/m.json: format 'embex-sklearn-trees' version 3: expected embex-sklearn-trees 1 or 2");
+    let mut m = hgb_model();
+    m["link"] = json!("probit");
+    assert_eq!(hgb_fails(&m), "DIR/m.json: link 'probit' is not identity, logistic, softmax or exp");
+    // A version 1 file cannot carry version 2's per-node key.
+    let mut m: Value =
+        serde_json::from_slice(&std::fs::read(case("sk_gbc_binary").join("model.json")).unwrap()).unwrap();
+    let nodes = m["trees"][0]["children_left"].as_array().unwrap().len();
+    m["trees"][0]["is_categorical"] = json!(vec![0; nodes]);
+    let e = fails("m.json", &serde_json::to_vec(&m).unwrap(), &case("sk_gbc_binary").join("data.csv"));
+    assert_eq!(e, "DIR/m.json: tree 0: 'is_categorical' is a version 2 key");
 }

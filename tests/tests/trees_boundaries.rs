@@ -1,10 +1,12 @@
 //! Split decisions at every threshold, against the libraries, on models trained on float64 data
 //! (fixtures by `tools/boundary_fixtures.py`: rows at each split's threshold, one f64 step either
 //! side of it, the training values next to it, and the f32 values next to it; categorical splits
-//! at every category, c + 0.5, -0.5, -1, a category beyond every set and NaN).
+//! at every category, c + 0.5, -0.5, -1, a category beyond every set and NaN; and the `sk_hgb_*`
+//! HistGradientBoosting cases by `tools/hgb_fixtures.py`, at a selection of thresholds).
 //!
 //! For every row and every tree the leaf embex reaches must be the leaf the library reports
-//! (LightGBM and XGBoost `pred_leaf`, scikit-learn `apply`); attributions within 1e-4 of the
+//! (LightGBM and XGBoost `pred_leaf`, scikit-learn `apply`, HistGradientBoosting's own
+//! `TreePredictor` on leaves numbered by node id); attributions within 1e-4 of the
 //! case's largest |attribution| of `pred_contrib` / `pred_contribs` / `shap.TreeExplainer`;
 //! margins and probabilities within 1e-6 relative. The rounding rules themselves are property
 //! tests at the end.
@@ -119,7 +121,27 @@ cases!(
     boundary_xgb_wine,
     boundary_sk_rf_cancer,
     boundary_sk_gbc_counts,
+    // HistGradientBoosting (tools/hgb_fixtures.py; leaves from sklearn's own TreePredictor).
+    sk_hgb_binary_missing,
+    sk_hgb_multiclass,
+    sk_hgb_regression_missing,
 );
+
+/// HistGradientBoosting compares f64 input: on its fixtures the nearest f32 of the inputs sends
+/// rows to other leaves than scikit-learn's, so the grid (keyed on
+/// `Source::compares_f64_input`) is what makes them exact.
+#[test]
+fn hgb_rows_need_the_float64_grid() {
+    for case in ["sk_hgb_binary_missing", "sk_hgb_multiclass", "sk_hgb_regression_missing"] {
+        let dir = case_dir(case);
+        let model = trees::load(&model_path(&dir), None).unwrap();
+        assert_eq!(model.source, Source::SklearnHist, "{case}");
+        let nearest = Table::read(&dir.join("data.csv")).unwrap();
+        let leaves = read_rows(&dir.join("leaves.csv"));
+        let bad = leaf_mismatches(&model, &nearest, &leaves);
+        assert!(bad.len() >= 5, "{case}: only {} rows differ under nearest rounding", bad.len());
+    }
+}
 
 /// The fixtures hold what they claim: LightGBM thresholds one f64 step above a training value
 /// (the case that rounding to nearest gets wrong), and rows at exactly those values.

@@ -1,8 +1,9 @@
 //! embex's TreeSHAP and predictions against the libraries' own, on the fixtures written by
 //! `tools/tree_fixtures.py` (xgboost pred_contribs, lightgbm pred_contrib, shap.TreeExplainer),
 //! plus `tools/tree_fixtures_old_xgboost.py` (the `xgb17_*` / `xgb21_*` cases from xgboost 1.7 / 2.1),
-//! `tools/catboost_fixtures.py` (the `cb_*` cases, CatBoost's ShapValues)
-//! and `tools/ubj_fixtures.py` (the `xgb_ubj_*` cases: one booster saved as UBJSON and JSON).
+//! `tools/catboost_fixtures.py` (the `cb_*` cases, CatBoost's ShapValues), `tools/ubj_fixtures.py`
+//! (the `xgb_ubj_*` cases: one booster saved as UBJSON and JSON) and `tools/hgb_fixtures.py` (the
+//! `sk_hgb_*` HistGradientBoosting cases).
 
 use embex_io::explain::{TreeAlgorithm, TreeJob};
 use embex_io::trees::{self, TreeFormat, TreeModel};
@@ -149,6 +150,10 @@ cases!(
     cb_multiclass,
     cb_regression,
     cb_small,
+    // HistGradientBoosting (tools/hgb_fixtures.py): f64 comparisons, NaN, rows at thresholds.
+    sk_hgb_binary_missing,
+    sk_hgb_multiclass,
+    sk_hgb_regression_missing,
 );
 
 /// The fixtures cover what the issue asks for: depth >= 10, a 500-tree depth-7 forest.
@@ -177,7 +182,7 @@ fn unused_feature_is_exactly_zero() {
 /// declares the constructor the firmware calls.
 #[test]
 fn blob_round_trip_is_identical() {
-    for case in ["xgb_categorical", "lgb_binary_missing", "sk_rf_iris"] {
+    for case in ["xgb_categorical", "lgb_binary_missing", "sk_rf_iris", "sk_hgb_multiclass"] {
         let dir = case_dir(case);
         let tmp = tempfile::tempdir().unwrap();
         let blob = tmp.path().join("m.embex");

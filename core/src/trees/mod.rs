@@ -10,7 +10,8 @@
 //! leaf values and covers are finite. After that no method can panic or loop.
 //!
 //! Semantics, per node and per [`Source`]:
-//! - numeric split: left when `x < t` (XGBoost) or `x <= t` (LightGBM, scikit-learn);
+//! - numeric split: left when `x < t` (XGBoost) or `x <= t` (LightGBM, scikit-learn trees and
+//!   HistGradientBoosting);
 //! - missing values ([`flags::MISSING_ZERO`], [`flags::MISSING_NONE`], else NaN): NaN (and for
 //!   LightGBM's `Zero` type, `|x| <=` [`LIGHTGBM_ZERO`]) goes the default direction
 //!   ([`flags::DEFAULT_LEFT`]); LightGBM's `None` type reads NaN as 0;
@@ -33,15 +34,17 @@
 //! | XGBoost | f32 input `x < t`, `t` an f32 | `t` itself | every input (XGBoost casts to f32 itself) |
 //! | scikit-learn | f32 input `x <= t`, `t` an f64 | `t` rounded down | every input (sklearn casts to f32 itself) |
 //! | LightGBM | f64 input `x <= t`, `t` an f64 | `t` rounded down | every f32 input |
+//! | scikit-learn HistGradientBoosting | f64 input `x <= t`, `t` an f64 | `t` rounded down | every f32 input |
 //!
 //! Rounding down is exact for f32 inputs: an f32 `x` is `<= t` exactly when it is `<=` the
 //! largest f32 not above `t`. Rounding to nearest is not: LightGBM writes thresholds such as
 //! `1.9600000000000002`, one f64 step above the training value 1.96, and nearest rounding gives
 //! `f32(1.96)`, which is above `t` and so must go right, not left.
 //!
-//! LightGBM given f64 data compares in f64, which f32 cannot always follow: two f64 values on
-//! either side of `t` may round to the same f32. The host therefore does not round a LightGBM
-//! input to nearest; it picks, per feature, the f32 that falls on the same side of every
+//! LightGBM and HistGradientBoosting given f64 data compare in f64
+//! ([`Source::compares_f64_input`]), which f32 cannot always follow: two f64 values on either
+//! side of `t` may round to the same f32. The host therefore does not round such an input to
+//! nearest; it picks, per feature, the f32 that falls on the same side of every
 //! threshold of that feature as the f64 value does (`embex-io`'s `trees::grid`), which
 //! exists unless two thresholds of the feature round down to the same f32 with the value
 //! between them; then the host warns, naming the feature and the rows.
@@ -92,7 +95,7 @@ pub fn f32_threshold(source: Source, t: f64) -> Option<f32> {
     }
     let f = match source {
         Source::Xgboost => t as f32,
-        Source::Lightgbm | Source::Sklearn => {
+        Source::Lightgbm | Source::Sklearn | Source::SklearnHist => {
             if t >= f64::from(f32::MAX) {
                 return Some(f32::MAX);
             }
@@ -128,6 +131,10 @@ pub enum Source {
     Lightgbm,
     /// `x <= t` (thresholds rounded down to f32 by the importer, as sklearn compares f32 input).
     Sklearn,
+    /// scikit-learn's HistGradientBoosting: `x <= t` on f64 input, as LightGBM (thresholds
+    /// rounded down; the host puts inputs on its grid). Its category sets would go left, but the
+    /// importer rejects categorical splits. Last, so that blobs written before it still decode.
+    SklearnHist,
 }
 
 impl Source {
@@ -136,7 +143,15 @@ impl Source {
     }
 
     fn in_set_goes_left(self) -> bool {
-        matches!(self, Source::Lightgbm)
+        matches!(self, Source::Lightgbm | Source::SklearnHist)
+    }
+
+    /// Whether the library compares the caller's f64 input with f64 thresholds (LightGBM,
+    /// HistGradientBoosting) rather than casting the input to f32 first (XGBoost, scikit-learn
+    /// trees and forests): then the nearest f32 of an input may fall on the other side of a
+    /// threshold, and the host must pick the f32 per feature (`embex-io`'s `trees::grid`).
+    pub fn compares_f64_input(self) -> bool {
+        matches!(self, Source::Lightgbm | Source::SklearnHist)
     }
 }
 
@@ -538,7 +553,7 @@ impl<'a> Ensemble<'a> {
         // truncates toward zero (C++ `static_cast<int>`) and sends negative results right. A
         // value beyond the node's bitset is not in the set.
         let valid = match self.p.source {
-            Source::Xgboost | Source::Sklearn => (0.0..16_777_216.0).contains(&v),
+            Source::Xgboost | Source::Sklearn | Source::SklearnHist => (0.0..16_777_216.0).contains(&v),
             Source::Lightgbm => v > -1.0 && v < 2_147_483_648.0,
         };
         if !valid {
@@ -825,5 +840,15 @@ mod tests {
         assert_eq!(f32_threshold(Source::Sklearn, 1e300), Some(f32::MAX));
         assert_eq!(f32_threshold(Source::Lightgbm, f64::NAN), None);
         assert_eq!(f32_threshold(Source::Xgboost, 1e300), None);
+        let t = f32_threshold(Source::SklearnHist, 0.1).unwrap();
+        assert!(f64::from(t) <= 0.1 && f64::from(t.next_up()) > 0.1);
+    }
+
+    #[test]
+    fn which_sources_compare_f64_input() {
+        assert!(Source::Lightgbm.compares_f64_input());
+        assert!(Source::SklearnHist.compares_f64_input());
+        assert!(!Source::Xgboost.compares_f64_input());
+        assert!(!Source::Sklearn.compares_f64_input());
     }
 }

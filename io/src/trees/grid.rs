@@ -1,11 +1,12 @@
 //! The input grid: the f32 each f64 input becomes, so that the f32 split decisions of the core
 //! (and the device) equal the training library's for the numbers the user has.
 //!
-//! XGBoost and scikit-learn cast their input to f32 themselves (nearest rounding), so the grid
-//! does the same and the core's thresholds ([`embex_core::trees::f32_threshold`]) make every
-//! decision exact. LightGBM compares f64 input with f64 thresholds: a value one f64 step above
-//! a threshold goes right, while its nearest f32 may equal the rounded threshold and go left. For
-//! LightGBM the grid therefore picks, per feature, an f32 on the same side of every threshold of
+//! XGBoost and scikit-learn's trees and forests cast their input to f32 themselves (nearest
+//! rounding), so the grid does the same and the core's thresholds
+//! ([`embex_core::trees::f32_threshold`]) make every decision exact. LightGBM and scikit-learn's
+//! HistGradientBoosting compare f64 input with f64 thresholds
+//! ([`Source::compares_f64_input`]): a value one f64 step above a threshold goes right, while its
+//! nearest f32 may equal the rounded threshold and go left. For those the grid therefore picks, per feature, an f32 on the same side of every threshold of
 //! that feature as the f64 value: with the feature's thresholds `t_1 < ... < t_n` and their f32
 //! forms `s_i` (rounded down), a value with `t_k < x <= t_(k+1)` needs `s_k < x32 <= s_(k+1)`;
 //! the grid takes the nearest f32 of `x` and moves it into that interval if it fell outside.
@@ -23,11 +24,13 @@ use embex_core::trees::{LIGHTGBM_ZERO, Source, flags};
 /// How the values of one feature become f32.
 #[derive(Debug, Clone, PartialEq)]
 enum Feature {
-    /// The nearest f32, as the library itself rounds (XGBoost, scikit-learn, unused features).
+    /// The nearest f32, as the library itself rounds (XGBoost, scikit-learn trees, unused
+    /// features).
     Nearest,
-    /// LightGBM numeric splits: every threshold of the feature (f64, ascending, distinct) with
-    /// its f32 form, and whether a `Zero`-type split reads the feature.
-    Lightgbm { cuts: Vec<(f64, f32)>, zero_missing: bool },
+    /// Numeric splits of a library that compares in f64: every threshold of the feature (f64,
+    /// ascending, distinct) with its f32 form, and whether a LightGBM `Zero`-type split reads
+    /// the feature.
+    Float64 { cuts: Vec<(f64, f32)>, zero_missing: bool },
     /// LightGBM categorical splits: the category is the value truncated toward zero; `bits` is
     /// one past the largest category any of the feature's bitsets can hold.
     LightgbmCategory { bits: u64 },
@@ -45,6 +48,8 @@ pub struct Snapped {
 /// Cells of one feature that no f32 can route as the library routes the f64 value.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unresolved {
+    /// The library whose comparisons are meant (`LightGBM`, `HistGradientBoosting`).
+    pub library: &'static str,
     /// The feature (column) index.
     pub feature: usize,
     /// How many rows.
@@ -59,15 +64,24 @@ pub struct Unresolved {
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputGrid {
     features: Vec<Feature>,
+    /// The library's name for messages.
+    library: &'static str,
 }
 
 impl InputGrid {
-    /// The grid of `model`: nearest rounding for XGBoost and scikit-learn; LightGBM's
-    /// thresholds per feature from the file's f64 values.
+    /// The grid of `model`: nearest rounding for XGBoost and scikit-learn's trees and forests;
+    /// for LightGBM and HistGradientBoosting, the thresholds per feature from the file's f64
+    /// values.
     pub fn new(model: &TreeModel) -> InputGrid {
         let mut features = vec![Feature::Nearest; model.features];
-        if model.source != Source::Lightgbm {
-            return InputGrid { features };
+        let library = match model.source {
+            Source::SklearnHist => "HistGradientBoosting",
+            Source::Lightgbm => "LightGBM",
+            Source::Xgboost => "XGBoost",
+            Source::Sklearn => "scikit-learn",
+        };
+        if !model.source.compares_f64_input() {
+            return InputGrid { features, library };
         }
         let mut cat_index = 0;
         for node in 0..model.feature.len() {
@@ -94,21 +108,21 @@ impl InputGrid {
             let (Some(&t64), Some(&t32)) = (model.file_threshold.get(node), model.value.get(node)) else {
                 continue;
             };
-            if !matches!(slot, Feature::Lightgbm { .. }) {
-                *slot = Feature::Lightgbm { cuts: Vec::new(), zero_missing: false };
+            if !matches!(slot, Feature::Float64 { .. }) {
+                *slot = Feature::Float64 { cuts: Vec::new(), zero_missing: false };
             }
-            if let Feature::Lightgbm { cuts, zero_missing } = slot {
+            if let Feature::Float64 { cuts, zero_missing } = slot {
                 cuts.push((t64, t32));
                 *zero_missing |= fl & flags::MISSING_ZERO != 0;
             }
         }
         for f in &mut features {
-            if let Feature::Lightgbm { cuts, .. } = f {
+            if let Feature::Float64 { cuts, .. } = f {
                 cuts.sort_by(|a, b| a.0.total_cmp(&b.0));
                 cuts.dedup_by(|a, b| a.0 == b.0);
             }
         }
-        InputGrid { features }
+        InputGrid { features, library }
     }
 
     /// The f32 for value `x` of feature `feature` (NaN stays NaN).
@@ -119,7 +133,7 @@ impl InputGrid {
         }
         match self.features.get(feature) {
             None | Some(Feature::Nearest) => nearest,
-            Some(Feature::Lightgbm { cuts, zero_missing }) => snap_numeric(cuts, *zero_missing, x),
+            Some(Feature::Float64 { cuts, zero_missing }) => snap_numeric(cuts, *zero_missing, x),
             Some(Feature::LightgbmCategory { bits }) => snap_category(*bits, x),
         }
     }
@@ -138,7 +152,8 @@ impl InputGrid {
                     Some(u) => u.rows += 1,
                     slot => {
                         let between = self.bracket(feature, x);
-                        *slot = Some(Unresolved { feature, rows: 1, first: (row, x), between });
+                        let library = self.library;
+                        *slot = Some(Unresolved { library, feature, rows: 1, first: (row, x), between });
                     }
                 }
             }
@@ -146,10 +161,10 @@ impl InputGrid {
         unresolved.into_iter().flatten().collect()
     }
 
-    /// The thresholds around `x` of a LightGBM numeric feature (for messages).
+    /// The thresholds around `x` of an f64-compared numeric feature (for messages).
     fn bracket(&self, feature: usize, x: f64) -> (f64, f64) {
         match self.features.get(feature) {
-            Some(Feature::Lightgbm { cuts, .. }) => {
+            Some(Feature::Float64 { cuts, .. }) => {
                 let k = cuts.partition_point(|c| c.0 < x);
                 let lo = k.checked_sub(1).and_then(|i| cuts.get(i)).map_or(f64::NEG_INFINITY, |c| c.0);
                 (lo, cuts.get(k).map_or(f64::INFINITY, |c| c.0))
@@ -163,6 +178,7 @@ impl Unresolved {
     /// The one-line warning for `table` (names the file, the feature, the rows).
     pub fn message(&self, table: &Table) -> String {
         let name = table.names.get(self.feature).map_or("?", String::as_str);
+        let lib = self.library;
         if self.between.0.is_nan() {
             return format!(
                 "warning: {}: feature '{name}': {} row(s) hold categories too large for float32 to keep (first: line {}, {}); their branches may differ from LightGBM's",
@@ -173,7 +189,7 @@ impl Unresolved {
             );
         }
         format!(
-            "warning: {}: feature '{name}': {} row(s) hold values that float32 cannot place on the same side of every LightGBM threshold as float64 does (first: line {}, {} between thresholds {} and {}, which round to the same float32); their branches, predictions and attributions may differ from LightGBM's, on the device too",
+            "warning: {}: feature '{name}': {} row(s) hold values that float32 cannot place on the same side of every {lib} threshold as float64 does (first: line {}, {} between thresholds {} and {}, which round to the same float32); their branches, predictions and attributions may differ from {lib}'s, on the device too",
             table.path.display(),
             self.rows,
             self.first.0 + 2,
@@ -184,7 +200,7 @@ impl Unresolved {
     }
 }
 
-/// LightGBM numeric feature: an f32 strictly above the f32 forms of the thresholds below `x`
+/// Numeric feature compared in f64: an f32 strictly above the f32 forms of the thresholds below `x`
 /// and at most those of the thresholds at or above it.
 fn snap_numeric(cuts: &[(f64, f32)], zero_missing: bool, x: f64) -> Snapped {
     let zero = f64::from(LIGHTGBM_ZERO);
@@ -238,11 +254,11 @@ mod tests {
         let mut cuts: Vec<(f64, f32)> =
             ts.iter().map(|&t| (t, f32_threshold(Source::Lightgbm, t).unwrap())).collect();
         cuts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        Feature::Lightgbm { cuts, zero_missing: false }
+        Feature::Float64 { cuts, zero_missing: false }
     }
 
     fn grid(f: Feature) -> InputGrid {
-        InputGrid { features: vec![f] }
+        InputGrid { features: vec![f], library: "LightGBM" }
     }
 
     /// The case LightGBM writes: a threshold one f64 step above the training value 1.96.
@@ -285,7 +301,7 @@ mod tests {
     #[test]
     fn zero_type_band_is_kept_apart() {
         let mut f = numeric(&[0.5]);
-        if let Feature::Lightgbm { zero_missing, .. } = &mut f {
+        if let Feature::Float64 { zero_missing, .. } = &mut f {
             *zero_missing = true;
         }
         let g = grid(f);
