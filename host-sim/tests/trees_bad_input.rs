@@ -387,7 +387,10 @@ fn sklearn_hist_gradient_boosting() {
     assert_eq!(hgb_fails(&m), "DIR/m.json: 'input' is a version 2 key, the file says version 1");
     let mut m = hgb_model();
     m["version"] = json!(3);
-    assert_eq!(hgb_fails(&m), "DIR/m.json: format 'embex-sklearn-trees' version 3: expected embex-sklearn-trees 1 or 2");
+    assert_eq!(
+        hgb_fails(&m),
+        "DIR/m.json: format 'embex-sklearn-trees' version 3: expected embex-sklearn-trees 1 or 2"
+    );
     let mut m = hgb_model();
     m["link"] = json!("probit");
     assert_eq!(hgb_fails(&m), "DIR/m.json: link 'probit' is not identity, logistic, softmax or exp");

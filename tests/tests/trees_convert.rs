@@ -5,6 +5,8 @@
 //! tests/tests/generated/xgb_categorical.rs`); the first test fails if the converter changes.
 //! `generated/cb_small.rs` is the same for the CatBoost model `fixtures/trees/cb_small/model.json`
 //! (oblivious trees expanded, NaN sent right by `nan_mode` Max).
+//! `generated/sk_hgb_binary_missing.rs` is the same for a scikit-learn HistGradientBoosting
+//! export (`Source::SklearnHist`: f64 input on the host's grid).
 
 #[allow(dead_code)]
 mod generated {
@@ -14,6 +16,10 @@ mod generated {
 #[allow(dead_code)]
 mod generated_catboost {
     include!("generated/cb_small.rs");
+}
+
+mod generated_hgb {
+    include!("generated/sk_hgb_binary_missing.rs");
 }
 
 use embex_core::shap::Attribution;
@@ -123,5 +129,44 @@ fn ubj_converts_like_its_json_form() {
             (phi, base, pred)
         };
         assert_eq!(run(&a), run(&b), "row {r}");
+const HGB: &str = "fixtures/trees/sk_hgb_binary_missing/model.json";
+
+#[test]
+fn hgb_snapshot_is_current() {
+    let dir = std::env::current_dir().unwrap();
+    std::env::set_current_dir(root()).unwrap();
+    let model = trees::load(Path::new(HGB), None).unwrap();
+    std::env::set_current_dir(dir).unwrap();
+    let want =
+        std::fs::read_to_string(root().join("tests/tests/generated/sk_hgb_binary_missing.rs")).unwrap();
+    assert_eq!(trees_to_rust(&model), want);
+}
+
+/// The compiled-in HistGradientBoosting model predicts and explains the grid's inputs (the
+/// fixture's rows at thresholds, with NaN) exactly as the loaded one, and as scikit-learn.
+#[test]
+fn hgb_compiled_in_model_matches_the_loaded_one() {
+    let flash = generated_hgb::model().unwrap();
+    let loaded = trees::load(&root().join(HGB), None).unwrap();
+    let host = loaded.view().unwrap();
+    let dir = root().join("fixtures/trees/sk_hgb_binary_missing");
+    let (data, unresolved) = trees::load_data(&loaded, &dir.join("data.csv")).unwrap();
+    assert!(unresolved.is_empty());
+    let mut want = csv::Reader::from_path(dir.join("predictions.csv")).unwrap();
+    let want: Vec<f64> = want.records().map(|r| r.unwrap()[2].parse().unwrap()).collect();
+    let shap = TreeShap::new();
+    let f = data.width();
+    for r in 0..data.rows() {
+        let x = data.row(r);
+        let run = |m: &embex_core::trees::Ensemble<'_>| {
+            let (mut phi, mut base, mut pred) = (vec![0.0; f], vec![0.0; 1], vec![0.0; 1]);
+            let mut out = Attribution::new(1, f, &mut phi, &mut base, &mut pred).unwrap();
+            shap.explain(m, x, &mut out).unwrap();
+            (phi, base, pred)
+        };
+        let (a, b) = (run(&flash), run(&host));
+        assert_eq!(a, b, "row {r}");
+        let p = f64::from(a.2[0]);
+        assert!((p - want[r]).abs() <= 1e-6 * want[r].abs().max(1.0), "row {r}: {p} vs sklearn {}", want[r]);
     }
 }

@@ -107,7 +107,10 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
             return Err(Error::file(path, format!("link '{other}' is not identity, logistic or softmax")));
         }
         (other, _) => {
-            return Err(Error::file(path, format!("link '{other}' is not identity, logistic, softmax or exp")));
+            return Err(Error::file(
+                path,
+                format!("link '{other}' is not identity, logistic, softmax or exp"),
+            ));
         }
     };
     let mut trees = Vec::with_capacity(f.trees.len());
@@ -133,7 +136,9 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
             return Err(Error::file(path, format!("tree {t}: 'is_categorical' is a version 2 key")));
         }
         let categorical = tr.is_categorical.as_deref().unwrap_or(&[]);
-        if let Some(i) = (0..n).find(|&i| tr.children_left[i] != -1 && categorical.get(i).is_some_and(|&c| c != 0)) {
+        if let Some(i) =
+            (0..n).find(|&i| tr.children_left[i] != -1 && categorical.get(i).is_some_and(|&c| c != 0))
+        {
             return Err(Error::file(
                 path,
                 format!(
