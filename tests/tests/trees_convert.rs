@@ -156,7 +156,8 @@ fn hgb_compiled_in_model_matches_the_loaded_one() {
     let want: Vec<f64> = want.records().map(|r| r.unwrap()[2].parse().unwrap()).collect();
     let shap = TreeShap::new();
     let f = data.width();
-    for r in 0..data.rows() {
+    assert_eq!(want.len(), data.rows());
+    for (r, &want) in want.iter().enumerate() {
         let x = data.row(r);
         let run = |m: &embex_core::trees::Ensemble<'_>| {
             let (mut phi, mut base, mut pred) = (vec![0.0; f], vec![0.0; 1], vec![0.0; 1]);
@@ -167,6 +168,6 @@ fn hgb_compiled_in_model_matches_the_loaded_one() {
         let (a, b) = (run(&flash), run(&host));
         assert_eq!(a, b, "row {r}");
         let p = f64::from(a.2[0]);
-        assert!((p - want[r]).abs() <= 1e-6 * want[r].abs().max(1.0), "row {r}: {p} vs sklearn {}", want[r]);
+        assert!((p - want).abs() <= 1e-6 * want.abs().max(1.0), "row {r}: {p} vs sklearn {want}");
     }
 }
