@@ -177,4 +177,8 @@ def save(model, path):
 if __name__ == "__main__":
     import pickle
     with open(sys.argv[1], "rb") as f:
-        save(pickle.load(f), sys.argv[2])
+        model = pickle.load(f)
+    try:
+        save(model, sys.argv[2])
+    except TypeError as e:  # an unsupported estimator or feature: one line, non-zero exit
+        sys.exit(f"{sys.argv[1]}: {e}")
