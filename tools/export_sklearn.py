@@ -170,8 +170,9 @@ def export(model):
 
 
 def save(model, path):
+    out = export(model)  # before opening: a refused model leaves no file
     with open(path, "w") as f:
-        json.dump(export(model), f, separators=(",", ":"))
+        json.dump(out, f, separators=(",", ":"))
 
 
 if __name__ == "__main__":
