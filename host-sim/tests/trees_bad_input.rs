@@ -270,6 +270,9 @@ fn catboost_unsupported_models() {
     assert_eq!(
         cb_fails(&m),
         "DIR/m.json: float feature 3: nan_value_treatment 'AsMaybe' is not AsIs, AsFalse or AsTrue"
+    );
+}
+
 fn ubj() -> Vec<u8> {
     std::fs::read(case("xgb_ubj_binary_missing").join("model.ubj")).unwrap()
 }
@@ -329,6 +332,8 @@ fn ubjson_that_is_not_an_xgboost_model() {
         ubj_fails(b"{i\x07learner[#i\x01i\x01}"),
         "DIR/m.ubj: learner: missing key 'learner_model_param'"
     );
+}
+
 fn hgb_model() -> Value {
     serde_json::from_slice(&std::fs::read(case("sk_hgb_binary_missing").join("model.json")).unwrap()).unwrap()
 }

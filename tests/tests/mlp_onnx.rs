@@ -70,6 +70,7 @@ fn forward_f64(model: &MlpModel, x: &[f32]) -> Vec<f64> {
                     Activation::Relu => z.max(0.0),
                     Activation::Tanh => z.tanh(),
                     Activation::Sigmoid => 1.0 / (1.0 + (-z).exp()),
+                    Activation::HardTanh => z.clamp(-1.0, 1.0),
                 }
             })
             .collect();

@@ -107,6 +107,7 @@ fn catboost_model_converts() {
     assert_eq!(trees::load(&blob, None).unwrap().to_blob().unwrap(), back.to_blob().unwrap());
     same_on_rows(&back.view().unwrap(), &host, "fixtures/trees/cb_small/data.csv");
 }
+
 /// `embex convert` of an XGBoost UBJSON model: the same Rust source as its JSON form (but for
 /// the file name it cites), and a blob that explains as the UBJSON file does.
 #[test]
@@ -129,6 +130,9 @@ fn ubj_converts_like_its_json_form() {
             (phi, base, pred)
         };
         assert_eq!(run(&a), run(&b), "row {r}");
+    }
+}
+
 const HGB: &str = "fixtures/trees/sk_hgb_binary_missing/model.json";
 
 #[test]
