@@ -8,7 +8,8 @@
 //!
 //! | module | what |
 //! |---|---|
-//! | [`mlp`] | dense networks: safetensors (`nn.Sequential`, stable-baselines3 PPO/DQN) |
+//! | [`mlp`] | dense networks: safetensors (`nn.Sequential`, stable-baselines3 PPO/DQN), stable-baselines3 `model.zip` (PPO, A2C, DQN, SAC, TD3) |
+//! | [`torch`] | `torch.save` zip checkpoints of state dicts (no code run) |
 //! | [`pickle`] | a safe reader of Python pickles (data only, nothing is called): state dicts, numpy arrays |
 //! | [`trees`] | XGBoost JSON and UBJSON, LightGBM text, CatBoost JSON (oblivious trees), scikit-learn (`tools/export_sklearn.py`), embex's blob; the input grid |
 //! | [`table`] | CSV tables in, attribution tables out (atomic writes) |
@@ -47,6 +48,7 @@ pub mod frames;
 pub mod mlp;
 pub mod pickle;
 pub mod table;
+pub mod torch;
 pub mod trees;
 
 pub use error::{Error, Result};

@@ -1,13 +1,17 @@
 //! Dense networks read from files, owning their parameters, viewed as embex-core models.
 //!
 //! [`load`] reads a safetensors state dict ([`safetensors`]: `nn.Sequential`, stable-baselines3
-//! PPO and DQN policies) or an ONNX graph ([`onnx`]: `torch.onnx.export` of a dense network;
-//! with a final Softmax the outputs are its logits) into an [`MlpModel`], checked by the core's
-//! constructors; [`MlpModel::view`] is the [`Mlp`] the core (and the firmware) runs.
+//! PPO and DQN policies), a stable-baselines3 `model.zip` ([`sb3`]: PPO, A2C, DQN, SAC, TD3) or an
+//! ONNX graph ([`onnx`]: `torch.onnx.export` of a dense network; with a final Softmax the
+//! outputs are its logits) into an [`MlpModel`], checked by the core's constructors;
+//! [`MlpModel::view`] is the [`Mlp`] the core (and the firmware) runs. [`normalize`] folds
+//! stable-baselines3's `VecNormalize` statistics in as the network's first stage.
 
+mod layout;
 pub mod normalize;
 pub mod onnx;
 pub mod safetensors;
+pub mod sb3;
 
 pub use normalize::ObsNormalization;
 
@@ -15,16 +19,20 @@ use crate::error::{Error, Result};
 use embex_core::mlp::{Activation, Layer, Mlp};
 use std::path::{Path, PathBuf};
 
-/// Reads a network from `path` (format by extension, else by content; see [`parse`]);
-/// `activation` overrides a safetensors file's hidden activation.
+/// Reads a network from `path` (format by content or extension, see [`parse`]); `activation`
+/// overrides a safetensors file's hidden activation.
 pub fn load(path: &Path, activation: Option<Activation>) -> Result<MlpModel> {
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
     parse(path, &bytes, activation)
 }
 
-/// Parses a network file's bytes: `.onnx` (or protobuf content) as ONNX, anything else as
-/// safetensors; `path` is used in messages and for its extension.
+/// Parses a network file's bytes: a zip archive (`PK\x03\x04`) is a stable-baselines3
+/// `model.zip`, `.onnx` (or protobuf content) an ONNX graph, anything else a safetensors file;
+/// `path` is used in messages and for its extension.
 pub fn parse(path: &Path, bytes: &[u8], activation: Option<Activation>) -> Result<MlpModel> {
+    if bytes.starts_with(sb3::ZIP_MAGIC) {
+        return sb3::parse_zip(path, bytes, activation);
+    }
     if onnx::looks_like_onnx(path, bytes) {
         return onnx::parse_mlp(path, bytes, activation);
     }

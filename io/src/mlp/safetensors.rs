@@ -9,15 +9,19 @@
 //! - a stable-baselines3 DQN policy: `q_net.q_net.<i>.*` (relu unless told otherwise); the
 //!   target network is ignored.
 //!
+//! The stable-baselines3 layouts are the ones [`super::sb3`] reads from `model.zip` files
+//! (one implementation for both).
+//!
 //! F32 tensors are read as they are; F64, F16 and BF16 are converted to f32; any other dtype is
 //! rejected. Any tensor name outside the layout is rejected, so a mistyped export cannot load
 //! half a network.
 
-use super::{DenseParams, MlpModel};
+use super::MlpModel;
+use super::layout::Layout;
 use crate::error::{Error, Result};
 use embex_core::mlp::Activation;
 use safetensors::{Dtype, SafeTensors};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::path::Path;
 
 /// Reads a network from `path`; `activation` overrides the file's hidden activation.
@@ -34,19 +38,8 @@ pub fn parse_mlp(path: &Path, bytes: &[u8], activation: Option<Activation>) -> R
         return Err(Error::file(path, "contains no tensors"));
     }
     let activation = activation.or(metadata_activation(path, &metadata)?);
-    let layout = Layout::of(path, &names, activation)?;
-    if layout.prefixes.is_empty() {
-        return Err(Error::file(path, "no layers found"));
-    }
-    let last = layout.prefixes.len() - 1;
-    let layers = layout
-        .prefixes
-        .iter()
-        .enumerate()
-        .map(|(i, prefix)| {
-            read_layer(path, &tensors, prefix, if i == last { Activation::Identity } else { layout.hidden })
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let layout = Layout::detect(path, &names, activation)?;
+    let layers = layout.layers(path, |name| read_f32(path, &tensors, name))?;
     MlpModel::new(path, layout.name, layers)
 }
 
@@ -80,84 +73,6 @@ fn metadata_activation(path: &Path, metadata: &HashMap<String, String>) -> Resul
     }
 }
 
-/// Which network the tensor names describe.
-struct Layout {
-    /// The layout's name for messages.
-    name: &'static str,
-    /// The layers' tensor name prefixes (`<prefix>.weight`, `<prefix>.bias`), input first.
-    prefixes: Vec<String>,
-    /// The hidden layers' activation.
-    hidden: Activation,
-}
-
-impl Layout {
-    /// Recognises the layout (PPO, DQN, else `nn.Sequential`) and its layers; `activation` (the
-    /// caller's or the metadata's) overrides the layout's default, which `nn.Sequential` lacks.
-    fn of(path: &Path, names: &[String], activation: Option<Activation>) -> Result<Layout> {
-        if names.iter().any(|n| n.starts_with("mlp_extractor.policy_net.")) {
-            check_known(
-                path,
-                names,
-                &[
-                    "mlp_extractor.",
-                    "action_net.",
-                    "value_net.",
-                    "log_std",
-                    "features_extractor.",
-                    "pi_features_extractor.",
-                    "vf_features_extractor.",
-                ],
-            )?;
-            let mut prefixes = indexed_prefixes(path, names, "mlp_extractor.policy_net.")?;
-            prefixes.push("action_net".to_string());
-            let hidden = activation.unwrap_or(Activation::Tanh);
-            Ok(Layout { name: "stable-baselines3 PPO", prefixes, hidden })
-        } else if names.iter().any(|n| n.starts_with("q_net.q_net.")) {
-            check_known(
-                path,
-                names,
-                &[
-                    "q_net.q_net.",
-                    "q_net_target.",
-                    "q_net.features_extractor.",
-                    "q_net_target.features_extractor.",
-                ],
-            )?;
-            let prefixes = indexed_prefixes(path, names, "q_net.q_net.")?;
-            let hidden = activation.unwrap_or(Activation::Relu);
-            Ok(Layout { name: "stable-baselines3 DQN", prefixes, hidden })
-        } else {
-            let prefixes = indexed_prefixes(path, names, "")?;
-            let hidden = activation.ok_or_else(|| {
-                Error::file(
-                    path,
-                    "no hidden activation: pass --activation or set the metadata key 'activation'",
-                )
-            })?;
-            Ok(Layout { name: "nn.Sequential", prefixes, hidden })
-        }
-    }
-}
-
-/// The layer `<prefix>.weight` (`[outputs, inputs]`) and `<prefix>.bias` (`[outputs]`) with
-/// activation `act`; a missing tensor or a shape that does not fit is rejected.
-fn read_layer(path: &Path, tensors: &SafeTensors<'_>, prefix: &str, act: Activation) -> Result<DenseParams> {
-    let wname = format!("{prefix}.weight");
-    let bname = format!("{prefix}.bias");
-    let (wshape, weights) = read_f32(path, tensors, &wname)?;
-    let (bshape, bias) = read_f32(path, tensors, &bname)?;
-    let [outputs, inputs] = wshape[..] else {
-        return Err(Error::file(
-            path,
-            format!("tensor {wname} has shape {wshape:?}, expected [outputs, inputs]"),
-        ));
-    };
-    if bshape != [outputs] {
-        return Err(Error::file(path, format!("tensor {bname} has shape {bshape:?}, expected [{outputs}]")));
-    }
-    Ok(DenseParams { name: wname, inputs, outputs, weights, bias, activation: act })
-}
-
 /// A safetensors error in plain words.
 fn describe(e: &safetensors::SafeTensorError) -> String {
     use safetensors::SafeTensorError as E;
@@ -172,52 +87,6 @@ fn describe(e: &safetensors::SafeTensorError) -> String {
         E::InvalidOffset(name) => format!("tensor {name} has offsets outside the data"),
         other => other.to_string(),
     }
-}
-
-/// Rejects names outside the allowed prefixes.
-fn check_known(path: &Path, names: &[String], allowed: &[&str]) -> Result<()> {
-    match names.iter().find(|n| !allowed.iter().any(|a| n.starts_with(a))) {
-        Some(n) => Err(Error::file(path, format!("unknown tensor '{n}' for this layout"))),
-        None => Ok(()),
-    }
-}
-
-/// The `<prefix><i>` layer names with both `.weight` and `.bias`, by index. Under an empty
-/// prefix every tensor must be such a name.
-fn indexed_prefixes(path: &Path, names: &[String], prefix: &str) -> Result<Vec<String>> {
-    let mut found: BTreeMap<usize, (bool, bool)> = BTreeMap::new();
-    for n in names {
-        let Some(rest) = n.strip_prefix(prefix) else { continue };
-        let parsed = rest.split_once('.').and_then(|(i, kind)| Some((i.parse::<usize>().ok()?, kind)));
-        match parsed {
-            Some((i, "weight")) => found.entry(i).or_default().0 = true,
-            Some((i, "bias")) => found.entry(i).or_default().1 = true,
-            _ if prefix.is_empty() => {
-                return Err(Error::file(
-                    path,
-                    format!(
-                        "unknown tensor '{n}': expected nn.Sequential names like 0.weight, 0.bias, or a stable-baselines3 policy"
-                    ),
-                ));
-            }
-            _ if prefix.starts_with("mlp_extractor.") || prefix.starts_with("q_net.") => {
-                return Err(Error::file(path, format!("unknown tensor '{n}'")));
-            }
-            _ => {}
-        }
-    }
-    let mut out = Vec::new();
-    for (i, (w, b)) in found {
-        let base = format!("{prefix}{i}");
-        if !w {
-            return Err(Error::file(path, format!("missing tensor {base}.weight (found {base}.bias)")));
-        }
-        if !b {
-            return Err(Error::file(path, format!("missing tensor {base}.bias (found {base}.weight)")));
-        }
-        out.push(base);
-    }
-    Ok(out)
 }
 
 /// A tensor's shape and values as f32.

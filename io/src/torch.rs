@@ -1,0 +1,278 @@
+//! PyTorch checkpoints (`torch.save` of a state dict, the zip format of torch >= 1.6), read
+//! without running any of their code.
+//!
+//! The archive holds `<name>/data.pkl` (a pickle of the state dict, read by
+//! [`crate::pickle`]), `<name>/byteorder` and one raw storage per tensor, `<name>/data/<key>`.
+//! Each tensor is pickled as `torch._utils._rebuild_tensor_v2(storage, offset, size, stride,
+//! ...)`, its storage a persistent id `('storage', torch.FloatStorage, key, location, numel)`.
+//! [`read_state_dict`] returns every tensor as f32 (float32 as is; float64, float16 and bfloat16
+//! converted), honouring the storage offset; only contiguous (row-major) strides are accepted.
+//! Integer tensors (e.g. a batch-norm counter) are skipped by [`read_state_dict`]'s caller's
+//! choice: they are returned in [`StateDict::skipped`] by name.
+
+use crate::error::{Error, Result};
+use crate::pickle::{self, Value};
+use std::collections::BTreeMap;
+use std::io::{Cursor, Read};
+use std::path::Path;
+
+/// Largest zip entry read into memory (bytes).
+pub const MAX_ENTRY: u64 = 1 << 30;
+
+/// A tensor's shape and values as f32, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tensor {
+    /// The shape.
+    pub shape: Vec<usize>,
+    /// `shape.iter().product()` values, row-major.
+    pub data: Vec<f32>,
+}
+
+/// The float tensors of a checkpoint by name, and the names of non-float tensors left out.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StateDict {
+    /// Float tensors by name.
+    pub tensors: BTreeMap<String, Tensor>,
+    /// Names of integer or bool tensors, not read.
+    pub skipped: Vec<String>,
+}
+
+/// A zip archive held in memory; errors name `path` (with the member, for nested archives).
+pub struct Zip<'a> {
+    path: &'a Path,
+    archive: zip::ZipArchive<Cursor<&'a [u8]>>,
+}
+
+impl<'a> Zip<'a> {
+    /// Opens `bytes` as a zip archive (stored entries only are readable).
+    pub fn open(path: &'a Path, bytes: &'a [u8]) -> Result<Self> {
+        let archive = zip::ZipArchive::new(Cursor::new(bytes))
+            .map_err(|e| Error::file(path, format!("not a readable zip archive (truncated?): {e}")))?;
+        Ok(Zip { path, archive })
+    }
+
+    /// The entry names, in archive order.
+    pub fn names(&self) -> Vec<String> {
+        self.archive.file_names().filter_map(|n| n.ok()).map(|n| n.into_owned()).collect()
+    }
+
+    /// Whether the archive has an entry `name`.
+    pub fn has(&self, name: &str) -> bool {
+        self.archive.index_for_name(name).is_some()
+    }
+
+    /// The bytes of entry `name`.
+    pub fn read(&mut self, name: &str) -> Result<Vec<u8>> {
+        let path = self.path;
+        let mut f = self.archive.by_name(name).map_err(|e| match e {
+            zip::result::ZipError::FileNotFound => Error::file(path, format!("zip entry '{name}' is missing")),
+            zip::result::ZipError::UnsupportedArchive(m) => Error::file(
+                path,
+                format!("zip entry '{name}': {m} (only stored, uncompressed entries are read, as stable-baselines3 and torch write them)"),
+            ),
+            other => Error::file(path, format!("zip entry '{name}': {other}")),
+        })?;
+        if f.size() > MAX_ENTRY {
+            return Err(Error::file(path, format!("zip entry '{name}' is larger than {MAX_ENTRY} bytes")));
+        }
+        let mut out = Vec::with_capacity(usize::try_from(f.size()).unwrap_or(0));
+        f.read_to_end(&mut out).map_err(|e| {
+            Error::file(path, format!("zip entry '{name}' cannot be read (truncated or corrupt?): {e}"))
+        })?;
+        Ok(out)
+    }
+}
+
+/// Reads a `torch.save` zip checkpoint of a state dict; `path` names it in errors.
+pub fn read_state_dict(path: &Path, bytes: &[u8]) -> Result<StateDict> {
+    let mut zip = Zip::open(path, bytes)?;
+    let pkl_names: Vec<String> =
+        zip.names().into_iter().filter(|n| n.ends_with("/data.pkl") || n == "data.pkl").collect();
+    let [pkl_name] = &pkl_names[..] else {
+        return Err(Error::file(
+            path,
+            format!(
+                "not a torch checkpoint: expected one '<name>/data.pkl' entry, found {}",
+                pkl_names.len()
+            ),
+        ));
+    };
+    let prefix = pkl_name.strip_suffix("data.pkl").unwrap_or("").to_string();
+    if zip.has(&format!("{prefix}byteorder")) {
+        let order = zip.read(&format!("{prefix}byteorder"))?;
+        if order != b"little" {
+            return Err(Error::file(
+                path,
+                format!(
+                    "torch checkpoint byte order '{}' is not supported (little only)",
+                    String::from_utf8_lossy(&order)
+                ),
+            ));
+        }
+    }
+    let pkl = zip.read(pkl_name)?;
+    let pkl_label = path.join(pkl_name);
+    let root = pickle::parse(&pkl_label, &pkl)?;
+    let entries = root.as_dict().ok_or_else(|| {
+        Error::file(&pkl_label, format!("expected a state dict (OrderedDict), found {}", root.kind()))
+    })?;
+    let mut out = StateDict::default();
+    let mut storages: BTreeMap<String, (String, Vec<u8>)> = BTreeMap::new();
+    for (k, v) in entries {
+        let name = k.as_str().ok_or_else(|| {
+            Error::file(&pkl_label, format!("state dict key is a {}, expected str", k.kind()))
+        })?;
+        let t = tensor_ref(&pkl_label, name, v)?;
+        let Some(size) = elem_size(&t.storage_type) else {
+            out.skipped.push(name.to_string());
+            continue;
+        };
+        if !storages.contains_key(&t.key) {
+            let data = zip.read(&format!("{prefix}data/{}", t.key))?;
+            storages.insert(t.key.clone(), (t.storage_type.clone(), data));
+        }
+        let (stype, data) = &storages[&t.key];
+        if *stype != t.storage_type {
+            return Err(Error::file(
+                &pkl_label,
+                format!("tensor {name}: storage {} is used with two types", t.key),
+            ));
+        }
+        let tensor = t.decode(path, name, size, data)?;
+        out.tensors.insert(name.to_string(), tensor);
+    }
+    Ok(out)
+}
+
+/// A tensor as the pickle describes it.
+struct TensorRef {
+    storage_type: String,
+    key: String,
+    numel: usize,
+    offset: usize,
+    shape: Vec<usize>,
+    stride: Vec<usize>,
+}
+
+/// Bytes per element of a float storage type; `None` for integer and bool storages.
+fn elem_size(storage_type: &str) -> Option<usize> {
+    match storage_type {
+        "FloatStorage" => Some(4),
+        "DoubleStorage" => Some(8),
+        "HalfStorage" | "BFloat16Storage" => Some(2),
+        _ => None,
+    }
+}
+
+fn usizes(path: &Path, name: &str, what: &str, v: &Value) -> Result<Vec<usize>> {
+    v.as_seq()
+        .and_then(|s| {
+            s.iter().map(|d| d.as_i64().and_then(|d| usize::try_from(d).ok())).collect::<Option<Vec<_>>>()
+        })
+        .ok_or_else(|| {
+            Error::file(path, format!("tensor {name}: {what} is not a tuple of non-negative integers"))
+        })
+}
+
+/// Reads `_rebuild_tensor_v2(storage, offset, size, stride, ...)` (possibly wrapped in
+/// `_rebuild_parameter`).
+fn tensor_ref(path: &Path, name: &str, v: &Value) -> Result<TensorRef> {
+    let bad = |what: String| Error::file(path, format!("tensor {name}: {what}"));
+    let o = v.as_object().ok_or_else(|| bad(format!("expected a tensor, found {}", v.kind())))?;
+    match o.class() {
+        Some(("torch._utils", "_rebuild_tensor_v2")) => {}
+        Some(("torch._utils", "_rebuild_parameter" | "_rebuild_parameter_with_state")) => {
+            let inner = o.arg_list().first().ok_or_else(|| bad("parameter without its tensor".into()))?;
+            return tensor_ref(path, name, inner);
+        }
+        _ => return Err(bad(format!("expected torch._utils._rebuild_tensor_v2, found {}", v.kind()))),
+    }
+    let args = o.arg_list();
+    let [Value::Persistent(pid), offset, size, stride, ..] = args else {
+        return Err(bad("_rebuild_tensor_v2 arguments are not (storage, offset, size, stride, ...)".into()));
+    };
+    let pid = pid.as_seq().unwrap_or(&[]);
+    let [tag, stype, key, _location, numel] = pid else {
+        return Err(bad("storage id is not ('storage', type, key, location, numel)".into()));
+    };
+    let storage_type = match stype {
+        Value::Global { module, name } if module == "torch" && tag.as_str() == Some("storage") => {
+            name.clone()
+        }
+        other => {
+            return Err(bad(format!("storage type is {}, expected a torch storage class", other.kind())));
+        }
+    };
+    let key = key.as_str().ok_or_else(|| bad("storage key is not a str".into()))?.to_string();
+    if key.is_empty() || key.contains(['/', '\\']) || key.contains("..") {
+        return Err(bad(format!("storage key '{key}' is not a plain name")));
+    }
+    let numel = numel
+        .as_i64()
+        .and_then(|n| usize::try_from(n).ok())
+        .ok_or_else(|| bad("storage size is not a count".into()))?;
+    let offset = offset
+        .as_i64()
+        .and_then(|n| usize::try_from(n).ok())
+        .ok_or_else(|| bad("storage offset is not a count".into()))?;
+    let shape = usizes(path, name, "size", size)?;
+    let stride = usizes(path, name, "stride", stride)?;
+    Ok(TensorRef { storage_type, key, numel, offset, shape, stride })
+}
+
+impl TensorRef {
+    /// The values, checked against the storage's bytes.
+    fn decode(&self, path: &Path, name: &str, size: usize, data: &[u8]) -> Result<Tensor> {
+        let bad = |what: String| Error::file(path, format!("tensor {name}: {what}"));
+        if self.stride.len() != self.shape.len() {
+            return Err(bad(format!("size {:?} and stride {:?} differ in length", self.shape, self.stride)));
+        }
+        let count = self
+            .shape
+            .iter()
+            .try_fold(1usize, |a, &d| a.checked_mul(d))
+            .ok_or_else(|| bad("too large".into()))?;
+        // Row-major strides; dimensions of size 1 may carry any stride.
+        let mut expect = 1usize;
+        for (&d, &s) in self.shape.iter().zip(&self.stride).rev() {
+            if d != 1 && s != expect {
+                return Err(bad(format!(
+                    "stride {:?} of size {:?} is not contiguous (only contiguous tensors are read)",
+                    self.stride, self.shape
+                )));
+            }
+            expect = expect.saturating_mul(d);
+        }
+        if data.len() != self.numel.saturating_mul(size) {
+            return Err(bad(format!(
+                "storage {} holds {} bytes, expected {} x {} = {}",
+                self.key,
+                data.len(),
+                self.numel,
+                size,
+                self.numel.saturating_mul(size)
+            )));
+        }
+        if self.offset.checked_add(count).is_none_or(|end| end > self.numel) {
+            return Err(bad(format!(
+                "offset {} + {count} values runs past the storage's {} values",
+                self.offset, self.numel
+            )));
+        }
+        let bytes = &data[self.offset * size..(self.offset + count) * size];
+        let values: Vec<f32> = match self.storage_type.as_str() {
+            "FloatStorage" => {
+                bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+            }
+            "DoubleStorage" => bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+                .collect(),
+            "HalfStorage" => {
+                bytes.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect()
+            }
+            _ => bytes.chunks_exact(2).map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32()).collect(),
+        };
+        Ok(Tensor { shape: self.shape.clone(), data: values })
+    }
+}
