@@ -196,6 +196,90 @@ fn onnx_net(edit: impl FnOnce(&mut Vec<Vec<u8>>, &mut Vec<(&'static str, Vec<i64
     [pb::int(1, 8), pb::bytes(2, b"hand"), pb::bytes(7, &g), pb::bytes(8, &pb::int(2, 17))].concat()
 }
 
+/// The PPO CartPole `model.zip` fixture rebuilt with `edit` applied to each entry (name, bytes)
+/// -> new bytes, or `None` to leave the entry out; entries stay stored, as SB3 writes them.
+fn sb3_zip(edit: impl Fn(&str, Vec<u8>) -> Option<Vec<u8>>) -> Vec<u8> {
+    rezip(std::fs::read(fixtures().join("sb3/ppo_cartpole/model.zip")).unwrap(), edit)
+}
+
+/// `policy.pth` of the fixture with `data.pkl` patched (`from` -> `to`, once).
+fn sb3_patch_pkl(from: &[u8], to: &[u8]) -> Vec<u8> {
+    sb3_zip(|name, data| {
+        if name != "policy.pth" {
+            return Some(data);
+        }
+        let patch = |n: &str, d: Vec<u8>| {
+            if !n.ends_with("data.pkl") {
+                return Some(d);
+            }
+            let at = d.windows(from.len()).position(|w| w == from).expect("pattern in data.pkl");
+            Some([&d[..at], to, &d[at + from.len()..]].concat())
+        };
+        Some(rezip(data, patch))
+    })
+}
+
+/// A zip archive's bytes rebuilt with `edit` applied to each entry.
+fn rezip(bytes: Vec<u8>, edit: impl Fn(&str, Vec<u8>) -> Option<Vec<u8>>) -> Vec<u8> {
+    use std::io::{Read, Write};
+    let mut zin = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
+    let mut zout = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    for i in 0..zin.len() {
+        let mut f = zin.by_index(i).unwrap();
+        let name = f.name().unwrap().into_owned();
+        let mut data = Vec::new();
+        f.read_to_end(&mut data).unwrap();
+        if let Some(data) = edit(&name, data) {
+            zout.start_file(name, opts).unwrap();
+            zout.write_all(&data).unwrap();
+        }
+    }
+    zout.finish().unwrap().into_inner()
+}
+
+/// The fixture with `data[key][":serialized:"]` replaced by the base64 of `pickle`.
+fn sb3_serialized(key: &str, pickle: &[u8]) -> Vec<u8> {
+    sb3_zip(|name, data| {
+        if name != "data" {
+            return Some(data);
+        }
+        let mut json: serde_json::Value = serde_json::from_slice(&data).unwrap();
+        json[key][":serialized:"] = serde_json::Value::String(base64(pickle));
+        Some(serde_json::to_vec(&json).unwrap())
+    })
+}
+
+fn base64(b: &[u8]) -> String {
+    const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut s = String::new();
+    for c in b.chunks(3) {
+        let n = (u32::from(c[0]) << 16)
+            | (u32::from(*c.get(1).unwrap_or(&0)) << 8)
+            | u32::from(*c.get(2).unwrap_or(&0));
+        for i in 0..4 {
+            if i <= c.len() {
+                s.push(char::from(A[((n >> (18 - 6 * i)) & 63) as usize]));
+            } else {
+                s.push('=');
+            }
+        }
+    }
+    s
+}
+
+/// A protocol-4 pickle of the global `module.name`.
+fn pickled_global(module: &str, name: &str) -> Vec<u8> {
+    let mut p = b"\x80\x04".to_vec();
+    for s in [module, name] {
+        p.push(0x8c);
+        p.push(s.len() as u8);
+        p.extend_from_slice(s.as_bytes());
+    }
+    p.extend_from_slice(b"\x93.");
+    p
+}
+
 enum Cmd {
     Mlp,
     Trees,
@@ -281,6 +365,75 @@ fn cases() -> Vec<Case> {
         ),
         mlp("VecNormalize without norm_obs", vec![("vn.pkl", norm_obs_off)], "vn.pkl", "norm_obs is False"),
         // MLP inputs.
+        // stable-baselines3 model.zip files.
+        mlp(
+            "truncated sb3 zip",
+            vec![("m.zip", {
+                let z = sb3_zip(|_, d| Some(d));
+                z[..z.len() / 2].to_vec()
+            })],
+            "m.zip",
+            "not a readable zip archive",
+        ),
+        mlp(
+            "sb3 zip without policy.pth",
+            vec![("m.zip", sb3_zip(|n, d| (n != "policy.pth").then_some(d)))],
+            "m.zip",
+            "without 'policy.pth'",
+        ),
+        mlp(
+            "sb3 tensor of the wrong shape",
+            // action_net.weight size (2, 64) stride (64, 1) -> size (2, 32) stride (32, 1).
+            vec![("m.zip", sb3_patch_pkl(b"QK\x00K\x02K@\x86qIK@K\x01", b"QK\x00K\x02K \x86qIK K\x01"))],
+            "m.zip",
+            "tensor action_net.weight takes 32 inputs but the layer before it has 64 outputs",
+        ),
+        mlp(
+            "sb3 tensor larger than its storage",
+            // action_net.weight size (2, 64) -> (3, 64): 192 values in a storage of 128.
+            vec![("m.zip", sb3_patch_pkl(b"QK\x00K\x02K@\x86qI", b"QK\x00K\x03K@\x86qI"))],
+            "m.zip",
+            "tensor action_net.weight: offset 0 + 192 values runs past the storage's 128 values",
+        ),
+        mlp(
+            "sb3 CnnPolicy",
+            vec![(
+                "m.zip",
+                sb3_serialized(
+                    "policy_class",
+                    &pickled_global("stable_baselines3.common.policies", "ActorCriticCnnPolicy"),
+                ),
+            )],
+            "m.zip",
+            "CnnPolicy",
+        ),
+        mlp(
+            "sb3 Dict observation space",
+            vec![(
+                "m.zip",
+                sb3_serialized(
+                    "observation_space",
+                    b"\x80\x04\x8c\x15gymnasium.spaces.dict\x8c\x04Dict\x93)\x81}b.",
+                ),
+            )],
+            "m.zip",
+            "Dict observation spaces are not supported",
+        ),
+        mlp(
+            "sb3 pickle with an unknown opcode",
+            vec![("m.zip", sb3_serialized("observation_space", b"\x80\x04K\x01\xff."))],
+            "m.zip",
+            "unsupported opcode 0xff (opcode at byte 4)",
+        ),
+        mlp(
+            "sb3 unknown algorithm",
+            vec![(
+                "m.zip",
+                sb3_serialized("policy_class", &pickled_global("sb3_contrib.qrdqn.policies", "QRDQNPolicy")),
+            )],
+            "m.zip",
+            "is not supported (stable-baselines3 PPO, A2C, DQN, SAC or TD3",
+        ),
         mlp("nan input", vec![("x.csv", b"a,b\n0.5,nan\n".to_vec())], "x.csv", "missing or NaN"),
         mlp("empty cell input", vec![("x.csv", b"a,b\n0.5,\n".to_vec())], "x.csv", "missing or NaN"),
         mlp("inf input", vec![("x.csv", b"a,b\ninf,1\n".to_vec())], "x.csv", "infinite"),

@@ -46,6 +46,21 @@ pub struct Zip<'a> {
 impl<'a> Zip<'a> {
     /// Opens `bytes` as a zip archive (stored entries only are readable).
     pub fn open(path: &'a Path, bytes: &'a [u8]) -> Result<Self> {
+        // The end-of-central-directory record sits in the last 64 KiB + 22 bytes; without it
+        // the archive was cut short (the zip crate would otherwise guess from local headers).
+        // A record counts only if its comment ends exactly at the end of the file (a nested
+        // archive's record does not).
+        let start = bytes.len().saturating_sub((1 << 16) + 22);
+        let found = (start..bytes.len().saturating_sub(21)).rev().any(|p| {
+            bytes[p..p + 4] == *b"PK\x05\x06"
+                && p + 22 + usize::from(u16::from_le_bytes([bytes[p + 20], bytes[p + 21]])) == bytes.len()
+        });
+        if !found {
+            return Err(Error::file(
+                path,
+                "not a readable zip archive (truncated?): no end of central directory record",
+            ));
+        }
         let archive = zip::ZipArchive::new(Cursor::new(bytes))
             .map_err(|e| Error::file(path, format!("not a readable zip archive (truncated?): {e}")))?;
         Ok(Zip { path, archive })
