@@ -185,7 +185,8 @@ def collect(env_id, model):
 # cases
 # --------------------------------------------------------------------------
 
-SMALL = dict(net_arch=[64, 64])
+def small():
+    return dict(net_arch=[64, 64])  # a fresh dict: SB3 writes into policy_kwargs
 
 CASES = {
     "ppo_cartpole": dict(
@@ -204,19 +205,19 @@ CASES = {
             "MlpPolicy", env, seed=0, device="cpu", learning_rate=2.3e-3, batch_size=64,
             buffer_size=100_000, learning_starts=1000, gamma=0.99, target_update_interval=10,
             train_freq=256, gradient_steps=128, exploration_fraction=0.16,
-            exploration_final_eps=0.04, policy_kwargs=SMALL,
+            exploration_final_eps=0.04, policy_kwargs=small(),
         ),
         recipe="DQN MlpPolicy, rl-zoo CartPole-v1 hyperparameters, net_arch=[64, 64], seed=0, 50_000 steps",
     ),
     "sac_pendulum": dict(
         algo="sac", env="Pendulum-v1", timesteps=12_000,
-        make=lambda env: SAC("MlpPolicy", env, seed=0, device="cpu", learning_rate=1e-3, policy_kwargs=SMALL),
+        make=lambda env: SAC("MlpPolicy", env, seed=0, device="cpu", learning_rate=1e-3, policy_kwargs=small()),
         recipe='SAC("MlpPolicy", "Pendulum-v1", learning_rate=1e-3, policy_kwargs=dict(net_arch=[64, 64]), seed=0).learn(12_000)',
     ),
     "td3_pendulum": dict(
         algo="td3", env="Pendulum-v1", timesteps=12_000,
         make=lambda env: TD3(
-            "MlpPolicy", env, seed=0, device="cpu", learning_rate=1e-3, policy_kwargs=SMALL,
+            "MlpPolicy", env, seed=0, device="cpu", learning_rate=1e-3, policy_kwargs=small(),
             action_noise=NormalActionNoise(np.zeros(1), 0.1 * np.ones(1)),
         ),
         recipe='TD3("MlpPolicy", "Pendulum-v1", learning_rate=1e-3, action_noise=N(0, 0.1), policy_kwargs=dict(net_arch=[64, 64]), seed=0).learn(12_000)',

@@ -53,6 +53,21 @@ fn dqn_cartpole_q_values() {
     check("dqn_cartpole", "stable-baselines3 DQN", 4, 2);
 }
 
+#[test]
+fn sac_pendulum_action() {
+    check("sac_pendulum", "stable-baselines3 SAC (deterministic action, rescaled to the action space)", 3, 1);
+}
+
+#[test]
+fn td3_pendulum_action() {
+    check("td3_pendulum", "stable-baselines3 TD3 (deterministic action, rescaled to the action space)", 3, 1);
+}
+
+#[test]
+fn ppo_pendulum_gaussian_mean() {
+    check("ppo_pendulum", "stable-baselines3 PPO (Gaussian mean)", 3, 1);
+}
+
 /// The same PPO recipe as `fixtures/mlp/cartpole_ppo` (tools/mlp_fixtures.py, exported to
 /// safetensors): when training reproduced bit for bit, the zip's layers equal the export's.
 #[test]

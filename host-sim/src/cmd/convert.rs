@@ -47,7 +47,7 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
     if args.blob.is_none() && args.rust.is_none() {
         return Err(Error::usage("convert: give --blob FILE and/or --rust FILE"));
     }
-    let network = ["safetensors", "onnx"];
+    let network = ["safetensors", "onnx", "zip"];
     if args.model.extension().is_some_and(|e| network.iter().any(|n| e.eq_ignore_ascii_case(n))) {
         return convert_mlp(args);
     }
@@ -64,7 +64,7 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
     Ok(())
 }
 
-/// A safetensors or ONNX network to Rust source.
+/// A network (safetensors, stable-baselines3 model.zip or ONNX) to Rust source.
 fn convert_mlp(args: &ConvertArgs) -> Result<()> {
     if args.blob.is_some() {
         return Err(Error::file(

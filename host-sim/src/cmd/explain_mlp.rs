@@ -16,10 +16,13 @@ use std::path::PathBuf;
 /// Arguments of `embex explain-mlp`.
 #[derive(Debug, Clone, Args)]
 pub struct ExplainMlpArgs {
-    /// The network: a .safetensors file (nn.Sequential or stable-baselines3 PPO/DQN state dict)
-    /// or a .onnx file (torch.onnx.export of a dense network: Gemm or MatMul+Add layers, Relu,
-    /// Tanh, Sigmoid, Identity, Flatten; with a Softmax at the end the explained outputs are the
-    /// softmax's inputs, i.e. the logits).
+    /// The network: a safetensors file (nn.Sequential or stable-baselines3 PPO/DQN state dict),
+    /// a stable-baselines3 model.zip, or a .onnx file (torch.onnx.export of a dense network:
+    /// Gemm or MatMul+Add layers, Relu, Tanh, Sigmoid, Identity, Flatten). Explained outputs:
+    /// PPO/A2C with Discrete actions the action logits, with Box actions the Gaussian mean
+    /// (log_std ignored); DQN the Q-values; SAC/TD3 the deterministic action in the
+    /// environment's units (tanh, then low + 0.5*(a+1)*(high-low), before clipping); an ONNX
+    /// graph ending in Softmax the softmax's inputs (the logits).
     #[arg(long)]
     pub model: PathBuf,
     /// Reference states (CSV, one per row): the background of DeepSHAP and exact Shapley, and
