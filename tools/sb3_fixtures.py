@@ -200,14 +200,14 @@ CASES = {
         recipe='A2C("MlpPolicy", make_vec_env("CartPole-v1", n_envs=8, seed=0), ent_coef=0.0, seed=0).learn(100_000)',
     ),
     "dqn_cartpole": dict(
-        algo="dqn", env="CartPole-v1", timesteps=50_000,
+        algo="dqn", env="CartPole-v1", timesteps=100_000,
         make=lambda env: DQN(
             "MlpPolicy", env, seed=0, device="cpu", learning_rate=2.3e-3, batch_size=64,
             buffer_size=100_000, learning_starts=1000, gamma=0.99, target_update_interval=10,
             train_freq=256, gradient_steps=128, exploration_fraction=0.16,
             exploration_final_eps=0.04, policy_kwargs=small(),
         ),
-        recipe="DQN MlpPolicy, rl-zoo CartPole-v1 hyperparameters, net_arch=[64, 64], seed=0, 50_000 steps",
+        recipe="DQN MlpPolicy, rl-zoo CartPole-v1 hyperparameters, net_arch=[64, 64], seed=0, 100_000 steps",
     ),
     "sac_pendulum": dict(
         algo="sac", env="Pendulum-v1", timesteps=12_000,

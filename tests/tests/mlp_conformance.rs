@@ -106,3 +106,16 @@ fn vecnorm_predictions_are_the_deployed_logits() {
         eprintln!("{case}: worst prediction error {worst:.2e} (relative)");
     }
 }
+
+/// The same policies read from the `model.zip` SB3 saved: with the same VecNormalize file
+/// folded in, the network equals the safetensors export's bit for bit.
+#[test]
+fn vecnorm_zip_equals_safetensors_export() {
+    for case in ["sb3_ppo_cartpole_vecnorm", "sb3_ppo_cartpole_vecnorm_clip2"] {
+        let dir = fixtures().join("mlp").join(case);
+        let norm = dir.join("vec_normalize.pkl");
+        let st = mlp::load_with(&dir.join("model.safetensors"), None, Some(&norm)).unwrap();
+        let zip = mlp::load_with(&dir.join("model.zip"), None, Some(&norm)).unwrap();
+        assert_eq!(zip.layers, st.layers, "{case}");
+    }
+}
