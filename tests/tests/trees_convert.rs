@@ -23,8 +23,10 @@ mod generated_hgb {
 }
 
 use embex_core::shap::Attribution;
+use embex_core::trees::Ensemble;
 use embex_core::trees::shap::TreeShap;
 use embex_io::codegen::trees_to_rust;
+use embex_io::table::Table;
 use embex_io::trees::{self, TreeFormat};
 use std::path::Path;
 
@@ -58,36 +60,24 @@ fn catboost_snapshot_is_current() {
 fn compiled_in_model_matches_the_loaded_one() {
     let flash = generated::model().unwrap();
     let loaded = trees::load(&root().join(MODEL), None).unwrap();
-    let host = loaded.view().unwrap();
-    let data = embex_io::table::Table::read(&root().join("fixtures/trees/xgb_categorical/data.csv")).unwrap();
-    let shap = TreeShap::new();
-    for r in 0..data.rows() {
-        let x = data.row(r);
-        let run = |m: &embex_core::trees::Ensemble<'_>| {
-            let (mut phi, mut base, mut pred) = (vec![0.0; 4], vec![0.0; 1], vec![0.0; 1]);
-            let mut out = Attribution::new(1, 4, &mut phi, &mut base, &mut pred).unwrap();
-            shap.explain(m, x, &mut out).unwrap();
-            (phi, base, pred)
-        };
-        assert_eq!(run(&flash), run(&host), "row {r}");
-    }
+    let data = Table::read(&root().join("fixtures/trees/xgb_categorical/data.csv")).unwrap();
+    same_on_rows(&flash, &loaded.view().unwrap(), &data);
+}
+
+/// Path-dependent TreeSHAP of one row: (attributions, base values, predictions).
+fn explain_row(m: &Ensemble<'_>, x: &[f32]) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let (g, f) = (m.groups(), m.features());
+    let (mut phi, mut base, mut pred) = (vec![0.0; g * f], vec![0.0; g], vec![0.0; g]);
+    let mut out = Attribution::new(g, f, &mut phi, &mut base, &mut pred).unwrap();
+    TreeShap::new().explain(m, x, &mut out).unwrap();
+    (phi, base, pred)
 }
 
 /// Predictions and path-dependent TreeSHAP of `flash` and `host` on every row of `data`, bit
 /// for bit.
-fn same_on_rows(flash: &embex_core::trees::Ensemble<'_>, host: &embex_core::trees::Ensemble<'_>, data: &str) {
-    let data = embex_io::table::Table::read(&root().join(data)).unwrap();
-    let (g, f) = (host.groups(), host.features());
-    let shap = TreeShap::new();
+fn same_on_rows(flash: &Ensemble<'_>, host: &Ensemble<'_>, data: &Table) {
     for r in 0..data.rows() {
-        let x = data.row(r);
-        let run = |m: &embex_core::trees::Ensemble<'_>| {
-            let (mut phi, mut base, mut pred) = (vec![0.0; g * f], vec![0.0; g], vec![0.0; g]);
-            let mut out = Attribution::new(g, f, &mut phi, &mut base, &mut pred).unwrap();
-            shap.explain(m, x, &mut out).unwrap();
-            (phi, base, pred)
-        };
-        assert_eq!(run(flash), run(host), "row {r}");
+        assert_eq!(explain_row(flash, data.row(r)), explain_row(host, data.row(r)), "row {r}");
     }
 }
 
@@ -98,14 +88,15 @@ fn catboost_model_converts() {
     assert!(loaded.description.starts_with("catboost 1.2.10 Logloss"), "{}", loaded.description);
     let host = loaded.view().unwrap();
     let flash = generated_catboost::model().unwrap();
-    same_on_rows(&flash, &host, "fixtures/trees/cb_small/data.csv");
+    let data = Table::read(&root().join("fixtures/trees/cb_small/data.csv")).unwrap();
+    same_on_rows(&flash, &host, &data);
     let tmp = tempfile::tempdir().unwrap();
     let blob = tmp.path().join("m.embex");
     std::fs::write(&blob, loaded.to_blob().unwrap()).unwrap();
     let back = trees::load(&blob, Some(TreeFormat::Embex)).unwrap();
     // Detected by its magic; the same bytes again (the models hold NaN, so compare encodings).
     assert_eq!(trees::load(&blob, None).unwrap().to_blob().unwrap(), back.to_blob().unwrap());
-    same_on_rows(&back.view().unwrap(), &host, "fixtures/trees/cb_small/data.csv");
+    same_on_rows(&back.view().unwrap(), &host, &data);
 }
 
 /// `embex convert` of an XGBoost UBJSON model: the same Rust source as its JSON form (but for
@@ -119,18 +110,8 @@ fn ubj_converts_like_its_json_form() {
     );
     assert_eq!(trees_to_rust(&ubj).replace("model.ubj", "model.json"), trees_to_rust(&json));
     let blob = trees::TreeModel::from_blob(Path::new("m.embex"), &ubj.to_blob().unwrap()).unwrap();
-    let data = embex_io::table::Table::read(&dir.join("data.csv")).unwrap();
-    let (a, b) = (ubj.view().unwrap(), blob.view().unwrap());
-    let shap = TreeShap::new();
-    for r in 0..data.rows() {
-        let run = |m: &embex_core::trees::Ensemble<'_>| {
-            let (mut phi, mut base, mut pred) = (vec![0.0; 16], vec![0.0; 4], vec![0.0; 4]);
-            let mut out = Attribution::new(4, 4, &mut phi, &mut base, &mut pred).unwrap();
-            shap.explain(m, data.row(r), &mut out).unwrap();
-            (phi, base, pred)
-        };
-        assert_eq!(run(&a), run(&b), "row {r}");
-    }
+    let data = Table::read(&dir.join("data.csv")).unwrap();
+    same_on_rows(&ubj.view().unwrap(), &blob.view().unwrap(), &data);
 }
 
 const HGB: &str = "fixtures/trees/sk_hgb_binary_missing/model.json";
@@ -158,18 +139,9 @@ fn hgb_compiled_in_model_matches_the_loaded_one() {
     assert!(unresolved.is_empty());
     let mut want = csv::Reader::from_path(dir.join("predictions.csv")).unwrap();
     let want: Vec<f64> = want.records().map(|r| r.unwrap()[2].parse().unwrap()).collect();
-    let shap = TreeShap::new();
-    let f = data.width();
     assert_eq!(want.len(), data.rows());
     for (r, &want) in want.iter().enumerate() {
-        let x = data.row(r);
-        let run = |m: &embex_core::trees::Ensemble<'_>| {
-            let (mut phi, mut base, mut pred) = (vec![0.0; f], vec![0.0; 1], vec![0.0; 1]);
-            let mut out = Attribution::new(1, f, &mut phi, &mut base, &mut pred).unwrap();
-            shap.explain(m, x, &mut out).unwrap();
-            (phi, base, pred)
-        };
-        let (a, b) = (run(&flash), run(&host));
+        let (a, b) = (explain_row(&flash, data.row(r)), explain_row(&host, data.row(r)));
         assert_eq!(a, b, "row {r}");
         let p = f64::from(a.2[0]);
         assert!((p - want).abs() <= 1e-6 * want.abs().max(1.0), "row {r}: {p} vs sklearn {want}");
