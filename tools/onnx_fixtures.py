@@ -38,6 +38,7 @@ import copy
 import json
 import os
 import platform
+import sys
 import warnings
 from pathlib import Path
 
@@ -56,7 +57,10 @@ import onnxscript
 import safetensors
 import shap
 from onnx import helper, numpy_helper
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_mlp import load_seq as rebuild_seq  # noqa: E402  (the explained Sequential of a fixtures/mlp case)
 
 REPO = Path(__file__).resolve().parent.parent
 ADDITIVITY_TOL = 1e-4
@@ -72,7 +76,6 @@ VERSIONS = {
     "safetensors": safetensors.__version__,
 }
 
-ACT = {"relu": nn.ReLU, "tanh": nn.Tanh, "sigmoid": nn.Sigmoid}
 
 
 def fmt(v) -> str:
@@ -114,27 +117,6 @@ class MatMulAdd(nn.Module):
 
     def forward(self, x):
         return self.b + x @ self.w if self.bias_first else x @ self.w + self.b
-
-
-def rebuild_seq(case_dir: Path) -> nn.Sequential:
-    """The explained nn.Sequential of an existing fixtures/mlp case (as tools/bench_mlp.py's load_seq)."""
-    meta = json.loads((case_dir / "meta.json").read_text())
-    sd = load_file(str(case_dir / "model.safetensors"))
-    prefixes = meta.get("explained_layers") or sorted({k.rsplit(".", 1)[0] for k in sd}, key=int)
-    mods: list[nn.Module] = []
-    for i, p in enumerate(prefixes):
-        w, b = sd[p + ".weight"].float(), sd[p + ".bias"].float()
-        lin = nn.Linear(w.shape[1], w.shape[0])
-        with torch.no_grad():
-            lin.weight.copy_(w)
-            lin.bias.copy_(b)
-        mods.append(lin)
-        if i + 1 < len(prefixes):
-            mods.append(ACT[meta["activation"]]())
-    seq = nn.Sequential(*mods).eval()
-    sizes = [mods[0].in_features] + [m.out_features for m in mods if isinstance(m, nn.Linear)]
-    assert sizes == meta["layer_sizes"], (sizes, meta["layer_sizes"])
-    return seq
 
 
 def export(net: nn.Module, n_in: int, path: Path, dynamo: bool) -> dict:

@@ -59,6 +59,9 @@ from stable_baselines3 import A2C, DQN, PPO, SAC, TD3
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.noise import NormalActionNoise
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mlp_fixtures import fmt, log, write_matrix_csv, write_result_csv  # noqa: E402  (the writers every MLP fixture uses)
+
 FEATURES = {
     "CartPole-v1": ["cart_position", "cart_velocity", "pole_angle", "pole_angular_velocity"],
     "Pendulum-v1": ["cos_theta", "sin_theta", "angular_velocity"],
@@ -66,31 +69,6 @@ FEATURES = {
 N_BACKGROUND = 100
 N_INPUTS = 16
 ADDITIVITY_TOL = 1e-4
-
-
-def log(msg: str) -> None:
-    print(msg, flush=True)
-
-
-def fmt(v) -> str:
-    return repr(float(v))
-
-
-def write_matrix_csv(path: Path, names, x) -> None:
-    lines = [",".join(names)] + [",".join(fmt(v) for v in r) for r in x]
-    path.write_text("\n".join(lines) + "\n")
-
-
-def write_result_csv(path: Path, names, base, pred, phi) -> None:
-    """base, pred: (rows, outputs); phi: (rows, features, outputs)."""
-    rows, nf, no = phi.shape
-    lines = ["row,output,base_value,prediction," + ",".join(names)]
-    for r in range(rows):
-        for o in range(no):
-            vals = [str(r), str(o), fmt(base[r, o]), fmt(pred[r, o])]
-            vals += [fmt(phi[r, i, o]) for i in range(nf)]
-            lines.append(",".join(vals))
-    path.write_text("\n".join(lines) + "\n")
 
 
 # --------------------------------------------------------------------------
