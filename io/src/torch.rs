@@ -11,6 +11,7 @@
 //! choice: they are returned in [`StateDict::skipped`] by name.
 
 use crate::error::{Error, Result};
+use crate::mlp::StoredFloat;
 use crate::pickle::{self, Value};
 use std::collections::BTreeMap;
 use std::io::{Cursor, Read};
@@ -138,7 +139,7 @@ pub fn read_state_dict(path: &Path, bytes: &[u8]) -> Result<StateDict> {
             Error::file(&pkl_label, format!("state dict key is a {}, expected str", k.kind()))
         })?;
         let t = tensor_ref(&pkl_label, name, v)?;
-        let Some(size) = elem_size(&t.storage_type) else {
+        let Some(kind) = stored_float(&t.storage_type) else {
             out.skipped.push(name.to_string());
             continue;
         };
@@ -153,7 +154,7 @@ pub fn read_state_dict(path: &Path, bytes: &[u8]) -> Result<StateDict> {
                 format!("tensor {name}: storage {} is used with two types", t.key),
             ));
         }
-        let tensor = t.decode(path, name, size, data)?;
+        let tensor = t.decode(path, name, kind, data)?;
         out.tensors.insert(name.to_string(), tensor);
     }
     Ok(out)
@@ -169,12 +170,13 @@ struct TensorRef {
     stride: Vec<usize>,
 }
 
-/// Bytes per element of a float storage type; `None` for integer and bool storages.
-fn elem_size(storage_type: &str) -> Option<usize> {
+/// How a float storage type stores its values; `None` for integer and bool storages.
+fn stored_float(storage_type: &str) -> Option<StoredFloat> {
     match storage_type {
-        "FloatStorage" => Some(4),
-        "DoubleStorage" => Some(8),
-        "HalfStorage" | "BFloat16Storage" => Some(2),
+        "FloatStorage" => Some(StoredFloat::F32),
+        "DoubleStorage" => Some(StoredFloat::F64),
+        "HalfStorage" => Some(StoredFloat::F16),
+        "BFloat16Storage" => Some(StoredFloat::Bf16),
         _ => None,
     }
 }
@@ -237,7 +239,8 @@ fn tensor_ref(path: &Path, name: &str, v: &Value) -> Result<TensorRef> {
 
 impl TensorRef {
     /// The values, checked against the storage's bytes.
-    fn decode(&self, path: &Path, name: &str, size: usize, data: &[u8]) -> Result<Tensor> {
+    fn decode(&self, path: &Path, name: &str, kind: StoredFloat, data: &[u8]) -> Result<Tensor> {
+        let size = kind.size();
         let bad = |what: String| Error::file(path, format!("tensor {name}: {what}"));
         if self.stride.len() != self.shape.len() {
             return Err(bad(format!("size {:?} and stride {:?} differ in length", self.shape, self.stride)));
@@ -275,19 +278,7 @@ impl TensorRef {
             )));
         }
         let bytes = &data[self.offset * size..(self.offset + count) * size];
-        let values: Vec<f32> = match self.storage_type.as_str() {
-            "FloatStorage" => {
-                bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
-            }
-            "DoubleStorage" => bytes
-                .chunks_exact(8)
-                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
-                .collect(),
-            "HalfStorage" => {
-                bytes.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect()
-            }
-            _ => bytes.chunks_exact(2).map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32()).collect(),
-        };
+        let values = kind.to_f32(bytes);
         Ok(Tensor { shape: self.shape.clone(), data: values })
     }
 }

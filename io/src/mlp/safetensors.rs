@@ -16,8 +16,8 @@
 //! rejected. Any tensor name outside the layout is rejected, so a mistyped export cannot load
 //! half a network.
 
-use super::MlpModel;
 use super::layout::Layout;
+use super::{MlpModel, StoredFloat};
 use crate::error::{Error, Result};
 use embex_core::mlp::Activation;
 use safetensors::{Dtype, SafeTensors};
@@ -94,16 +94,11 @@ fn read_f32(path: &Path, tensors: &SafeTensors<'_>, name: &str) -> Result<(Vec<u
     let t = tensors.tensor(name).map_err(|_| Error::file(path, format!("missing tensor {name}")))?;
     let shape = t.shape().to_vec();
     let data = t.data();
-    let values: Vec<f32> = match t.dtype() {
-        Dtype::F32 => data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
-        Dtype::F64 => data
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
-            .collect(),
-        Dtype::F16 => data.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect(),
-        Dtype::BF16 => {
-            data.chunks_exact(2).map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32()).collect()
-        }
+    let kind = match t.dtype() {
+        Dtype::F32 => StoredFloat::F32,
+        Dtype::F64 => StoredFloat::F64,
+        Dtype::F16 => StoredFloat::F16,
+        Dtype::BF16 => StoredFloat::Bf16,
         other => {
             return Err(Error::file(
                 path,
@@ -111,6 +106,7 @@ fn read_f32(path: &Path, tensors: &SafeTensors<'_>, name: &str) -> Result<(Vec<u
             ));
         }
     };
+    let values = kind.to_f32(data);
     let count: usize = shape.iter().product();
     if values.len() != count {
         return Err(Error::file(path, format!("tensor {name}: {} values for shape {shape:?}", values.len())));

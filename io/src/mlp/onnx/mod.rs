@@ -36,7 +36,7 @@
 
 mod proto;
 
-use super::{DenseParams, MlpModel};
+use super::{DenseParams, MlpModel, StoredFloat};
 use crate::error::{Error, Result};
 use embex_core::mlp::Activation;
 use prost::Message as _;
@@ -587,18 +587,12 @@ fn read_tensor(n: &NodeRef<'_>, name: &str, t: &TensorProto) -> Result<(Vec<usiz
     let dtype = t.data_type.unwrap_or(0);
     let raw = t.raw_data.as_deref();
     let values: Vec<f32> = match (dtype, raw) {
-        (data_type::FLOAT, Some(r)) => fixed::<4>(n, name, r)?.map(|b| f32::from_le_bytes(*b)).collect(),
+        (data_type::FLOAT, Some(r)) => whole(n, name, r, StoredFloat::F32)?,
         (data_type::FLOAT, None) => t.float_data.clone(),
-        (data_type::DOUBLE, Some(r)) => {
-            fixed::<8>(n, name, r)?.map(|b| f64::from_le_bytes(*b) as f32).collect()
-        }
+        (data_type::DOUBLE, Some(r)) => whole(n, name, r, StoredFloat::F64)?,
         (data_type::DOUBLE, None) => t.double_data.iter().map(|&v| v as f32).collect(),
-        (data_type::FLOAT16, Some(r)) => {
-            fixed::<2>(n, name, r)?.map(|b| half::f16::from_le_bytes(*b).to_f32()).collect()
-        }
-        (data_type::BFLOAT16, Some(r)) => {
-            fixed::<2>(n, name, r)?.map(|b| half::bf16::from_le_bytes(*b).to_f32()).collect()
-        }
+        (data_type::FLOAT16, Some(r)) => whole(n, name, r, StoredFloat::F16)?,
+        (data_type::BFLOAT16, Some(r)) => whole(n, name, r, StoredFloat::Bf16)?,
         // Without raw_data, 16-bit floats are the low 16 bits of int32_data.
         (data_type::FLOAT16, None) => {
             t.int32_data.iter().map(|&v| half::f16::from_bits(v as u16).to_f32()).collect()
@@ -619,21 +613,18 @@ fn read_tensor(n: &NodeRef<'_>, name: &str, t: &TensorProto) -> Result<(Vec<usiz
     Ok((shape, values))
 }
 
-/// `raw` as `N`-byte little-endian words; a length that is not a multiple of `N` is rejected.
-fn fixed<'r, const N: usize>(
-    n: &NodeRef<'_>,
-    name: &str,
-    raw: &'r [u8],
-) -> Result<impl Iterator<Item = &'r [u8; N]>> {
-    let (words, rest) = raw.as_chunks::<N>();
-    if !rest.is_empty() {
+/// The raw data of initializer `name` as f32, stored as `kind`: an error unless it is a whole
+/// number of values.
+fn whole(n: &NodeRef<'_>, name: &str, raw: &[u8], kind: StoredFloat) -> Result<Vec<f32>> {
+    if !raw.len().is_multiple_of(kind.size()) {
         return Err(n.err(format!(
-            "initializer '{}' has {} bytes of raw data, not a multiple of {N}",
+            "initializer '{}' has {} bytes of raw data, not a multiple of {}",
             name.escape_debug(),
-            raw.len()
+            raw.len(),
+            kind.size()
         )));
     }
-    Ok(words.iter())
+    Ok(kind.to_f32(raw))
 }
 
 /// A value's name (empty when unset).
