@@ -98,6 +98,23 @@ impl Table {
         Ok(Table { path: path.to_path_buf(), names, values, exact })
     }
 
+    /// A table of `names.len()` columns from row-major f64 values (NaN where missing), made in
+    /// memory rather than read from a file; `path` names it in messages. The f32 values are
+    /// the nearest f32 of each, as [`Table::parse`] makes them.
+    pub fn from_values(path: &Path, names: Vec<String>, exact: Vec<f64>) -> Result<Table> {
+        if names.is_empty() {
+            return Err(Error::file(path, "no columns"));
+        }
+        if exact.len() % names.len() != 0 {
+            return Err(Error::file(
+                path,
+                format!("{} values do not fill rows of {} columns", exact.len(), names.len()),
+            ));
+        }
+        let values = exact.iter().map(|&v| v as f32).collect();
+        Ok(Table { path: path.to_path_buf(), names, values, exact })
+    }
+
     /// Fails unless the table has `expected` columns.
     pub fn expect_width(&self, expected: usize, what: &str) -> Result<()> {
         if self.width() != expected {

@@ -94,11 +94,26 @@ pub fn parse_zip(path: &Path, bytes: &[u8], activation: Option<Activation>) -> R
     let pth = zip.read("policy.pth")?;
     let pth_label = path.join("policy.pth");
     let state = torch::read_state_dict(&pth_label, &pth)?;
+    from_state_dict(path, &pth_label, &info, &state, activation)
+}
+
+/// The explained network of a stable-baselines3 policy from its state dict and what `data`
+/// says (the algorithm, the spaces, the activation), as [`parse_zip`] builds it from a
+/// `model.zip`: the Python package calls it with the tensors of a live policy object.
+/// `path` names the model and `pth_label` its weights in messages; `activation` overrides
+/// `info.activation`.
+pub fn from_state_dict(
+    path: &Path,
+    pth_label: &Path,
+    info: &Sb3Info,
+    state: &torch::StateDict,
+    activation: Option<Activation>,
+) -> Result<MlpModel> {
     let mut names: Vec<String> = state.tensors.keys().cloned().chain(state.skipped.iter().cloned()).collect();
     names.sort();
     if let Some(n) = names.iter().find(|n| n.contains("features_extractor.")) {
         return Err(Error::file(
-            &pth_label,
+            pth_label,
             format!(
                 "tensor '{n}': features extractors with parameters are not supported (only FlattenExtractor)"
             ),
@@ -106,24 +121,24 @@ pub fn parse_zip(path: &Path, bytes: &[u8], activation: Option<Activation>) -> R
     }
     let act = activation.or(info.activation);
     let layout = match info.algorithm {
-        Algorithm::Ppo => Layout::actor_critic(&pth_label, &names, act, "stable-baselines3 PPO")?,
-        Algorithm::A2c => Layout::actor_critic(&pth_label, &names, act, "stable-baselines3 A2C")?,
-        Algorithm::Dqn => Layout::dqn(&pth_label, &names, act)?,
-        Algorithm::Sac => Layout::sac(&pth_label, &names, act)?,
-        Algorithm::Td3 => Layout::td3(&pth_label, &names, act)?,
+        Algorithm::Ppo => Layout::actor_critic(pth_label, &names, act, "stable-baselines3 PPO")?,
+        Algorithm::A2c => Layout::actor_critic(pth_label, &names, act, "stable-baselines3 A2C")?,
+        Algorithm::Dqn => Layout::dqn(pth_label, &names, act)?,
+        Algorithm::Sac => Layout::sac(pth_label, &names, act)?,
+        Algorithm::Td3 => Layout::td3(pth_label, &names, act)?,
     };
-    let mut layers = layout.layers(&pth_label, |name| match state.tensors.get(name) {
+    let mut layers = layout.layers(pth_label, |name| match state.tensors.get(name) {
         Some(t) => Ok((t.shape.clone(), t.data.clone())),
         None if state.skipped.iter().any(|s| s == name) => {
-            Err(Error::file(&pth_label, format!("tensor {name} is not a float tensor")))
+            Err(Error::file(pth_label, format!("tensor {name} is not a float tensor")))
         }
-        None => Err(Error::file(&pth_label, format!("missing tensor {name}"))),
+        None => Err(Error::file(pth_label, format!("missing tensor {name}"))),
     })?;
     if let Some(first) = layers.first()
         && first.inputs != info.observations
     {
         return Err(Error::file(
-            &pth_label,
+            pth_label,
             format!(
                 "tensor {} takes {} inputs but the observation space has {}",
                 first.name, first.inputs, info.observations
@@ -138,7 +153,7 @@ pub fn parse_zip(path: &Path, bytes: &[u8], activation: Option<Activation>) -> R
         && last.outputs != outputs
     {
         return Err(Error::file(
-            &pth_label,
+            pth_label,
             format!(
                 "tensor {} has {} outputs but the action space has {outputs} {what}",
                 last.name, last.outputs

@@ -131,16 +131,23 @@ pub fn detect(path: &Path, bytes: &[u8]) -> Result<TreeFormat> {
 /// Loads a tree model in `format` (detected when `None`).
 pub fn load(path: &Path, format: Option<TreeFormat>) -> Result<TreeModel> {
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    parse(path, &bytes, format)
+}
+
+/// Parses a tree model's bytes in `format` (detected when `None`); `path` names the model in
+/// messages (the Python package passes a label such as `<xgboost.Booster>` for a model saved
+/// to memory).
+pub fn parse(path: &Path, bytes: &[u8], format: Option<TreeFormat>) -> Result<TreeModel> {
     let format = match format {
         Some(f) => f,
-        None => detect(path, &bytes)?,
+        None => detect(path, bytes)?,
     };
     let raw = match format {
-        TreeFormat::Embex => return TreeModel::from_blob(path, &bytes),
-        TreeFormat::Xgboost => xgboost::parse(path, &bytes)?,
-        TreeFormat::Lightgbm => lightgbm::parse(path, &bytes)?,
-        TreeFormat::Sklearn => sklearn::parse(path, &bytes)?,
-        TreeFormat::Catboost => catboost::parse(path, &bytes)?,
+        TreeFormat::Embex => return TreeModel::from_blob(path, bytes),
+        TreeFormat::Xgboost => xgboost::parse(path, bytes)?,
+        TreeFormat::Lightgbm => lightgbm::parse(path, bytes)?,
+        TreeFormat::Sklearn => sklearn::parse(path, bytes)?,
+        TreeFormat::Catboost => catboost::parse(path, bytes)?,
     };
     TreeModel::build(path, &raw)
 }
@@ -151,7 +158,13 @@ pub fn load(path: &Path, format: Option<TreeFormat>) -> Result<TreeModel> {
 /// the caller to report ([`grid::Unresolved::message`]).
 pub fn load_data(model: &TreeModel, path: &Path) -> Result<(crate::table::Table, Vec<grid::Unresolved>)> {
     let mut data = crate::table::Table::read(path)?;
-    data.expect_width(model.features, &format!("the model ({})", model.path.display()))?;
-    let unresolved = grid::InputGrid::new(model).apply(&mut data);
+    let unresolved = prepare_data(model, &mut data)?;
     Ok((data, unresolved))
+}
+
+/// Checks a table's width against `model` and puts its values on the model's input grid, as
+/// [`load_data`] does for a file; for tables made in memory ([`crate::table::Table::from_values`]).
+pub fn prepare_data(model: &TreeModel, data: &mut crate::table::Table) -> Result<Vec<grid::Unresolved>> {
+    data.expect_width(model.features, &format!("the model ({})", model.path.display()))?;
+    Ok(grid::InputGrid::new(model).apply(data))
 }
