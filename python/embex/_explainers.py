@@ -86,6 +86,18 @@ class _NetworkExplainer:
         phi, base, pred = self._explain(x, n_threads)
         return np.ascontiguousarray(phi), base, pred
 
+    def __getstate__(self):
+        # The checked network's layers travel, not the user's model object (Dask, multiprocessing).
+        state = dict(self.__dict__)
+        net = state.pop("network")
+        state["_network"] = (net.label, net.layout, net.params())
+        return state
+
+    def __setstate__(self, state):
+        label, layout, params = state.pop("_network")
+        self.__dict__.update(state)
+        self.network = _embex.Network.from_layers(label, layout, params)
+
     def __repr__(self):
         return (
             f"embex.{type(self).__name__}({self.network.label}: {self.network.layout}, "
@@ -206,10 +218,10 @@ class TreeExplainer:
         base = self._explain(probe)[1][0]
         self.expected_value = self._expected(base)
 
-    def _explain(self, x, n_threads=None):
+    def _explain(self, x, n_threads=None, names=None):
         n, f, o = x.shape[0], self.trees.features, self.trees.outputs
         threads = self.n_threads if n_threads is None else _threads(n_threads)
-        phi, base, pred, warnings = self.trees.explain(x, self.data, "fast", threads)
+        phi, base, pred, warnings = self.trees.explain(x, self.data, "fast", threads, names)
         self.warnings = warnings
         for w in warnings:
             import warnings as _w
@@ -239,7 +251,7 @@ class TreeExplainer:
         """``(rows, features)`` for a single-output model, ``(rows, features, outputs)``
         otherwise, float32 for XGBoost's path-dependent values and float64 else (as shap)."""
         x = _rows(X, self.trees.features, "X", np.float64)
-        phi = self._explain(x, n_threads)[0]
+        phi = self._explain(x, n_threads, _feature_names(X))[0]
         if self.trees.outputs == 1:
             phi = phi[:, :, 0]
         return np.array(phi, dtype=self._dtype())
@@ -248,8 +260,22 @@ class TreeExplainer:
         """``(phi, base_values, predictions)``: phi ``(rows, features, outputs)`` float32,
         base value and raw prediction per row and output, as ``embex explain-trees`` writes."""
         x = _rows(X, self.trees.features, "X", np.float64)
-        phi, base, pred = self._explain(x, n_threads)
+        phi, base, pred = self._explain(x, n_threads, _feature_names(X))
         return np.ascontiguousarray(phi), base, pred
+
+    def __getstate__(self):
+        # The checked model travels as embex's blob (what the device flashes), not the
+        # library's object: a Dask or Spark worker needs only embex installed.
+        state = dict(self.__dict__)
+        trees = state.pop("trees")
+        state["model"] = None
+        state["_blob"] = (trees.label, trees.to_blob())
+        return state
+
+    def __setstate__(self, state):
+        label, blob = state.pop("_blob")
+        self.__dict__.update(state)
+        self.trees = _embex.Trees.parse(label, blob, "embex")
 
     def __repr__(self):
         return (

@@ -18,7 +18,11 @@ Schema (version 1: trees, forests, GradientBoosting*), one object:
         group                    output group the tree adds to
         children_left/right      child node ids, -1 at leaves
         feature                  split feature per node (-2 at leaves)
-        threshold                split threshold per node (float64; rule is x <= t)
+        threshold                split threshold per node (float64; rule is x <= t); an
+                                 infinite threshold (scikit-learn >= 1.3 writes +inf for a
+                                 split of missing values from all others) is written as
+                                 +-DBL_MAX, which JSON can hold and which routes every finite
+                                 input the same way (scikit-learn refuses infinite inputs)
         missing_go_to_left       1 if NaN goes left (sklearn >= 1.3), per node
         value                    leaf value per node for this group (class fraction for
                                  classifier forests, raw value for regression/GB)
@@ -62,6 +66,12 @@ import sklearn
 from sklearn import ensemble, tree
 
 
+def _thresholds(values):
+    """Thresholds as JSON numbers: +-inf become +-DBL_MAX (see the schema)."""
+    big = sys.float_info.max
+    return [float(x) if np.isfinite(x) else (big if x > 0 else -big) for x in np.asarray(values, dtype=np.float64)]
+
+
 def _tree_arrays(t, group, column):
     tr = t.tree_
     v = tr.value[:, :, :]  # (nodes, n_outputs, n_classes)
@@ -78,7 +88,7 @@ def _tree_arrays(t, group, column):
         "children_left": tr.children_left.tolist(),
         "children_right": tr.children_right.tolist(),
         "feature": tr.feature.tolist(),
-        "threshold": [float(x) for x in tr.threshold],
+        "threshold": _thresholds(tr.threshold),
         "missing_go_to_left": [int(x) for x in mgl],
         "value": [float(x) for x in vals],
         "weighted_n_node_samples": [float(x) for x in tr.weighted_n_node_samples],
@@ -93,7 +103,7 @@ def _hgb_tree(predictor, group):
         "children_left": np.where(leaf, -1, nd["left"].astype(np.int64)).tolist(),
         "children_right": np.where(leaf, -1, nd["right"].astype(np.int64)).tolist(),
         "feature": np.where(leaf, -2, nd["feature_idx"].astype(np.int64)).tolist(),
-        "threshold": [float(x) for x in nd["num_threshold"]],
+        "threshold": _thresholds(nd["num_threshold"]),
         "missing_go_to_left": [int(x) for x in nd["missing_go_to_left"]],
         "value": [float(x) for x in nd["value"]],
         "weighted_n_node_samples": [float(x) for x in nd["count"]],

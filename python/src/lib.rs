@@ -17,7 +17,7 @@ use embex_io::mlp::{self, DenseParams, MlpModel, ObsNormalization};
 use embex_io::table::{AttributionRow, Table};
 use embex_io::torch::{StateDict, Tensor};
 use embex_io::trees::{self, TreeFormat, TreeModel};
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -252,6 +252,22 @@ impl Network {
         self.model.layers.iter().map(|l| (l.name.clone(), l.inputs, l.outputs, l.activation.name())).collect()
     }
 
+    /// The layers as `(weight [outputs, inputs], bias, activation)`, what
+    /// [`Network::from_layers`] takes (for pickling).
+    fn params<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<Vec<(Bound<'py, numpy::PyArray2<f32>>, Bound<'py, PyArray1<f32>>, &'static str)>> {
+        self.model
+            .layers
+            .iter()
+            .map(|l| {
+                let w = l.weights.clone().into_pyarray(py).reshape([l.outputs, l.inputs])?;
+                Ok((w, l.bias.clone().into_pyarray(py), l.activation.name()))
+            })
+            .collect()
+    }
+
     /// Raw outputs of rows `x` (`rows * inputs` float32, row-major), flat.
     fn forward<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f32>) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let xs = slice2(&x, "X")?.to_vec();
@@ -361,6 +377,11 @@ impl Trees {
         Ok(Trees { model, format })
     }
 
+    /// embex's blob of the checked model (`embex convert --blob`; for pickling and the device).
+    fn to_blob<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        Ok(PyBytes::new(py, &self.model.to_blob().map_err(value_error)?))
+    }
+
     #[getter]
     fn features(&self) -> usize {
         self.model.features
@@ -397,7 +418,9 @@ impl Trees {
     /// Returns flat phi `(rows, outputs, features)`, base values and raw predictions `(rows,
     /// outputs)`, and one warning line per feature whose values no float32 routes as the
     /// training library does.
-    #[pyo3(signature = (x, background=None, algorithm="fast", n_threads=0))]
+    /// Feature names (for the warnings) are `feature_names`, else the model's, else `x<i>`.
+    #[pyo3(signature = (x, background=None, algorithm="fast", n_threads=0, feature_names=None))]
+    #[allow(clippy::too_many_arguments)]
     fn explain<'py>(
         &self,
         py: Python<'py>,
@@ -405,15 +428,18 @@ impl Trees {
         background: Option<PyReadonlyArray2<'py, f64>>,
         algorithm: &str,
         n_threads: usize,
+        feature_names: Option<Vec<String>>,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>, Vec<String>)> {
         let algorithm: TreeAlgorithm = algorithm.parse().map_err(value_error)?;
         let f = self.model.features;
         let mut warnings = Vec::new();
+        let known = feature_names.or_else(|| self.model.feature_names.clone()).filter(|n| n.len() == f);
         let mut table = |label: &str, a: &PyReadonlyArray2<'py, f64>| -> PyResult<Table> {
-            let mut t = Table::from_values(Path::new(label), names(a.shape()[1]), slice2(a, label)?.to_vec())
-                .map_err(value_error)?;
+            let width = a.shape()[1];
+            let cols = known.clone().filter(|n| n.len() == width).unwrap_or_else(|| names(width));
+            let mut t = Table::from_values(Path::new(label), cols, slice2(a, label)?.to_vec()).map_err(value_error)?;
             for u in trees::prepare_data(&self.model, &mut t).map_err(value_error)? {
-                warnings.push(u.message(&t));
+                warnings.push(u.message_for_rows(&t));
             }
             Ok(t)
         };

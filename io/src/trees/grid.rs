@@ -177,22 +177,30 @@ impl InputGrid {
 impl Unresolved {
     /// The one-line warning for `table` (names the file, the feature, the rows).
     pub fn message(&self, table: &Table) -> String {
+        self.render(table, format!("line {}", self.first.0 + 2))
+    }
+
+    /// The same warning for a table made in memory ([`Table::from_values`]): the first row is
+    /// given by its 0-based index, not a file line.
+    pub fn message_for_rows(&self, table: &Table) -> String {
+        self.render(table, format!("row {}", self.first.0))
+    }
+
+    fn render(&self, table: &Table, first: String) -> String {
         let name = table.names.get(self.feature).map_or("?", String::as_str);
         let lib = self.library;
         if self.between.0.is_nan() {
             return format!(
-                "warning: {}: feature '{name}': {} row(s) hold categories too large for float32 to keep (first: line {}, {}); their branches may differ from LightGBM's",
+                "warning: {}: feature '{name}': {} row(s) hold categories too large for float32 to keep (first: {first}, {}); their branches may differ from LightGBM's",
                 table.path.display(),
                 self.rows,
-                self.first.0 + 2,
                 self.first.1
             );
         }
         format!(
-            "warning: {}: feature '{name}': {} row(s) hold values that float32 cannot place on the same side of every {lib} threshold as float64 does (first: line {}, {} between thresholds {} and {}, which round to the same float32); their branches, predictions and attributions may differ from {lib}'s, on the device too",
+            "warning: {}: feature '{name}': {} row(s) hold values that float32 cannot place on the same side of every {lib} threshold as float64 does (first: {first}, {} between thresholds {} and {}, which round to the same float32); their branches, predictions and attributions may differ from {lib}'s, on the device too",
             table.path.display(),
             self.rows,
-            self.first.0 + 2,
             self.first.1,
             self.between.0,
             self.between.1
