@@ -17,7 +17,9 @@ use embex_io::mlp::{self, DenseParams, MlpModel, ObsNormalization};
 use embex_io::table::{AttributionRow, Table};
 use embex_io::torch::{StateDict, Tensor};
 use embex_io::trees::{self, TreeFormat, TreeModel};
-use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -34,11 +36,7 @@ fn value_error(e: embex_io::Error) -> PyErr {
 /// An error of reading `path`: `FileNotFoundError` when it does not exist, else `ValueError`;
 /// the message is the CLI's in both cases.
 fn file_error(path: &Path, e: embex_io::Error) -> PyErr {
-    if !path.exists() {
-        PyFileNotFoundError::new_err(e.to_string())
-    } else {
-        value_error(e)
-    }
+    if !path.exists() { PyFileNotFoundError::new_err(e.to_string()) } else { value_error(e) }
 }
 
 /// A contiguous row-major view of a 2-D array.
@@ -83,6 +81,12 @@ fn flatten(rows: &[AttributionRow], outputs: usize, features: usize) -> (Vec<f32
     (phi, base, pred)
 }
 
+/// A layer for pickling: weight, bias, activation name.
+type LayerArrays<'py> = (Bound<'py, numpy::PyArray2<f32>>, Bound<'py, PyArray1<f32>>, &'static str);
+/// Tree attributions and the warnings of the input grid.
+type TreeExplained<'py> =
+    (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>, Vec<String>);
+
 type Explained<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>);
 
 fn to_numpy<'py>(py: Python<'py>, (phi, base, pred): (Vec<f32>, Vec<f32>, Vec<f32>)) -> Explained<'py> {
@@ -91,8 +95,9 @@ fn to_numpy<'py>(py: Python<'py>, (phi, base, pred): (Vec<f32>, Vec<f32>, Vec<f3
 
 fn activation(name: Option<&str>) -> PyResult<Option<Activation>> {
     name.map(|s| {
-        Activation::from_name(s)
-            .ok_or_else(|| PyValueError::new_err(format!("'{s}' is not one of identity, relu, tanh, sigmoid")))
+        Activation::from_name(s).ok_or_else(|| {
+            PyValueError::new_err(format!("'{s}' is not one of identity, relu, tanh, sigmoid"))
+        })
     })
     .transpose()
 }
@@ -116,9 +121,7 @@ impl Network {
         obs_normalization: Option<PathBuf>,
     ) -> PyResult<Network> {
         let act = self::activation(activation)?;
-        let model = py
-            .detach(|| mlp::load(&path, act))
-            .map_err(|e| file_error(&path, e))?;
+        let model = py.detach(|| mlp::load(&path, act)).map_err(|e| file_error(&path, e))?;
         let model = match obs_normalization {
             Some(p) => {
                 let norm = mlp::normalize::load(&p).map_err(|e| file_error(&p, e))?;
@@ -146,7 +149,10 @@ impl Network {
                 inputs,
                 outputs,
                 weights: slice2(w, &name)?.to_vec(),
-                bias: b.as_slice().map_err(|_| PyValueError::new_err(format!("{name}: bias is not contiguous")))?.to_vec(),
+                bias: b
+                    .as_slice()
+                    .map_err(|_| PyValueError::new_err(format!("{name}: bias is not contiguous")))?
+                    .to_vec(),
                 activation: self::activation(Some(act))?.unwrap_or(Activation::Identity),
             });
         }
@@ -192,7 +198,8 @@ impl Network {
         };
         let mut state = StateDict { tensors: Default::default(), skipped };
         for (name, (shape, data)) in &tensors {
-            let data = data.as_slice().map_err(|_| PyValueError::new_err(format!("{name}: not contiguous")))?;
+            let data =
+                data.as_slice().map_err(|_| PyValueError::new_err(format!("{name}: not contiguous")))?;
             if shape.iter().product::<usize>() != data.len() {
                 return Err(PyValueError::new_err(format!("{label}: tensor {name} has the wrong size")));
             }
@@ -254,10 +261,7 @@ impl Network {
 
     /// The layers as `(weight [outputs, inputs], bias, activation)`, what
     /// [`Network::from_layers`] takes (for pickling).
-    fn params<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<Vec<(Bound<'py, numpy::PyArray2<f32>>, Bound<'py, PyArray1<f32>>, &'static str)>> {
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Vec<LayerArrays<'py>>> {
         self.model
             .layers
             .iter()
@@ -269,7 +273,11 @@ impl Network {
     }
 
     /// Raw outputs of rows `x` (`rows * inputs` float32, row-major), flat.
-    fn forward<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f32>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    fn forward<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let xs = slice2(&x, "X")?.to_vec();
         let model = &self.model;
         let out = py.detach(|| -> embex_io::Result<Vec<f32>> {
@@ -305,12 +313,17 @@ impl Network {
         let table = |label: &str, a: &[f32], width: usize| {
             Table::from_values(Path::new(label), names(width), a.iter().map(|&v| f64::from(v)).collect())
         };
-        let bg = table("background", slice2(&background, "background")?, background.shape()[1]).map_err(value_error)?;
+        let bg = table("background", slice2(&background, "background")?, background.shape()[1])
+            .map_err(value_error)?;
         let data = table("X", slice2(&x, "X")?, x.shape()[1]).map_err(value_error)?;
         let baseline = match &baseline {
             Some(b) => Some(
-                table("baseline", b.as_slice().map_err(|_| PyValueError::new_err("baseline: not contiguous"))?, b.len())
-                    .map_err(value_error)?,
+                table(
+                    "baseline",
+                    b.as_slice().map_err(|_| PyValueError::new_err("baseline: not contiguous"))?,
+                    b.len(),
+                )
+                .map_err(value_error)?,
             ),
             None => None,
         };
@@ -357,7 +370,8 @@ impl Trees {
     fn load(py: Python<'_>, path: PathBuf, format: Option<&str>) -> PyResult<Trees> {
         let format = tree_format(format)?;
         py.detach(|| -> embex_io::Result<Trees> {
-            let bytes = std::fs::read(&path).map_err(|e| embex_io::Error::file(&path, format!("cannot read: {e}")))?;
+            let bytes = std::fs::read(&path)
+                .map_err(|e| embex_io::Error::file(&path, format!("cannot read: {e}")))?;
             let format = match format {
                 Some(f) => f,
                 None => trees::detect(&path, &bytes)?,
@@ -429,7 +443,7 @@ impl Trees {
         algorithm: &str,
         n_threads: usize,
         feature_names: Option<Vec<String>>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>, Vec<String>)> {
+    ) -> PyResult<TreeExplained<'py>> {
         let algorithm: TreeAlgorithm = algorithm.parse().map_err(value_error)?;
         let f = self.model.features;
         let mut warnings = Vec::new();
@@ -437,7 +451,8 @@ impl Trees {
         let mut table = |label: &str, a: &PyReadonlyArray2<'py, f64>| -> PyResult<Table> {
             let width = a.shape()[1];
             let cols = known.clone().filter(|n| n.len() == width).unwrap_or_else(|| names(width));
-            let mut t = Table::from_values(Path::new(label), cols, slice2(a, label)?.to_vec()).map_err(value_error)?;
+            let mut t = Table::from_values(Path::new(label), cols, slice2(a, label)?.to_vec())
+                .map_err(value_error)?;
             for u in trees::prepare_data(&self.model, &mut t).map_err(value_error)? {
                 warnings.push(u.message_for_rows(&t));
             }
@@ -490,7 +505,8 @@ fn decode_records<'py>(py: Python<'py>, path: PathBuf) -> PyResult<(Bound<'py, P
     columns.set_item("seq", d.records.iter().map(|(s, _)| *s).collect::<Vec<u32>>().into_pyarray(py))?;
     columns.set_item("step", d.records.iter().map(|(_, r)| r.step).collect::<Vec<u32>>().into_pyarray(py))?;
     columns.set_item("method", d.records.iter().map(|(_, r)| r.method.name()).collect::<Vec<_>>())?;
-    columns.set_item("action", d.records.iter().map(|(_, r)| r.action).collect::<Vec<u16>>().into_pyarray(py))?;
+    columns
+        .set_item("action", d.records.iter().map(|(_, r)| r.action).collect::<Vec<u16>>().into_pyarray(py))?;
     let mut outs = vec![f32::NAN; n * outputs];
     let mut phi = vec![f32::NAN; n * features];
     for (i, (_, r)) in d.records.iter().enumerate() {
@@ -498,8 +514,14 @@ fn decode_records<'py>(py: Python<'py>, path: PathBuf) -> PyResult<(Bound<'py, P
         phi[i * features..i * features + r.attributions.len()].copy_from_slice(&r.attributions);
     }
     columns.set_item("outputs", (outs.into_pyarray(py), outputs))?;
-    columns.set_item("base_value", d.records.iter().map(|(_, r)| r.base_value).collect::<Vec<f32>>().into_pyarray(py))?;
-    columns.set_item("prediction", d.records.iter().map(|(_, r)| r.prediction()).collect::<Vec<f32>>().into_pyarray(py))?;
+    columns.set_item(
+        "base_value",
+        d.records.iter().map(|(_, r)| r.base_value).collect::<Vec<f32>>().into_pyarray(py),
+    )?;
+    columns.set_item(
+        "prediction",
+        d.records.iter().map(|(_, r)| r.prediction()).collect::<Vec<f32>>().into_pyarray(py),
+    )?;
     columns.set_item("attributions", (phi.into_pyarray(py), features))?;
     Ok((columns, report))
 }

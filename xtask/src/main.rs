@@ -5,7 +5,9 @@
 //! root on Debian/Ubuntu (elsewhere it prints the command to run and exits non-zero). Then runs
 //! the workspace tests, the CLI's build without LunarLander, the core's doc build and its cross
 //! builds for the microcontroller targets with each feature set, and the firmware in QEMU
-//! against the host. Stops at the first failure with the command that failed.
+//! against the host; last the Python package: a virtual environment in the target directory
+//! with the reference tools from PyPI, `pip install ./python`, and pytest. Stops at the first
+//! failure with the command that failed.
 
 use std::process::{Command, ExitCode};
 
@@ -18,8 +20,10 @@ fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
         Some("test") => test(),
+        // Only the Python package's part of `test` (after a change to python/).
+        Some("test-python") => python_tests(),
         _ => {
-            eprintln!("usage: cargo xtask test");
+            eprintln!("usage: cargo xtask test | cargo xtask test-python");
             return ExitCode::from(2);
         }
     };
@@ -75,7 +79,90 @@ fn test() -> Result<(), String> {
         "firmware in QEMU, compared with the host record for record",
         cargo().args(["run", "--quiet", "-p", "embex-host-sim", "--", "firmware", "check"]),
     )?;
-    Ok(())
+    python_tests()
+}
+
+/// The target directory cargo uses here.
+fn target_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| "target".into(), Into::into)
+}
+
+/// The Python package's tests: a virtual environment in the target directory with the
+/// reference tools (`python/requirements-test.txt`, installed again only when that file
+/// changes), the package installed as the README says (`pip install ./python`), and pytest
+/// with the release CLI (`EMBEX_BIN`) for the tests that compare with it.
+fn python_tests() -> Result<(), String> {
+    if !on_path("python3") {
+        eprintln!(
+            "xtask: python3 not found (the Python package's tests): installing python3 and python3-venv"
+        );
+        apt_install(&["python3", "python3-venv", "python3-pip"])?;
+    }
+    let venv = target_dir().join("python-venv");
+    let python = venv.join("bin").join("python");
+    if !python.is_file() {
+        let made = run(
+            "virtual environment for the Python tests",
+            Command::new("python3").arg("-m").arg("venv").arg(&venv),
+        );
+        if made.is_err() || !python.is_file() {
+            // Debian's python3 without ensurepip: the venv module lives in python3-venv.
+            eprintln!("xtask: python3 -m venv failed: installing python3-venv");
+            apt_install(&["python3-venv"])?;
+            let _ = std::fs::remove_dir_all(&venv);
+            run(
+                "virtual environment for the Python tests",
+                Command::new("python3").arg("-m").arg("venv").arg(&venv),
+            )?;
+        }
+    }
+    let requirements = std::fs::read_to_string("python/requirements-test.txt")
+        .map_err(|e| format!("python/requirements-test.txt: cannot read: {e}"))?;
+    let stamp = venv.join("embex-requirements.txt");
+    if std::fs::read_to_string(&stamp).ok().as_deref() != Some(requirements.as_str()) {
+        run(
+            "pip install -r python/requirements-test.txt (the reference tools; torch is about 4 GB with its CUDA libraries)",
+            Command::new(&python).args([
+                "-m",
+                "pip",
+                "install",
+                "-q",
+                "--disable-pip-version-check",
+                "-r",
+                "python/requirements-test.txt",
+            ]),
+        )?;
+        std::fs::write(&stamp, &requirements)
+            .map_err(|e| format!("{}: cannot write: {e}", stamp.display()))?;
+    }
+    run(
+        "pip install ./python (the package, built by maturin)",
+        Command::new(&python).args([
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--disable-pip-version-check",
+            "--force-reinstall",
+            "--no-deps",
+            "./python",
+        ]),
+    )?;
+    run(
+        "the release CLI for the Python tests",
+        cargo().args(["build", "--release", "-p", "embex-host-sim"]),
+    )?;
+    let embex = std::fs::canonicalize(target_dir().join("release").join("embex"))
+        .map_err(|e| format!("target/release/embex: {e}"))?;
+    run(
+        "Python package tests (pytest)",
+        // The pytest script, not `python -m pytest`, which would put the working directory
+        // first on sys.path and import ./python/embex (no native module) instead of the
+        // installed package.
+        Command::new(venv.join("bin").join("pytest"))
+            .args(["-q", "-p", "no:cacheprovider", "python/tests"])
+            .env("EMBEX_BIN", embex),
+    )
 }
 
 /// System programs the tests need, with the Debian package that provides each.
