@@ -96,3 +96,199 @@ pub fn record_json(seq: u32, r: &Record) -> serde_json::Value {
         "top": r.top.iter().map(|c| serde_json::json!({"feature": c.feature, "value": c.value})).collect::<Vec<_>>(),
     })
 }
+
+/// The values of one column of a flat table, borrowed; `Option` columns are nullable (`None`
+/// is a null, never written as NaN).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ColumnValues<'a> {
+    /// Signed 64-bit integers.
+    I64(&'a [i64]),
+    /// Unsigned 32-bit integers.
+    U32(&'a [u32]),
+    /// Unsigned 16-bit integers.
+    U16(&'a [u16]),
+    /// Nullable unsigned 8-bit integers.
+    OptU8(&'a [Option<u8>]),
+    /// f32 values, exactly as computed.
+    F32(&'a [f32]),
+    /// Nullable f32 values.
+    OptF32(&'a [Option<f32>]),
+    /// UTF-8 strings.
+    Str(&'a [&'static str]),
+    /// Booleans.
+    Bool(&'a [bool]),
+}
+
+impl ColumnValues<'_> {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        match self {
+            ColumnValues::I64(v) => v.len(),
+            ColumnValues::U32(v) => v.len(),
+            ColumnValues::U16(v) => v.len(),
+            ColumnValues::OptU8(v) => v.len(),
+            ColumnValues::F32(v) => v.len(),
+            ColumnValues::OptF32(v) => v.len(),
+            ColumnValues::Str(v) => v.len(),
+            ColumnValues::Bool(v) => v.len(),
+        }
+    }
+
+    /// True when the column has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// A named column of a flat table: what a columnar writer (Parquet, a pyarrow table) takes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Column<'a> {
+    /// The column's name.
+    pub name: String,
+    /// Its values, one per row.
+    pub values: ColumnValues<'a>,
+}
+
+/// The records of a decoded stream as flat columns, one row per intact record in stream order
+/// (the rows of `embex decode`'s JSON lines, plus fault flags): what `embex decode --out
+/// x.parquet` writes and what a reader of records into a data frame builds on.
+///
+/// Columns, in [`RecordColumns::columns`]'s order:
+///
+/// | column | type | value |
+/// |---|---|---|
+/// | `seq` | u32 | the frame's sequence number |
+/// | `step` | u32 | [`Record::step`] |
+/// | `method` | string | [`embex_core::explain::Method::name`] (`deepshap`, `exact`, `treeshap`, ...) |
+/// | `action` | u16 | [`Record::action`], the index of the explained output |
+/// | `output_0` .. `output_{k-1}` | f32, nullable | [`Record::outputs`]; k is the most outputs of any record, null where a record has fewer |
+/// | `base_value` | f32 | [`Record::base_value`] |
+/// | `prediction` | f32 | [`Record::prediction`] (the explained output) |
+/// | `phi_0` .. `phi_{f-1}`, or the feature names given | f32, nullable | [`Record::attributions`]; f is the most attributions of any record (or the number of names given), null where a record has fewer |
+/// | `top_{i}_feature`, `top_{i}_value` for i < [`TOP_K`](embex_core::explain::TOP_K) | u8 and f32, nullable | [`Record::top`]: the i-th largest attribution by magnitude, its feature index (into the `phi` columns) and value; null where a record has fewer |
+/// | `missing_before` | u32 | sequence numbers missing ([`Decoded::missing`]) between the next lower intact sequence number and this one: `seq - previous - 1`, 0 for the lowest; counted in sequence order, so a reordered stream gets the same counts, and they sum to `missing.len()` |
+/// | `duplicate` | bool | true when further intact copies of this sequence number were dropped ([`Decoded::duplicates`]) |
+///
+/// Missing values are nulls rather than NaN so that they cannot be mistaken for a computed
+/// value. Every f32 is the record's own, bit for bit.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecordColumns {
+    /// Column `seq`.
+    pub seq: Vec<u32>,
+    /// Column `step`.
+    pub step: Vec<u32>,
+    /// Column `method`.
+    pub method: Vec<&'static str>,
+    /// Column `action`.
+    pub action: Vec<u16>,
+    /// Columns `output_0` .. `output_{k-1}`: `outputs[j][row]`.
+    pub outputs: Vec<Vec<Option<f32>>>,
+    /// Column `base_value`.
+    pub base_value: Vec<f32>,
+    /// Column `prediction`.
+    pub prediction: Vec<f32>,
+    /// The attribution columns' names (`phi_0`, ... or the names given), one per `phi` column.
+    pub phi_names: Vec<String>,
+    /// The attribution columns: `phi[j][row]`.
+    pub phi: Vec<Vec<Option<f32>>>,
+    /// Columns `top_{i}_feature`: `top_feature[i][row]`.
+    pub top_feature: Vec<Vec<Option<u8>>>,
+    /// Columns `top_{i}_value`: `top_value[i][row]`.
+    pub top_value: Vec<Vec<Option<f32>>>,
+    /// Column `missing_before`.
+    pub missing_before: Vec<u32>,
+    /// Column `duplicate`.
+    pub duplicate: Vec<bool>,
+}
+
+impl RecordColumns {
+    /// The columns of `decoded`'s records; `feature_names`, if given, name the attribution
+    /// columns (then no record may have more attributions than names: an
+    /// [`Error::usage`](crate::Error::usage) otherwise). Names that repeat or equal another
+    /// column's are kept; the Parquet writer refuses them.
+    pub fn new(decoded: &Decoded, feature_names: Option<&[String]>) -> crate::Result<RecordColumns> {
+        let records = &decoded.records;
+        let k = records.iter().map(|(_, r)| r.outputs.len()).max().unwrap_or(0);
+        let f = records.iter().map(|(_, r)| r.attributions.len()).max().unwrap_or(0);
+        let phi_names: Vec<String> = match feature_names {
+            Some(names) if names.len() < f => {
+                return Err(crate::Error::usage(format!(
+                    "{} feature names given, but a record has {f} attributions",
+                    names.len()
+                )));
+            }
+            Some(names) => names.to_vec(),
+            None => (0..f).map(|j| format!("phi_{j}")).collect(),
+        };
+        let top_k = embex_core::explain::TOP_K;
+        let mut c = RecordColumns {
+            outputs: vec![Vec::with_capacity(records.len()); k],
+            phi: vec![Vec::with_capacity(records.len()); phi_names.len()],
+            top_feature: vec![Vec::with_capacity(records.len()); top_k],
+            top_value: vec![Vec::with_capacity(records.len()); top_k],
+            phi_names,
+            ..RecordColumns::default()
+        };
+        let mut intact: Vec<u32> = records.iter().map(|(s, _)| *s).collect();
+        intact.sort_unstable();
+        let duplicates: std::collections::BTreeSet<u32> = decoded.duplicates.iter().copied().collect();
+        for (seq, r) in records {
+            c.seq.push(*seq);
+            c.step.push(r.step);
+            c.method.push(r.method.name());
+            c.action.push(r.action);
+            fill(&mut c.outputs, &r.outputs);
+            c.base_value.push(r.base_value);
+            c.prediction.push(r.prediction());
+            fill(&mut c.phi, &r.attributions);
+            for (i, (feature, value)) in c.top_feature.iter_mut().zip(&mut c.top_value).enumerate() {
+                let t = r.top.get(i);
+                feature.push(t.map(|t| t.feature));
+                value.push(t.map(|t| t.value));
+            }
+            // `intact` holds each sequence number once, so the one below `seq` is its predecessor.
+            let below = intact.partition_point(|s| s < seq);
+            let previous = below.checked_sub(1).and_then(|i| intact.get(i));
+            c.missing_before.push(previous.map_or(0, |p| seq - p - 1));
+            c.duplicate.push(duplicates.contains(seq));
+        }
+        Ok(c)
+    }
+
+    /// Number of rows (records).
+    pub fn rows(&self) -> usize {
+        self.seq.len()
+    }
+
+    /// Every column with its name, in the order of the table in the type's doc.
+    pub fn columns(&self) -> Vec<Column<'_>> {
+        use ColumnValues as V;
+        let col = |name: &str, values| Column { name: name.to_string(), values };
+        let mut out = vec![
+            col("seq", V::U32(&self.seq)),
+            col("step", V::U32(&self.step)),
+            col("method", V::Str(&self.method)),
+            col("action", V::U16(&self.action)),
+        ];
+        for (j, v) in self.outputs.iter().enumerate() {
+            out.push(col(&format!("output_{j}"), V::OptF32(v)));
+        }
+        out.push(col("base_value", V::F32(&self.base_value)));
+        out.push(col("prediction", V::F32(&self.prediction)));
+        out.extend(self.phi_names.iter().zip(&self.phi).map(|(n, v)| col(n, V::OptF32(v))));
+        for (i, (feature, value)) in self.top_feature.iter().zip(&self.top_value).enumerate() {
+            out.push(col(&format!("top_{i}_feature"), V::OptU8(feature)));
+            out.push(col(&format!("top_{i}_value"), V::OptF32(value)));
+        }
+        out.push(col("missing_before", V::U32(&self.missing_before)));
+        out.push(col("duplicate", V::Bool(&self.duplicate)));
+        out
+    }
+}
+
+/// Appends row values to columns `cols`, a null to those beyond `values`.
+fn fill(cols: &mut [Vec<Option<f32>>], values: &[f32]) {
+    for (j, col) in cols.iter_mut().enumerate() {
+        col.push(values.get(j).copied());
+    }
+}
