@@ -46,6 +46,8 @@ pub mod error;
 pub mod explain;
 pub mod frames;
 pub mod mlp;
+#[cfg(feature = "parquet")]
+pub mod parquet;
 pub mod pickle;
 pub mod table;
 pub mod torch;
