@@ -25,7 +25,7 @@ enum Command {
     /// Time an explanation command (last line: `us_per_row=<float>`).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
-    /// Decode record frames (firmware or demo output) to JSON lines.
+    /// Decode record frames (firmware or demo output) to JSON lines or Parquet.
     Decode(cmd::decode::DecodeArgs),
     /// Firmware tools: `embex firmware check` runs it in QEMU and compares with the host.
     #[command(subcommand)]

@@ -9,9 +9,9 @@
 
 use crate::cmd::explain_mlp::{self, ExplainMlpArgs};
 use crate::cmd::explain_trees::{self, ExplainTreesArgs};
+use crate::cmd::write_attributions;
 use clap::{Args, Subcommand};
 use embex_io::error::{Error, Result};
-use embex_io::table::{render_attributions, write_atomic};
 use std::time::Instant;
 
 /// What to benchmark.
@@ -26,7 +26,8 @@ pub enum BenchCommand {
 /// Arguments of `embex bench explain-trees`.
 #[derive(Debug, Clone, Args)]
 pub struct BenchTreesArgs {
-    /// The `explain-trees` arguments; `--out` receives the attributions of the last pass.
+    /// The `explain-trees` arguments; `--out` receives the attributions of the last pass (CSV, or
+    /// Parquet for a path ending in `.parquet`).
     #[command(flatten)]
     pub explain: ExplainTreesArgs,
     /// Worker threads (rows are spread over them).
@@ -40,7 +41,8 @@ pub struct BenchTreesArgs {
 /// Arguments of `embex bench explain-mlp`.
 #[derive(Debug, Clone, Args)]
 pub struct BenchMlpArgs {
-    /// The `explain-mlp` arguments; `--out` receives the attributions of the last pass.
+    /// The `explain-mlp` arguments; `--out` receives the attributions of the last pass (CSV, or
+    /// Parquet for a path ending in `.parquet`).
     #[command(flatten)]
     pub explain: ExplainMlpArgs,
     /// Worker threads (rows are spread over them).
@@ -119,7 +121,7 @@ fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
     let (rows, passes) = timed(args.threads, args.seconds, |parallel| {
         if parallel { explain_trees::run_parallel(&job) } else { job.run() }
     })?;
-    write_atomic(&args.explain.out, render_attributions(&job.data.names, &rows).as_bytes())?;
+    write_attributions(&args.explain.out, &job.data.names, &rows)?;
     let m = job.model.view()?;
     let n = job.data.rows();
     println!(
@@ -153,7 +155,7 @@ fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
             job.explain_rows(&mlp, &refs, 0..job.data.rows())
         }
     })?;
-    write_atomic(&args.explain.out, render_attributions(&job.data.names, &rows).as_bytes())?;
+    write_attributions(&args.explain.out, &job.data.names, &rows)?;
     let n = job.data.rows();
     println!(
         "method={:?} rows={} outputs={} background={} threads={} passes={} mean_us_per_row={:.3}",

@@ -1,8 +1,9 @@
-//! `embex decode`: record frames (from the firmware or `embex demo`) to JSON lines.
+//! `embex decode`: record frames (from the firmware or `embex demo`) to JSON lines, or to a
+//! Parquet table of [`RecordColumns`] (one row per record, with fault flags).
 
 use clap::Args;
 use embex_io::error::{Error, Result};
-use embex_io::frames::{decode_stream, record_json};
+use embex_io::frames::{Decoded, RecordColumns, decode_stream, record_json};
 use embex_io::table::write_atomic;
 use std::path::PathBuf;
 
@@ -11,25 +12,27 @@ use std::path::PathBuf;
 pub struct DecodeArgs {
     /// A file of COBS-framed records.
     pub file: PathBuf,
-    /// Write the JSON lines here instead of standard output.
+    /// Write the records here instead of standard output: Parquet when the path ends in
+    /// `.parquet` (columns seq, step, method, action, output_<j>, base_value, prediction,
+    /// phi_<j>, top_<i>_feature, top_<i>_value, missing_before, duplicate), JSON lines otherwise.
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
-/// Runs `embex decode`. Damaged frames and missing sequence numbers are reported on standard
-/// error; the exit status is non-zero if any were found.
+/// Runs `embex decode`. The intact records are written whatever was lost; damaged frames and
+/// missing sequence numbers are reported on standard error, and the exit status is non-zero if
+/// any were found.
 pub fn run(args: &DecodeArgs) -> Result<()> {
     let bytes =
         std::fs::read(&args.file).map_err(|e| Error::file(&args.file, format!("cannot read: {e}")))?;
     let d = decode_stream(&bytes);
-    let mut text = String::new();
-    for (seq, r) in &d.records {
-        text.push_str(&record_json(*seq, r).to_string());
-        text.push('\n');
-    }
     match &args.out {
-        Some(p) => write_atomic(p, text.as_bytes())?,
-        None => print!("{text}"),
+        Some(p) if embex_io::parquet::is_parquet(p) => {
+            let columns = RecordColumns::new(&d, None).map_err(|e| Error::file(p, e.message))?;
+            embex_io::parquet::write_records(p, &columns)?
+        }
+        Some(p) => write_atomic(p, json_lines(&d).as_bytes())?,
+        None => print!("{}", json_lines(&d)),
     }
     eprintln!(
         "{} records, {} damaged frames, {} missing, {} duplicates, {} trailing bytes",
@@ -57,4 +60,13 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+fn json_lines(d: &Decoded) -> String {
+    let mut text = String::new();
+    for (seq, r) in &d.records {
+        text.push_str(&record_json(*seq, r).to_string());
+        text.push('\n');
+    }
+    text
 }

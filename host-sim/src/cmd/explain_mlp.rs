@@ -1,14 +1,15 @@
 //! `embex explain-mlp`: attributions of a dense network for every row of a CSV.
 //!
 //! The work is [`embex_io::explain::MlpJob`]'s; this command reads the files, spreads the rows
-//! over the rayon pool and writes the table.
+//! over the rayon pool and writes the table (CSV, or Parquet for an `--out` ending in
+//! `.parquet`).
 
-use crate::cmd::{method_arg, parse_activation};
+use crate::cmd::{method_arg, parse_activation, write_attributions};
 use clap::Args;
 use embex_core::mlp::{Activation, Mlp};
 use embex_core::shap::{self, deep::References};
 use embex_io::explain::{MlpJob, MlpMethod};
-use embex_io::table::{AttributionRow, Table, render_attributions, write_atomic};
+use embex_io::table::{AttributionRow, Table};
 use embex_io::{Result, mlp};
 use rayon::prelude::*;
 use std::path::PathBuf;
@@ -51,7 +52,8 @@ pub struct ExplainMlpArgs {
     /// Integrated-gradients baseline: the first row of this CSV instead of the background mean.
     #[arg(long)]
     pub baseline: Option<PathBuf>,
-    /// Output CSV: `row,output,base_value,prediction,<features>`.
+    /// Output table: `row,output,base_value,prediction,<features>`; Parquet when the path ends
+    /// in `.parquet` (the same columns), CSV otherwise.
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -84,7 +86,7 @@ pub fn run(args: &ExplainMlpArgs) -> Result<()> {
     let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
     let refs = job.references(&mlp, &mut traces)?;
     let rows = run_parallel(&job, &mlp, &refs)?;
-    write_atomic(&args.out, render_attributions(&job.data.names, &rows).as_bytes())?;
+    write_attributions(&args.out, &job.data.names, &rows)?;
     eprintln!(
         "explained {} rows x {} outputs of {} ({}, {} parameters) with {} -> {}",
         job.data.rows(),

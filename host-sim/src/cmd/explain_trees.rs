@@ -3,14 +3,15 @@
 //! Path-dependent TreeSHAP by default (what XGBoost's `pred_contribs`, LightGBM's
 //! `pred_contrib` and `shap.TreeExplainer` compute); with `--background`, interventional
 //! TreeSHAP against those rows. Output per the CLI contract: `row,output,base_value,prediction,
-//! <features>` in margin space, `base_value + sum(features) == prediction`. The work is
-//! [`embex_io::explain::TreeJob`]'s; this command spreads blocks of rows over the rayon pool.
+//! <features>` in margin space, `base_value + sum(features) == prediction`, as CSV or (for an
+//! `--out` ending in `.parquet`) Parquet. The work is [`embex_io::explain::TreeJob`]'s; this
+//! command spreads blocks of rows over the rayon pool.
 
-use crate::cmd::{algorithm_arg, format_arg};
+use crate::cmd::{algorithm_arg, format_arg, write_attributions};
 use clap::Args;
 use embex_io::Result;
 use embex_io::explain::{TreeAlgorithm, TreeJob};
-use embex_io::table::{AttributionRow, Table, render_attributions, write_atomic};
+use embex_io::table::{AttributionRow, Table};
 use embex_io::trees::{self, TreeFormat, TreeModel};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -36,7 +37,8 @@ pub struct ExplainTreesArgs {
     /// O(L D^2) one XGBoost runs (the same values; for comparison).
     #[arg(long, value_parser = algorithm_arg(), default_value_t = TreeAlgorithm::Fast)]
     pub algorithm: TreeAlgorithm,
-    /// Output CSV: `row,output,base_value,prediction,<features>`.
+    /// Output table: `row,output,base_value,prediction,<features>`; Parquet when the path ends
+    /// in `.parquet` (the same columns), CSV otherwise.
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -77,7 +79,7 @@ pub fn run_parallel(job: &TreeJob) -> Result<Vec<AttributionRow>> {
 pub fn run(args: &ExplainTreesArgs) -> Result<()> {
     let job = load(args)?;
     let rows = run_parallel(&job)?;
-    write_atomic(&args.out, render_attributions(&job.data.names, &rows).as_bytes())?;
+    write_attributions(&args.out, &job.data.names, &rows)?;
     let m = job.model.view()?;
     eprintln!(
         "explained {} rows x {} outputs of {} ({}, {} trees, depth {}) -> {}",

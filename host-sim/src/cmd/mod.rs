@@ -14,7 +14,19 @@ pub mod triage;
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use embex_io::explain::{MlpMethod, TreeAlgorithm};
+use embex_io::table::{AttributionRow, render_attributions, write_atomic};
 use embex_io::trees::TreeFormat;
+use std::path::Path;
+
+/// Writes attribution rows to `out` (the `--out` of `explain-*` and `bench`): Parquet when the
+/// path ends in `.parquet`, CSV otherwise; the same columns either way.
+pub fn write_attributions(out: &Path, features: &[String], rows: &[AttributionRow]) -> embex_io::Result<()> {
+    if embex_io::parquet::is_parquet(out) {
+        embex_io::parquet::write_attributions(out, features, rows)
+    } else {
+        write_atomic(out, render_attributions(features, rows).as_bytes())
+    }
+}
 
 /// `--format`: one of embex-io's tree formats, listed in `--help`.
 pub fn format_arg() -> impl TypedValueParser<Value = TreeFormat> {
