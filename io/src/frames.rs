@@ -171,6 +171,23 @@ pub struct Column<'a> {
 ///
 /// Missing values are nulls rather than NaN so that they cannot be mistaken for a computed
 /// value. Every f32 is the record's own, bit for bit.
+///
+/// ```
+/// use embex_core::explain::{Method, Record, frame};
+/// use embex_io::frames::{RecordColumns, decode_stream};
+/// let mut stream = Vec::new();
+/// for (seq, outputs) in [(0, &[0.5, 1.5][..]), (3, &[2.0][..])] {
+///     let r = Record::new(seq, Method::DeepShap, 0, outputs, 0.25, &[0.25, -0.5])?;
+///     stream.extend_from_slice(frame::encode(seq, &r, &mut [0; frame::MAX_FRAME])?);
+/// }
+/// let c = RecordColumns::new(&decode_stream(&stream), None)?;
+/// assert_eq!((c.rows(), c.seq.clone(), c.missing_before.clone()), (2, vec![0, 3], vec![0, 2]));
+/// assert_eq!(c.outputs[1], [Some(1.5), None]); // output_1: the second record has one output
+/// let names: Vec<String> = c.columns().into_iter().map(|c| c.name).collect();
+/// assert_eq!(names[..7], ["seq", "step", "method", "action", "output_0", "output_1", "base_value"]);
+/// assert_eq!(names[8..10], ["phi_0", "phi_1"]);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RecordColumns {
     /// Column `seq`.
