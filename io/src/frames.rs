@@ -238,11 +238,12 @@ impl RecordColumns {
             None => (0..f).map(|j| format!("phi_{j}")).collect(),
         };
         let top_k = embex_core::explain::TOP_K;
+        let n = records.len();
         let mut c = RecordColumns {
-            outputs: vec![Vec::with_capacity(records.len()); k],
-            phi: vec![Vec::with_capacity(records.len()); phi_names.len()],
-            top_feature: vec![Vec::with_capacity(records.len()); top_k],
-            top_value: vec![Vec::with_capacity(records.len()); top_k],
+            outputs: empty_columns(k, n),
+            phi: empty_columns(phi_names.len(), n),
+            top_feature: empty_columns(top_k, n),
+            top_value: empty_columns(top_k, n),
             phi_names,
             ..RecordColumns::default()
         };
@@ -301,6 +302,11 @@ impl RecordColumns {
         out.push(col("duplicate", V::Bool(&self.duplicate)));
         out
     }
+}
+
+/// `count` empty columns with room for `rows` values each.
+fn empty_columns<T>(count: usize, rows: usize) -> Vec<Vec<T>> {
+    (0..count).map(|_| Vec::with_capacity(rows)).collect()
 }
 
 /// Appends row values to columns `cols`, a null to those beyond `values`.
