@@ -180,12 +180,17 @@ pub struct Column<'a> {
 ///     let r = Record::new(seq, Method::DeepShap, 0, outputs, 0.25, &[0.25, -0.5])?;
 ///     stream.extend_from_slice(frame::encode(seq, &r, &mut [0; frame::MAX_FRAME])?);
 /// }
-/// let c = RecordColumns::new(&decode_stream(&stream), None)?;
+/// let decoded = decode_stream(&stream);
+/// let c = RecordColumns::new(&decoded, None)?;
 /// assert_eq!((c.rows(), c.seq.clone(), c.missing_before.clone()), (2, vec![0, 3], vec![0, 2]));
 /// assert_eq!(c.outputs[1], [Some(1.5), None]); // output_1: the second record has one output
 /// let names: Vec<String> = c.columns().into_iter().map(|c| c.name).collect();
 /// assert_eq!(names[..7], ["seq", "step", "method", "action", "output_0", "output_1", "base_value"]);
 /// assert_eq!(names[8..10], ["phi_0", "phi_1"]);
+/// // Feature names for the attribution columns: at least one per attribution.
+/// let named = RecordColumns::new(&decoded, Some(&["x".into(), "v".into()]))?;
+/// assert_eq!(named.columns()[8].name, "x");
+/// assert!(RecordColumns::new(&decoded, Some(&["x".into()])).is_err());
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Debug, Clone, Default, PartialEq)]
