@@ -483,10 +483,22 @@ impl Trees {
     }
 }
 
-/// Decodes a file of record frames: a dict of columns (name -> list or array) and the
-/// stream's report (`missing`, `duplicates`, `damaged`, `trailing`).
+/// A record column for Python: name, arrow type name, values, null mask.
+type RecordColumn<'py> = (String, &'static str, Bound<'py, PyAny>, Option<Bound<'py, PyAny>>);
+
+/// Decodes a file of record frames into embex-io's flat record columns
+/// ([`frames::RecordColumns`], what `embex decode --out x.parquet` writes): a list of
+/// `(name, kind, values, mask)` in column order, `mask` true where a value is null (or `None`
+/// for a column without nulls), and the stream's report (`missing`, `duplicates`, `damaged`,
+/// `trailing`).
 #[pyfunction]
-fn decode_records<'py>(py: Python<'py>, path: PathBuf) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+#[pyo3(signature = (path, feature_names=None))]
+fn decode_records<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    feature_names: Option<Vec<String>>,
+) -> PyResult<(Vec<RecordColumn<'py>>, Bound<'py, PyDict>)> {
+    use frames::ColumnValues as V;
     let bytes = std::fs::read(&path)
         .map_err(|e| file_error(&path, embex_io::Error::file(&path, format!("cannot read: {e}"))))?;
     let d = py.detach(|| frames::decode_stream(&bytes));
@@ -498,32 +510,37 @@ fn decode_records<'py>(py: Python<'py>, path: PathBuf) -> PyResult<(Bound<'py, P
         d.damaged.iter().map(|f| (f.offset, f.len, f.error.to_string())).collect::<Vec<_>>(),
     )?;
     report.set_item("trailing", d.trailing)?;
-    let columns = PyDict::new(py);
-    let n = d.records.len();
-    let outputs = d.records.iter().map(|(_, r)| r.outputs.len()).max().unwrap_or(0);
-    let features = d.records.iter().map(|(_, r)| r.attributions.len()).max().unwrap_or(0);
-    columns.set_item("seq", d.records.iter().map(|(s, _)| *s).collect::<Vec<u32>>().into_pyarray(py))?;
-    columns.set_item("step", d.records.iter().map(|(_, r)| r.step).collect::<Vec<u32>>().into_pyarray(py))?;
-    columns.set_item("method", d.records.iter().map(|(_, r)| r.method.name()).collect::<Vec<_>>())?;
-    columns
-        .set_item("action", d.records.iter().map(|(_, r)| r.action).collect::<Vec<u16>>().into_pyarray(py))?;
-    let mut outs = vec![f32::NAN; n * outputs];
-    let mut phi = vec![f32::NAN; n * features];
-    for (i, (_, r)) in d.records.iter().enumerate() {
-        outs[i * outputs..i * outputs + r.outputs.len()].copy_from_slice(&r.outputs);
-        phi[i * features..i * features + r.attributions.len()].copy_from_slice(&r.attributions);
+    let c = frames::RecordColumns::new(&d, feature_names.as_deref())
+        .map_err(|e| PyValueError::new_err(format!("{}: {}", path.display(), e.message)))?;
+    fn nullable<'py, T: Copy + Default + numpy::Element>(
+        py: Python<'py>,
+        v: &[Option<T>],
+    ) -> (Bound<'py, PyAny>, Option<Bound<'py, PyAny>>) {
+        let values: Vec<T> = v.iter().map(|x| x.unwrap_or_default()).collect();
+        let mask: Vec<bool> = v.iter().map(Option::is_none).collect();
+        (values.into_pyarray(py).into_any(), Some(mask.into_pyarray(py).into_any()))
     }
-    columns.set_item("outputs", (outs.into_pyarray(py), outputs))?;
-    columns.set_item(
-        "base_value",
-        d.records.iter().map(|(_, r)| r.base_value).collect::<Vec<f32>>().into_pyarray(py),
-    )?;
-    columns.set_item(
-        "prediction",
-        d.records.iter().map(|(_, r)| r.prediction()).collect::<Vec<f32>>().into_pyarray(py),
-    )?;
-    columns.set_item("attributions", (phi.into_pyarray(py), features))?;
-    Ok((columns, report))
+    let mut out = Vec::new();
+    for col in c.columns() {
+        let (kind, values, mask) = match col.values {
+            V::I64(v) => ("int64", v.to_vec().into_pyarray(py).into_any(), None),
+            V::U32(v) => ("uint32", v.to_vec().into_pyarray(py).into_any(), None),
+            V::U16(v) => ("uint16", v.to_vec().into_pyarray(py).into_any(), None),
+            V::OptU8(v) => {
+                let (a, m) = nullable(py, v);
+                ("uint8", a, m)
+            }
+            V::F32(v) => ("float32", v.to_vec().into_pyarray(py).into_any(), None),
+            V::OptF32(v) => {
+                let (a, m) = nullable(py, v);
+                ("float32", a, m)
+            }
+            V::Str(v) => ("string", v.to_vec().into_pyobject(py)?.into_any(), None),
+            V::Bool(v) => ("bool", v.to_vec().into_pyarray(py).into_any(), None),
+        };
+        out.push((col.name, kind, values, mask));
+    }
+    Ok((out, report))
 }
 
 #[pymodule]

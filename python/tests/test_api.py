@@ -123,6 +123,7 @@ def test_read_records_equals_embex_decode(demo_frames):
     assert table.num_rows == len(want) > 0
     assert table.column_names[:4] == ["seq", "step", "method", "action"]
     assert table.column_names[-2:] == ["missing_before", "duplicate"]
+    assert table.column_names[4:6] == ["output_0", "output_1"] and table.column_names[8:12] == names
     cols = table.to_pydict()
     for i, w in enumerate(want):
         assert cols["seq"][i] == w["seq"] and cols["step"][i] == w["step"] and cols["action"][i] == w["action"]
@@ -152,3 +153,18 @@ def test_read_records_reports_lost_frames(demo_frames, tmp_path):
     assert json.loads(table.schema.metadata[b"embex.missing"]) == [3, 4]
     with pytest.raises(ValueError, match=r"lost.frames: 0 damaged frames, 0 trailing bytes; missing sequence numbers: \[3, 4\]"):
         embex.read_records(damaged, strict=True)
+
+
+def test_read_records_equals_decode_parquet(demo_frames, tmp_path):
+    """One implementation of the record columns: read_records' table is the one `embex decode
+    --out records.parquet` writes."""
+    import pyarrow.parquet as pq
+
+    exe, frames = demo_frames
+    out = tmp_path / "records.parquet"
+    subprocess.run([exe, "decode", str(frames), "--out", str(out)], check=True, capture_output=True)
+    want = pq.read_table(out)
+    got = embex.read_records(frames)
+    assert got.column_names == want.column_names
+    assert got.schema.remove_metadata().equals(want.schema.remove_metadata())
+    assert got.to_pydict() == want.to_pydict()
