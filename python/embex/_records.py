@@ -52,9 +52,11 @@ def read_records(path, feature_names=None, output_names=None, strict=False):
     if output_names is not None and len(output_names) != len(outputs):
         raise ValueError(f"{path}: output_names has {len(output_names)} names, the records have {len(outputs)} outputs")
     rename = dict(zip((c[0] for c in outputs), output_names or ()))
-    arrays = {}
+    arrays, fields = [], []
     for name, kind, values, mask in columns:
-        arrays[rename.get(name, name)] = pa.array(values, type=types[kind], mask=mask)
+        arrays.append(pa.array(values, type=types[kind], mask=mask))
+        # Columns without nulls are declared not null, as in the Parquet file.
+        fields.append(pa.field(rename.get(name, name), types[kind], nullable=mask is not None))
     meta = {
         "embex.missing": json.dumps(missing),
         "embex.duplicates": json.dumps(list(report["duplicates"])),
@@ -62,4 +64,4 @@ def read_records(path, feature_names=None, output_names=None, strict=False):
         "embex.trailing": json.dumps(report["trailing"]),
         "embex.source": path,
     }
-    return pa.table(arrays, metadata=meta)
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
