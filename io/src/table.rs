@@ -105,7 +105,7 @@ impl Table {
         if names.is_empty() {
             return Err(Error::file(path, "no columns"));
         }
-        if exact.len() % names.len() != 0 {
+        if !exact.len().is_multiple_of(names.len()) {
             return Err(Error::file(
                 path,
                 format!("{} values do not fill rows of {} columns", exact.len(), names.len()),
