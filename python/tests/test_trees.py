@@ -102,9 +102,9 @@ def _models():
         ("GradientBoostingClassifier", E.GradientBoostingClassifier(n_estimators=30, random_state=0).fit(xf, yb), xf),
         ("HistGradientBoostingRegressor", E.HistGradientBoostingRegressor(max_iter=30, random_state=0).fit(x, yr), x),
         ("HistGradientBoostingClassifier multi", E.HistGradientBoostingClassifier(max_iter=20, random_state=0).fit(x, ym), x),
-        ("CatBoostRegressor", cb.CatBoostRegressor(iterations=40, depth=4, verbose=0, random_seed=0).fit(x, yr), x),
-        ("CatBoostClassifier binary", cb.CatBoostClassifier(iterations=40, depth=4, verbose=0, random_seed=0).fit(x, yb), x),
-        ("CatBoostClassifier multi", cb.CatBoostClassifier(iterations=30, depth=4, verbose=0, random_seed=0).fit(x, ym), x),
+        ("CatBoostRegressor", cb.CatBoostRegressor(iterations=40, depth=4, verbose=0, random_seed=0, allow_writing_files=False).fit(x, yr), x),
+        ("CatBoostClassifier binary", cb.CatBoostClassifier(iterations=40, depth=4, verbose=0, random_seed=0, allow_writing_files=False).fit(x, yb), x),
+        ("CatBoostClassifier multi", cb.CatBoostClassifier(iterations=30, depth=4, verbose=0, random_seed=0, allow_writing_files=False).fit(x, ym), x),
     ]
     return out
 
