@@ -3,16 +3,17 @@
 //!
 //! - [`write_attributions`]: `row`, `output` (INT64), `base_value`, `prediction` and one column
 //!   per input feature, named as the feature (FLOAT), one row per (row, output) in the order
-//!   given, as [`crate::table::render_attributions`]'s CSV.
+//!   given, as [`crate::table::render_attributions`]'s CSV. [`ParquetAttributionWriter`] writes
+//!   the same table chunk by chunk, a row group per chunk, for inputs read in chunks.
 //! - [`write_records`]: the columns of [`RecordColumns`] (its doc lists them).
 //!
 //! Every f32 is stored as the FLOAT it is (the CSV prints the same f32 in its shortest
 //! round-trip form), unsigned integers as INT32 with an unsigned integer logical type (pyarrow,
 //! polars and DataFusion read them as `uint32`, `uint16`, `uint8`), strings as UTF-8 byte arrays,
 //! nullable columns as OPTIONAL. Pages are uncompressed (no codec is built), in row groups of
-//! at most [`ROW_GROUP_ROWS`] rows. The file is built in memory and written like
-//! [`crate::table::write_atomic`]: a temporary file beside it, then a rename, so a failed run
-//! leaves nothing behind.
+//! at most [`ROW_GROUP_ROWS`] rows. The file is written like [`crate::table::write_atomic`]: a
+//! temporary file beside it ([`AtomicFile`]), then a rename, so a failed run leaves nothing
+//! behind.
 //!
 //! ```
 //! use embex_io::table::AttributionRow;
@@ -31,7 +32,7 @@
 
 use crate::error::{Error, Result};
 use crate::frames::{Column, ColumnValues, RecordColumns};
-use crate::table::{AttributionRow, write_atomic};
+use crate::table::{AtomicFile, AttributionRow, write_atomic};
 use ::parquet::basic::{LogicalType, Repetition, Type as PhysicalType};
 use ::parquet::data_type::{BoolType, ByteArray, ByteArrayType, FloatType, Int32Type, Int64Type};
 use ::parquet::errors::ParquetError;
@@ -53,34 +54,198 @@ pub fn is_parquet(path: &Path) -> bool {
 /// Writes attribution rows (see the module doc) to `path`. Fails, writing nothing, when a
 /// row's attributions are not one per feature or a feature is named like another column.
 pub fn write_attributions(path: &Path, features: &[String], rows: &[AttributionRow]) -> Result<()> {
-    if let Some(r) = rows.iter().find(|r| r.phi.len() != features.len()) {
-        return Err(Error::file(
+    check_phi(path, features.len(), rows)?;
+    let mut writer = ParquetAttributionWriter::create(path, features)?;
+    writer.write_rows(rows)?;
+    writer.finish()
+}
+
+/// Fails unless every row has one attribution per feature.
+fn check_phi(path: &Path, features: usize, rows: &[AttributionRow]) -> Result<()> {
+    match rows.iter().find(|r| r.phi.len() != features) {
+        Some(r) => Err(Error::file(
             path,
             format!(
                 "row {} output {}: {} attributions for {} features",
                 r.row,
                 r.output,
                 r.phi.len(),
-                features.len()
+                features
             ),
-        ));
+        )),
+        None => Ok(()),
     }
-    let index = |f: fn(&AttributionRow) -> usize| -> Vec<i64> {
-        rows.iter().map(|r| i64::try_from(f(r)).unwrap_or(i64::MAX)).collect()
-    };
-    let (row, output) = (index(|r| r.row), index(|r| r.output));
-    let base_value: Vec<f32> = rows.iter().map(|r| r.base_value).collect();
-    let prediction: Vec<f32> = rows.iter().map(|r| r.prediction).collect();
-    let phi: Vec<Vec<f32>> = (0..features.len()).map(|j| rows.iter().map(|r| r.phi[j]).collect()).collect();
-    let col = |name: &str, values| Column { name: name.to_string(), values };
-    let mut columns = vec![
-        col("row", ColumnValues::I64(&row)),
-        col("output", ColumnValues::I64(&output)),
-        col("base_value", ColumnValues::F32(&base_value)),
-        col("prediction", ColumnValues::F32(&prediction)),
-    ];
-    columns.extend(features.iter().zip(&phi).map(|(name, v)| col(name, ColumnValues::F32(v))));
-    write_columns(path, &columns)
+}
+
+/// An attribution table (see the module doc) written as Parquet chunk by chunk: the bytes
+/// [`write_attributions`] gives for all the rows at once. Rows are gathered, as columns, into
+/// row groups of [`ROW_GROUP_ROWS`] (the whole-table writer's groups), each written as soon as
+/// it is full, so memory holds at most one group's columns (`ROW_GROUP_ROWS * (24 + 4 *
+/// features)` bytes) whatever the table's length. The file is an [`AtomicFile`] and appears at
+/// the destination, complete, at [`ParquetAttributionWriter::finish`].
+///
+/// ```
+/// use embex_io::parquet::{ParquetAttributionWriter, write_attributions};
+/// use embex_io::table::AttributionRow;
+/// # let dir = std::env::temp_dir().join(format!("embex-io-parquet-writer-doc-{}", std::process::id()));
+/// # std::fs::create_dir_all(&dir).unwrap();
+/// let rows: Vec<AttributionRow> = (0..3)
+///     .map(|row| AttributionRow { row, output: 0, base_value: 0.5, prediction: 1.0, phi: vec![0.5] })
+///     .collect();
+/// let (chunked, whole) = (dir.join("chunked.parquet"), dir.join("whole.parquet"));
+/// let mut w = ParquetAttributionWriter::create(&chunked, &["x".into()])?;
+/// for chunk in rows.chunks(2) {
+///     w.write_rows(chunk)?;
+/// }
+/// assert!(!chunked.exists(), "nothing is visible before finish");
+/// w.finish()?;
+/// write_attributions(&whole, &["x".into()], &rows)?;
+/// assert_eq!(std::fs::read(&chunked).unwrap(), std::fs::read(&whole).unwrap());
+/// # Ok::<(), embex_io::Error>(())
+/// ```
+pub struct ParquetAttributionWriter {
+    path: std::path::PathBuf,
+    writer: SerializedFileWriter<AtomicFile>,
+    group_rows: usize,
+    /// The rows of the group being gathered, column by column.
+    pending: PendingGroup,
+}
+
+/// Attribution rows gathered as the columns of one row group.
+#[derive(Debug, Default)]
+struct PendingGroup {
+    row: Vec<i64>,
+    output: Vec<i64>,
+    base_value: Vec<f32>,
+    prediction: Vec<f32>,
+    /// One column per feature.
+    phi: Vec<Vec<f32>>,
+}
+
+impl PendingGroup {
+    fn len(&self) -> usize {
+        self.row.len()
+    }
+
+    fn push(&mut self, r: &AttributionRow) {
+        self.row.push(i64::try_from(r.row).unwrap_or(i64::MAX));
+        self.output.push(i64::try_from(r.output).unwrap_or(i64::MAX));
+        self.base_value.push(r.base_value);
+        self.prediction.push(r.prediction);
+        for (column, &v) in self.phi.iter_mut().zip(&r.phi) {
+            column.push(v);
+        }
+    }
+
+    /// The columns in schema order.
+    fn columns(&self) -> Vec<ColumnValues<'_>> {
+        let mut columns = vec![
+            ColumnValues::I64(&self.row),
+            ColumnValues::I64(&self.output),
+            ColumnValues::F32(&self.base_value),
+            ColumnValues::F32(&self.prediction),
+        ];
+        columns.extend(self.phi.iter().map(|v| ColumnValues::F32(v)));
+        columns
+    }
+
+    fn clear(&mut self) {
+        self.row.clear();
+        self.output.clear();
+        self.base_value.clear();
+        self.prediction.clear();
+        self.phi.iter_mut().for_each(Vec::clear);
+    }
+}
+
+impl std::fmt::Debug for ParquetAttributionWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ParquetAttributionWriter").field("path", &self.path).finish_non_exhaustive()
+    }
+}
+
+impl ParquetAttributionWriter {
+    /// Starts the table at `path` (a temporary file beside it) with one column per feature.
+    /// Fails, writing nothing, when a feature is named like another column.
+    pub fn create(path: &Path, features: &[String]) -> Result<ParquetAttributionWriter> {
+        Self::with_group_rows(path, features, ROW_GROUP_ROWS)
+    }
+
+    /// [`ParquetAttributionWriter::create`] with row groups of `group_rows` rows (for tests of
+    /// the group boundaries on small tables).
+    fn with_group_rows(
+        path: &Path,
+        features: &[String],
+        group_rows: usize,
+    ) -> Result<ParquetAttributionWriter> {
+        let mut names: Vec<&str> = ATTRIBUTION_INDEX_COLUMNS.to_vec();
+        names.extend(features.iter().map(String::as_str));
+        check_names(path, names.iter().copied())?;
+        let kinds =
+            [ColumnValues::I64(&[]), ColumnValues::I64(&[]), ColumnValues::F32(&[]), ColumnValues::F32(&[])];
+        let mut columns: Vec<Column<'_>> =
+            names.iter().zip(kinds).map(|(n, values)| Column { name: n.to_string(), values }).collect();
+        columns.extend(features.iter().map(|n| Column { name: n.clone(), values: ColumnValues::F32(&[]) }));
+        let file = AtomicFile::create(path)?;
+        let writer = new_writer(file, &columns, group_rows).map_err(|e| cannot_write(path, &e))?;
+        let pending = PendingGroup { phi: vec![Vec::new(); features.len()], ..PendingGroup::default() };
+        Ok(ParquetAttributionWriter {
+            path: path.to_path_buf(),
+            writer,
+            group_rows: group_rows.max(1),
+            pending,
+        })
+    }
+
+    /// Appends `rows` (in the order given), writing each row group as it fills; fails when a
+    /// row's attributions are not one per feature.
+    pub fn write_rows(&mut self, rows: &[AttributionRow]) -> Result<()> {
+        check_phi(&self.path, self.pending.phi.len(), rows)?;
+        for r in rows {
+            self.pending.push(r);
+            if self.pending.len() == self.group_rows {
+                self.flush_group()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the rows gathered so far as one row group.
+    fn flush_group(&mut self) -> Result<()> {
+        let n = self.pending.len();
+        write_group(&mut self.writer, &self.pending.columns(), 0..n)
+            .map_err(|e| cannot_write(&self.path, &e))?;
+        self.pending.clear();
+        Ok(())
+    }
+
+    /// Writes the last row group and the footer, and moves the file to its destination.
+    pub fn finish(mut self) -> Result<()> {
+        if self.pending.len() > 0 {
+            self.flush_group()?;
+        }
+        let file = self.writer.into_inner().map_err(|e| cannot_write(&self.path, &e))?;
+        file.commit()
+    }
+}
+
+/// The columns before the features' in an attribution table.
+const ATTRIBUTION_INDEX_COLUMNS: [&str; 4] = ["row", "output", "base_value", "prediction"];
+
+fn cannot_write(path: &Path, e: &ParquetError) -> Error {
+    Error::file(path, format!("cannot write Parquet: {e}"))
+}
+
+/// Fails when two columns share a name (Parquet readers need distinct names).
+fn check_names<'a>(path: &Path, names: impl IntoIterator<Item = &'a str>) -> Result<()> {
+    let mut seen = std::collections::BTreeSet::new();
+    match names.into_iter().find(|n| !seen.insert(*n)) {
+        Some(n) => Err(Error::file(
+            path,
+            format!("column name '{n}' appears twice; Parquet readers need distinct names"),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// Writes decoded records' columns (see [`RecordColumns`]) to `path`.
@@ -98,40 +263,57 @@ pub fn write_columns(path: &Path, columns: &[Column<'_>]) -> Result<()> {
             format!("column '{}' has {} rows, not {rows}", c.name, c.values.len()),
         ));
     }
-    let mut names = std::collections::BTreeSet::new();
-    if let Some(c) = columns.iter().find(|c| !names.insert(c.name.as_str())) {
-        return Err(Error::file(
-            path,
-            format!("column name '{}' appears twice; Parquet readers need distinct names", c.name),
-        ));
-    }
-    let bytes = encode(columns, rows).map_err(|e| Error::file(path, format!("cannot write Parquet: {e}")))?;
+    check_names(path, columns.iter().map(|c| c.name.as_str()))?;
+    let bytes = encode(columns, rows, ROW_GROUP_ROWS).map_err(|e| cannot_write(path, &e))?;
     write_atomic(path, &bytes)
 }
 
-/// The Parquet file of `columns` (each `rows` long), in memory.
-fn encode(columns: &[Column<'_>], rows: usize) -> std::result::Result<Vec<u8>, ParquetError> {
+/// The Parquet file of `columns` (each `rows` long) in row groups of `group_rows`, in memory.
+fn encode(
+    columns: &[Column<'_>],
+    rows: usize,
+    group_rows: usize,
+) -> std::result::Result<Vec<u8>, ParquetError> {
+    let mut writer = new_writer(Vec::new(), columns, group_rows)?;
+    let values: Vec<ColumnValues<'_>> = columns.iter().map(|c| c.values.clone()).collect();
+    for start in (0..rows).step_by(group_rows.max(1)) {
+        write_group(&mut writer, &values, start..(start + group_rows).min(rows))?;
+    }
+    writer.into_inner()
+}
+
+/// A file writer into `sink` with the schema of `columns` (their names and kinds; their values
+/// are not read).
+fn new_writer<W: std::io::Write + Send>(
+    sink: W,
+    columns: &[Column<'_>],
+    group_rows: usize,
+) -> std::result::Result<SerializedFileWriter<W>, ParquetError> {
     let fields = columns.iter().map(|c| field(c).map(Arc::new)).collect::<std::result::Result<_, _>>()?;
     let schema = Arc::new(Type::group_type_builder("schema").with_fields(fields).build()?);
     let properties = Arc::new(
         WriterProperties::builder()
             .set_created_by(format!("embex {}", env!("CARGO_PKG_VERSION")))
-            .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
+            .set_max_row_group_row_count(Some(group_rows))
             .build(),
     );
-    let mut writer = SerializedFileWriter::new(Vec::new(), schema, properties)?;
-    for start in (0..rows).step_by(ROW_GROUP_ROWS) {
-        let range = start..(start + ROW_GROUP_ROWS).min(rows);
-        let mut group = writer.next_row_group()?;
-        for c in columns {
-            let mut w =
-                group.next_column()?.ok_or_else(|| ParquetError::General("schema ended early".into()))?;
-            write_chunk(&mut w, &c.values, range.clone())?;
-            w.close()?;
-        }
-        group.close()?;
+    SerializedFileWriter::new(sink, schema, properties)
+}
+
+/// Writes rows `range` of every column (in schema order) as one row group.
+fn write_group<W: std::io::Write + Send>(
+    writer: &mut SerializedFileWriter<W>,
+    columns: &[ColumnValues<'_>],
+    range: Range<usize>,
+) -> std::result::Result<(), ParquetError> {
+    let mut group = writer.next_row_group()?;
+    for values in columns {
+        let mut w = group.next_column()?.ok_or_else(|| ParquetError::General("schema ended early".into()))?;
+        write_chunk(&mut w, values, range.clone())?;
+        w.close()?;
     }
-    writer.into_inner()
+    group.close()?;
+    Ok(())
 }
 
 /// The schema field of a column: its physical type, logical type and whether it is nullable.
@@ -191,4 +373,74 @@ fn ints<T: Copy>(v: &[T], f: impl Fn(T) -> i32) -> Vec<i32> {
 /// The present values and the definition levels (1 present, 0 null) of a nullable column.
 fn nullable<T: Copy>(v: &[Option<T>]) -> (Vec<T>, Vec<i16>) {
     (v.iter().flatten().copied().collect(), v.iter().map(|x| i16::from(x.is_some())).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rows(n: usize, features: usize) -> Vec<AttributionRow> {
+        (0..n)
+            .map(|i| AttributionRow {
+                row: i / 2,
+                output: i % 2,
+                base_value: 0.25,
+                prediction: i as f32 * 0.5,
+                phi: (0..features).map(|j| (i * features + j) as f32 / 7.0).collect(),
+            })
+            .collect()
+    }
+
+    /// Chunks that end before, at and after a row group's end give the whole-table bytes.
+    #[test]
+    fn chunked_rows_give_the_whole_table_bytes_at_every_group_boundary() {
+        let dir = std::env::temp_dir().join(format!("embex-io-parquet-groups-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let features: Vec<String> = vec!["a".into(), "b".into(), "c".into()];
+        let all = rows(23, features.len());
+        let index =
+            |f: fn(&AttributionRow) -> usize| -> Vec<i64> { all.iter().map(|r| f(r) as i64).collect() };
+        let (row, output) = (index(|r| r.row), index(|r| r.output));
+        let base: Vec<f32> = all.iter().map(|r| r.base_value).collect();
+        let pred: Vec<f32> = all.iter().map(|r| r.prediction).collect();
+        let phi: Vec<Vec<f32>> = (0..3).map(|j| all.iter().map(|r| r.phi[j]).collect()).collect();
+        let mut columns = vec![
+            Column { name: "row".into(), values: ColumnValues::I64(&row) },
+            Column { name: "output".into(), values: ColumnValues::I64(&output) },
+            Column { name: "base_value".into(), values: ColumnValues::F32(&base) },
+            Column { name: "prediction".into(), values: ColumnValues::F32(&pred) },
+        ];
+        columns.extend(
+            features.iter().zip(&phi).map(|(n, v)| Column { name: n.clone(), values: ColumnValues::F32(v) }),
+        );
+        for group in [1, 5, 7, 23, 100] {
+            let whole = encode(&columns, all.len(), group).unwrap();
+            for chunk in [1, 3, 5, 7, 23] {
+                let path = dir.join(format!("g{group}c{chunk}.parquet"));
+                let mut w = ParquetAttributionWriter::with_group_rows(&path, &features, group).unwrap();
+                for c in all.chunks(chunk) {
+                    w.write_rows(c).unwrap();
+                }
+                w.finish().unwrap();
+                assert_eq!(std::fs::read(&path).unwrap(), whole, "groups of {group}, chunks of {chunk}");
+            }
+        }
+        // The whole-table writer is the streaming one with one call.
+        let path = dir.join("whole.parquet");
+        write_attributions(&path, &features, &all).unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), encode(&columns, all.len(), ROW_GROUP_ROWS).unwrap());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_writer_dropped_before_finish_leaves_nothing() {
+        let dir = std::env::temp_dir().join(format!("embex-io-parquet-drop-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("phi.parquet");
+        let mut w = ParquetAttributionWriter::with_group_rows(&path, &["a".into()], 2).unwrap();
+        w.write_rows(&rows(5, 1)).unwrap();
+        drop(w);
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
