@@ -7,6 +7,12 @@
 //! independent, so a caller may hand ranges to threads (the `embex` CLI does, with rayon). The
 //! result is one [`AttributionRow`] per (row, output), in row order, in the model's raw output
 //! space: `base_value + sum(phi) == prediction` for the additive methods.
+//!
+//! A long input can be explained chunk by chunk ([`crate::table::TableReader`]): the job is made
+//! with the first chunk as its `data`, and every later chunk is checked with `check_data` and
+//! explained with the `*_in` methods, which take the table to read. Rows are numbered in the
+//! file (a chunk's [`Table::first_row`] plus the row within it), in attribution rows and in
+//! messages alike, so the rows of all chunks are the rows of the whole file.
 
 use crate::error::{Error, Result};
 use crate::mlp::MlpModel;
@@ -99,12 +105,10 @@ impl MlpJob {
         method: MlpMethod,
         steps: usize,
     ) -> Result<MlpJob> {
-        let n = model.inputs();
-        let what = format!("the model ({})", model.path.display());
         for t in [Some(&background), Some(&data), baseline.as_ref()].into_iter().flatten() {
-            t.expect_width(n, &what)?;
-            t.expect_finite()?;
+            check_mlp_table(&model, t)?;
         }
+        let n = model.inputs();
         if background.rows() == 0 {
             return Err(Error::file(&background.path, "no rows"));
         }
@@ -125,6 +129,12 @@ impl MlpJob {
             )));
         }
         Ok(MlpJob { model, background, data, baseline, method, steps })
+    }
+
+    /// Checks a further table of rows to explain (a later chunk of the input) as `new` checks
+    /// `data`: the model's width, finite values.
+    pub fn check_data(&self, data: &Table) -> Result<()> {
+        check_mlp_table(&self.model, data)
     }
 
     /// Attributions of every row, in row order, on this thread.
@@ -149,9 +159,21 @@ impl MlpJob {
         refs: &References<'_>,
         rows: Range<usize>,
     ) -> Result<Vec<AttributionRow>> {
+        self.explain_rows_in(mlp, refs, &self.data, rows)
+    }
+
+    /// Attributions of rows `rows` (indices into `data`) of a table checked by
+    /// [`MlpJob::check_data`], such as a later chunk of the input.
+    pub fn explain_rows_in(
+        &self,
+        mlp: &Mlp<'_>,
+        refs: &References<'_>,
+        data: &Table,
+        rows: Range<usize>,
+    ) -> Result<Vec<AttributionRow>> {
         let mut out = Vec::with_capacity(rows.len() * mlp.outputs());
         for row in rows {
-            out.extend(self.explain_row(mlp, refs, row)?);
+            out.extend(self.explain_row_in(mlp, refs, data, row)?);
         }
         Ok(out)
     }
@@ -163,8 +185,21 @@ impl MlpJob {
         refs: &References<'_>,
         row: usize,
     ) -> Result<Vec<AttributionRow>> {
+        self.explain_row_in(mlp, refs, &self.data, row)
+    }
+
+    /// Attributions of row `row` of `data` (checked by [`MlpJob::check_data`]) for every output;
+    /// the attribution rows and messages give its row in the file, `data.first_row + row`.
+    pub fn explain_row_in(
+        &self,
+        mlp: &Mlp<'_>,
+        refs: &References<'_>,
+        data: &Table,
+        row: usize,
+    ) -> Result<Vec<AttributionRow>> {
         let (f, o) = (mlp.inputs(), mlp.outputs());
-        let x = self.data.row(row);
+        let x = data.row(row);
+        let row = data.first_row + row;
         let (mut phi, mut base, mut pred) = (vec![0.0; f * o], vec![0.0; o], vec![0.0; o]);
         let mut out = Attribution::new(o, f, &mut phi, &mut base, &mut pred).map_err(Error::usage)?;
         let result = match self.method {
@@ -193,9 +228,15 @@ impl MlpJob {
                 shap::exact::exact_shapley(mlp, refs.inputs(), x, &mut out, &mut scratch)
             }
         };
-        result.map_err(|e| Error::file(&self.data.path, format!("row {row}: {e}")))?;
+        result.map_err(|e| Error::file(&data.path, format!("row {row}: {e}")))?;
         Ok(rows_of(row, &out))
     }
+}
+
+/// The checks of a table of network inputs: the model's width, then finite values.
+fn check_mlp_table(model: &MlpModel, t: &Table) -> Result<()> {
+    t.expect_width(model.inputs(), &format!("the model ({})", model.path.display()))?;
+    t.expect_finite()
 }
 
 /// Path-dependent TreeSHAP algorithms (both exact; the same values).
@@ -272,6 +313,12 @@ impl TreeJob {
         Ok(TreeJob { model, data, background, algorithm, shap: TreeShap::new() })
     }
 
+    /// Checks a further table of rows to explain (a later chunk of the input, on the model's
+    /// input grid) as `new` checks `data`: the model's width.
+    pub fn check_data(&self, data: &Table) -> Result<()> {
+        data.expect_width(self.model.features, &format!("the model ({})", self.model.path.display()))
+    }
+
     /// Attributions of every row, in row order, on this thread.
     pub fn run(&self) -> Result<Vec<AttributionRow>> {
         let m = self.model.view()?;
@@ -286,24 +333,41 @@ impl TreeJob {
     /// Attributions of rows `rows` for every output (path-dependent rows in blocks of
     /// [`BATCH`]); `m` is the model's view, made once by the caller (`self.model.view()`).
     pub fn explain_rows(&self, m: &Ensemble<'_>, rows: Range<usize>) -> Result<Vec<AttributionRow>> {
+        self.explain_rows_in(m, &self.data, rows)
+    }
+
+    /// Attributions of rows `rows` (indices into `data`) of a table checked by
+    /// [`TreeJob::check_data`], such as a later chunk of the input.
+    pub fn explain_rows_in(
+        &self,
+        m: &Ensemble<'_>,
+        data: &Table,
+        rows: Range<usize>,
+    ) -> Result<Vec<AttributionRow>> {
         match (&self.background, self.algorithm) {
-            (None, TreeAlgorithm::Fast) => self.explain_block(m, rows),
-            _ => Ok(rows.map(|r| self.explain_row(m, r)).collect::<Result<Vec<_>>>()?.concat()),
+            (None, TreeAlgorithm::Fast) => self.explain_block(m, data, rows),
+            _ => Ok(rows.map(|r| self.explain_row_in(m, data, r)).collect::<Result<Vec<_>>>()?.concat()),
         }
     }
 
     /// Path-dependent attributions of consecutive rows, with the batched fast algorithm.
-    fn explain_block(&self, m: &Ensemble<'_>, rows: Range<usize>) -> Result<Vec<AttributionRow>> {
-        let (f, g, n, first) = (m.features(), m.groups(), rows.len(), rows.start);
-        let xs = self.data.values.get(first * f..rows.end * f).ok_or_else(|| {
-            Error::file(&self.data.path, format!("rows {first}..{} out of range", rows.end))
-        })?;
+    fn explain_block(
+        &self,
+        m: &Ensemble<'_>,
+        data: &Table,
+        rows: Range<usize>,
+    ) -> Result<Vec<AttributionRow>> {
+        let (f, g, n) = (m.features(), m.groups(), rows.len());
+        let xs = data.values.get(rows.start * f..rows.end * f);
+        // Rows in messages and in the output are the file's.
+        let (first, end) = (data.first_row + rows.start, data.first_row + rows.end);
+        let xs = xs.ok_or_else(|| Error::file(&data.path, format!("rows {first}..{end} out of range")))?;
         let (mut phi, mut base, mut pred) = (vec![0.0; n * g * f], vec![0.0; g], vec![0.0; n * g]);
         self.shap
             .explain_rows(m, xs, &mut phi, &mut base, &mut pred)
-            .map_err(|e| Error::file(&self.data.path, format!("rows {first}..{}: {e}", rows.end)))?;
+            .map_err(|e| Error::file(&data.path, format!("rows {first}..{end}: {e}")))?;
         let mut out = Vec::with_capacity(n * g);
-        for (i, row) in rows.enumerate() {
+        for (i, row) in (first..end).enumerate() {
             for j in 0..g {
                 out.push(AttributionRow {
                     row,
@@ -319,16 +383,23 @@ impl TreeJob {
 
     /// Attributions of one row for every output.
     pub fn explain_row(&self, m: &Ensemble<'_>, row: usize) -> Result<Vec<AttributionRow>> {
+        self.explain_row_in(m, &self.data, row)
+    }
+
+    /// Attributions of row `row` of `data` (checked by [`TreeJob::check_data`]) for every
+    /// output; the attribution rows and messages give its row in the file, `data.first_row + row`.
+    pub fn explain_row_in(&self, m: &Ensemble<'_>, data: &Table, row: usize) -> Result<Vec<AttributionRow>> {
         let (f, g) = (m.features(), m.groups());
         let (mut phi, mut base, mut pred) = (vec![0.0; f * g], vec![0.0; g], vec![0.0; g]);
         let mut out = Attribution::new(g, f, &mut phi, &mut base, &mut pred).map_err(Error::usage)?;
-        let x = self.data.row(row);
+        let x = data.row(row);
+        let row = data.first_row + row;
         let r = match (&self.background, self.algorithm) {
             (None, TreeAlgorithm::Fast) => self.shap.explain(m, x, &mut out),
             (None, TreeAlgorithm::Classic) => explain_classic(m, x, &mut out),
             (Some(b), _) => interventional(m, x, &b.values, &mut out),
         };
-        r.map_err(|e| Error::file(&self.data.path, format!("row {row}: {e}")))?;
+        r.map_err(|e| Error::file(&data.path, format!("row {row}: {e}")))?;
         Ok(rows_of(row, &out))
     }
 }

@@ -20,6 +20,7 @@
 use super::TreeModel;
 use crate::table::Table;
 use embex_core::trees::{LIGHTGBM_ZERO, Source, flags};
+use std::path::Path;
 
 /// How the values of one feature become f32.
 #[derive(Debug, Clone, PartialEq)]
@@ -54,7 +55,7 @@ pub struct Unresolved {
     pub feature: usize,
     /// How many rows.
     pub rows: usize,
-    /// The first such row (0-based, header not counted) and its value.
+    /// The first such row (0-based in the file, header not counted) and its value.
     pub first: (usize, f64),
     /// The two thresholds of the feature that f32 cannot separate around that value.
     pub between: (f64, f64),
@@ -139,12 +140,16 @@ impl InputGrid {
     }
 
     /// Replaces `table.values` by the grid's f32 of each cell of `table.exact`, and reports the
-    /// cells no f32 can route as the library does, one entry per feature.
+    /// cells no f32 can route as the library does, one entry per feature, in feature order.
+    /// Rows are the file's (a chunk's rows count from its `first_row`); the grid is per value,
+    /// so applying it chunk by chunk gives the values of the whole table, and the chunks'
+    /// reports, [`Unresolved::merge`]d, its report.
     pub fn apply(&self, table: &mut Table) -> Vec<Unresolved> {
         let width = table.width();
+        let first_row = table.first_row;
         let mut unresolved: Vec<Option<Unresolved>> = vec![None; width];
         for (i, (&x, v)) in table.exact.iter().zip(table.values.iter_mut()).enumerate() {
-            let (row, feature) = (i / width.max(1), i % width.max(1));
+            let (row, feature) = (first_row + i / width.max(1), i % width.max(1));
             let s = self.snap(feature, x);
             *v = s.value;
             if !s.exact {
@@ -175,31 +180,49 @@ impl InputGrid {
 }
 
 impl Unresolved {
+    /// Adds the report of a later chunk, `more`, to the reports so far, `into` (both one entry
+    /// per feature in feature order, as [`InputGrid::apply`] gives them): counts add up, the
+    /// first row stays the earliest. The result is the report of the chunks read as one table.
+    pub fn merge(into: &mut Vec<Unresolved>, more: Vec<Unresolved>) {
+        for u in more {
+            match into.binary_search_by_key(&u.feature, |v| v.feature) {
+                Ok(i) => into[i].rows += u.rows,
+                Err(i) => into.insert(i, u),
+            }
+        }
+    }
+
     /// The one-line warning for `table` (names the file, the feature, the rows).
     pub fn message(&self, table: &Table) -> String {
-        self.render(table, format!("line {}", self.first.0 + 2))
+        self.message_in(&table.path, &table.names)
+    }
+
+    /// The one-line warning for the file `path` with columns `names` (as [`Unresolved::message`]
+    /// for a table read from it, or any of its chunks).
+    pub fn message_in(&self, path: &Path, names: &[String]) -> String {
+        self.render(path, names, format!("line {}", self.first.0 + 2))
     }
 
     /// The same warning for a table made in memory ([`Table::from_values`]): the first row is
     /// given by its 0-based index, not a file line.
     pub fn message_for_rows(&self, table: &Table) -> String {
-        self.render(table, format!("row {}", self.first.0))
+        self.render(&table.path, &table.names, format!("row {}", self.first.0))
     }
 
-    fn render(&self, table: &Table, first: String) -> String {
-        let name = table.names.get(self.feature).map_or("?", String::as_str);
+    fn render(&self, path: &Path, names: &[String], first: String) -> String {
+        let name = names.get(self.feature).map_or("?", String::as_str);
         let lib = self.library;
         if self.between.0.is_nan() {
             return format!(
                 "warning: {}: feature '{name}': {} row(s) hold categories too large for float32 to keep (first: {first}, {}); their branches may differ from LightGBM's",
-                table.path.display(),
+                path.display(),
                 self.rows,
                 self.first.1
             );
         }
         format!(
             "warning: {}: feature '{name}': {} row(s) hold values that float32 cannot place on the same side of every {lib} threshold as float64 does (first: {first}, {} between thresholds {} and {}, which round to the same float32); their branches, predictions and attributions may differ from {lib}'s, on the device too",
-            table.path.display(),
+            path.display(),
             self.rows,
             self.first.1,
             self.between.0,

@@ -165,6 +165,87 @@ pub fn load_data(model: &TreeModel, path: &Path) -> Result<(crate::table::Table,
 /// Checks a table's width against `model` and puts its values on the model's input grid, as
 /// [`load_data`] does for a file; for tables made in memory ([`crate::table::Table::from_values`]).
 pub fn prepare_data(model: &TreeModel, data: &mut crate::table::Table) -> Result<Vec<grid::Unresolved>> {
-    data.expect_width(model.features, &format!("the model ({})", model.path.display()))?;
+    check_width(model, data)?;
     Ok(grid::InputGrid::new(model).apply(data))
+}
+
+fn check_width(model: &TreeModel, data: &crate::table::Table) -> Result<()> {
+    data.expect_width(model.features, &format!("the model ({})", model.path.display()))
+}
+
+/// [`load_data`] in chunks: a CSV table for `model` read chunk by chunk
+/// ([`crate::table::TableReader`]), each chunk checked against the model's width and put on its
+/// input grid as [`load_data`] puts the whole table, with the cells no f32 can route as the
+/// library does tallied over every chunk read so far ([`DataReader::unresolved`]). Once the last
+/// chunk is read, the chunks' values and the tally are those [`load_data`] returns for the file.
+///
+/// ```
+/// use embex_io::{table::TableReader, trees};
+/// # let dir = std::env::temp_dir().join(format!("embex-io-data-reader-doc-{}", std::process::id()));
+/// # std::fs::create_dir_all(&dir).unwrap();
+/// # let (model_path, data_path) = (dir.join("m.txt"), dir.join("x.csv"));
+/// # std::fs::write(&model_path, "tree\nversion=v4\nnum_class=1\nnum_tree_per_iteration=1\n\
+/// #     max_feature_idx=0\nobjective=regression\nfeature_names=x\n\nTree=0\nnum_leaves=2\nnum_cat=0\n\
+/// #     split_feature=0\nthreshold=0.5\ndecision_type=2\nleft_child=-1\nright_child=-2\n\
+/// #     leaf_value=-1 1\nleaf_count=3 3\ninternal_count=6\n\nend of trees\n").unwrap();
+/// std::fs::write(&data_path, "x\n0.25\n0.75\n1.5\n")?;
+/// let model = trees::load(&model_path, None)?;
+/// let mut reader = trees::DataReader::new(&model, TableReader::open(&data_path)?.chunk_rows(2));
+/// let mut values = Vec::new();
+/// while let Some(chunk) = reader.next_chunk()? {
+///     values.extend(chunk.values);
+/// }
+/// let (whole, unresolved) = trees::load_data(&model, &data_path)?;
+/// assert_eq!(values, whole.values);
+/// assert_eq!(reader.unresolved(), unresolved.as_slice());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct DataReader<R = std::fs::File> {
+    table: crate::table::TableReader<R>,
+    grid: grid::InputGrid,
+    /// The model's feature count and file, for the width check's message.
+    features: usize,
+    model_path: std::path::PathBuf,
+    unresolved: Vec<grid::Unresolved>,
+}
+
+impl<R: std::io::Read> DataReader<R> {
+    /// Reads `table`'s chunks for `model` (which need not outlive the reader).
+    pub fn new(model: &TreeModel, table: crate::table::TableReader<R>) -> DataReader<R> {
+        DataReader {
+            table,
+            grid: grid::InputGrid::new(model),
+            features: model.features,
+            model_path: model.path.clone(),
+            unresolved: Vec::new(),
+        }
+    }
+
+    /// The next chunk on the model's grid (`None` after the last); fails as
+    /// [`crate::table::TableReader::next_chunk`] does, or when the width is not the model's.
+    pub fn next_chunk(&mut self) -> Result<Option<crate::table::Table>> {
+        let Some(mut chunk) = self.table.next_chunk()? else { return Ok(None) };
+        chunk.expect_width(self.features, &format!("the model ({})", self.model_path.display()))?;
+        grid::Unresolved::merge(&mut self.unresolved, self.grid.apply(&mut chunk));
+        Ok(Some(chunk))
+    }
+
+    /// The cells no f32 can route as the library does, in the chunks read so far: one entry
+    /// per feature, rows counted in the file.
+    pub fn unresolved(&self) -> &[grid::Unresolved] {
+        &self.unresolved
+    }
+
+    /// One warning line per entry of [`DataReader::unresolved`]
+    /// ([`grid::Unresolved::message`]), naming the file's lines.
+    pub fn warnings(&self) -> Vec<String> {
+        let (path, names) = (self.table.path(), self.table.names());
+        self.unresolved.iter().map(|u| u.message_in(path, names)).collect()
+    }
+
+    /// The underlying table reader (its position, for progress reports).
+    pub fn table(&self) -> &crate::table::TableReader<R> {
+        &self.table
+    }
 }
