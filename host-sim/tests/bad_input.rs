@@ -280,11 +280,13 @@ fn pickled_global(module: &str, name: &str) -> Vec<u8> {
     p
 }
 
+#[derive(Clone, Copy)]
 enum Cmd {
     Mlp,
     Trees,
 }
 
+#[derive(Clone)]
 struct Case {
     name: &'static str,
     cmd: Cmd,
@@ -833,7 +835,8 @@ fn cases() -> Vec<Case> {
 #[test]
 fn every_bad_input_is_rejected_with_a_message_naming_file_and_problem() {
     let mut failures = Vec::new();
-    for case in cases() {
+    // Chunks of one row: every check and message must hold in a later chunk too.
+    for (case, chunk_rows) in cases().into_iter().flat_map(|c| [(c.clone(), Some(1)), (c, None)]) {
         let dir = tempfile::tempdir().unwrap();
         let p = |n: &str| dir.path().join(n);
         std::fs::write(p("m.safetensors"), net(None, None, None)).unwrap();
@@ -870,6 +873,7 @@ fn every_bad_input_is_rejected_with_a_message_naming_file_and_problem() {
                 obs_normalization: case.files.iter().any(|f| f.0 == "vn.pkl").then(|| p("vn.pkl")),
                 baseline: None,
                 out: out.clone(),
+                chunk_rows,
             }),
             Cmd::Trees => explain_trees::run(&ExplainTreesArgs {
                 model,
@@ -878,17 +882,18 @@ fn every_bad_input_is_rejected_with_a_message_naming_file_and_problem() {
                 background: None,
                 algorithm: Algorithm::Fast,
                 out: out.clone(),
+                chunk_rows,
             }),
         };
         let blamed = p(case.blame).display().to_string();
         match result {
-            Ok(()) => failures.push(format!("{}: accepted", case.name)),
+            Ok(()) => failures.push(format!("{} (chunks of {chunk_rows:?}): accepted", case.name)),
             Err(e) => {
                 let msg = e.to_string();
                 let named = msg.contains(&blamed);
                 if !named || !msg.contains(case.fragment) || msg.contains('\n') || out.exists() {
                     failures.push(format!(
-                        "{}: got {msg:?}, want {:?} naming {}",
+                        "{} (chunks of {chunk_rows:?}): got {msg:?}, want {:?} naming {}",
                         case.name, case.fragment, case.blame
                     ));
                 }

@@ -29,6 +29,7 @@ fn fails(name: &str, model_bytes: &[u8], data: &Path) -> String {
         background: None,
         algorithm: Algorithm::Fast,
         out: out.clone(),
+        chunk_rows: None,
     };
     let err = run(&args).expect_err("bad input must be an error").to_string();
     assert!(!err.contains('\n'), "not one line: {err}");
@@ -88,6 +89,7 @@ fn good_file_loads() {
         background: None,
         algorithm: Algorithm::Fast,
         out: out.clone(),
+        chunk_rows: None,
     })
     .unwrap();
     assert!(out.exists());
@@ -106,6 +108,7 @@ fn feature_count_differs_from_csv() {
         background: None,
         algorithm: Algorithm::Fast,
         out: out.clone(),
+        chunk_rows: None,
     })
     .unwrap_err()
     .to_string();

@@ -1,10 +1,11 @@
 //! `embex explain-mlp`: attributions of a dense network for every row of a CSV.
 //!
-//! The work is [`embex_io::explain::MlpJob`]'s; this command reads the files, spreads the rows
-//! over the rayon pool and writes the table (CSV, or Parquet for an `--out` ending in
-//! `.parquet`).
+//! The work is [`embex_io::explain::MlpJob`]'s; this command reads the files (`--data` in
+//! chunks, [`crate::cmd::stream`]), spreads each chunk's rows over the rayon pool and writes the
+//! table (CSV, or Parquet for an `--out` ending in `.parquet`).
 
-use crate::cmd::{method_arg, parse_activation, write_attributions};
+use crate::cmd::stream::{self, AttributionOut, chunk_rows_arg, for_each_chunk, par_blocks};
+use crate::cmd::{method_arg, parse_activation};
 use clap::Args;
 use embex_core::mlp::{Activation, Mlp};
 use embex_core::shap::{self, deep::References};
@@ -56,7 +57,15 @@ pub struct ExplainMlpArgs {
     /// in `.parquet` (the same columns), CSV otherwise.
     #[arg(long)]
     pub out: PathBuf,
+    /// Rows of --data read, explained and written at a time (default: 2^20 cells' worth, 34,952
+    /// rows of 30 features): memory grows with it, the output does not change (`bench` reads
+    /// the whole table).
+    #[arg(long, value_parser = chunk_rows_arg())]
+    pub chunk_rows: Option<usize>,
 }
+
+/// Rows a worker explains and renders at a time.
+const BLOCK: usize = 64;
 
 /// Loads and checks the files named by `args`.
 pub fn load(args: &ExplainMlpArgs) -> Result<MlpJob> {
@@ -79,17 +88,30 @@ pub fn run_parallel(job: &MlpJob, mlp: &Mlp<'_>, refs: &References<'_>) -> Resul
     Ok(out)
 }
 
-/// Runs `embex explain-mlp`.
+/// Runs `embex explain-mlp`: `--data` chunk by chunk (see [`crate::cmd::stream`]).
 pub fn run(args: &ExplainMlpArgs) -> Result<()> {
-    let job = load(args)?;
+    let model = mlp::load_with(&args.model, args.activation, args.obs_normalization.as_deref())?;
+    let background = Table::read(&args.background)?;
+    let mut data = stream::open(&args.data, args.chunk_rows)?;
+    let first = stream::first_chunk(&mut data, &args.data)?;
+    let baseline = args.baseline.as_deref().map(Table::read).transpose()?;
+    let job = MlpJob::new(model, background, first, baseline, args.method, args.steps)?;
     let mlp = job.model.view()?;
     let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
     let refs = job.references(&mlp, &mut traces)?;
-    let rows = run_parallel(&job, &mlp, &refs)?;
-    write_attributions(&args.out, &job.data.names, &rows)?;
+    let mut out = AttributionOut::create(&args.out, &job.data.names)?;
+    let csv = out.is_csv();
+    let work = |chunk: &Table| {
+        job.check_data(chunk)?;
+        par_blocks(chunk.rows(), BLOCK, |rows| {
+            job.explain_rows_in(&mlp, &refs, chunk, rows).map(|r| AttributionOut::block(csv, r))
+        })
+    };
+    let rows = for_each_chunk(&job.data, &mut data, work, |blocks| out.write(blocks))?;
+    out.finish()?;
     eprintln!(
         "explained {} rows x {} outputs of {} ({}, {} parameters) with {} -> {}",
-        job.data.rows(),
+        rows,
         job.model.outputs(),
         args.model.display(),
         job.model.layout,

@@ -5,14 +5,16 @@
 //! TreeSHAP against those rows. Output per the CLI contract: `row,output,base_value,prediction,
 //! <features>` in margin space, `base_value + sum(features) == prediction`, as CSV or (for an
 //! `--out` ending in `.parquet`) Parquet. The work is [`embex_io::explain::TreeJob`]'s; this
-//! command spreads blocks of rows over the rayon pool.
+//! command reads `--data` in chunks ([`crate::cmd::stream`]) and spreads each chunk's blocks of
+//! rows over the rayon pool.
 
-use crate::cmd::{algorithm_arg, format_arg, write_attributions};
+use crate::cmd::stream::{self, AttributionOut, chunk_rows_arg, for_each_chunk, par_blocks};
+use crate::cmd::{algorithm_arg, format_arg};
 use clap::Args;
 use embex_io::Result;
 use embex_io::explain::{TreeAlgorithm, TreeJob};
 use embex_io::table::{AttributionRow, Table};
-use embex_io::trees::{self, TreeFormat, TreeModel};
+use embex_io::trees::{self, DataReader, TreeFormat, TreeModel};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -41,6 +43,11 @@ pub struct ExplainTreesArgs {
     /// in `.parquet` (the same columns), CSV otherwise.
     #[arg(long)]
     pub out: PathBuf,
+    /// Rows of --data read, explained and written at a time (default: 2^20 cells' worth, 34,952
+    /// rows of 30 features): memory grows with it, the output does not change (`bench` reads
+    /// the whole table).
+    #[arg(long, value_parser = chunk_rows_arg())]
+    pub chunk_rows: Option<usize>,
 }
 
 /// Reads a table for `model` (see [`embex_io::trees::load_data`]), printing one warning line
@@ -75,15 +82,38 @@ pub fn run_parallel(job: &TreeJob) -> Result<Vec<AttributionRow>> {
     Ok(out)
 }
 
-/// Runs `embex explain-trees`.
+/// Runs `embex explain-trees`: `--data` chunk by chunk (see [`crate::cmd::stream`]). Warnings
+/// about values float32 cannot route are printed once every chunk is read (their counts are
+/// the whole file's), before the output is moved into place.
 pub fn run(args: &ExplainTreesArgs) -> Result<()> {
-    let job = load(args)?;
-    let rows = run_parallel(&job)?;
-    write_attributions(&args.out, &job.data.names, &rows)?;
+    let model = trees::load(&args.model, args.format)?;
+    let mut data = DataReader::new(&model, stream::open(&args.data, args.chunk_rows)?);
+    let first = stream::first_chunk(&mut data, &args.data)?;
+    let background = args.background.as_deref().map(|p| trees::load_data(&model, p)).transpose()?;
+    let (background, background_warnings) = background.unzip();
+    let job = TreeJob::new(model, first, background, args.algorithm)?;
     let m = job.model.view()?;
+    let mut out = AttributionOut::create(&args.out, &job.data.names)?;
+    let csv = out.is_csv();
+    let work = |chunk: &Table| {
+        job.check_data(chunk)?;
+        par_blocks(chunk.rows(), TreeJob::BLOCK, |rows| {
+            job.explain_rows_in(&m, chunk, rows).map(|r| AttributionOut::block(csv, r))
+        })
+    };
+    let rows = for_each_chunk(&job.data, &mut data, work, |blocks| out.write(blocks))?;
+    for w in data.warnings() {
+        eprintln!("{w}");
+    }
+    if let (Some(b), Some(unresolved)) = (&job.background, background_warnings) {
+        for u in unresolved {
+            eprintln!("{}", u.message(b));
+        }
+    }
+    out.finish()?;
     eprintln!(
         "explained {} rows x {} outputs of {} ({}, {} trees, depth {}) -> {}",
-        job.data.rows(),
+        rows,
         m.groups(),
         args.model.display(),
         job.model.description,

@@ -9,6 +9,7 @@ pub mod explain_trees;
 pub mod firmware;
 pub mod predict;
 pub mod replay;
+pub mod stream;
 pub mod train;
 pub mod triage;
 

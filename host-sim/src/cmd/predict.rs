@@ -5,12 +5,14 @@
 //! model's link applied to the margins (logistic, softmax over outputs, exp, or identity).
 //! Networks (`.safetensors`, stable-baselines3 `.zip`): `row,output,prediction`, the output
 //! explain-mlp explains (logits, Q-values, Gaussian mean, or SAC/TD3's action in env units).
+//! `--data` is read in chunks and each chunk's rows are spread over the rayon pool
+//! ([`crate::cmd::stream`]); the output appears, complete, at the end.
 
-use crate::cmd::explain_trees::load_data;
+use crate::cmd::stream::{self, chunk_rows_arg, for_each_chunk, par_blocks};
 use clap::Args;
 use embex_io::error::{Error, Result};
-use embex_io::table::write_atomic;
-use embex_io::trees::{self, TreeFormat};
+use embex_io::table::{AtomicFile, Table};
+use embex_io::trees::{self, DataReader, TreeFormat};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -29,7 +31,14 @@ pub struct PredictArgs {
     /// Output CSV: row,output,margin,probability.
     #[arg(long)]
     pub out: PathBuf,
+    /// Rows of --data read, predicted and written at a time (default: 2^20 cells' worth, 34,952
+    /// rows of 30 features): memory grows with it, the output does not change.
+    #[arg(long, value_parser = chunk_rows_arg())]
+    pub chunk_rows: Option<usize>,
 }
+
+/// Rows a worker predicts and renders at a time.
+const BLOCK: usize = 256;
 
 /// Runs `embex predict`.
 pub fn run(args: &PredictArgs) -> Result<()> {
@@ -41,43 +50,76 @@ pub fn run(args: &PredictArgs) -> Result<()> {
         return predict_mlp(args);
     }
     let model = trees::load(&args.model, args.format)?;
-    let data = load_data(&model, &args.data)?;
+    let mut data = DataReader::new(&model, stream::open(&args.data, args.chunk_rows)?);
+    let first = stream::first_chunk(&mut data, &args.data)?;
     let m = model.view()?;
     let g = m.groups();
-    let mut s = String::from("row,output,margin,probability\n");
-    let (mut margin, mut prob) = (vec![0.0; g], vec![0.0; g]);
-    for r in 0..data.rows() {
-        m.predict_margin(data.row(r), &mut margin)
-            .map_err(|e| Error::file(&args.data, format!("row {r}: {e}")))?;
-        prob.copy_from_slice(&margin);
-        m.apply_link(&mut prob);
-        for j in 0..g {
-            let _ = writeln!(s, "{r},{j},{},{}", margin[j], prob[j]);
-        }
+    let mut out = AtomicFile::create(&args.out)?;
+    out.write_bytes(b"row,output,margin,probability\n")?;
+    let work = |chunk: &Table| {
+        par_blocks(chunk.rows(), BLOCK, |rows| {
+            let mut s = String::new();
+            let (mut margin, mut prob) = (vec![0.0; g], vec![0.0; g]);
+            for i in rows {
+                let r = chunk.first_row + i;
+                m.predict_margin(chunk.row(i), &mut margin)
+                    .map_err(|e| Error::file(&args.data, format!("row {r}: {e}")))?;
+                prob.copy_from_slice(&margin);
+                m.apply_link(&mut prob);
+                for j in 0..g {
+                    let _ = writeln!(s, "{r},{j},{},{}", margin[j], prob[j]);
+                }
+            }
+            Ok(s)
+        })
+    };
+    for_each_chunk(&first, &mut data, work, |blocks| write_blocks(&mut out, &blocks))?;
+    for w in data.warnings() {
+        eprintln!("{w}");
     }
-    write_atomic(&args.out, s.as_bytes())
+    out.commit()
 }
 
 /// A network's outputs for every row of `--data`.
 fn predict_mlp(args: &PredictArgs) -> Result<()> {
     let model = embex_io::mlp::load(&args.model, None)?;
-    let data = embex_io::table::Table::read(&args.data)?;
+    let mut data = stream::open(&args.data, args.chunk_rows)?;
+    let first = stream::first_chunk(&mut data, &args.data)?;
     let net = model.view()?;
-    if data.width() != net.inputs() {
-        return Err(Error::file(
-            &args.data,
-            format!("{} columns, but the model takes {} inputs", data.width(), net.inputs()),
-        ));
-    }
-    let mut s = String::from("row,output,prediction\n");
-    let mut out = vec![0.0; net.outputs()];
-    let mut scratch = vec![0.0; net.trace_len()];
-    for r in 0..data.rows() {
-        net.forward(data.row(r), &mut out, &mut scratch)
-            .map_err(|e| Error::file(&args.data, format!("row {r}: {e}")))?;
-        for (j, v) in out.iter().enumerate() {
-            let _ = writeln!(s, "{r},{j},{v}");
+    let check = |chunk: &Table| {
+        if chunk.width() != net.inputs() {
+            return Err(Error::file(
+                &args.data,
+                format!("{} columns, but the model takes {} inputs", chunk.width(), net.inputs()),
+            ));
         }
-    }
-    write_atomic(&args.out, s.as_bytes())
+        Ok(())
+    };
+    check(&first)?;
+    let mut out = AtomicFile::create(&args.out)?;
+    out.write_bytes(b"row,output,prediction\n")?;
+    let work = |chunk: &Table| {
+        check(chunk)?;
+        par_blocks(chunk.rows(), BLOCK, |rows| {
+            let mut s = String::new();
+            let mut y = vec![0.0; net.outputs()];
+            let mut scratch = vec![0.0; net.trace_len()];
+            for i in rows {
+                let r = chunk.first_row + i;
+                net.forward(chunk.row(i), &mut y, &mut scratch)
+                    .map_err(|e| Error::file(&args.data, format!("row {r}: {e}")))?;
+                for (j, v) in y.iter().enumerate() {
+                    let _ = writeln!(s, "{r},{j},{v}");
+                }
+            }
+            Ok(s)
+        })
+    };
+    for_each_chunk(&first, &mut data, work, |blocks| write_blocks(&mut out, &blocks))?;
+    out.commit()
+}
+
+/// Appends rendered blocks in order.
+fn write_blocks(out: &mut AtomicFile, blocks: &[String]) -> Result<()> {
+    blocks.iter().try_for_each(|s| out.write_bytes(s.as_bytes()))
 }
