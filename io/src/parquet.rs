@@ -275,7 +275,7 @@ fn encode(
     group_rows: usize,
 ) -> std::result::Result<Vec<u8>, ParquetError> {
     let mut writer = new_writer(Vec::new(), columns, group_rows)?;
-    let values: Vec<ColumnValues<'_>> = columns.iter().map(|c| c.values.clone()).collect();
+    let values: Vec<ColumnValues<'_>> = columns.iter().map(|c| c.values).collect();
     for start in (0..rows).step_by(group_rows.max(1)) {
         write_group(&mut writer, &values, start..(start + group_rows).min(rows))?;
     }
