@@ -215,9 +215,9 @@ impl TableReader<File> {
 
 impl<R: Read> TableReader<R> {
     /// Cells per chunk when [`TableReader::chunk_rows`] is not called: chunks of as many rows
-    /// as make this many cells (12 MiB of table, f64 and f32; 34,952 rows of 30 columns), so
+    /// as make this many cells (6 MiB of table, f64 and f32; 17,476 rows of 30 columns), so
     /// that a chunk's memory does not grow with the table's width.
-    pub const DEFAULT_CHUNK_CELLS: usize = 1 << 20;
+    pub const DEFAULT_CHUNK_CELLS: usize = 1 << 19;
 
     /// Reads the header from `input`; `path` is used in messages.
     pub fn new(path: &Path, input: R) -> Result<TableReader<R>> {

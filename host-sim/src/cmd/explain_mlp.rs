@@ -57,7 +57,7 @@ pub struct ExplainMlpArgs {
     /// in `.parquet` (the same columns), CSV otherwise.
     #[arg(long)]
     pub out: PathBuf,
-    /// Rows of --data read, explained and written at a time (default: 2^20 cells' worth, 34,952
+    /// Rows of --data read, explained and written at a time (default: 2^19 cells' worth, 17,476
     /// rows of 30 features): memory grows with it, the output does not change (`bench` reads
     /// the whole table).
     #[arg(long, value_parser = chunk_rows_arg())]
@@ -95,7 +95,8 @@ pub fn run(args: &ExplainMlpArgs) -> Result<()> {
     let mut data = stream::open(&args.data, args.chunk_rows)?;
     let first = stream::first_chunk(&mut data, &args.data)?;
     let baseline = args.baseline.as_deref().map(Table::read).transpose()?;
-    let job = MlpJob::new(model, background, first, baseline, args.method, args.steps)?;
+    let mut job = MlpJob::new(model, background, first, baseline, args.method, args.steps)?;
+    let first = stream::take_rows(&mut job.data);
     let mlp = job.model.view()?;
     let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
     let refs = job.references(&mlp, &mut traces)?;
@@ -107,7 +108,7 @@ pub fn run(args: &ExplainMlpArgs) -> Result<()> {
             job.explain_rows_in(&mlp, &refs, chunk, rows).map(|r| AttributionOut::block(csv, r))
         })
     };
-    let rows = for_each_chunk(&job.data, &mut data, work, |blocks| out.write(blocks))?;
+    let rows = for_each_chunk(first, &mut data, work, |blocks| out.write(blocks))?;
     out.finish()?;
     eprintln!(
         "explained {} rows x {} outputs of {} ({}, {} parameters) with {} -> {}",

@@ -43,7 +43,7 @@ pub struct ExplainTreesArgs {
     /// in `.parquet` (the same columns), CSV otherwise.
     #[arg(long)]
     pub out: PathBuf,
-    /// Rows of --data read, explained and written at a time (default: 2^20 cells' worth, 34,952
+    /// Rows of --data read, explained and written at a time (default: 2^19 cells' worth, 17,476
     /// rows of 30 features): memory grows with it, the output does not change (`bench` reads
     /// the whole table).
     #[arg(long, value_parser = chunk_rows_arg())]
@@ -91,7 +91,8 @@ pub fn run(args: &ExplainTreesArgs) -> Result<()> {
     let first = stream::first_chunk(&mut data, &args.data)?;
     let background = args.background.as_deref().map(|p| trees::load_data(&model, p)).transpose()?;
     let (background, background_warnings) = background.unzip();
-    let job = TreeJob::new(model, first, background, args.algorithm)?;
+    let mut job = TreeJob::new(model, first, background, args.algorithm)?;
+    let first = stream::take_rows(&mut job.data);
     let m = job.model.view()?;
     let mut out = AttributionOut::create(&args.out, &job.data.names)?;
     let csv = out.is_csv();
@@ -101,7 +102,7 @@ pub fn run(args: &ExplainTreesArgs) -> Result<()> {
             job.explain_rows_in(&m, chunk, rows).map(|r| AttributionOut::block(csv, r))
         })
     };
-    let rows = for_each_chunk(&job.data, &mut data, work, |blocks| out.write(blocks))?;
+    let rows = for_each_chunk(first, &mut data, work, |blocks| out.write(blocks))?;
     for w in data.warnings() {
         eprintln!("{w}");
     }

@@ -31,7 +31,7 @@ pub struct PredictArgs {
     /// Output CSV: row,output,margin,probability.
     #[arg(long)]
     pub out: PathBuf,
-    /// Rows of --data read, predicted and written at a time (default: 2^20 cells' worth, 34,952
+    /// Rows of --data read, predicted and written at a time (default: 2^19 cells' worth, 17,476
     /// rows of 30 features): memory grows with it, the output does not change.
     #[arg(long, value_parser = chunk_rows_arg())]
     pub chunk_rows: Option<usize>,
@@ -73,7 +73,7 @@ pub fn run(args: &PredictArgs) -> Result<()> {
             Ok(s)
         })
     };
-    for_each_chunk(&first, &mut data, work, |blocks| write_blocks(&mut out, &blocks))?;
+    for_each_chunk(first, &mut data, work, |blocks| write_blocks(&mut out, &blocks))?;
     for w in data.warnings() {
         eprintln!("{w}");
     }
@@ -115,7 +115,7 @@ fn predict_mlp(args: &PredictArgs) -> Result<()> {
             Ok(s)
         })
     };
-    for_each_chunk(&first, &mut data, work, |blocks| write_blocks(&mut out, &blocks))?;
+    for_each_chunk(first, &mut data, work, |blocks| write_blocks(&mut out, &blocks))?;
     out.commit()
 }
 

@@ -17,7 +17,7 @@ use std::io::IsTerminal;
 use std::path::Path;
 
 /// Opens `--data` for reading in chunks of `chunk_rows` rows (`--chunk-rows`), or by default
-/// of [`TableReader::DEFAULT_CHUNK_CELLS`] cells (34,952 rows of 30 features).
+/// of [`TableReader::DEFAULT_CHUNK_CELLS`] cells (17,476 rows of 30 features).
 pub fn open(path: &Path, chunk_rows: Option<usize>) -> Result<TableReader<File>> {
     let reader = TableReader::open(path)?;
     Ok(match chunk_rows {
@@ -70,18 +70,31 @@ pub fn first_chunk(data: &mut impl Chunks, path: &Path) -> Result<Table> {
     data.next_chunk()?.ok_or_else(|| embex_io::Error::file(path, "no rows after the header"))
 }
 
+/// Moves the rows out of `table` (a job's first chunk, which then goes through
+/// [`for_each_chunk`] like the others instead of staying in memory), leaving its header.
+pub fn take_rows(table: &mut Table) -> Table {
+    let header = Table {
+        path: table.path.clone(),
+        names: table.names.clone(),
+        values: Vec::new(),
+        exact: Vec::new(),
+        first_row: table.first_row,
+    };
+    std::mem::replace(table, header)
+}
+
 /// Runs `work` on `first` and then on every chunk of `rest`, each while the next chunk is read,
 /// and hands the results to `write` in file order; returns the rows of all chunks. The first
 /// error in file order wins: a chunk's `work` or `write` error before the next chunk's read
 /// error.
 pub fn for_each_chunk<T: Send>(
-    first: &Table,
+    first: Table,
     rest: &mut impl Chunks,
     work: impl Fn(&Table) -> Result<T> + Sync,
     mut write: impl FnMut(T) -> Result<()>,
 ) -> Result<usize> {
     let mut progress = Progress::default();
-    let (mut next, done) = rayon::join(|| rest.next_chunk(), || work(first));
+    let (mut next, done) = rayon::join(|| rest.next_chunk(), || work(&first));
     write(done?)?;
     let mut rows = first.rows();
     while let Some(chunk) = next? {
@@ -136,7 +149,7 @@ pub enum AttributionOut {
     /// CSV, rendered on the workers ([`AttributionOut::block`]).
     Csv(CsvAttributionWriter),
     /// Parquet.
-    Parquet(ParquetAttributionWriter),
+    Parquet(Box<ParquetAttributionWriter>),
 }
 
 /// One block of attribution rows as a worker hands it to [`AttributionOut::write`].
@@ -152,7 +165,7 @@ impl AttributionOut {
     /// Starts the table at `out` (a temporary file until [`AttributionOut::finish`]).
     pub fn create(out: &Path, features: &[String]) -> Result<AttributionOut> {
         Ok(if is_parquet(out) {
-            AttributionOut::Parquet(ParquetAttributionWriter::create(out, features)?)
+            AttributionOut::Parquet(Box::new(ParquetAttributionWriter::create(out, features)?))
         } else {
             AttributionOut::Csv(CsvAttributionWriter::create(out, features)?)
         })
