@@ -3,11 +3,11 @@
 //! First installs what the tests need and says so for each: the rustup targets, `defmt-print`
 //! (cargo), and QEMU's `qemu-system-arm` and a C++ compiler through `apt-get` when running as
 //! root on Debian/Ubuntu (elsewhere it prints the command to run and exits non-zero). Then runs
-//! the workspace tests, the CLI's build without LunarLander, the core's doc build and its cross
-//! builds for the microcontroller targets with each feature set, and the firmware in QEMU
-//! against the host; last the Python package: a virtual environment in the target directory
-//! with the reference tools from PyPI, `pip install ./python`, and pytest. Stops at the first
-//! failure with the command that failed.
+//! the workspace tests (the reference tools for the Python tests download meanwhile); the
+//! Python package's (a virtual environment in the target directory with those tools from PyPI,
+//! `pip install ./python`, and pytest); the firmware in QEMU against the host; the CLI's build
+//! without LunarLander, the core's doc build and its cross builds for the microcontroller
+//! targets with each feature set. Stops at the first failure with the command that failed.
 
 use std::process::{Command, ExitCode};
 
@@ -49,7 +49,25 @@ fn run(what: &str, cmd: &mut Command) -> Result<(), String> {
 fn test() -> Result<(), String> {
     install_targets()?;
     firmware_tools()?;
-    run("workspace tests", cargo().args(["test", "--workspace", "--all-targets"]))?;
+    // The Python tests' reference tools (about 4.5 GB from PyPI) download while the workspace
+    // tests build and run: the network and the compiler overlap.
+    let python = python_env()?;
+    let requirements = {
+        let python = python.clone();
+        std::thread::spawn(move || python_requirements(&python))
+    };
+    let tests = run("workspace tests", cargo().args(["test", "--workspace", "--all-targets"]));
+    let requirements = requirements.join().unwrap_or_else(|_| Err("pip install: its thread panicked".into()));
+    tests?;
+    requirements?;
+    // Next, while target/debug/embex is still the CLI those tests built (the builds below
+    // replace it with other profiles' and features'): the Python tests and the firmware check
+    // use it, so neither needs a build of the CLI of its own.
+    python_package_tests(&python)?;
+    run(
+        "firmware in QEMU, compared with the host record for record",
+        Command::new(test_cli()?).args(["firmware", "check"]),
+    )?;
     run(
         "the CLI without LunarLander (a Rust toolchain alone builds it)",
         cargo().args(["build", "-p", "embex-host-sim", "--no-default-features"]),
@@ -75,11 +93,18 @@ fn test() -> Result<(), String> {
             run(&format!("embex-core for {target} [{features}]"), &mut cmd)?;
         }
     }
+    Ok(())
+}
+
+/// The CLI as the workspace tests build it (target/debug/embex; the test profile, the core
+/// optimised), after a build that is a no-op once those tests have run.
+fn test_cli() -> Result<std::path::PathBuf, String> {
     run(
-        "firmware in QEMU, compared with the host record for record",
-        cargo().args(["run", "--quiet", "-p", "embex-host-sim", "--", "firmware", "check"]),
+        "the CLI as the workspace tests build it",
+        cargo().args(["test", "--workspace", "--all-targets", "--no-run"]),
     )?;
-    python_tests()
+    let path = target_dir().join("debug").join("embex");
+    std::fs::canonicalize(&path).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// The target directory cargo uses here.
@@ -90,8 +115,16 @@ fn target_dir() -> std::path::PathBuf {
 /// The Python package's tests: a virtual environment in the target directory with the
 /// reference tools (`python/requirements-test.txt`, installed again only when that file
 /// changes), the package installed as the README says (`pip install ./python`), and pytest
-/// with the release CLI (`EMBEX_BIN`) for the tests that compare with it.
+/// with the CLI the workspace tests build (`EMBEX_BIN`) for the tests that compare with it.
 fn python_tests() -> Result<(), String> {
+    let python = python_env()?;
+    python_requirements(&python)?;
+    python_package_tests(&python)
+}
+
+/// Python 3 (installed with apt-get where missing) and the tests' virtual environment in the
+/// target directory; the environment's interpreter.
+fn python_env() -> Result<std::path::PathBuf, String> {
     if !on_path("python3") {
         eprintln!(
             "xtask: python3 not found (the Python package's tests): installing python3 and python3-venv"
@@ -116,13 +149,19 @@ fn python_tests() -> Result<(), String> {
             )?;
         }
     }
+    Ok(python)
+}
+
+/// The reference tools of `python/requirements-test.txt` in the environment of `python`,
+/// installed again only when that file changes (a stamp file in the environment).
+fn python_requirements(python: &std::path::Path) -> Result<(), String> {
     let requirements = std::fs::read_to_string("python/requirements-test.txt")
         .map_err(|e| format!("python/requirements-test.txt: cannot read: {e}"))?;
-    let stamp = venv.join("embex-requirements.txt");
+    let stamp = python.parent().and_then(|bin| bin.parent()).unwrap_or(python).join("embex-requirements.txt");
     if std::fs::read_to_string(&stamp).ok().as_deref() != Some(requirements.as_str()) {
         run(
             "pip install -r python/requirements-test.txt (the reference tools; torch is about 4 GB with its CUDA libraries)",
-            Command::new(&python).args([
+            Command::new(python).args([
                 "-m",
                 "pip",
                 "install",
@@ -135,9 +174,15 @@ fn python_tests() -> Result<(), String> {
         std::fs::write(&stamp, &requirements)
             .map_err(|e| format!("{}: cannot write: {e}", stamp.display()))?;
     }
+    Ok(())
+}
+
+/// The package installed as the README says (`pip install ./python`) into the environment of
+/// `python`, and its pytest suite.
+fn python_package_tests(python: &std::path::Path) -> Result<(), String> {
     run(
         "pip install ./python (the package, built by maturin)",
-        Command::new(&python).args([
+        Command::new(python).args([
             "-m",
             "pip",
             "install",
@@ -148,18 +193,13 @@ fn python_tests() -> Result<(), String> {
             "./python",
         ]),
     )?;
-    run(
-        "the release CLI for the Python tests",
-        cargo().args(["build", "--release", "-p", "embex-host-sim"]),
-    )?;
-    let embex = std::fs::canonicalize(target_dir().join("release").join("embex"))
-        .map_err(|e| format!("target/release/embex: {e}"))?;
+    let embex = test_cli()?;
     run(
         "Python package tests (pytest)",
         // The pytest script, not `python -m pytest`, which would put the working directory
         // first on sys.path and import ./python/embex (no native module) instead of the
         // installed package.
-        Command::new(venv.join("bin").join("pytest"))
+        Command::new(python.with_file_name("pytest"))
             .args(["-q", "-p", "no:cacheprovider", "python/tests"])
             .env("EMBEX_BIN", embex),
     )
