@@ -161,15 +161,7 @@ fn python_requirements(python: &std::path::Path) -> Result<(), String> {
     if std::fs::read_to_string(&stamp).ok().as_deref() != Some(requirements.as_str()) {
         run(
             "pip install -r python/requirements-test.txt (the reference tools; torch is about 4 GB with its CUDA libraries)",
-            Command::new(python).args([
-                "-m",
-                "pip",
-                "install",
-                "-q",
-                "--disable-pip-version-check",
-                "-r",
-                "python/requirements-test.txt",
-            ]),
+            pip_install(python).args(["-r", "python/requirements-test.txt"]),
         )?;
         std::fs::write(&stamp, &requirements)
             .map_err(|e| format!("{}: cannot write: {e}", stamp.display()))?;
@@ -177,21 +169,19 @@ fn python_requirements(python: &std::path::Path) -> Result<(), String> {
     Ok(())
 }
 
+/// `python -m pip install -q` without pip's version check; the caller adds what to install.
+fn pip_install(python: &std::path::Path) -> Command {
+    let mut cmd = Command::new(python);
+    cmd.args(["-m", "pip", "install", "-q", "--disable-pip-version-check"]);
+    cmd
+}
+
 /// The package installed as the README says (`pip install ./python`) into the environment of
 /// `python`, and its pytest suite.
 fn python_package_tests(python: &std::path::Path) -> Result<(), String> {
     run(
         "pip install ./python (the package, built by maturin)",
-        Command::new(python).args([
-            "-m",
-            "pip",
-            "install",
-            "-q",
-            "--disable-pip-version-check",
-            "--force-reinstall",
-            "--no-deps",
-            "./python",
-        ]),
+        pip_install(python).args(["--force-reinstall", "--no-deps", "./python"]),
     )?;
     let embex = test_cli()?;
     run(
