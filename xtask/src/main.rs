@@ -40,9 +40,13 @@ fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
 
+/// Runs one step, saying what it is before and how long it took after (CI's log shows where
+/// the time goes).
 fn run(what: &str, cmd: &mut Command) -> Result<(), String> {
     eprintln!("xtask: {what}");
+    let start = std::time::Instant::now();
     let status = cmd.status().map_err(|e| format!("{what}: cannot start {cmd:?}: {e}"))?;
+    eprintln!("xtask: {what}: {:.0} s", start.elapsed().as_secs_f64());
     if status.success() { Ok(()) } else { Err(format!("{what} failed ({status}): {cmd:?}")) }
 }
 
