@@ -30,4 +30,30 @@ impl HostFile {
             unsafe { cortex_m_semihosting::syscall!(WRITE, self.fd, bytes.as_ptr(), bytes.len()) };
         not_written == 0
     }
+
+    /// Writes `key=value ` pairs and a newline: a line of text for programs on the host (no
+    /// `core::fmt`, which would bring panic paths into the image).
+    pub fn write_fields(&mut self, prefix: &[u8], fields: &[(&[u8], u64)]) -> bool {
+        let mut ok = self.write_all(prefix);
+        for (key, value) in fields {
+            ok &= self.write_all(b" ") && self.write_all(key) && self.write_all(b"=");
+            ok &= self.write_all(decimal(*value, &mut [0u8; 20]));
+        }
+        ok && self.write_all(b"\n")
+    }
+}
+
+/// `v` in decimal, written at the end of `buf` (20 digits hold any u64).
+fn decimal(mut v: u64, buf: &mut [u8; 20]) -> &[u8] {
+    let mut start = buf.len();
+    for slot in buf.iter_mut().rev() {
+        // `v % 10` is below 10, so the cast cannot truncate.
+        *slot = b'0' + (v % 10) as u8;
+        start -= 1;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    buf.get(start..).unwrap_or(&[])
 }

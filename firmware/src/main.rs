@@ -274,9 +274,30 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32], tree_shap: &
     device.stats.dropped == 0
 }
 
-/// The closing lines: the explained episode, then `stats ...` (parsed by `embex firmware check`).
+/// The closing lines: the explained episode, then `stats ...`, also written for
+/// `embex firmware check` to the host file `embex-stats.txt` (so the check needs no defmt
+/// decoder).
 fn report(stats: &Stats, summary: &control::Summary) {
     let mean = stats.step_sum / u64::from(stats.steps.max(1));
+    let written = hostfile::HostFile::create(b"embex-stats.txt\0").is_some_and(|mut f| {
+        f.write_fields(
+            b"stats",
+            &[
+                (b"records", u64::from(stats.records)),
+                (b"dropped", u64::from(stats.dropped)),
+                (b"faults", u64::from(stats.faults)),
+                (b"stack", u64::from(stack::high_water())),
+                (b"insn_per_step", mean),
+                (b"insn_step_max", u64::from(stats.step_max)),
+                (b"insn_act_deepshap_max", u64::from(stats.act_deep_max)),
+                (b"insn_deepshap_max", u64::from(stats.deep_max)),
+                (b"refs", REFS as u64),
+            ],
+        )
+    });
+    if !written {
+        defmt::warn!("cannot write embex-stats.txt on the host");
+    }
     defmt::info!(
         "explained episode: return {=u32}, {=u32} records, {=u32} dropped, {=u32} faults",
         summary.steps,
@@ -299,8 +320,10 @@ fn report(stats: &Stats, summary: &control::Summary) {
 }
 
 /// DeepSHAP alone over the first 8, 16, 32 and 64 references, mean instructions over a few
-/// states, logged as `sweep refs=<n> insn_deepshap=<n>`.
+/// states, logged as `sweep refs=<n> insn_deepshap=<n>` and written so to the host file
+/// `embex-sweep.txt`.
 fn refs_sweep(ctl: &mut Controller<'_, '_, F>) {
+    let mut file = hostfile::HostFile::create(b"embex-sweep.txt\0");
     const STATES: [[f32; F]; 4] =
         [[0.0, 0.0, 0.0, 0.0], [0.1, -0.2, 0.03, 0.1], [-0.5, 0.3, -0.05, -0.2], [1.0, 0.5, 0.1, 0.4]];
     let mut phi = [0f32; 2 * F];
@@ -313,7 +336,11 @@ fn refs_sweep(ctl: &mut Controller<'_, '_, F>) {
             }
         }
         let per = insn_since(start) / STATES.len() as u32;
-        defmt::info!("sweep refs={=usize} insn_deepshap={=u32}", n.min(ctl.background().len()), per);
+        let refs = n.min(ctl.background().len());
+        defmt::info!("sweep refs={=usize} insn_deepshap={=u32}", refs, per);
+        if let Some(f) = file.as_mut() {
+            f.write_fields(b"sweep", &[(b"refs", refs as u64), (b"insn_deepshap", u64::from(per))]);
+        }
     }
 }
 

@@ -167,15 +167,14 @@ fn check(args: &CheckArgs) -> Result<()> {
     Ok(())
 }
 
-/// QEMU and defmt-print are on PATH, or an error that says how to install them.
+/// QEMU is on PATH, or an error that says how to install it. (defmt-print, which turns the
+/// firmware's defmt log into text, is optional: the check reads what it needs from files the
+/// firmware writes.)
 fn check_tools() -> Result<()> {
-    for (tool, install) in [
-        ("qemu-system-arm", "apt-get install qemu-system-arm"),
-        ("defmt-print", "cargo install defmt-print --locked"),
-    ] {
-        if which(tool).is_none() {
-            return Err(Error::usage(format!("{tool} not found; install it with: {install}")));
-        }
+    if which("qemu-system-arm").is_none() {
+        return Err(Error::usage(
+            "qemu-system-arm not found; install it with: apt-get install qemu-system-arm",
+        ));
     }
     Ok(())
 }
@@ -199,11 +198,14 @@ fn check_models(args: &CheckArgs) -> Result<(embex_io::mlp::MlpModel, embex_io::
 fn run_device(elf: &Path, work: &Path, timeout: u64) -> Result<(DeviceStats, embex_io::frames::Decoded)> {
     eprintln!("running it in qemu-system-arm (mps2-an386, -icount shift=0)");
     let log = run_qemu(elf, work, timeout)?;
-    let text = defmt_text(elf, &log)?;
-    std::fs::write(work.join("defmt.log"), &text).map_err(|e| Error::file(work.join("defmt.log"), e))?;
-    let stats = parse_stats(&text).ok_or_else(|| {
-        let last: Vec<&str> = text.lines().rev().take(3).collect();
-        Error::file(elf, format!("the firmware did not report its stats; last lines: {}", last.join(" | ")))
+    let text = keep_log(elf, work, &log)?;
+    let stats_path = work.join("embex-stats.txt");
+    let stats = std::fs::read_to_string(&stats_path).ok().and_then(|s| parse_stats(&s)).ok_or_else(|| {
+        let last: Vec<&str> = text.as_deref().unwrap_or("").lines().rev().take(3).collect();
+        Error::file(
+            &stats_path,
+            format!("the firmware did not write its stats; last lines of its log: {}", last.join(" | ")),
+        )
     })?;
     let frames_path = work.join("embex-frames.bin");
     let bytes =
@@ -216,8 +218,11 @@ fn refs_sweep(args: &CheckArgs, work: &Path) -> Result<()> {
     let sweep_elf = build_firmware(&args.firmware, &["--features", "refs-sweep"])?;
     let sweep_dir = work.join("refs-sweep");
     std::fs::create_dir_all(&sweep_dir).map_err(|e| Error::file(&sweep_dir, e))?;
-    let sweep_log = defmt_text(&sweep_elf, &run_qemu(&sweep_elf, &sweep_dir, args.timeout)?)?;
-    let sweep: Vec<String> = sweep_log
+    keep_log(&sweep_elf, &sweep_dir, &run_qemu(&sweep_elf, &sweep_dir, args.timeout)?)?;
+    let sweep_path = sweep_dir.join("embex-sweep.txt");
+    let sweep_text = std::fs::read_to_string(&sweep_path)
+        .map_err(|e| Error::file(&sweep_path, format!("the firmware did not write its sweep: {e}")))?;
+    let sweep: Vec<String> = sweep_text
         .lines()
         .filter_map(|l| {
             let rest = l.split("sweep refs=").nth(1)?;
@@ -342,8 +347,27 @@ fn run_qemu(elf: &Path, work: &Path, timeout: u64) -> Result<Vec<u8>> {
     Ok(log)
 }
 
+/// Keeps the firmware's defmt log in `work`: as text in `defmt.log` where defmt-print is on
+/// PATH (returned), else the raw bytes in `defmt.bin` with the command that decodes them.
+fn keep_log(elf: &Path, work: &Path, log: &[u8]) -> Result<Option<String>> {
+    if which("defmt-print").is_some() {
+        let text = defmt_text(log, elf)?;
+        let path = work.join("defmt.log");
+        std::fs::write(&path, &text).map_err(|e| Error::file(&path, e))?;
+        return Ok(Some(text));
+    }
+    let path = work.join("defmt.bin");
+    std::fs::write(&path, log).map_err(|e| Error::file(&path, e))?;
+    eprintln!(
+        "defmt-print not found: the firmware's defmt log is not decoded (`cargo install defmt-print`; with \
+         --keep DIR the raw log stays in DIR/defmt.bin: `defmt-print -e {} < DIR/defmt.bin`)",
+        elf.display()
+    );
+    Ok(None)
+}
+
 /// The defmt log as text, decoded by defmt-print with the ELF's string table.
-fn defmt_text(elf: &Path, log: &[u8]) -> Result<String> {
+fn defmt_text(log: &[u8], elf: &Path) -> Result<String> {
     use std::io::Write;
     let mut child = Command::new("defmt-print")
         .arg("-e")
