@@ -1,8 +1,8 @@
 //! `cargo xtask test`: every test of the project, with the set-up it needs.
 //!
-//! First installs what the tests need and says so for each: the rustup targets, `defmt-print`
-//! (cargo), and QEMU's `qemu-system-arm` and a C++ compiler through `apt-get` when running as
-//! root on Debian/Ubuntu (elsewhere it prints the command to run and exits non-zero). Then runs
+//! First installs what the tests need and says so for each: the rustup targets, and QEMU's
+//! `qemu-system-arm` and a C++ compiler through `apt-get` when running as root on
+//! Debian/Ubuntu (elsewhere it prints the command to run and exits non-zero). Then runs
 //! the workspace tests (the reference tools for the Python tests download meanwhile); the
 //! Python package's (a virtual environment in the target directory with those tools from PyPI,
 //! `pip install ./python`, and pytest); the firmware in QEMU against the host; the CLI's build
@@ -87,14 +87,17 @@ fn test() -> Result<(), String> {
         "core tests with the micromath backend",
         cargo().args(["test", "-p", "embex-core", "--features", "micromath"]),
     )?;
+    // Every feature set type-checks for each target; the last (all features) is also built, as
+    // the firmware builds it for the M4F.
     for target in TARGETS {
-        for features in CORE_FEATURES {
+        for (k, features) in CORE_FEATURES.iter().enumerate() {
+            let verb = if k + 1 == CORE_FEATURES.len() { "build" } else { "check" };
             let mut cmd = cargo();
-            cmd.args(["build", "-p", "embex-core", "--no-default-features", "--target", target]);
+            cmd.args([verb, "-p", "embex-core", "--no-default-features", "--target", target]);
             if !features.is_empty() {
                 cmd.args(["--features", features]);
             }
-            run(&format!("embex-core for {target} [{features}]"), &mut cmd)?;
+            run(&format!("embex-core for {target} [{features}] ({verb})"), &mut cmd)?;
         }
     }
     Ok(())
@@ -173,10 +176,13 @@ fn python_requirements(python: &std::path::Path) -> Result<(), String> {
     Ok(())
 }
 
-/// `python -m pip install -q` without pip's version check; the caller adds what to install.
+/// `python -m pip install -q` without pip's version check, and without compiling every module
+/// to bytecode at install time (most of torch's and the others' modules are never imported by
+/// the tests; Python compiles what is imported when it is imported); the caller adds what to
+/// install.
 fn pip_install(python: &std::path::Path) -> Command {
     let mut cmd = Command::new(python);
-    cmd.args(["-m", "pip", "install", "-q", "--disable-pip-version-check"]);
+    cmd.args(["-m", "pip", "install", "-q", "--disable-pip-version-check", "--no-compile"]);
     cmd
 }
 
@@ -206,7 +212,9 @@ const SYSTEM_TOOLS: [(&str, &str, &str); 2] = [
 ];
 
 /// Installs what the firmware check and the build need: the system programs through apt-get
-/// (as root on Debian/Ubuntu; otherwise one line with the command to run), defmt-print with cargo.
+/// (as root on Debian/Ubuntu; otherwise one line with the command to run). defmt-print is not
+/// needed: the check reads the firmware's stats from a file it writes, and decodes its defmt
+/// log only where defmt-print is installed.
 fn firmware_tools() -> Result<(), String> {
     let missing: Vec<(&str, &str, &str)> =
         SYSTEM_TOOLS.into_iter().filter(|(cmd, _, _)| !on_path(cmd)).collect();
@@ -219,12 +227,6 @@ fn firmware_tools() -> Result<(), String> {
         if let Some((cmd, pkg, _)) = missing.iter().find(|(cmd, _, _)| !on_path(cmd)) {
             return Err(format!("apt-get installed {pkg}, but {cmd} is still not on PATH"));
         }
-    }
-    if !on_path("defmt-print") {
-        eprintln!(
-            "xtask: defmt-print not found (decodes the firmware's defmt log): installing it with cargo"
-        );
-        run("cargo install defmt-print", cargo().args(["install", "defmt-print", "--locked"]))?;
     }
     Ok(())
 }
