@@ -874,6 +874,7 @@ fn every_bad_input_is_rejected_with_a_message_naming_file_and_problem() {
                 baseline: None,
                 out: out.clone(),
                 chunk_rows,
+                threads: None,
             }),
             Cmd::Trees => explain_trees::run(&ExplainTreesArgs {
                 model,
@@ -883,6 +884,7 @@ fn every_bad_input_is_rejected_with_a_message_naming_file_and_problem() {
                 algorithm: Algorithm::Fast,
                 out: out.clone(),
                 chunk_rows,
+                threads: None,
             }),
         };
         let blamed = p(case.blame).display().to_string();

@@ -61,6 +61,7 @@ fn trees_args(case: &str, model: &str, background: bool, out: PathBuf) -> Explai
         algorithm: TreeAlgorithm::Fast,
         out,
         chunk_rows: None,
+        threads: None,
     }
 }
 
@@ -124,6 +125,7 @@ fn explain_mlp_in_chunks_writes_the_whole_table_bytes() {
             baseline: None,
             out: tmp.path().join("whole"),
             chunk_rows: None,
+            threads: None,
         };
         let job = explain_mlp::load(&whole).unwrap();
         let mlp = job.model.view().unwrap();

@@ -30,6 +30,7 @@ fn fails(name: &str, model_bytes: &[u8], data: &Path) -> String {
         algorithm: Algorithm::Fast,
         out: out.clone(),
         chunk_rows: None,
+        threads: None,
     };
     let err = run(&args).expect_err("bad input must be an error").to_string();
     assert!(!err.contains('\n'), "not one line: {err}");
@@ -90,6 +91,7 @@ fn good_file_loads() {
         algorithm: Algorithm::Fast,
         out: out.clone(),
         chunk_rows: None,
+        threads: None,
     })
     .unwrap();
     assert!(out.exists());
@@ -109,6 +111,7 @@ fn feature_count_differs_from_csv() {
         algorithm: Algorithm::Fast,
         out: out.clone(),
         chunk_rows: None,
+        threads: None,
     })
     .unwrap_err()
     .to_string();

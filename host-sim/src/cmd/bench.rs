@@ -11,15 +11,15 @@ use crate::cmd::explain_mlp::{self, ExplainMlpArgs};
 use crate::cmd::explain_trees::{self, ExplainTreesArgs};
 use crate::cmd::write_attributions;
 use clap::{Args, Subcommand};
-use embex_io::error::{Error, Result};
+use embex_io::error::Result;
 use std::time::Instant;
 
 /// What to benchmark.
 #[derive(Debug, Clone, Subcommand)]
 pub enum BenchCommand {
-    /// Time `explain-mlp` (same arguments, plus --threads).
+    /// Time `explain-mlp` (same arguments; `--threads 1` for one core's figure).
     ExplainMlp(BenchMlpArgs),
-    /// Time `explain-trees` (same arguments, plus --threads).
+    /// Time `explain-trees` (same arguments; `--threads 1` for one core's figure).
     ExplainTrees(BenchTreesArgs),
 }
 
@@ -30,9 +30,6 @@ pub struct BenchTreesArgs {
     /// Parquet for a path ending in `.parquet`).
     #[command(flatten)]
     pub explain: ExplainTreesArgs,
-    /// Worker threads (rows are spread over them).
-    #[arg(long, default_value_t = 1)]
-    pub threads: usize,
     /// Minimum time to measure for.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
@@ -45,9 +42,6 @@ pub struct BenchMlpArgs {
     /// Parquet for a path ending in `.parquet`).
     #[command(flatten)]
     pub explain: ExplainMlpArgs,
-    /// Worker threads (rows are spread over them).
-    #[arg(long, default_value_t = 1)]
-    pub threads: usize,
     /// Minimum time to measure for.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
@@ -61,17 +55,16 @@ pub fn run(cmd: &BenchCommand) -> Result<()> {
     }
 }
 
-/// Runs `f` (one pass over all rows) in passes for at least `seconds` on `threads` workers;
-/// returns the last pass's result and every pass's time.
-fn timed<T: Send>(threads: usize, seconds: f64, f: impl Fn(bool) -> Result<T> + Sync) -> Result<(T, Passes)> {
-    if threads == 0 {
-        return Err(Error::usage("--threads must be at least 1"));
-    }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::usage(format!("cannot start {threads} threads: {e}")))?;
-    let parallel = threads > 1;
+/// Runs `f` (one pass over all rows) in passes for at least `seconds` on `threads` workers (all
+/// cores when `None`); returns the last pass's result, every pass's time and the workers.
+fn timed<T: Send>(
+    threads: Option<usize>,
+    seconds: f64,
+    f: impl Fn(bool) -> Result<T> + Sync,
+) -> Result<(T, Passes, usize)> {
+    let pool = crate::cmd::thread_pool(threads)?;
+    let workers = pool.current_num_threads();
+    let parallel = workers > 1;
     pool.install(|| -> Result<_> {
         let mut out = f(parallel)?; // warm-up
         let start = Instant::now();
@@ -81,7 +74,7 @@ fn timed<T: Send>(threads: usize, seconds: f64, f: impl Fn(bool) -> Result<T> + 
             out = std::hint::black_box(f(parallel)?);
             passes.seconds.push(t0.elapsed().as_secs_f64());
         }
-        Ok((out, passes))
+        Ok((out, passes, workers))
     })
 }
 
@@ -118,7 +111,7 @@ impl Passes {
 
 fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
     let job = explain_trees::load(&args.explain)?;
-    let (rows, passes) = timed(args.threads, args.seconds, |parallel| {
+    let (rows, passes, workers) = timed(args.explain.threads, args.seconds, |parallel| {
         if parallel { explain_trees::run_parallel(&job) } else { job.run() }
     })?;
     write_attributions(&args.explain.out, &job.data.names, &rows)?;
@@ -131,7 +124,7 @@ fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
         m.groups(),
         m.trees(),
         m.max_depth(),
-        args.threads,
+        workers,
         passes.count(),
         passes.mean_us_per_row(n),
     );
@@ -140,15 +133,12 @@ fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
 }
 
 fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
-    if args.threads == 0 {
-        return Err(Error::usage("--threads must be at least 1"));
-    }
     let job = explain_mlp::load(&args.explain)?;
     let mlp = job.model.view()?;
     // The reference cache is built once, as on the device when states enter the buffer.
     let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
     let refs = job.references(&mlp, &mut traces)?;
-    let (rows, passes) = timed(args.threads, args.seconds, |parallel| {
+    let (rows, passes, workers) = timed(args.explain.threads, args.seconds, |parallel| {
         if parallel {
             explain_mlp::run_parallel(&job, &mlp, &refs)
         } else {
@@ -163,7 +153,7 @@ fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
         n,
         job.model.outputs(),
         job.background.rows(),
-        args.threads,
+        workers,
         passes.count(),
         passes.mean_us_per_row(n),
     );

@@ -123,7 +123,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     }
     let task = Task::new(env_id(args.env)?)?;
     let model = load_policy(args)?;
-    let pool = crate::cmd::train::thread_pool(args.threads)?;
+    let pool = crate::cmd::thread_pool(args.threads)?;
     std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, format!("cannot create: {e}")))?;
     let config = Config {
         episodes: args.episodes,

@@ -62,6 +62,9 @@ pub struct ExplainMlpArgs {
     /// the whole table).
     #[arg(long, value_parser = chunk_rows_arg())]
     pub chunk_rows: Option<usize>,
+    /// Worker threads the rows are spread over (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 /// Rows a worker explains and renders at a time.
@@ -88,8 +91,13 @@ pub fn run_parallel(job: &MlpJob, mlp: &Mlp<'_>, refs: &References<'_>) -> Resul
     Ok(out)
 }
 
-/// Runs `embex explain-mlp`: `--data` chunk by chunk (see [`crate::cmd::stream`]).
+/// Runs `embex explain-mlp`: `--data` chunk by chunk (see [`crate::cmd::stream`]), on
+/// `--threads` workers.
 pub fn run(args: &ExplainMlpArgs) -> Result<()> {
+    crate::cmd::thread_pool(args.threads)?.install(|| run_here(args))
+}
+
+fn run_here(args: &ExplainMlpArgs) -> Result<()> {
     let model = mlp::load_with(&args.model, args.activation, args.obs_normalization.as_deref())?;
     let background = Table::read(&args.background)?;
     let mut data = stream::open(&args.data, args.chunk_rows)?;

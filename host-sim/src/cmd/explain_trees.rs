@@ -48,6 +48,9 @@ pub struct ExplainTreesArgs {
     /// the whole table).
     #[arg(long, value_parser = chunk_rows_arg())]
     pub chunk_rows: Option<usize>,
+    /// Worker threads the rows are spread over (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 /// Reads a table for `model` (see [`embex_io::trees::load_data`]), printing one warning line
@@ -86,6 +89,10 @@ pub fn run_parallel(job: &TreeJob) -> Result<Vec<AttributionRow>> {
 /// about values float32 cannot route are printed once every chunk is read (their counts are
 /// the whole file's), before the output is moved into place.
 pub fn run(args: &ExplainTreesArgs) -> Result<()> {
+    crate::cmd::thread_pool(args.threads)?.install(|| run_here(args))
+}
+
+fn run_here(args: &ExplainTreesArgs) -> Result<()> {
     let model = trees::load(&args.model, args.format)?;
     let mut data = DataReader::new(&model, stream::open(&args.data, args.chunk_rows)?);
     let first = stream::first_chunk(&mut data, &args.data)?;

@@ -49,3 +49,15 @@ pub fn parse_activation(s: &str) -> std::result::Result<embex_core::mlp::Activat
     embex_core::mlp::Activation::from_name(s)
         .ok_or_else(|| format!("'{s}' is not one of identity, relu, tanh, sigmoid"))
 }
+
+/// A rayon pool of `threads` workers (all cores when `None`).
+pub fn thread_pool(threads: Option<usize>) -> embex_io::Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        if n == 0 {
+            return Err(embex_io::error::Error::usage("--threads: at least 1"));
+        }
+        b = b.num_threads(n);
+    }
+    b.build().map_err(|e| embex_io::error::Error::usage(format!("cannot start worker threads: {e}")))
+}

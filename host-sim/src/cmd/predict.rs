@@ -35,13 +35,20 @@ pub struct PredictArgs {
     /// rows of 30 features): memory grows with it, the output does not change.
     #[arg(long, value_parser = chunk_rows_arg())]
     pub chunk_rows: Option<usize>,
+    /// Worker threads the rows are spread over (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 /// Rows a worker predicts and renders at a time.
 const BLOCK: usize = 256;
 
-/// Runs `embex predict`.
+/// Runs `embex predict` on `--threads` workers.
 pub fn run(args: &PredictArgs) -> Result<()> {
+    crate::cmd::thread_pool(args.threads)?.install(|| run_here(args))
+}
+
+fn run_here(args: &PredictArgs) -> Result<()> {
     if args
         .model
         .extension()

@@ -6,7 +6,7 @@ use crate::task::Task;
 use crate::train::{self, Config, EVAL_EPISODES, TEST_SEED};
 use clap::Args;
 use embex_core::mlp::Activation;
-use embex_io::error::{Error, Result};
+use embex_io::error::Result;
 use embex_io::table::write_atomic;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
@@ -54,7 +54,7 @@ pub struct TrainArgs {
 /// Runs `embex train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
     let task = Task::new(args.env)?;
-    let pool = thread_pool(args.threads)?;
+    let pool = crate::cmd::thread_pool(args.threads)?;
     let mut config = Config::new(args.hidden.clone(), args.activation, args.seed);
     let (generations, episodes) = match args.env {
         EnvId::CartPoleV1 => (50, 4),
@@ -121,16 +121,4 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     );
     println!("mean return: {test:.2} over {EVAL_EPISODES} episodes");
     Ok(())
-}
-
-/// A rayon pool of `threads` workers (all cores when `None`).
-pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    let mut b = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = threads {
-        if n == 0 {
-            return Err(Error::usage("--threads: at least 1"));
-        }
-        b = b.num_threads(n);
-    }
-    b.build().map_err(|e| Error::usage(format!("cannot start worker threads: {e}")))
 }
