@@ -408,11 +408,13 @@ mod tests {
                 let mlp = Mlp::new(&layers).unwrap();
                 assert!(shared::applies(&mlp));
                 let (features, outputs) = (sizes[0], *sizes.last().unwrap());
-                let refs = 13;
+                // Under Miri (which interprets every instruction) fewer references and rows
+                // walk the same code paths.
+                let (refs, rows) = if cfg!(miri) { (4, 1) } else { (13, 5) };
                 let background: Vec<f32> = (0..refs * features).map(|_| 2.0 * rng.symmetric_f32()).collect();
                 let mut traces = vec![0.0; refs * mlp.trace_len()];
                 let references = References::build(&mlp, &background, &mut traces).unwrap();
-                for _ in 0..5 {
+                for _ in 0..rows {
                     let x: Vec<f32> = (0..features).map(|_| 2.0 * rng.symmetric_f32()).collect();
                     let mut x_trace = vec![0.0; mlp.trace_len()];
                     mlp.trace(&x, &mut x_trace);
