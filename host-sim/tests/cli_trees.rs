@@ -162,3 +162,67 @@ fn predict_and_convert() {
     assert!(std::fs::read(&blob).unwrap().starts_with(b"EMBXTREE\x02\x00"));
     assert!(std::fs::read_to_string(&rust).unwrap().contains("xgboost 3.2.0 multi:softprob"));
 }
+
+/// `--threads` spreads rows over workers without changing a byte of the output; 0 is a
+/// one-line usage error with no output written.
+#[test]
+fn threads_do_not_change_the_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = fixture("xgb_binary_missing", "model.json");
+    let data = fixture("xgb_binary_missing", "data.csv");
+    let mlp = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/mlp/lunarlander_dqn");
+    let mlp_args = |s: &'static str| mlp.join(s).to_str().unwrap().to_string();
+    let commands: [(&str, Vec<String>); 3] = [
+        (
+            "explain-trees",
+            vec![
+                "--model".into(),
+                model.to_str().unwrap().into(),
+                "--data".into(),
+                data.to_str().unwrap().into(),
+            ],
+        ),
+        (
+            "predict",
+            vec![
+                "--model".into(),
+                model.to_str().unwrap().into(),
+                "--data".into(),
+                data.to_str().unwrap().into(),
+            ],
+        ),
+        (
+            "explain-mlp",
+            vec![
+                "--model".into(),
+                mlp_args("model.safetensors"),
+                "--background".into(),
+                mlp_args("background.csv"),
+                "--data".into(),
+                mlp_args("inputs.csv"),
+            ],
+        ),
+    ];
+    for (command, args) in &commands {
+        let run = |threads: &str| {
+            let out = dir.path().join(format!("{command}-{threads}.csv"));
+            let mut all: Vec<&str> = vec![command];
+            all.extend(args.iter().map(String::as_str));
+            all.extend(["--out", out.to_str().unwrap(), "--chunk-rows", "7", "--threads", threads]);
+            (embex(&all), out)
+        };
+        let (one, one_out) = run("1");
+        assert!(one.status.success(), "{command}: {}", String::from_utf8_lossy(&one.stderr));
+        let (two, two_out) = run("2");
+        assert!(two.status.success(), "{command}: {}", String::from_utf8_lossy(&two.stderr));
+        let text = std::fs::read_to_string(&one_out).unwrap();
+        assert!(text.lines().count() > 8, "{command}: {text}");
+        assert_eq!(text, std::fs::read_to_string(&two_out).unwrap(), "{command}");
+        let (zero, zero_out) = run("0");
+        assert!(!zero.status.success(), "{command}");
+        let err = String::from_utf8_lossy(&zero.stderr);
+        assert_eq!(err.lines().count(), 1, "{command}: {err}");
+        assert!(err.contains("--threads: at least 1"), "{command}: {err}");
+        assert!(!zero_out.exists(), "{command}");
+    }
+}

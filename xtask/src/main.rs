@@ -73,8 +73,8 @@ fn test() -> Result<(), String> {
         Command::new(test_cli()?).args(["firmware", "check"]),
     )?;
     run(
-        "the CLI without LunarLander (a Rust toolchain alone builds it)",
-        cargo().args(["build", "-p", "embex-host-sim", "--no-default-features"]),
+        "the CLI without LunarLander (a Rust toolchain alone compiles it: no C++ build script)",
+        cargo().args(["check", "-p", "embex-host-sim", "--no-default-features"]),
     )?;
     run("doc tests", cargo().args(["test", "--workspace", "--doc"]))?;
     run(
