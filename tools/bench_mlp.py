@@ -1,22 +1,29 @@
 #!/usr/bin/env python3
-"""Time the reference explainers (shap DeepExplainer, captum IG) against embex.
+"""Time the reference explainers (shap DeepExplainer, captum IG) against embex, interleaved.
 
-    /opt/refvenv/bin/python tools/bench_mlp.py [--embex target/release/embex] [--reference-only]
+    python tools/bench_mlp.py [--embex target/release/embex] [--runs 5] [--passes 3] [--cases ...]
 
-For the ``cartpole_ppo`` (100 background rows) and ``lunarlander_dqn`` (200
-background rows) fixtures written by tools/mlp_fixtures.py:
+Cases (each a trained policy or a fixture network, with its own background and rows):
 
-* shap: ``DeepExplainer(seq, background).shap_values(row)`` one input row at a
-  time (all outputs), after a warm-up; torch on 1 thread.
-* captum: ``IntegratedGradients(seq).attribute(row, baselines=background mean,
-  target=j, n_steps=50, method="gausslegendre")`` for every output j, one row at
-  a time.
-* embex: ``embex bench explain-mlp --model ... --background ... --data ...
-  --method deepshap|ig --threads 1 --out /tmp/x.csv``; its last stdout line is
-  ``us_per_row=<float>``, its median pass (the reference tools' figure is their median pass
-  too).
+* ``cartpole_ppo``: SB3 PPO CartPole actor 4-64-64-2 tanh, background 100 (fixtures/mlp)
+* ``lunarlander_dqn``: SB3 DQN LunarLander Q-network 8-128-64-32-4 relu, briefly trained, bg 200
+* ``lunarlander_dqn_trained``: the same network trained to a mean return >= 200, bg 200, 150 rows
+* ``sac_pendulum``: SB3 SAC Pendulum actor 3-64-64-1 relu + tanh squash + rescale, bg 100
+  (fixtures/sb3, read by embex from the SB3 zip)
+* ``random_relu_deep``, ``random_tanh``, ``random_sigmoid``: the random fixture networks
 
-Prints a markdown table: case, method, reference us/row, embex us/row, speed-up.
+Sides, one thread each, the same rows of the same model:
+
+* shap: ``DeepExplainer(seq, background).shap_values(rows)``, all outputs, one row per call
+* captum: ``IntegratedGradients(seq).attribute(row, baselines=background mean, target=j,
+  n_steps=50, method="gausslegendre")`` for every output j, one row per call
+* embex: ``embex bench explain-mlp ... --method deepshap|ig --threads 1 --seconds 0`` (one
+  warm-up and three timed passes in the process; it prints its median pass)
+
+Per run, the sides take turns pass after pass (tools/bench_common.py), so a slow period of
+the machine hits all of them; each side's figure is its median pass, and the run's ratio is
+reference / embex. The table gives each side's median over the runs and the ratio's median
+(min-max) over the runs.
 """
 
 from __future__ import annotations
@@ -27,10 +34,8 @@ import csv
 import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 import warnings
 from pathlib import Path
 
@@ -51,6 +56,8 @@ except RuntimeError:
 import shap
 from captum.attr import IntegratedGradients
 from safetensors.torch import load_file
+
+from bench_common import embex_pass, fmt_spread, interleaved, timed_pass
 
 REPO = Path(__file__).resolve().parent.parent
 FIXTURES = REPO / "fixtures" / "mlp"
@@ -90,81 +97,79 @@ def load_seq(case_dir: Path) -> nn.Sequential:
     return seq
 
 
-def time_per_row(fn, rows: np.ndarray, repeats: int) -> float:
-    """Mean microseconds per row over `repeats` passes; fn(row_tensor) explains one row."""
-    per_pass = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for r in rows:
-            fn(torch.tensor(r[None, :]))
-        per_pass.append((time.perf_counter() - t0) / len(rows) * 1e6)
-    return statistics.median(per_pass)
+CASE_DIRS = {
+    "cartpole_ppo": FIXTURES / "cartpole_ppo",
+    "lunarlander_dqn": FIXTURES / "lunarlander_dqn",
+    "lunarlander_dqn_trained": FIXTURES / "lunarlander_dqn_trained",
+    "sac_pendulum": REPO / "fixtures" / "sb3" / "sac_pendulum",
+    "random_relu_deep": FIXTURES / "random_relu_deep",
+    "random_tanh": FIXTURES / "random_tanh",
+    "random_sigmoid": FIXTURES / "random_sigmoid",
+}
 
 
-def reference_timings(case: str, repeats: int, check_additivity: bool) -> dict:
-    d = FIXTURES / case
-    seq = load_seq(d)
-    bg = read_matrix(d / "background.csv")
-    x = read_matrix(d / "inputs.csv")
+def load_case(case: str):
+    """(model file for embex, the explained Sequential, background, rows) of one case."""
+    d = CASE_DIRS[case]
+    if (d / "model.zip").exists():  # a stable-baselines3 zip: the module as sb3_fixtures.py builds it
+        from stable_baselines3 import SAC
+
+        from sb3_fixtures import explained_module
+
+        model = SAC.load(str(d / "model.zip"), device="cpu")
+        seq, path = explained_module(model, "sac"), d / "model.zip"
+    else:
+        seq, path = load_seq(d), d / "model.safetensors"
+    return path, seq, read_matrix(d / "background.csv"), read_matrix(d / "inputs.csv")
+
+
+def sides(binary: Path, case: str, methods: list[str], check_additivity: bool, out: Path) -> dict:
+    """One pass of each side over the case's rows, as functions returning microseconds per row."""
+    path, seq, bg, x = load_case(case)
     n_out = seq(torch.tensor(x[:1])).shape[1]
-    out = {"n_background": len(bg), "n_rows": len(x), "n_outputs": n_out}
+    rows = [torch.tensor(r[None, :]) for r in x]
+    result = {}
+    for m in methods:
+        if m == "deepshap":
+            explainer = shap.DeepExplainer(copy.deepcopy(seq), torch.tensor(bg))
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        explainer = shap.DeepExplainer(copy.deepcopy(seq), torch.tensor(bg))
+            def ref(explainer=explainer):
+                for r in rows:
+                    explainer.shap_values(r, check_additivity=check_additivity)
 
-        def shap_one(row):
-            return explainer.shap_values(row, check_additivity=check_additivity)
+        else:
+            ig = IntegratedGradients(copy.deepcopy(seq))
+            baseline = torch.tensor(bg).mean(0, keepdim=True)
 
-        for r in x[:2]:  # warm-up
-            shap_one(torch.tensor(r[None, :]))
-        out["deepshap"] = time_per_row(shap_one, x, repeats)
+            def ref(ig=ig, baseline=baseline):
+                for r in rows:
+                    for j in range(n_out):
+                        ig.attribute(r, baselines=baseline, target=j, n_steps=50, method="gausslegendre")
 
-        ig = IntegratedGradients(copy.deepcopy(seq))
-        baseline = torch.tensor(bg).mean(0, keepdim=True)
-
-        def ig_one(row):
-            return [
-                ig.attribute(row, baselines=baseline, target=j, n_steps=50, method="gausslegendre")
-                for j in range(n_out)
-            ]
-
-        for r in x[:2]:
-            ig_one(torch.tensor(r[None, :]))
-        out["ig"] = time_per_row(ig_one, x, repeats)
-    return out
-
-
-def embex_timing(binary: Path, case: str, method: str) -> float:
-    d = FIXTURES / case
-    with tempfile.TemporaryDirectory() as tmp:
+        ref()  # warm-up
         cmd = [
-            str(binary),
-            "bench",
-            "explain-mlp",
-            "--model", str(d / "model.safetensors"),
-            "--background", str(d / "background.csv"),
-            "--data", str(d / "inputs.csv"),
-            "--method", method,
-            "--threads", "1",
-            "--out", str(Path(tmp) / "x.csv"),
+            str(binary), "bench", "explain-mlp",
+            "--model", str(path),
+            "--background", str(CASE_DIRS[case] / "background.csv"),
+            "--data", str(CASE_DIRS[case] / "inputs.csv"),
+            "--method", m, "--threads", "1", "--seconds", "0",
+            "--out", str(out),
         ]  # fmt: skip
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise SystemExit(
-            f"embex failed ({proc.returncode}): {' '.join(cmd)}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
-        )
-    lines = [l.strip() for l in proc.stdout.splitlines() if l.strip()]
-    if not lines or not lines[-1].startswith("us_per_row="):
-        raise SystemExit(f"embex output does not end with 'us_per_row=<float>': {' '.join(cmd)}\n{proc.stdout}")
-    return float(lines[-1].split("=", 1)[1])
+        result[(m, "reference")] = lambda ref=ref: timed_pass(ref, len(rows))
+        result[(m, "embex")] = lambda cmd=cmd: embex_pass(cmd)
+    return {"sides": result, "n_background": len(bg), "n_rows": len(x), "n_outputs": n_out}
+
+
+REFERENCE = {"deepshap": "shap.DeepExplainer", "ig": "captum IG (50 GL steps, all outputs)"}
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="shap/captum vs embex timing on the MLP fixtures")
+    ap = argparse.ArgumentParser(description="shap/captum vs embex timing, interleaved, on trained policies")
     ap.add_argument("--embex", type=Path, default=REPO / "target" / "release" / "embex", help="embex binary")
-    ap.add_argument("--reference-only", action="store_true", help="only time shap/captum (no embex binary needed)")
-    ap.add_argument("--repeats", type=int, default=3, help="passes over the inputs; the median pass is reported")
+    ap.add_argument("--runs", type=int, default=5, help="runs; the ratio's min, median and max over them")
+    ap.add_argument("--passes", type=int, default=3, help="passes of each side per run (their median)")
+    ap.add_argument("--cases", nargs="*", choices=list(CASE_DIRS), help="default: every case whose fixture exists")
+    ap.add_argument("--methods", nargs="*", choices=METHODS, default=METHODS)
     ap.add_argument(
         "--check-additivity",
         action="store_true",
@@ -173,50 +178,56 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="also write the numbers to this JSON file")
     args = ap.parse_args(argv)
 
-    for c in CASES:
-        if not (FIXTURES / c / "model.safetensors").exists():
-            print(f"error: fixture {FIXTURES / c} missing; run tools/mlp_fixtures.py first", file=sys.stderr)
+    cases = args.cases or [c for c in CASE_DIRS if (CASE_DIRS[c] / "inputs.csv").exists()]
+    for c in cases:
+        if not (CASE_DIRS[c] / "inputs.csv").exists():
+            print(f"error: fixture {CASE_DIRS[c]} missing; run tools/mlp_fixtures.py first", file=sys.stderr)
             return 2
     binary = args.embex if args.embex.is_absolute() else (Path.cwd() / args.embex)
-    if not args.reference_only and not (binary.is_file() and os.access(binary, os.X_OK)):
+    if not (binary.is_file() and os.access(binary, os.X_OK)):
         print(
             f"error: embex binary not found or not executable: {binary}\n"
-            "  build it first (e.g. `cargo build --release` for the CLI crate), pass --embex PATH,\n"
-            "  or run with --reference-only to time only shap/captum.",
+            "  build it first (cargo build --release -p embex-host-sim) or pass --embex PATH",
             file=sys.stderr,
         )
         return 2
 
     results = []
-    for c in CASES:
-        ref = reference_timings(c, args.repeats, args.check_additivity)
-        for m in METHODS:
-            emb = None if args.reference_only else embex_timing(binary, c, m)
-            results.append(
-                {
-                    "case": c,
-                    "method": m,
-                    "n_background": ref["n_background"],
-                    "n_outputs": ref["n_outputs"],
-                    "reference_us_per_row": ref[m],
-                    "embex_us_per_row": emb,
-                    "speedup": (ref[m] / emb) if emb else None,
-                }
-            )
+    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for c in cases:
+            case = sides(binary, c, args.methods, args.check_additivity, Path(tmp) / "x.csv")
+            runs = []
+            for r in range(args.runs):
+                runs.append(interleaved(case["sides"], args.passes))
+                print(f"{c}: run {r + 1}/{args.runs}", file=sys.stderr, flush=True)
+            for m in args.methods:
+                ref = [run[(m, "reference")] for run in runs]
+                emb = [run[(m, "embex")] for run in runs]
+                results.append(
+                    {
+                        "case": c,
+                        "method": m,
+                        "n_background": case["n_background"],
+                        "n_rows": case["n_rows"],
+                        "n_outputs": case["n_outputs"],
+                        "reference_us_per_row": ref,
+                        "embex_us_per_row": emb,
+                        "speedup": [a / b for a, b in zip(ref, emb)],
+                    }
+                )
 
-    ref_name = {"deepshap": "shap.DeepExplainer", "ig": "captum IG (50 GL steps, all outputs)"}
     print(
-        f"torch {torch.__version__}, shap {shap.__version__}, 1 thread, "
-        f"median of {args.repeats} passes, shap check_additivity={args.check_additivity}\n"
+        f"torch {torch.__version__}, shap {shap.__version__}, 1 thread, {args.runs} runs of {args.passes} "
+        f"interleaved passes, shap check_additivity={args.check_additivity}\n"
     )
-    print("| case | method | reference | reference us/row | embex us/row | speed-up |")
+    print("| case | method | reference | reference µs/row | embex µs/row | speed-up, median (min-max) of runs |")
     print("|---|---|---|---:|---:|---:|")
     for r in results:
-        emb = "n/a" if r["embex_us_per_row"] is None else f"{r['embex_us_per_row']:.1f}"
-        sp = "n/a" if r["speedup"] is None else f"{r['speedup']:.1f}x"
         print(
-            f"| {r['case']} (bg {r['n_background']}) | {r['method']} | {ref_name[r['method']]} | "
-            f"{r['reference_us_per_row']:.0f} | {emb} | {sp} |"
+            f"| {r['case']} (bg {r['n_background']}, {r['n_rows']} rows) | {r['method']} | {REFERENCE[r['method']]} | "
+            f"{statistics.median(r['reference_us_per_row']):.0f} | {statistics.median(r['embex_us_per_row']):.1f} | "
+            f"{fmt_spread(r['speedup'])} |"
         )
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
