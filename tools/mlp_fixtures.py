@@ -390,7 +390,9 @@ def run_exact(f_np, bg: np.ndarray, x: np.ndarray, notes: dict):
     for r in range(x.shape[0]):
         bf_phi, bf_base = brute_force_shapley(f_np, x64[r], bg64)
         max_bf = max(max_bf, float(np.abs(bf_phi - phi[r]).max()), float(np.abs(bf_base - base[r]).max()))
-    if max_bf > 1e-9:
+    # Both are float64 sums of the same terms in other orders: equal to 1e-9 of the outputs'
+    # size (a trained Q-network's outputs are in the hundreds).
+    if max_bf > 1e-9 * max(1.0, float(np.abs(pred).max())):
         raise FixtureError(f"shap Exact differs from the numpy brute force by {max_bf}")
     notes["exact"] = {
         "arithmetic": "float64 numpy forward pass of the float32 weights (inputs promoted exactly)",
@@ -808,6 +810,115 @@ def case_lunarlander_dqn(out_root: Path):
     )
 
 
+# A DQN trained as a user deploys one: rl-baselines3-zoo's DQN hyperparameters for LunarLander
+# with the shipped network's shape, trained in chunks until the deterministic policy's mean
+# return over 20 evaluation episodes reaches the target, then judged on 100 fresh episodes.
+TRAINED_DQN_TARGET_RETURN = 230.0
+TRAINED_DQN_CHUNK = 50_000
+TRAINED_DQN_MAX_TIMESTEPS = 1_000_000
+TRAINED_DQN_KWARGS = dict(
+    learning_rate=6.3e-4,
+    batch_size=128,
+    buffer_size=50_000,
+    learning_starts=0,
+    gamma=0.99,
+    target_update_interval=250,
+    train_freq=4,
+    gradient_steps=-1,
+    exploration_fraction=0.12,
+    exploration_final_eps=0.1,
+)
+
+
+def case_lunarlander_dqn_trained(out_root: Path):
+    if not HAVE_BOX2D:
+        raise FixtureError("lunarlander_dqn_trained needs Box2D (pip install Box2D pygame)")
+    env_id = "LunarLander-v3"
+    # Epsilon falls over the zoo's first 12,000 steps as it does there. SB3 measures the
+    # schedule's progress within each learn() call (the first chunk runs from 1 to 0; later ones
+    # start below 0.5, past the exploration phase), so the fraction is of the first chunk.
+    kwargs = dict(TRAINED_DQN_KWARGS)
+    kwargs["exploration_fraction"] = kwargs["exploration_fraction"] * 100_000 / TRAINED_DQN_CHUNK
+    model = DQN(
+        "MlpPolicy", env_id, policy_kwargs=dict(net_arch=[128, 64, 32]), seed=0, device="cpu", verbose=0, **kwargs
+    )
+    t0 = time.time()
+    history = []
+    pol = model.policy.eval()
+
+    def act(obs):
+        with torch.no_grad():
+            return int(pol.q_net(torch.as_tensor(obs, dtype=torch.float32)[None]).argmax(1).item())
+
+    while model.num_timesteps < TRAINED_DQN_MAX_TIMESTEPS:
+        # total_timesteps is the end of the whole schedule: chunks continue one run.
+        model.learn(total_timesteps=TRAINED_DQN_CHUNK, reset_num_timesteps=False)
+        pol.eval()
+        mean_ret, std_ret, _ = evaluate(env_id, act)
+        history.append({"timesteps": int(model.num_timesteps), "mean_return_20": mean_ret, "std": std_ret})
+        log(f"  DQN {model.num_timesteps} steps ({time.time() - t0:.0f}s): mean return {mean_ret:.1f} +- {std_ret:.1f}")
+        if mean_ret >= TRAINED_DQN_TARGET_RETURN:
+            break
+    else:
+        raise FixtureError(f"DQN did not reach a mean return of {TRAINED_DQN_TARGET_RETURN} in {TRAINED_DQN_MAX_TIMESTEPS} steps")
+    seq = copy.deepcopy(pol.q_net.q_net).eval()
+    if [type(m) for m in seq] != [nn.Linear, nn.ReLU] * 3 + [nn.Linear]:
+        raise FixtureError(f"unexpected q_net layout {seq}")
+    probe = np.random.default_rng(6).normal(size=(64, 8)).astype(np.float32)
+    with torch.no_grad():
+        pt = torch.tensor(probe)
+        if not torch.allclose(pol.q_net(pt), seq(pt), atol=0, rtol=0):
+            raise FixtureError("extracted q_net differs from SB3 QNetwork")
+    if not np.array_equal(model.predict(probe, deterministic=True)[0], seq(pt).argmax(1).numpy()):
+        raise FixtureError("q_net argmax differs from model.predict")
+    # Judged on 100 episodes the training never saw.
+    final_mean, final_std, final_rets = evaluate(env_id, act, n=100, first_seed=5000)
+    log(f"  DQN mean return over 100 fresh episodes: {final_mean:.1f} +- {final_std:.1f}")
+    if final_mean < 200.0:
+        raise FixtureError(f"DQN mean return over 100 episodes is {final_mean:.1f} < 200")
+    bg, bg_info = collect_background(env_id, act, 200)
+    x, x_info = collect_inputs(env_id, act, 150)
+    zoo = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
+    return write_case(
+        out_root,
+        "lunarlander_dqn_trained",
+        description="Q-network of a stable-baselines3 DQN (net_arch [128, 64, 32], relu) trained on LunarLander-v3 "
+        "to a mean return >= 200 (rl-baselines3-zoo hyperparameters); explained network = q_net.q_net, "
+        "outputs are Q-values.",
+        state_dict=pol.state_dict(),
+        st_metadata={"format": "stable-baselines3", "algo": "dqn", "activation": "relu"},
+        seq=seq,
+        activation="relu",
+        dtype="float32",
+        bg=bg,
+        x=x,
+        feature_names=LUNAR_FEATURES,
+        output_names=["noop", "fire_left", "fire_main", "fire_right"],
+        extra_meta={
+            "explained_layers": ["q_net.q_net.0", "q_net.q_net.2", "q_net.q_net.4", "q_net.q_net.6"],
+            "training": {
+                "algo": "DQN",
+                "env": env_id,
+                "constructor": f'DQN("MlpPolicy", "{env_id}", policy_kwargs=dict(net_arch=[128, 64, 32]), '
+                f'seed=0, device="cpu", {zoo})',
+                "chunks": f"learn({TRAINED_DQN_CHUNK}, reset_num_timesteps=False) until the 20-episode mean "
+                f">= {TRAINED_DQN_TARGET_RETURN}",
+                "num_timesteps": int(model.num_timesteps),
+                "seconds": round(time.time() - t0),
+                "history": history,
+                "eval_episodes": 100,
+                "eval_seeds": "5000..5099",
+                "eval_policy": "deterministic (argmax Q)",
+                "mean_return": final_mean,
+                "std_return": final_std,
+                "returns": final_rets,
+            },
+            "background_source": {"env": env_id, "policy": "deterministic", **bg_info},
+            "inputs_source": {"env": env_id, "policy": "deterministic", **x_info},
+        },
+    )
+
+
 RANDOM_CASES = {
     # name: (seed, sizes, activation)
     "random_relu": (101, [6, 32, 16, 3], "relu"),
@@ -900,7 +1011,9 @@ def case_dtype_variant(out_root: Path, name: str):
 
 
 ALL_CASES = (
-    ["cartpole_ppo", "cartpole_ppo_small", "lunarlander_dqn"] + list(RANDOM_CASES) + list(DTYPE_VARIANTS)
+    ["cartpole_ppo", "cartpole_ppo_small", "lunarlander_dqn", "lunarlander_dqn_trained"]
+    + list(RANDOM_CASES)
+    + list(DTYPE_VARIANTS)
 )
 
 
@@ -921,6 +1034,8 @@ def main(argv=None):
             case_cartpole_ppo_small(args.out)
         elif c == "lunarlander_dqn":
             case_lunarlander_dqn(args.out)
+        elif c == "lunarlander_dqn_trained":
+            case_lunarlander_dqn_trained(args.out)
         elif c in RANDOM_CASES:
             case_random(args.out, c)
         else:

@@ -47,6 +47,12 @@ conformance! {
     lunarlander_dqn_ig: "lunarlander_dqn", Ig, "ig.csv";
     lunarlander_dqn_grad: "lunarlander_dqn", Grad, "grad.csv";
     lunarlander_dqn_exact: "lunarlander_dqn", Exact, "exact.csv";
+    // The well-trained Q-network (150 rows; its exact.csv is left to the benchmarks: exact
+    // Shapley of 150 rows over 200 references takes minutes in a test build, and the network
+    // shape's exact path is covered by lunarlander_dqn_exact).
+    lunarlander_dqn_trained_deepshap: "lunarlander_dqn_trained", Deepshap, "deepshap.csv";
+    lunarlander_dqn_trained_ig: "lunarlander_dqn_trained", Ig, "ig.csv";
+    lunarlander_dqn_trained_grad: "lunarlander_dqn_trained", Grad, "grad.csv";
     random_relu_deepshap: "random_relu", Deepshap, "deepshap.csv";
     random_relu_ig: "random_relu", Ig, "ig.csv";
     random_relu_grad: "random_relu", Grad, "grad.csv";
