@@ -37,12 +37,17 @@ def test_deepshap_matches_shap_fixture(case):
     assert e.expected_value.dtype == np.float32 and e.expected_value.shape == (want.shape[2],)
 
 
+# Exact Shapley costs 2^features passes over the whole background per row: the first 16 rows of
+# a case (lunarlander_dqn_trained has 150 rows over 200 references, two minutes for all of them).
+EXACT_ROWS = 16
+
+
 @pytest.mark.parametrize("case", [c for c in MLP_CASES if (FIXTURES / "mlp" / c / "exact.csv").exists()])
 def test_exact_matches_shap_fixture(case):
     d, bg, x, meta, norm = _case(case)
     e = embex.ExactExplainer(str(d / "model.safetensors"), bg, obs_normalization=norm)
     want, _, _ = read_expected(d / "exact.csv")
-    assert_close_to_reference(e.shap_values(x), want, f"{case} exact")
+    assert_close_to_reference(e.shap_values(x[:EXACT_ROWS]), want[:EXACT_ROWS], f"{case} exact")
 
 
 @pytest.mark.parametrize("case", [c for c in MLP_CASES if (FIXTURES / "mlp" / c / "ig.csv").exists()])
