@@ -731,6 +731,23 @@ def case_cartpole_ppo_small(out_root: Path):
     )
 
 
+def dqn_q_net(model: DQN) -> nn.Sequential:
+    """The explained Sequential of a DQN with net_arch [128, 64, 32] (q_net.q_net), checked to
+    equal SB3's QNetwork and model.predict on random probes."""
+    pol = model.policy.eval()
+    seq = copy.deepcopy(pol.q_net.q_net).eval()
+    if [type(m) for m in seq] != [nn.Linear, nn.ReLU] * 3 + [nn.Linear]:
+        raise FixtureError(f"unexpected q_net layout {seq}")
+    probe = np.random.default_rng(6).normal(size=(64, seq[0].in_features)).astype(np.float32)
+    with torch.no_grad():
+        pt = torch.tensor(probe)
+        if not torch.allclose(pol.q_net(pt), seq(pt), atol=0, rtol=0):
+            raise FixtureError("extracted q_net differs from SB3 QNetwork")
+    if not np.array_equal(model.predict(probe, deterministic=True)[0], seq(pt).argmax(1).numpy()):
+        raise FixtureError("q_net argmax differs from model.predict")
+    return seq
+
+
 def case_lunarlander_dqn(out_root: Path):
     timesteps = 50_000
     env_id = "LunarLander-v3" if HAVE_BOX2D else "CartPole-v1"
@@ -741,23 +758,11 @@ def case_lunarlander_dqn(out_root: Path):
     model.learn(total_timesteps=timesteps)
     log(f"  DQN trained {model.num_timesteps} steps on {env_id} in {time.time() - t0:.0f}s")
     pol = model.policy.eval()
-    seq = copy.deepcopy(pol.q_net.q_net).eval()
-    n_in = seq[0].in_features
-    expected_types = [nn.Linear, nn.ReLU] * 3 + [nn.Linear]
-    if [type(m) for m in seq] != expected_types:
-        raise FixtureError(f"unexpected q_net layout {seq}")
+    seq = dqn_q_net(model)
 
     def act(obs):
         with torch.no_grad():
             return int(seq(torch.as_tensor(obs, dtype=torch.float32)[None]).argmax(1).item())
-
-    probe = np.random.default_rng(6).normal(size=(64, n_in)).astype(np.float32)
-    with torch.no_grad():
-        pt = torch.tensor(probe)
-        if not torch.allclose(pol.q_net(pt), seq(pt), atol=0, rtol=0):
-            raise FixtureError("extracted q_net differs from SB3 QNetwork")
-    if not np.array_equal(model.predict(probe, deterministic=True)[0], seq(pt).argmax(1).numpy()):
-        raise FixtureError("q_net argmax differs from model.predict")
 
     mean_ret, std_ret, rets = evaluate(env_id, act)
     log(f"  DQN mean return over 20 episodes: {mean_ret:.1f} +- {std_ret:.1f}")
@@ -861,16 +866,7 @@ def case_lunarlander_dqn_trained(out_root: Path):
             break
     else:
         raise FixtureError(f"DQN did not reach a mean return of {TRAINED_DQN_TARGET_RETURN} in {TRAINED_DQN_MAX_TIMESTEPS} steps")
-    seq = copy.deepcopy(pol.q_net.q_net).eval()
-    if [type(m) for m in seq] != [nn.Linear, nn.ReLU] * 3 + [nn.Linear]:
-        raise FixtureError(f"unexpected q_net layout {seq}")
-    probe = np.random.default_rng(6).normal(size=(64, 8)).astype(np.float32)
-    with torch.no_grad():
-        pt = torch.tensor(probe)
-        if not torch.allclose(pol.q_net(pt), seq(pt), atol=0, rtol=0):
-            raise FixtureError("extracted q_net differs from SB3 QNetwork")
-    if not np.array_equal(model.predict(probe, deterministic=True)[0], seq(pt).argmax(1).numpy()):
-        raise FixtureError("q_net argmax differs from model.predict")
+    seq = dqn_q_net(model)
     # Judged on 100 episodes the training never saw.
     final_mean, final_std, final_rets = evaluate(env_id, act, n=100, first_seed=5000)
     log(f"  DQN mean return over 100 fresh episodes: {final_mean:.1f} +- {final_std:.1f}")

@@ -351,7 +351,7 @@ fn run_qemu(elf: &Path, work: &Path, timeout: u64) -> Result<Vec<u8>> {
 /// PATH (returned), else the raw bytes in `defmt.bin` with the command that decodes them.
 fn keep_log(elf: &Path, work: &Path, log: &[u8]) -> Result<Option<String>> {
     if which("defmt-print").is_some() {
-        let text = defmt_text(log, elf)?;
+        let text = defmt_text(elf, log)?;
         let path = work.join("defmt.log");
         std::fs::write(&path, &text).map_err(|e| Error::file(&path, e))?;
         return Ok(Some(text));
@@ -367,7 +367,7 @@ fn keep_log(elf: &Path, work: &Path, log: &[u8]) -> Result<Option<String>> {
 }
 
 /// The defmt log as text, decoded by defmt-print with the ELF's string table.
-fn defmt_text(log: &[u8], elf: &Path) -> Result<String> {
+fn defmt_text(elf: &Path, log: &[u8]) -> Result<String> {
     use std::io::Write;
     let mut child = Command::new("defmt-print")
         .arg("-e")
