@@ -36,6 +36,11 @@ pub struct Sentence<'a> {
     pub down: &'a str,
 }
 
+impl Sentence<'static> {
+    /// A feature without sentences: it is never said, whatever its attribution.
+    pub const NONE: Sentence<'static> = Sentence { up: "", down: "" };
+}
+
 /// One sentence pair per feature, indexed by feature.
 #[derive(Debug, Clone, Copy)]
 pub struct SentenceTable<'a> {
@@ -49,16 +54,61 @@ impl<'a> SentenceTable<'a> {
     }
 
     /// The sentence for feature `feature` pushing in the direction of `attribution`
-    /// (`None` for a zero attribution or a feature without an entry).
+    /// (`None` for a zero or NaN attribution, or a feature without an entry: past the table's
+    /// end, or [`Sentence::NONE`]).
     pub fn sentence(&self, feature: usize, attribution: f32) -> Option<&'a str> {
         let e = self.entries.get(feature)?;
-        if attribution > 0.0 {
-            Some(e.up)
+        let text = if attribution > 0.0 {
+            e.up
         } else if attribution < 0.0 {
-            Some(e.down)
+            e.down
         } else {
-            None
+            return None;
+        };
+        (!text.is_empty()).then_some(text)
+    }
+
+    /// Writes the sentence of every feature that has one, ranked by |attribution| (largest
+    /// first; equal magnitudes in feature order), joined by `"; "`: the thesis's selection
+    /// (chapter 4), which reads every entry of its `explanations.csv` for the explained class.
+    /// Zero and NaN attributions say nothing. Returns how many sentences were written.
+    ///
+    /// No buffer: each pass takes the strongest feature ranked below the last one written, so
+    /// the cost is `O(features^2)`, which the few features of a tabular model afford.
+    pub fn write_ranked<W: Write>(
+        &self,
+        attributions: &[f32],
+        values: &[f32],
+        out: &mut W,
+    ) -> Result<usize, fmt::Error> {
+        // Rank key: larger magnitude first, then lower index; `last` is the key written last.
+        let below = |m: f32, i: usize, last: Option<(f32, usize)>| match last {
+            None => true,
+            Some((lm, li)) => m < lm || (m == lm && i > li),
+        };
+        let mut last: Option<(f32, usize)> = None;
+        let mut written = 0;
+        loop {
+            let mut next: Option<(f32, usize)> = None;
+            for (i, a) in attributions.iter().enumerate() {
+                let m = crate::math::abs(*a);
+                if self.sentence(i, *a).is_none() || !below(m, i, last) {
+                    continue;
+                }
+                if next.is_none_or(|(nm, _)| m > nm) {
+                    next = Some((m, i));
+                }
+            }
+            let Some((m, i)) = next else { break };
+            let Some(text) = attributions.get(i).and_then(|a| self.sentence(i, *a)) else { break };
+            if written > 0 {
+                out.write_str("; ")?;
+            }
+            fill(text, values.get(i).copied(), out)?;
+            written += 1;
+            last = Some((m, i));
         }
+        Ok(written)
     }
 
     /// Writes the sentences of the `k` (at most [`TOP_K`]) features with the largest
@@ -270,5 +320,71 @@ mod tests {
         s.clear();
         assert_eq!(t.write_selected(&[0.0; 4], &[0.0; 4], 3, 0.3, &mut s), Ok(0));
         assert_eq!(s.as_str(), "");
+    }
+
+    /// The thesis's procedure, written the plain way: keep the features that have a sentence
+    /// entry and a non-zero attribution, sort them by |attribution| (descending, ties in
+    /// feature order), say each one's sentence for its sign.
+    fn thesis_procedure(table: &[Sentence<'static>], a: &[f32], x: &[f32]) -> heapless::String<512> {
+        let mut keep: heapless::Vec<(f32, usize), 16> = heapless::Vec::new();
+        for (i, v) in a.iter().enumerate() {
+            let has_entry = table.get(i).is_some_and(|e| !e.up.is_empty());
+            if has_entry && *v != 0.0 && !v.is_nan() {
+                keep.push((v.abs(), i)).unwrap();
+            }
+        }
+        keep.sort_unstable_by(|p, q| q.0.total_cmp(&p.0).then(p.1.cmp(&q.1)));
+        let mut s = heapless::String::new();
+        for (k, &(_, i)) in keep.iter().enumerate() {
+            if k > 0 {
+                s.push_str("; ").unwrap();
+            }
+            let e = table[i];
+            let text = if a[i] > 0.0 { e.up } else { e.down };
+            fill(text, Some(x[i]), &mut s).unwrap();
+        }
+        s
+    }
+
+    #[test]
+    fn ranked_sentences_follow_the_thesis_procedure() {
+        static GAPPY: [Sentence<'static>; 6] = [
+            Sentence { up: "a up {value}", down: "a down {value}" },
+            Sentence::NONE,
+            Sentence { up: "c up", down: "c down" },
+            Sentence { up: "d up {value}", down: "d down {value}" },
+            Sentence::NONE,
+            Sentence { up: "f up", down: "f down" },
+        ];
+        let t = SentenceTable::new(&GAPPY);
+        // Fixed attributions: a small LCG, quantised so that ties, zeros and sign changes occur,
+        // with a NaN in some rows; a feature past the table's end (index 6) never speaks.
+        let mut state = 0x2545_F491_u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            ((state >> 24) as i32 - 128) / 32
+        };
+        let mut checked = 0;
+        for row in 0..200 {
+            let mut a = [0.0f32; 7];
+            for v in a.iter_mut() {
+                *v = next() as f32 * 0.25;
+            }
+            if row % 7 == 0 {
+                a[row % 6] = f32::NAN;
+            }
+            let x = [1.5, 2.0, 3.0, -4.25, 5.0, 6.0, 7.0];
+            let want = thesis_procedure(&GAPPY, &a, &x);
+            let mut got: heapless::String<512> = heapless::String::new();
+            let n = t.write_ranked(&a, &x, &mut got).unwrap();
+            assert_eq!(got, want, "attributions {a:?}");
+            assert_eq!(n, if want.is_empty() { 0 } else { want.split("; ").count() });
+            checked += n;
+        }
+        assert!(checked > 200, "too few sentences to test ranking: {checked}");
+        // The worked case: ties in feature order, no entry for b and e, zero for f.
+        let mut s: heapless::String<128> = heapless::String::new();
+        t.write_ranked(&[-0.5, 9.0, 0.5, 0.75, -3.0, 0.0], &[2.0, 0.0, 0.0, 1.0, 0.0, 0.0], &mut s).unwrap();
+        assert_eq!(s.as_str(), "d up 1; a down 2; c up");
     }
 }
