@@ -42,18 +42,19 @@ pub const SIGHT: f32 = 8.0;
 /// What the rescuer was told before the mission (the knowledge label).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Condition {
-    /// Not told to prioritise critical victims, not told what the beeps mean.
-    NoTriageNoSignal,
+    /// Told to prioritise critical victims and what the beeps mean.
+    TriageSignal,
     /// Told to prioritise critical victims, not told what the beeps mean.
     TriageNoSignal,
-    /// Told both.
-    TriageSignal,
+    /// Told neither.
+    NoTriageNoSignal,
 }
 
 impl Condition {
-    /// All conditions, in label order.
+    /// All conditions, in label order (the thesis's: 1 TriageSignal, 2 TriageNoSignal,
+    /// 3 NoTriageNoSignal, here from 0).
     pub const ALL: [Condition; 3] =
-        [Condition::NoTriageNoSignal, Condition::TriageNoSignal, Condition::TriageSignal];
+        [Condition::TriageSignal, Condition::TriageNoSignal, Condition::NoTriageNoSignal];
     /// The label value.
     pub fn index(self) -> usize {
         self as usize
