@@ -23,6 +23,27 @@ impl HostFile {
         if fd as isize == -1 { None } else { Some(HostFile { fd }) }
     }
 
+    /// Opens `name` (ending with a NUL byte) for reading.
+    #[cfg(feature = "triage")]
+    pub fn open(name: &'static [u8]) -> Option<HostFile> {
+        let len = name.len().checked_sub(1)?;
+        if name.last() != Some(&0) {
+            return None;
+        }
+        // SAFETY: as in `create`: SYS_OPEN only reads the NUL-terminated name.
+        let fd = unsafe { cortex_m_semihosting::syscall!(OPEN, name.as_ptr(), nr::open::R_BINARY, len) };
+        if fd as isize == -1 { None } else { Some(HostFile { fd }) }
+    }
+
+    /// Fills `buf` from the file; false at its end (or a short read) or if the host refused.
+    #[cfg(feature = "triage")]
+    pub fn read_exact(&mut self, buf: &mut [u8]) -> bool {
+        // SAFETY: SYS_READ writes at most `buf.len()` bytes into the live, exclusively borrowed
+        // `buf` and returns how many it did not write.
+        let not_read = unsafe { cortex_m_semihosting::syscall!(READ, self.fd, buf.as_mut_ptr(), buf.len()) };
+        not_read == 0
+    }
+
     /// Writes all of `bytes`; false if the host refused.
     pub fn write_all(&mut self, bytes: &[u8]) -> bool {
         // SAFETY: SYS_WRITE only reads `bytes` (pointer and length of a live slice).

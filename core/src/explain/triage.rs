@@ -36,6 +36,9 @@
 //! ```
 
 use super::sentence::{Sentence, SentenceTable, write_value};
+use super::{ExplainError, Method, Record};
+use crate::shap::Attribution;
+use crate::trees::{Ensemble, TreeError};
 use core::fmt::{self, Write};
 
 /// Feature names (Table A.7), in the order explanations report them.
@@ -155,6 +158,63 @@ pub fn feature_values(columns: &[f32], features: &mut [f32; FEATURES.len()]) {
     if let Some(slot) = features.get_mut(AREA) {
         *slot = area;
     }
+}
+
+/// Classes of a triage label, at most.
+pub const MAX_CLASSES: usize = 3;
+
+/// Class probabilities (`classes` of them, the rest 0) and the predicted class (ties to the
+/// lower class) of a triage model's row; a binary model with one output gives class 1's
+/// probability. The same code on the host and the device.
+pub fn predict(
+    model: &Ensemble<'_>,
+    columns: &[f32],
+    classes: usize,
+) -> Result<([f32; MAX_CLASSES], usize), TreeError> {
+    let mut out = [0.0f32; MAX_CLASSES];
+    let groups = model.groups();
+    let slot =
+        out.get_mut(..groups).ok_or(TreeError::OutputLength { expected: groups, found: MAX_CLASSES })?;
+    model.predict(columns, slot)?;
+    let p = if groups == 1 && classes == 2 { [1.0 - out[0], out[0], 0.0] } else { out };
+    let mut class = 0;
+    for (c, v) in p.iter().enumerate().take(classes) {
+        if *v > p.get(class).copied().unwrap_or(f32::INFINITY) {
+            class = c;
+        }
+    }
+    Ok((p, class))
+}
+
+/// The record of class `class` from a triage model's TreeSHAP output over [`COLUMNS`]:
+/// attributions per [`FEATURES`] ([`group_attributions`]), the class's base value, and the
+/// classes' margins as the outputs. A binary model's one margin `m` is class 1's log-odds;
+/// class 0's attributions and base are their negation and the outputs are `(-m, m)`. The same
+/// code on the host and the device, so their records are equal bit for bit.
+pub fn record(step: u32, class: usize, out: &Attribution<'_>) -> Result<Record, ExplainError> {
+    let groups = out.base().len();
+    let (g, sign) = if groups == 1 { (0, if class == 1 { 1.0 } else { -1.0 }) } else { (class, 1.0) };
+    let mut columns = [0.0f32; COLUMNS.len()];
+    for (c, v) in columns.iter_mut().zip(out.phi(g)) {
+        *c = sign * *v;
+    }
+    let mut grouped = [0.0f32; FEATURES.len()];
+    group_attributions(&columns, &mut grouped);
+    let mut outputs = [0.0f32; MAX_CLASSES];
+    let n = if groups == 1 {
+        let m = out.prediction().first().copied().unwrap_or(0.0);
+        outputs[0] = -m;
+        outputs[1] = m;
+        2
+    } else {
+        for (o, m) in outputs.iter_mut().zip(out.prediction()) {
+            *o = *m;
+        }
+        groups.min(MAX_CLASSES)
+    };
+    let base = sign * out.base().get(g).copied().unwrap_or(0.0);
+    let action = u16::try_from(class).unwrap_or(u16::MAX);
+    Record::new(step, Method::TreeShap, action, outputs.get(..n).unwrap_or(&[]), base, &grouped)
 }
 
 /// One sentence pair per feature of [`FEATURES`] ("it" is the explained class).
@@ -319,6 +379,24 @@ mod tests {
         let mut s: heapless::String<64> = heapless::String::new();
         write_line(&KNOWLEDGE, 0, 0.5, &[0.0; 16], &[0.0; 16], Selection::Thesis, &mut s).unwrap();
         assert_eq!(s.as_str(), "knowledge: TriageSignal (p=0.5)");
+    }
+
+    #[test]
+    fn binary_record_negates_for_class_zero() {
+        let mut phi = [0.0f32; COLUMNS.len()];
+        phi[0] = 0.5; // mission_timer
+        phi[AREA + 2] = 0.25; // area a3
+        phi[AREA + 3] = -0.125; // area a4
+        let (mut base, mut margin) = ([0.1f32], [0.725f32]);
+        let out = Attribution::new(1, COLUMNS.len(), &mut phi, &mut base, &mut margin).unwrap();
+        let one = record(7, 1, &out).unwrap();
+        let zero = record(7, 0, &out).unwrap();
+        assert_eq!(one.outputs.as_slice(), [-0.725, 0.725]);
+        assert_eq!(zero.outputs, one.outputs);
+        assert_eq!((one.base_value, zero.base_value), (0.1, -0.1));
+        assert_eq!((one.attributions[0], one.attributions[AREA]), (0.5, 0.125));
+        assert_eq!((zero.attributions[0], zero.attributions[AREA]), (-0.5, -0.125));
+        assert_eq!((one.prediction(), zero.prediction()), (0.725, -0.725));
     }
 
     #[test]

@@ -66,11 +66,29 @@ pub fn run(cmd: &FirmwareCommand) -> Result<()> {
 }
 
 /// The CartPole application's budgets, those of a small Cortex-M4F part (64 KiB flash, 40 KiB
-/// RAM: 32 KiB of static data and an 8 KiB stack). `firmware/memory.x` gives the linker the
+/// RAM: 32 KiB of static data and an 8 KiB stack). `firmware/memory-cartpole.x` gives the linker the
 /// flash length; static RAM, the stack and the instructions are checked here, naming the figure
 /// that is over.
-pub const BUDGET: Budget =
-    Budget { flash: 64 * 1024, ram: 32 * 1024, stack: 8 * 1024, insn_act_deepshap: 1_000_000 };
+pub const BUDGET: Budget = Budget {
+    flash: 64 * 1024,
+    ram: 32 * 1024,
+    stack: 8 * 1024,
+    insn: 1_000_000,
+    insn_what: "act + DeepSHAP worst step",
+};
+
+/// The triage application's budgets (`--features triage`): a 256 KiB-flash Cortex-M4F part
+/// (`firmware/memory-triage.x`), 32 KiB of static data, a 16 KiB stack, and for the worst
+/// mission second (both labels predicted, explained and said) half a second of a 168 MHz core
+/// at one instruction per cycle: the models run once per mission second, and the other half
+/// is the rest of the device's work.
+pub const TRIAGE_BUDGET: Budget = Budget {
+    flash: 256 * 1024,
+    ram: 32 * 1024,
+    stack: 16 * 1024,
+    insn: 84_000_000,
+    insn_what: "worst mission second (both labels)",
+};
 
 /// Limits one firmware application must stay within.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,18 +99,21 @@ pub struct Budget {
     pub ram: u64,
     /// Bytes of stack, high-water mark.
     pub stack: u64,
-    /// Guest instructions of act + DeepSHAP over the reference buffer, worst step.
-    pub insn_act_deepshap: u64,
+    /// Guest instructions of the budgeted part of a step (CartPole: act + DeepSHAP over the
+    /// reference buffer, worst step).
+    pub insn: u64,
+    /// What `insn` counts, as error messages name it.
+    pub insn_what: &'static str,
 }
 
 impl Budget {
     /// One line per figure over its budget (empty when all fit).
-    pub fn over(&self, flash: u64, ram: u64, stack: u64, insn_act_deepshap: u64) -> Vec<String> {
+    pub fn over(&self, flash: u64, ram: u64, stack: u64, insn: u64) -> Vec<String> {
         [
             ("flash", flash, self.flash, "B"),
             ("static RAM", ram, self.ram, "B"),
             ("stack high-water mark", stack, self.stack, "B"),
-            ("act + DeepSHAP worst step", insn_act_deepshap, self.insn_act_deepshap, "instructions"),
+            (self.insn_what, insn, self.insn, "instructions"),
         ]
         .into_iter()
         .filter(|(_, have, max, _)| have > max)
@@ -148,6 +169,7 @@ fn check(args: &CheckArgs) -> Result<()> {
         stats.insn_deepshap_max,
         CARTPOLE_CHECK.refs
     );
+    let triage = triage_check(args, &work);
     refs_sweep(args, &work)?;
     if identical != records || device.records.len() != records {
         let first = host
@@ -161,6 +183,87 @@ fn check(args: &CheckArgs) -> Result<()> {
         ));
     }
     let over = BUDGET.over(flash, ram, stats.stack, stats.insn_act_deepshap_max);
+    if !over.is_empty() {
+        return Err(Error::file(&elf, over.join("; ")));
+    }
+    triage
+}
+
+/// The triage application (`--features triage`): builds it, writes the recorded mission it
+/// reads, runs it in QEMU, compares every record with the host's (the same core functions on
+/// the same rows) and prints its line; fails on a differing record or a budget.
+fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
+    use crate::triage::{demo, features};
+    let models = demo::Models::shipped()?;
+    for (l, file) in [(0, "next_victim.rs"), (1, "knowledge.rs")] {
+        let model = &models.primary(l).tree;
+        let source = args.firmware.join("src").join(file);
+        check_generated(&source, &embex_io::codegen::trees_to_rust(model), &model.path)?;
+    }
+    eprintln!("building the triage application (--features triage)");
+    let elf = build_firmware(&args.firmware, &["--features", "triage"])?;
+    let (flash, ram) = elf_sizes(&elf)?;
+    let dir = work.join("triage");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+    // The recorded mission: the demo's first test mission (seed 2, mission 0), every second.
+    let mission = &features::missions(demo::SEED, 1)[0];
+    let rows = features::rows(0, mission);
+    let input: Vec<u8> = rows.iter().flat_map(|r| r.x.iter().flat_map(|v| v.to_le_bytes())).collect();
+    let input_path = dir.join("embex-triage-input.bin");
+    std::fs::write(&input_path, &input).map_err(|e| Error::file(&input_path, e))?;
+    let log = run_qemu(&elf, &dir, args.timeout)?;
+    keep_log(&elf, &dir, &log)?;
+    let stats_path = dir.join("embex-triage-stats.txt");
+    let text = std::fs::read_to_string(&stats_path).map_err(|e| {
+        Error::file(&stats_path, format!("the triage application did not write its stats: {e}"))
+    })?;
+    let field = |key: &str| -> Result<u64> {
+        text.split_whitespace()
+            .find_map(|kv| kv.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
+            .ok_or_else(|| Error::file(&stats_path, format!("no {key}=<number>")))
+    };
+    let frames_path = dir.join("embex-triage-frames.bin");
+    let bytes =
+        std::fs::read(&frames_path).map_err(|e| Error::file(&frames_path, format!("cannot read: {e}")))?;
+    let device = decode_stream(&bytes);
+    // The host: the same rows through the same core functions (`triage::predict`, TreeSHAP,
+    // `triage::record`), in the device's order (per second: next victim, then knowledge).
+    let shap = embex_core::trees::shap::TreeShap::new();
+    let views = [models.primary(0).tree.view()?, models.primary(1).tree.view()?];
+    let mut host = Vec::with_capacity(rows.len() * 2);
+    for (second, row) in rows.iter().enumerate() {
+        for (l, view) in views.iter().enumerate() {
+            host.push(demo::explain(&shap, models.primary(l), view, second as u32, &row.x)?.record);
+        }
+    }
+    let identical = host
+        .iter()
+        .enumerate()
+        .filter(|(i, h)| {
+            device.records.get(*i).is_some_and(|(seq, d)| *seq as usize == *i && same_bits(d, h))
+        })
+        .count();
+    let stack = field("stack")?;
+    let (per_step, step_max, per_prediction) =
+        (field("insn_per_step")?, field("insn_step_max")?, field("insn_per_prediction")?);
+    println!(
+        "app=triage target=thumbv7em-none-eabihf records={} identical={identical} flash={flash} ram={ram} stack={stack} insn_per_step={per_step}",
+        host.len()
+    );
+    eprintln!(
+        "triage: {} mission seconds, 2 predictions each; instructions per prediction (predict + TreeSHAP + sentence + frame) {per_prediction}, worst second {step_max}",
+        rows.len()
+    );
+    if identical != host.len() || device.records.len() != host.len() {
+        let first = (0..host.len())
+            .find(|&i| !device.records.get(i).is_some_and(|(_, d)| same_bits(d, &host[i])))
+            .unwrap_or(host.len());
+        return Err(Error::file(
+            &frames_path,
+            format!("triage record {first} differs between the device and the host"),
+        ));
+    }
+    let over = TRIAGE_BUDGET.over(flash, ram, stack, step_max);
     if !over.is_empty() {
         return Err(Error::file(&elf, over.join("; ")));
     }
@@ -377,10 +480,18 @@ fn defmt_text(elf: &Path, log: &[u8]) -> Result<String> {
         .stderr(Stdio::null())
         .spawn()
         .map_err(|e| Error::usage(format!("cannot start defmt-print: {e}")))?;
-    if let Some(mut stdin) = child.stdin.take() {
-        let _ = stdin.write_all(log);
-    }
+    // Fed from a thread while the output is read here: a log longer than the pipe's buffer
+    // would otherwise block both sides.
+    let writer = child.stdin.take().map(|mut stdin| {
+        let log = log.to_vec();
+        std::thread::spawn(move || {
+            let _ = stdin.write_all(&log);
+        })
+    });
     let out = child.wait_with_output().map_err(|e| Error::usage(format!("defmt-print failed: {e}")))?;
+    if let Some(w) = writer {
+        let _ = w.join();
+    }
     Ok(String::from_utf8_lossy(&out.stdout).to_string())
 }
 

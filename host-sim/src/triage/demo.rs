@@ -21,10 +21,10 @@ use super::features::{self, COLUMNS, FEATURES, Row, WIDTH};
 use super::sim::Mission;
 use crate::plot;
 use clap::Args;
+use embex_core::explain::Record;
 use embex_core::explain::triage::{
-    KNOWLEDGE, Label, NEXT_VICTIM, Selection, feature_values, group_attributions, write_line,
+    self, KNOWLEDGE, Label, MAX_CLASSES, NEXT_VICTIM, Selection, feature_values, write_line,
 };
-use embex_core::explain::{Method, Record};
 use embex_core::shap::Attribution;
 use embex_core::trees::Ensemble;
 use embex_core::trees::shap::TreeShap;
@@ -73,9 +73,6 @@ pub const BINS: [(f32, f32, &str); 3] =
 
 /// The two labels, in the order of [`Models::labels`].
 pub const LABELS: [Label; 2] = [NEXT_VICTIM, KNOWLEDGE];
-
-/// Classes of a label, at most.
-pub const MAX_CLASSES: usize = 3;
 
 /// What a model reads of a row's [`COLUMNS`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -243,19 +240,10 @@ pub fn bin_of(t: f32) -> usize {
     BINS.iter().position(|&(lo, hi, _)| t >= lo && t < hi).unwrap_or(BINS.len() - 1)
 }
 
-/// Class probabilities (`classes` of them, the rest 0) and the predicted class (ties to the
-/// lower class) of a model's input row. A binary model with one output gives the probability
-/// of class 1.
+/// Class probabilities (`classes` of them, the rest 0) and the predicted class of a model's
+/// input row ([`triage::predict`], the code the firmware runs).
 pub fn predict(m: &Ensemble<'_>, classes: usize, input: &[f32]) -> Result<([f32; MAX_CLASSES], usize)> {
-    let mut out = [0.0f32; MAX_CLASSES];
-    let groups = m.groups();
-    m.predict(input, &mut out[..groups]).map_err(Error::usage)?;
-    let mut p = out;
-    if groups == 1 && classes == 2 {
-        p = [1.0 - out[0], out[0], 0.0];
-    }
-    let class = (0..classes).fold(0, |best, c| if p[c] > p[best] { c } else { best });
-    Ok((p, class))
+    triage::predict(m, input, classes).map_err(Error::usage)
 }
 
 /// The seconds at which the rescuer is about to triage: the last whole second before each
@@ -387,6 +375,12 @@ pub fn explain_classes(
         (vec![0.0f32; groups * n], vec![0.0f32; groups], vec![0.0f32; groups]);
     let mut out = Attribution::new(groups, n, &mut phi, &mut base, &mut margin).map_err(Error::usage)?;
     shap.explain(view, &input, &mut out).map_err(Error::usage)?;
+    // On all the columns (a no-timer model's `mission_timer` attributes 0), as the core's
+    // record reads them.
+    let mut all: Vec<f32> = (0..groups).flat_map(|g| model.variant.to_columns(out.phi(g), 0.0)).collect();
+    let (mut all_base, mut all_margin) = (out.base().to_vec(), out.prediction().to_vec());
+    let full =
+        Attribution::new(groups, WIDTH, &mut all, &mut all_base, &mut all_margin).map_err(Error::usage)?;
     let mut shown = model.variant.to_columns(&input, 0.0);
     if model.variant == Variant::NoTimer {
         shown[0] = x[0];
@@ -395,29 +389,11 @@ pub fn explain_classes(
     feature_values(&shown, &mut values);
     (0..label.classes.len())
         .map(|class| {
-            let (g, sign) = if groups == 1 { (0, if class == 1 { 1.0 } else { -1.0 }) } else { (class, 1.0) };
-            let columns: Vec<f32> = out.phi(g).iter().map(|v| sign * v).collect();
-            let mut attributions = [0.0f32; FEATURES.len()];
-            group_attributions(&model.variant.to_columns(&columns, 0.0), &mut attributions);
-            // Per class: a binary model's log-odds are (-margin, margin).
-            let outputs: Vec<f32> = if groups == 1 {
-                vec![-out.prediction()[0], out.prediction()[0]]
-            } else {
-                out.prediction().to_vec()
-            };
-            let record = Record::new(
-                step,
-                Method::TreeShap,
-                class as u16,
-                &outputs,
-                sign * out.base()[g],
-                &attributions,
-            )
-            .map_err(Error::usage)?;
+            let record = triage::record(step, class, &full).map_err(Error::usage)?;
             let (mut line, mut thesis_line) = (String::new(), String::new());
             for (selection, text) in [(Selection::Concise, &mut line), (Selection::Thesis, &mut thesis_line)]
             {
-                write_line(label, class, p[class], &attributions, &values, selection, text)
+                write_line(label, class, p[class], &record.attributions, &values, selection, text)
                     .map_err(Error::usage)?;
             }
             Ok(Explained { p, record, values, line, thesis_line })
