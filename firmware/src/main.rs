@@ -110,7 +110,14 @@ struct Stats {
     deep_max: u32,
     act_deep_max: u32,
     steps: u32,
+    /// Instructions per part of the explained steps, summed: act, DeepSHAP, exact Shapley,
+    /// TreeSHAP, then the sentences and frames ([`PARTS`]).
+    part_sum: [u64; PARTS.len()],
 }
+
+/// The parts of an explained step, in the order they run, as the stats file names them.
+const PARTS: [&[u8]; 5] =
+    [b"insn_act", b"insn_deepshap", b"insn_exact", b"insn_treeshap", b"insn_sentence_frames"];
 
 /// What the device does with each step of the check run: time it, put it into sentences, log
 /// it with defmt and write its records as frames.
@@ -118,8 +125,9 @@ struct Device<'m> {
     danger: &'m embex_core::trees::Ensemble<'static>,
     table: SentenceTable<'static>,
     frames: Option<hostfile::HostFile>,
-    /// SysTick at the start of the step, after acting, after DeepSHAP, after exact Shapley.
-    marks: [u32; 4],
+    /// SysTick at the start of the step, after acting, after DeepSHAP, after exact Shapley,
+    /// after TreeSHAP.
+    marks: [u32; 5],
     stats: Stats,
 }
 
@@ -132,6 +140,13 @@ impl Device<'_> {
         let act_deep = (m[0].wrapping_sub(m[2]) & 0x00FF_FFFF) * INSN_PER_TICK;
         let deep = (m[1].wrapping_sub(m[2]) & 0x00FF_FFFF) * INSN_PER_TICK;
         let s = &mut self.stats;
+        let end = SYST::get_current();
+        let bounds = [m[0], m[1], m[2], m[3], m[4], end];
+        for (sum, pair) in s.part_sum.iter_mut().zip(bounds.windows(2)) {
+            if let [from, to] = pair {
+                *sum += u64::from((from.wrapping_sub(*to) & 0x00FF_FFFF) * INSN_PER_TICK);
+            }
+        }
         s.steps += 1;
         s.step_max = s.step_max.max(step);
         s.step_sum += u64::from(step);
@@ -168,6 +183,7 @@ impl CheckObserver for Device<'_> {
             Phase::Acted => 1,
             Phase::DeepShap => 2,
             Phase::Exact => 3,
+            Phase::Tree => 4,
         };
         if let Some(s) = self.marks.get_mut(slot) {
             *s = SYST::get_current();
@@ -278,7 +294,7 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32], tree_shap: &
         danger: &danger,
         table: SentenceTable::new(&SENTENCES),
         frames,
-        marks: [0; 4],
+        marks: [0; 5],
         stats: Stats::default(),
     };
     let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(u128::from(check.warmup_seed)));
@@ -312,7 +328,14 @@ fn report(stats: &Stats, summary: &control::Summary) {
                 (b"insn_deepshap_max", u64::from(stats.deep_max)),
                 (b"refs", REFS as u64),
             ],
-        )
+        ) && {
+            let steps = u64::from(stats.steps.max(1));
+            let mut parts = [(&b""[..], 0u64); PARTS.len()];
+            for ((slot, name), sum) in parts.iter_mut().zip(PARTS).zip(stats.part_sum) {
+                *slot = (name, sum / steps);
+            }
+            f.write_fields(b"parts", &parts)
+        }
     });
     if !written {
         defmt::warn!("cannot write embex-stats.txt on the host");

@@ -150,7 +150,9 @@ impl CheckRun {
             let Ok(mut o) = observer.try_borrow_mut() else { return };
             match r {
                 Report::Explained(step) => {
-                    o.explained(step, explain_tree(step.deep.step, danger, tree_shap, &step.state))
+                    let tree = explain_tree(step.deep.step, danger, tree_shap, &step.state);
+                    o.phase(Phase::Tree);
+                    o.explained(step, tree)
                 }
                 Report::Fault(fault) => o.fault(fault),
             }

@@ -180,6 +180,9 @@ pub enum Phase {
     DeepShap,
     /// Exact Shapley is done.
     Exact,
+    /// TreeSHAP of the tree model is done ([`check::CheckRun`]'s explained episode; after it
+    /// the observer writes the step's sentences and frames).
+    Tree,
 }
 
 /// What one explained step produced.

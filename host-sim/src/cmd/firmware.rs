@@ -10,7 +10,10 @@
 //! flash = .vector_table + .text + .rodata + .data and ram = .data + .bss + .uninit from the ELF,
 //! stack is the high-water mark the device measured (painted stack), and insn_per_step the mean
 //! guest instructions per explained step (act + DeepSHAP + exact Shapley + sentence) under
-//! `qemu -icount shift=0`, counted with SysTick (40 instructions per tick).
+//! `qemu -icount shift=0`, counted with SysTick (40 instructions per tick). Then
+//! `parts app=cartpole ...` (mean instructions of each part of an explained step: act, DeepSHAP,
+//! exact Shapley, TreeSHAP, sentences and frames) and `budget app=cartpole ...`; then the same
+//! for the triage application (`app=triage ...`, see [`triage_check`]).
 
 use clap::{Args, Subcommand};
 use embex_core::background::Admission;
@@ -107,6 +110,14 @@ pub struct Budget {
 }
 
 impl Budget {
+    /// The budget as one line: `flash=<B> ram=<B> stack=<B> insn=<n> (<what insn counts>)`.
+    pub fn line(&self) -> String {
+        format!(
+            "flash={} ram={} stack={} insn={} ({})",
+            self.flash, self.ram, self.stack, self.insn, self.insn_what
+        )
+    }
+
     /// One line per figure over its budget (empty when all fit).
     pub fn over(&self, flash: u64, ram: u64, stack: u64, insn: u64) -> Vec<String> {
         [
@@ -130,6 +141,9 @@ struct DeviceStats {
     insn_act_deepshap_max: u64,
     insn_deepshap_max: u64,
     dropped: u64,
+    /// Mean instructions per explained step, per part (`act`, `deepshap`, `exact`, `treeshap`,
+    /// `sentence_frames`), in the order they run.
+    parts: Vec<(String, u64)>,
 }
 
 fn check(args: &CheckArgs) -> Result<()> {
@@ -159,6 +173,9 @@ fn check(args: &CheckArgs) -> Result<()> {
         "records={records} identical={identical} flash={flash} ram={ram} stack={} insn_per_step={}",
         stats.stack, stats.insn_per_step
     );
+    let parts: Vec<String> = stats.parts.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    println!("parts app=cartpole (mean instructions per explained step): {}", parts.join(" "));
+    println!("budget app=cartpole {}", BUDGET.line());
     eprintln!(
         "device: {} records ({} damaged frames, {} missing, {} dropped on the device); act+DeepSHAP max {} insn, DeepSHAP max {} insn over {} references",
         device.records.len(),
@@ -250,6 +267,7 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
         "app=triage target=thumbv7em-none-eabihf records={} identical={identical} flash={flash} ram={ram} stack={stack} insn_per_step={per_step}",
         host.len()
     );
+    println!("budget app=triage {}", TRIAGE_BUDGET.line());
     eprintln!(
         "triage: {} mission seconds, 2 predictions each; instructions per prediction (predict + TreeSHAP + sentence + frame) {per_prediction}, worst second {step_max}",
         rows.len()
@@ -507,6 +525,16 @@ fn parse_stats(text: &str) -> Option<DeviceStats> {
         insn_act_deepshap_max: get("insn_act_deepshap_max")?,
         insn_deepshap_max: get("insn_deepshap_max")?,
         dropped: get("dropped")?,
+        parts: text
+            .lines()
+            .find(|l| l.starts_with("parts "))?
+            .split_whitespace()
+            .skip(1)
+            .map(|kv| {
+                let (k, v) = kv.split_once('=')?;
+                Some((k.strip_prefix("insn_").unwrap_or(k).to_string(), v.parse().ok()?))
+            })
+            .collect::<Option<Vec<_>>>()?,
     })
 }
 
