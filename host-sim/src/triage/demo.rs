@@ -345,6 +345,8 @@ pub fn evaluate(models: &Models, missions: &[Mission]) -> Result<[Vec<Tables>; 2
 pub struct Explained {
     /// Class probabilities.
     pub p: [f32; MAX_CLASSES],
+    /// The predicted class (the same in every entry of [`explain_classes`]).
+    pub predicted: usize,
     /// The record: action = the explained class, its attributions per [`FEATURES`] (margin
     /// space; one-hot area columns added into `area_present_in`).
     pub record: Record,
@@ -369,7 +371,7 @@ pub fn explain_classes(
 ) -> Result<Vec<Explained>> {
     let label = &LABELS[model.label];
     let input = model.variant.input(x);
-    let (p, _) = predict(view, label.classes.len(), &input)?;
+    let (p, predicted) = predict(view, label.classes.len(), &input)?;
     let (groups, n) = (view.groups(), input.len());
     let (mut phi, mut base, mut margin) =
         (vec![0.0f32; groups * n], vec![0.0f32; groups], vec![0.0f32; groups]);
@@ -396,7 +398,7 @@ pub fn explain_classes(
                 write_line(label, class, p[class], &record.attributions, &values, selection, text)
                     .map_err(Error::usage)?;
             }
-            Ok(Explained { p, record, values, line, thesis_line })
+            Ok(Explained { p, predicted, record, values, line, thesis_line })
         })
         .collect()
 }
@@ -409,9 +411,8 @@ pub fn explain(
     step: u32,
     x: &[f32; WIDTH],
 ) -> Result<Explained> {
-    let label = &LABELS[model.label];
-    let (_, class) = predict(view, label.classes.len(), &model.variant.input(x))?;
     let mut all = explain_classes(shap, model, view, step, x)?;
+    let class = all.first().map_or(0, |e| e.predicted);
     Ok(all.swap_remove(class))
 }
 
