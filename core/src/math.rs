@@ -4,6 +4,17 @@
 //! bits on the host and on a Cortex-M, which is what lets the firmware reproduce host records
 //! exactly. The host never calls `std`'s `f32::tanh` (the C library), for that reason.
 //!
+//! `tanh` is the one exception: the exact Shapley values run it 64 times per pass through a
+//! CartPole policy, 28,672 times per explained step, and libm's `tanhf` (through `expm1f`) costs
+//! about 72 instructions on the Cortex-M4F. [`tanh`] is a rational function instead,
+//! `x P(x^2) / Q(x^2)` for `|x| < 8` (`P` of degree 5, `Q` of degree 3, fitted by
+//! `tools/fit_tanh.py`) and `+-1` from there on: additions, multiplications and one division, each
+//! rounded to f32 (no fused multiply-add), so every target computes the same bits. Its error
+//! against the true tanh, measured by that script over **every** f32 in `[0, 9]` (the function
+//! is odd): at most **3.81e-7 absolute, 6.4 units in the last place** (libm's `tanhf` is within
+//! about 1 ulp); never above 1 in magnitude. That is 2,600 times below the 1e-3 of the
+//! attributions' accuracy contract and changes no test against the reference tools.
+//!
 //! With the `micromath` feature, `exp` and the activations built on it use micromath's fast
 //! approximations instead. micromath has no `tanh`, so it is built here from `exp`:
 //! `tanh(x) = 1 - 2 / (exp(2x) + 1)`. Measured maximum errors against libm over
@@ -56,8 +67,30 @@ pub fn tanh(x: f32) -> f32 {
     }
     #[cfg(not(feature = "micromath"))]
     {
-        libm::tanhf(x)
+        tanh_rational(x)
     }
+}
+
+/// The rational tanh of the module doc (the default backend's [`tanh`]). NaN stays NaN.
+#[inline]
+pub fn tanh_rational(x: f32) -> f32 {
+    // tools/fit_tanh.py: P(0) = Q(0) = 1.
+    const P: [f32; 5] = [0.129_193_56, 0.002_920_863_5, 9.267_705_5e-6, -1.277_910_04e-8, 1.824_711_2e-11];
+    const Q: [f32; 3] = [0.462_526_47, 0.023_763_677, 0.000_228_109_81];
+    // +-1 with the sign of `v` (bit operations: one comparison for both bounds).
+    let unit = |v: f32| f32::from_bits((v.to_bits() & 0x8000_0000) | 0x3f80_0000);
+    if abs(x) >= 8.0 {
+        return unit(x);
+    }
+    let x2 = x * x;
+    let [p1, p2, p3, p4, p5] = P;
+    let [q1, q2, q3] = Q;
+    let p = (((p5 * x2 + p4) * x2 + p3) * x2 + p2) * x2 + p1;
+    let p = p * x2 + 1.0;
+    let q = ((q3 * x2 + q2) * x2 + q1) * x2 + 1.0;
+    // Below 8 the quotient never exceeds 1 in magnitude (tools/fit_tanh.py checks every f32;
+    // it first would at 8.07). NaN fails the comparison above and stays NaN.
+    x * p / q
 }
 
 /// Logistic sigmoid `1 / (1 + e^-x)`, evaluated without overflow for large `|x|`.
@@ -120,6 +153,34 @@ mod tests {
         assert_eq!(sigmoid(-1e30), 0.0);
         assert!(sigmoid(f32::NAN).is_nan());
         assert!(tanh(f32::NAN).is_nan());
+    }
+
+    /// The rational tanh's bound of the module doc, on every 61st f32 in `[0, 9]` (about 18
+    /// million values; `tools/fit_tanh.py` measures all of them), against libm's f64 tanh; odd,
+    /// NaN in NaN out, +-1 at and past the clamp and at infinity.
+    #[test]
+    fn rational_tanh_error_bound() {
+        let (end, stride) = (9.0f32.to_bits(), if cfg!(miri) { 1_000_003 } else { 61 });
+        let (mut worst_abs, mut worst_ulp) = (0f64, 0f64);
+        for bits in (0..=end).step_by(stride).chain([end - 1, 0x3f80_0000]) {
+            let x = f32::from_bits(bits);
+            let (got, want) = (tanh_rational(x), libm::tanh(f64::from(x)));
+            let err = (f64::from(got) - want).abs();
+            let ulp = f64::from(f32::from_bits((want as f32).to_bits() + 1) - want as f32).abs();
+            worst_abs = worst_abs.max(err);
+            worst_ulp = worst_ulp.max(err / ulp);
+            assert!(got.abs() <= 1.0);
+            assert_eq!(tanh_rational(-x).to_bits(), (-got).to_bits(), "odd at {x}");
+        }
+        std::println!("rational tanh: max abs error {worst_abs:.3e}, {worst_ulp:.2} ulp");
+        assert!(worst_abs <= 3.81e-7 && worst_ulp <= 6.4, "{worst_abs:e} {worst_ulp}");
+        assert!(tanh_rational(f32::NAN).is_nan());
+        for x in [8.0, 9.0, 20.0, f32::INFINITY] {
+            assert_eq!((tanh_rational(x), tanh_rational(-x)), (1.0, -1.0));
+        }
+        assert_eq!(tanh_rational(0.0).to_bits(), 0);
+        assert_eq!(tanh_rational(-0.0).to_bits(), (-0.0f32).to_bits());
+        assert_eq!(tanh_rational(1e-30), 1e-30);
     }
 
     /// The bounds stated in the module doc, measured against libm's f64 functions.
