@@ -21,7 +21,7 @@ use crate::trees::TreeModel;
 use embex_core::mlp::Mlp;
 use embex_core::shap::{self, Attribution, deep::References};
 use embex_core::trees::Ensemble;
-use embex_core::trees::shap::{BATCH, TreeShap, explain_classic, interventional};
+use embex_core::trees::shap::{BATCH, TreeShap, explain_classic, explain_leaves, interventional};
 use std::fmt;
 use std::ops::Range;
 use std::str::FromStr;
@@ -239,13 +239,16 @@ fn check_mlp_table(model: &MlpModel, t: &Table) -> Result<()> {
     t.expect_finite()
 }
 
-/// Path-dependent TreeSHAP algorithms (both exact; the same values).
+/// Path-dependent TreeSHAP algorithms (all exact; the same values to rounding).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TreeAlgorithm {
     /// Gauss-Legendre quadrature of the path polynomial, order from each tree's depth.
     Fast,
     /// Lundberg et al.'s Algorithm 2 (what XGBoost's `pred_contribs` runs).
     Classic,
+    /// Leaf by leaf in f32, for trees up to depth 6: what the firmware runs
+    /// ([`embex_core::trees::shap::explain_leaves`]).
+    Leaves,
 }
 
 impl TreeAlgorithm {
@@ -254,6 +257,7 @@ impl TreeAlgorithm {
         match self {
             TreeAlgorithm::Fast => "fast",
             TreeAlgorithm::Classic => "classic",
+            TreeAlgorithm::Leaves => "leaves",
         }
     }
 }
@@ -268,10 +272,10 @@ impl FromStr for TreeAlgorithm {
     type Err = Error;
 
     fn from_str(s: &str) -> Result<TreeAlgorithm> {
-        [TreeAlgorithm::Fast, TreeAlgorithm::Classic]
+        [TreeAlgorithm::Fast, TreeAlgorithm::Classic, TreeAlgorithm::Leaves]
             .into_iter()
             .find(|a| a.name() == s)
-            .ok_or_else(|| Error::usage(format!("'{s}' is not an algorithm (fast, classic)")))
+            .ok_or_else(|| Error::usage(format!("'{s}' is not an algorithm (fast, classic, leaves)")))
     }
 }
 
@@ -397,6 +401,7 @@ impl TreeJob {
         let r = match (&self.background, self.algorithm) {
             (None, TreeAlgorithm::Fast) => self.shap.explain(m, x, &mut out),
             (None, TreeAlgorithm::Classic) => explain_classic(m, x, &mut out),
+            (None, TreeAlgorithm::Leaves) => explain_leaves(m, x, &mut out),
             (Some(b), _) => interventional(m, x, &b.values, &mut out),
         };
         r.map_err(|e| Error::file(&data.path, format!("row {row}: {e}")))?;

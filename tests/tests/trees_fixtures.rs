@@ -54,6 +54,23 @@ fn check_attributions(case: &str) {
     // The classic algorithm meets the same tolerance (interventional cases ignore it).
     let classic = explain_with(case, None, None, TreeAlgorithm::Classic);
     assert_close(&format!("{case} (classic)"), &expected, &classic, PHI_TOL);
+    // So does the firmware's f32 leaf-by-leaf algorithm, on every model shallow enough for it
+    // (path-dependent cases; deeper models are refused with the depth in the message).
+    let dir = case_dir(case);
+    let depth = trees::load(&model_file(&dir), None).unwrap().view().unwrap().max_depth();
+    if !dir.join("background.csv").exists() {
+        if depth <= embex_core::trees::shap::LEAVES_MAX_DEPTH {
+            let leaves = explain_with(case, None, None, TreeAlgorithm::Leaves);
+            let worst = assert_close(&format!("{case} (leaves)"), &expected, &leaves, PHI_TOL);
+            eprintln!("{case}: leaves worst phi error {worst:.2e} of scale (depth {depth})");
+        } else {
+            let model = trees::load(&model_file(&dir), None).unwrap();
+            let (data, _) = trees::load_data(&model, &dir.join("data.csv")).unwrap();
+            let job = TreeJob::new(model, data, None, TreeAlgorithm::Leaves).unwrap();
+            let e = job.run().expect_err("a model deeper than the leaves algorithm's bound");
+            assert!(e.to_string().contains(&format!("depth {depth}")), "{case}: {e}");
+        }
+    }
     // Efficiency in our own output: base + sum(phi) == prediction (f32 rounding).
     for l in &got.lines {
         let sum: f64 = l.2 + l.4.iter().sum::<f64>();

@@ -57,7 +57,10 @@
 
 pub mod classic;
 
+pub mod leaves;
+
 pub use classic::explain_classic;
+pub use leaves::{LEAVES_MAX_DEPTH, explain_leaves};
 
 use super::{Ensemble, MAX_DEPTH, TreeError};
 use crate::quadrature::gauss_legendre_unit;

@@ -35,8 +35,9 @@ pub struct ExplainTreesArgs {
     /// Reference rows: explain with interventional TreeSHAP against them.
     #[arg(long)]
     pub background: Option<PathBuf>,
-    /// Path-dependent algorithm: `fast`, the exact quadrature walk, or `classic`, the
-    /// O(L D^2) one XGBoost runs (the same values; for comparison).
+    /// Path-dependent algorithm: `fast`, the exact quadrature walk; `classic`, the O(L D^2) one
+    /// XGBoost runs; or `leaves`, leaf by leaf in f32 as the firmware runs it (trees of depth 6
+    /// at most). The same values to rounding.
     #[arg(long, value_parser = algorithm_arg(), default_value_t = TreeAlgorithm::Fast)]
     pub algorithm: TreeAlgorithm,
     /// Output table: `row,output,base_value,prediction,<features>`; Parquet when the path ends

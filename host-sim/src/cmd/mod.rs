@@ -41,7 +41,7 @@ pub fn method_arg() -> impl TypedValueParser<Value = MlpMethod> {
 
 /// `--algorithm` of `explain-trees`.
 pub fn algorithm_arg() -> impl TypedValueParser<Value = TreeAlgorithm> {
-    PossibleValuesParser::new(["fast", "classic"]).try_map(|s| s.parse::<TreeAlgorithm>())
+    PossibleValuesParser::new(["fast", "classic", "leaves"]).try_map(|s| s.parse::<TreeAlgorithm>())
 }
 
 /// `--activation`: a hidden activation by name.
