@@ -65,6 +65,27 @@ impl Activation {
         }
     }
 
+    /// Applies the activation to every value of `v` in place (one dispatch for the slice).
+    pub fn apply_all(self, v: &mut [f32]) {
+        match self {
+            Activation::Identity => {}
+            Activation::Relu => v.iter_mut().for_each(|x| *x = Activation::Relu.apply(*x)),
+            Activation::Tanh => {
+                // Eight at a time: a fixed trip count unrolls (tanh is the exact Shapley
+                // values' second cost after the products).
+                let (blocks, rest) = v.as_chunks_mut::<8>();
+                for b in blocks {
+                    for x in b {
+                        *x = crate::math::tanh(*x);
+                    }
+                }
+                rest.iter_mut().for_each(|x| *x = crate::math::tanh(*x));
+            }
+            Activation::Sigmoid => v.iter_mut().for_each(|x| *x = crate::math::sigmoid(*x)),
+            Activation::HardTanh => v.iter_mut().for_each(|x| *x = Activation::HardTanh.apply(*x)),
+        }
+    }
+
     /// The derivative at `z`, given `a = apply(z)` (so tanh and sigmoid need no second call).
     #[inline]
     pub fn derivative(self, z: f32, a: f32) -> f32 {
@@ -301,10 +322,54 @@ impl<'a> Layer<'a> {
     /// a fixed order (so every target computes the same bits) that the compiler can keep in
     /// SIMD registers on the host and in FPU registers on a Cortex-M4F.
     #[inline]
-    fn affine(&self, x: &[f32], z: &mut [f32]) {
+    pub(crate) fn affine(&self, x: &[f32], z: &mut [f32]) {
         for ((zu, row), b) in z.iter_mut().zip(crate::slices::rows(self.weights, self.inputs)).zip(self.bias)
         {
             *zu = b + dot(row, x);
+        }
+    }
+
+    /// [`Layer::affine_block`] followed by the layer's activation, in a pass of its own (applied
+    /// to the sums in registers, the activation's constants would push the sums out of them).
+    pub(crate) fn forward_block(&self, inputs: &[[f32; BLOCK]], outputs: &mut [[f32; BLOCK]]) {
+        self.affine_block(inputs, outputs);
+        self.activation
+            .apply_all(outputs.as_flattened_mut().get_mut(..self.outputs * BLOCK).unwrap_or(&mut []));
+    }
+
+    /// `z = W a + b` for [`BLOCK`] points at once, unit-major (`inputs[k][p]`, `outputs[u][p]`);
+    /// no activation. Every output of every point is `b + w_0 a_0 + w_1 a_1 + ...` summed in
+    /// input order (one weight read serves the block's points, independent lanes), so the result
+    /// does not depend on the target; it differs from [`Layer::affine`]'s lane-split dot products
+    /// in the last bits only. Two units at a time: 16 sums, 8 inputs and 2 weights fill 26 of the
+    /// Cortex-M4F's 32 single-precision registers.
+    pub(crate) fn affine_block(&self, inputs: &[[f32; BLOCK]], outputs: &mut [[f32; BLOCK]]) {
+        let n = self.inputs;
+        let inputs = inputs.get(..n).unwrap_or(inputs);
+        let outputs = outputs.get_mut(..self.outputs).unwrap_or(&mut []);
+        let (bias2, bias1) = self.bias.as_chunks::<2>();
+        let pairs = self.weights.chunks_exact((2 * n).max(1)).zip(bias2);
+        let (o2, o1) = outputs.as_chunks_mut::<2>();
+        for ([o0, o1], (w, &[b0, b1])) in o2.iter_mut().zip(pairs) {
+            let Some((w0, w1)) = w.split_at_checked(n) else { continue };
+            let (mut acc0, mut acc1) = ([b0; BLOCK], [b1; BLOCK]);
+            for ((a0, a1), v) in w0.iter().zip(w1).zip(inputs) {
+                for ((s0, s1), vp) in acc0.iter_mut().zip(acc1.iter_mut()).zip(v) {
+                    *s0 += a0 * vp;
+                    *s1 += a1 * vp;
+                }
+            }
+            (*o0, *o1) = (acc0, acc1);
+        }
+        let last = self.weights.chunks_exact((2 * n).max(1)).remainder().get(..n);
+        if let (Some(o), Some(row), Some(bias)) = (o1.first_mut(), last, bias1.first()) {
+            let mut acc = [*bias; BLOCK];
+            for (w, col) in row.iter().zip(inputs) {
+                for (s, v) in acc.iter_mut().zip(col) {
+                    *s += w * v;
+                }
+            }
+            *o = acc;
         }
     }
 
@@ -322,6 +387,15 @@ impl<'a> Layer<'a> {
     fn backward_panel(&self, g: &mut [f32], scale: &Scale<'_>, out: &mut [f32]) {
         // Rows that come in groups sharing one point's multipliers read each once (on the
         // host; the firmware keeps one copy of the code).
+        if !matches!(self.activation, Activation::Relu | Activation::HardTanh) {
+            #[cfg(not(target_arch = "arm"))]
+            match scale.group {
+                2 => return self.backward_dense::<2>(g, scale, out),
+                4 => return self.backward_dense::<4>(g, scale, out),
+                _ => {}
+            }
+            return self.backward_dense::<1>(g, scale, out);
+        }
         #[cfg(not(target_arch = "arm"))]
         match scale.group {
             2 => return self.backward_grouped::<2>(g, scale, out),
@@ -362,29 +436,82 @@ impl<'a> Layer<'a> {
                 }
                 n += usize::from(active);
             }
-            let listed = Listed { units: units.get(..n).unwrap_or(&[]), resume: u0 > 0 };
-            let mut i0 = 0;
-            while i0 < n_in {
-                let left = n_in - i0;
-                // Widest tile that fits; every width sums in the same order.
-                i0 += if left >= TILE_COLS {
-                    self.tile::<TILE_COLS>(&listed, g, i0, out)
-                } else if left >= 8 {
-                    self.tile::<8>(&listed, g, i0, out)
-                } else if left >= 4 {
-                    self.tile::<4>(&listed, g, i0, out)
-                } else {
-                    self.tile::<1>(&listed, g, i0, out)
-                };
-            }
+            let listed = units.get(..n).unwrap_or(&[]);
+            let g = &*g;
+            self.tiles(out, u0 > 0, || {
+                listed.iter().filter_map(move |&u| {
+                    let u = u as usize;
+                    Some((column(g, u)?, self.weights.get(u * n_in..(u + 1) * n_in)?))
+                })
+            });
             u0 = u1;
+        }
+    }
+
+    /// `out = W^T g` over every unit, for layers whose multipliers are rarely zero (tanh,
+    /// sigmoid, identity): `g` is scaled in place, and the tiles run over all units without
+    /// listing them (the sums, in ascending unit order, have the same bits: skipping a zero
+    /// product never changes one).
+    fn backward_dense<const G: usize>(&self, g: &mut [f32], scale: &Scale<'_>, out: &mut [f32]) {
+        let (n_in, n_out) = (self.inputs, self.outputs);
+        let (cols, _) = g.as_chunks_mut::<PANEL_ROWS>();
+        let cols = cols.get_mut(..n_out).unwrap_or(&mut []);
+        // Row by row, each against its multipliers (a group's first row's); a row past the block
+        // has none and is multiplied by 0, as in `backward_grouped`.
+        for r in 0..PANEL_ROWS {
+            let m = scale.rows.get(r / G * G).copied().unwrap_or(&[]);
+            if m.len() >= cols.len() {
+                for (c, mu) in cols.iter_mut().zip(m) {
+                    if let Some(v) = c.get_mut(r) {
+                        *v *= mu;
+                    }
+                }
+            } else {
+                for (u, c) in cols.iter_mut().enumerate() {
+                    if let Some(v) = c.get_mut(r) {
+                        *v *= m.get(u).copied().unwrap_or(0.0);
+                    }
+                }
+            }
+        }
+        let (cols, _) = g.as_chunks::<PANEL_ROWS>();
+        let rows = || cols.iter().take(n_out).zip(self.weights.chunks_exact(n_in.max(1)));
+        self.tiles(out, false, rows);
+    }
+
+    /// The tiles of every input, widest first (every width sums in the same order); `units()`
+    /// yields each summed unit's column of `g` and its row of weights.
+    #[inline(always)]
+    fn tiles<'g, I>(&self, out: &mut [f32], resume: bool, units: impl Fn() -> I)
+    where
+        I: Iterator<Item = (&'g [f32; PANEL_ROWS], &'g [f32])>,
+    {
+        let n_in = self.inputs;
+        let mut i0 = 0;
+        while i0 < n_in {
+            let left = n_in - i0;
+            i0 += if left >= TILE_COLS {
+                self.tile::<TILE_COLS>(units(), resume, i0, out)
+            } else if left >= 8 {
+                self.tile::<8>(units(), resume, i0, out)
+            } else if left >= 4 {
+                self.tile::<4>(units(), resume, i0, out)
+            } else {
+                self.tile::<1>(units(), resume, i0, out)
+            };
         }
     }
 
     /// One tile of `C` inputs starting at `i0` by all [`PANEL_ROWS`] rows, summed over the
     /// listed units of `g`, written to `out`; returns `C`.
     #[inline(always)]
-    fn tile<const C: usize>(&self, listed: &Listed<'_>, g: &[f32], i0: usize, out: &mut [f32]) -> usize {
+    fn tile<'g, const C: usize>(
+        &self,
+        units: impl Iterator<Item = (&'g [f32; PANEL_ROWS], &'g [f32])>,
+        resume: bool,
+        i0: usize,
+        out: &mut [f32],
+    ) -> usize {
         // One accumulator local per input, so the compiler keeps each in a vector register
         // (an array of them gets vectorised across inputs, through shuffles).
         macro_rules! body {
@@ -392,7 +519,7 @@ impl<'a> Layer<'a> {
                 let mut i = i0;
                 $(
                     let mut $a = [0f32; PANEL_ROWS];
-                    if listed.resume {
+                    if resume {
                         if let Some(src) = column(out, i) {
                             $a = *src;
                         }
@@ -400,14 +527,8 @@ impl<'a> Layer<'a> {
                     i += 1;
                 )*
                 let _ = i;
-                for &u in listed.units {
-                    let u = u as usize;
-                    let start = u * self.inputs + i0;
-                    let (Some(col), Some(Ok(w))) =
-                        (column(g, u), self.weights.get(start..start + C).map(<&[f32; C]>::try_from))
-                    else {
-                        continue;
-                    };
+                for (col, row) in units {
+                    let Some(Ok(w)) = row.get(i0..i0 + C).map(<&[f32; C]>::try_from) else { continue };
                     let col = *col;
                     let mut w = w.iter();
                     $(axpy(&mut $a, w.next().copied().unwrap_or(0.0), &col);)*
@@ -441,14 +562,6 @@ struct Scale<'a> {
     /// firmware reads every row's own.
     #[cfg_attr(target_arch = "arm", allow(dead_code))]
     group: usize,
-}
-
-/// The units [`Layer::tile`] sums over.
-struct Listed<'a> {
-    /// Ascending unit indices.
-    units: &'a [u32],
-    /// Start from the partial sums already in `out` (a later chunk of units), not from 0.0.
-    resume: bool,
 }
 
 /// Units listed at a time by [`Layer::backward_panel`] (the list lives on the stack).
@@ -501,6 +614,10 @@ pub const TILE_COLS: usize = 4;
 /// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each).
 #[cfg(not(target_arch = "arm"))]
 pub const TILE_COLS: usize = 16;
+
+/// Points [`Mlp::forward_block`] runs at once (independent lanes: eight accumulators and the
+/// eight inputs of one unit stay in the Cortex-M4F's registers).
+pub const BLOCK: usize = 8;
 
 /// Partial sums per dot product in [`Layer`]'s affine map.
 pub const LANES: usize = 8;
@@ -690,6 +807,27 @@ impl<'a> Mlp<'a> {
             prev = Some(a);
             rest = tail;
         }
+    }
+
+    /// Runs layers `range` of the network on [`BLOCK`] points at once, for the exact Shapley
+    /// values' many passes. `a` holds the first layer's inputs unit-major (`a[k * BLOCK + p]` is
+    /// input `k` of point `p`); `a` and `b` each hold `max_width * BLOCK` values and take turns
+    /// as a layer's input and output. Returns the buffer that holds the last layer's
+    /// activations, in the same layout (`a` itself when no layer runs).
+    pub(crate) fn forward_block<'s>(
+        &self,
+        range: core::ops::Range<usize>,
+        a: &'s mut [f32],
+        b: &'s mut [f32],
+    ) -> &'s [f32] {
+        let (mut cur, mut next) = (a, b);
+        for layer in self.layers().get(range).unwrap_or(&[]) {
+            let (inputs, _) = cur.as_chunks::<BLOCK>();
+            let (outputs, _) = next.as_chunks_mut::<BLOCK>();
+            layer.forward_block(inputs, outputs);
+            core::mem::swap(&mut cur, &mut next);
+        }
+        cur
     }
 
     /// The output activations inside a trace.

@@ -48,6 +48,7 @@ use embex_core::env::cartpole::{ACTION_NAMES, SENTENCES};
 use embex_core::explain::frame;
 use embex_core::explain::sentence::SentenceTable;
 use embex_core::shap::deep::{DeepBackground, ReferenceStore};
+#[cfg(feature = "triage")]
 use embex_core::trees::shap::TreeShap;
 
 /// References in the on-device buffer (64 in the `refs-sweep` build, which measures DeepSHAP's
@@ -63,7 +64,9 @@ const INSN_PER_TICK: u32 = 40;
 /// The reference buffer's storage: zeroed, so it lives in `.bss` and costs no flash.
 static STORE: Mutex<RefCell<ReferenceStore<REFS, F, T>>> = Mutex::new(RefCell::new(ReferenceStore::new()));
 static SCRATCH_BUF: Mutex<RefCell<[f32; SCRATCH]>> = Mutex::new(RefCell::new([0.0; SCRATCH]));
-/// TreeSHAP's quadrature rules, computed in place at start-up.
+/// TreeSHAP's quadrature rules for the triage models (depth 6, f64), computed in place at
+/// start-up. The CartPole loop's danger model is explained leaf by leaf in f32 and needs none.
+#[cfg(feature = "triage")]
 static TREE_SHAP: Mutex<RefCell<TreeShap>> = Mutex::new(RefCell::new(TreeShap::empty()));
 
 #[entry]
@@ -71,18 +74,14 @@ fn main() -> ! {
     // One critical section for the whole run: nothing else runs on this core (no interrupts
     // are used); on a board with interrupts, hand the buffers to the task that owns the loop.
     let ok = critical_section::with(|cs| {
-        match (
-            STORE.borrow(cs).try_borrow_mut(),
-            SCRATCH_BUF.borrow(cs).try_borrow_mut(),
-            TREE_SHAP.borrow(cs).try_borrow_mut(),
-        ) {
-            #[cfg(not(feature = "triage"))]
-            (Ok(mut store), Ok(mut scratch), Ok(mut tree_shap)) => {
-                tree_shap.compute();
-                run(&mut store, &mut scratch[..], &tree_shap)
-            }
-            #[cfg(feature = "triage")]
-            (Ok(_), Ok(_), Ok(mut tree_shap)) => {
+        #[cfg(not(feature = "triage"))]
+        match (STORE.borrow(cs).try_borrow_mut(), SCRATCH_BUF.borrow(cs).try_borrow_mut()) {
+            (Ok(mut store), Ok(mut scratch)) => run(&mut store, &mut scratch[..]),
+            _ => false,
+        }
+        #[cfg(feature = "triage")]
+        match TREE_SHAP.borrow(cs).try_borrow_mut() {
+            Ok(mut tree_shap) => {
                 tree_shap.compute();
                 triage::run(&tree_shap)
             }
@@ -263,7 +262,7 @@ fn start_clock() -> bool {
 
 /// The check run (`embex_core::control::CARTPOLE_CHECK`, the run the host repeats), then the
 /// stats line the host reads. `true` when every record was written.
-fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32], tree_shap: &TreeShap) -> bool {
+fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
     if !start_clock() {
         return false;
     }
@@ -298,7 +297,7 @@ fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32], tree_shap: &
         stats: Stats::default(),
     };
     let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(u128::from(check.warmup_seed)));
-    let summary = match check.run(&rig, &mut ctl, &danger, tree_shap, &mut device) {
+    let summary = match check.run(&rig, &mut ctl, &danger, &mut device) {
         Ok(s) => s,
         Err(e) => return rejected("check run failed", e),
     };

@@ -13,7 +13,6 @@ use super::{
 };
 use crate::explain::Record;
 use crate::trees::Ensemble;
-use crate::trees::shap::TreeShap;
 use core::fmt;
 
 /// Observed values of the CartPole plant.
@@ -97,11 +96,10 @@ impl CheckRun {
         rig: &Rig<CartPolePlant>,
         controller: &mut Controller<'_, '_, F>,
         danger: &Ensemble<'_>,
-        tree_shap: &TreeShap,
         observer: &mut impl CheckObserver,
     ) -> Result<Summary, CheckError> {
         self.warm_up(rig, controller, observer)?;
-        self.explained_episode(rig, controller, danger, tree_shap, observer)
+        self.explained_episode(rig, controller, danger, observer)
     }
 
     /// Step 1: the warm-up episodes, seeds `warmup_seed + i`, filling the reference buffer.
@@ -134,7 +132,6 @@ impl CheckRun {
         rig: &Rig<CartPolePlant>,
         controller: &mut Controller<'_, '_, F>,
         danger: &Ensemble<'_>,
-        tree_shap: &TreeShap,
         observer: &mut impl CheckObserver,
     ) -> Result<Summary, CheckError> {
         let mut devices = rig.devices::<F>();
@@ -150,7 +147,7 @@ impl CheckRun {
             let Ok(mut o) = observer.try_borrow_mut() else { return };
             match r {
                 Report::Explained(step) => {
-                    let tree = explain_tree(step.deep.step, danger, tree_shap, &step.state);
+                    let tree = explain_tree(step.deep.step, danger, &step.state);
                     o.phase(Phase::Tree);
                     o.explained(step, tree)
                 }

@@ -412,7 +412,7 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         )?;
         hook(Phase::DeepShap);
 
-        exact::exact_shapley(&self.policy, refs.inputs(), state, &mut out, self.scratch)?;
+        exact::exact_shapley_refs(&self.policy, &refs, state, &mut out, self.scratch)?;
         let exact_rec = Record::new(
             step,
             Method::ExactShapley,
@@ -428,11 +428,13 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
 
 /// TreeSHAP of a tree model at `state` as a record: for one output group (binary or
 /// regression) the margin itself (`action` 0); for several, the group with the largest margin.
-/// Values are margins; `step` numbers the record.
+/// Values are margins; `step` numbers the record. The attributions are
+/// [`crate::trees::shap::explain_leaves`]' (f32, no f64 arithmetic: what a single-precision FPU
+/// runs fast), so the model's trees must be at most
+/// [`crate::trees::shap::LEAVES_MAX_DEPTH`] deep (deeper is `Err`).
 pub fn explain_tree(
     step: u32,
     model: &crate::trees::Ensemble<'_>,
-    shap: &crate::trees::shap::TreeShap,
     state: &[f32],
 ) -> Result<Record, ControlError> {
     const MAX_O: usize = crate::explain::MAX_OUTPUTS;
@@ -444,7 +446,7 @@ pub fn explain_tree(
     let base = base.get_mut(..g).ok_or(ExplainError::TooManyOutputs { found: g })?;
     let margin = margin.get_mut(..g).ok_or(ExplainError::TooManyOutputs { found: g })?;
     let mut out = Attribution::new(g, f, phi, base, margin)?;
-    shap.explain(model, state, &mut out).map_err(ControlError::Tree)?;
+    crate::trees::shap::explain_leaves(model, state, &mut out).map_err(ControlError::Tree)?;
     let group = argmax(out.prediction());
     let action = u16::try_from(group).unwrap_or(u16::MAX);
     let base_value = out.base().get(group).copied().unwrap_or(f32::NAN);
@@ -540,12 +542,8 @@ where
 
 /// [`Controller::scratch_needed`] as a `const fn` of the network's shape, to size a `static`.
 pub const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {
-    let outputs = match layer_outputs.last() {
-        Some(o) => *o,
-        None => 0,
-    };
     let deep = deep::scratch_len_for(inputs, layer_outputs);
-    let exact = exact::scratch_len_for(inputs, crate::mlp::trace_len(layer_outputs), outputs);
+    let exact = exact::scratch_len_for(inputs, layer_outputs);
     if deep > exact { deep } else { exact }
 }
 
@@ -598,11 +596,7 @@ mod tests {
                     if activation == Activation::Relu || !cfg!(feature = "shared-pattern") {
                         assert_eq!(const_deep, runtime_deep, "{inputs} {outputs:?} {activation:?}");
                     }
-                    let trace = crate::mlp::trace_len(outputs);
-                    assert_eq!(
-                        exact::scratch_len(&mlp),
-                        exact::scratch_len_for(inputs, trace, mlp.outputs())
-                    );
+                    assert_eq!(exact::scratch_len(&mlp), exact::scratch_len_for(inputs, outputs));
                     assert!(scratch_len(inputs, outputs) >= Controller::<4>::scratch_needed(&mlp));
                 }
             }

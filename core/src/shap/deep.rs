@@ -92,6 +92,11 @@ impl<'a> References<'a> {
         self.inputs
     }
 
+    /// The cached forward passes, one trace of `trace_len` values per reference.
+    pub(crate) fn traces(&self) -> (&'a [f32], usize) {
+        (self.traces, self.trace_len)
+    }
+
     /// The first `n` references (at least one, at most all): for measuring how the cost of an
     /// explanation grows with the buffer.
     pub fn first(&self, n: usize) -> References<'a> {

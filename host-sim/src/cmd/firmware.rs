@@ -9,11 +9,13 @@
 //! Printed: `records=<n> identical=<m> flash=<b> ram=<b> stack=<b> insn_per_step=<n>`, where
 //! flash = .vector_table + .text + .rodata + .data and ram = .data + .bss + .uninit from the ELF,
 //! stack is the high-water mark the device measured (painted stack), and insn_per_step the mean
-//! guest instructions per explained step (act + DeepSHAP + exact Shapley + sentence) under
-//! `qemu -icount shift=0`, counted with SysTick (40 instructions per tick). Then
-//! `parts app=cartpole ...` (mean instructions of each part of an explained step: act, DeepSHAP,
-//! exact Shapley, TreeSHAP, sentences and frames) and `budget app=cartpole ...`; then the same
-//! for the triage application (`app=triage ...`, see [`triage_check`]).
+//! guest instructions per explained step (act + DeepSHAP + exact Shapley + TreeSHAP + sentence
+//! and frames) under `qemu -icount shift=0`, counted with SysTick (40 instructions per tick).
+//! Then `parts app=cartpole ...` (mean instructions of each part of an explained step: act,
+//! DeepSHAP, exact Shapley, TreeSHAP, sentences and frames), `step app=cartpole mean=<n>
+//! max=<n>` (the whole explained step, mean and worst) and `budget app=cartpole ...` (the
+//! limits, among them the 50 Hz loop's); then the same for the triage application
+//! (`app=triage ...`, see [`triage_check`]).
 
 use clap::{Args, Subcommand};
 use embex_core::background::Admission;
@@ -71,13 +73,16 @@ pub fn run(cmd: &FirmwareCommand) -> Result<()> {
 /// The CartPole application's budgets, those of a small Cortex-M4F part (64 KiB flash, 40 KiB
 /// RAM: 32 KiB of static data and an 8 KiB stack). `firmware/memory-cartpole.x` gives the linker the
 /// flash length; static RAM, the stack and the instructions are checked here, naming the figure
-/// that is over.
+/// that is over. The whole explained step (act, DeepSHAP, exact Shapley, TreeSHAP, sentence and
+/// frames) must fit CartPole's 50 Hz loop on a 168 MHz part at one instruction per cycle:
+/// 3,360,000 instructions at worst, 3,000,000 on average.
 pub const BUDGET: Budget = Budget {
     flash: 64 * 1024,
     ram: 32 * 1024,
     stack: 8 * 1024,
     insn: 1_000_000,
     insn_what: "act + DeepSHAP worst step",
+    step: Some(StepBudget { mean: 3_000_000, max: 3_360_000 }),
 };
 
 /// The triage application's budgets (`--features triage`): a 256 KiB-flash Cortex-M4F part
@@ -91,6 +96,7 @@ pub const TRIAGE_BUDGET: Budget = Budget {
     stack: 16 * 1024,
     insn: 84_000_000,
     insn_what: "worst mission second (both labels)",
+    step: None,
 };
 
 /// Limits one firmware application must stay within.
@@ -107,24 +113,41 @@ pub struct Budget {
     pub insn: u64,
     /// What `insn` counts, as error messages name it.
     pub insn_what: &'static str,
+    /// Instructions of the whole explained control step, if the application has a loop rate.
+    pub step: Option<StepBudget>,
+}
+
+/// The whole explained step's instructions: mean over the episode and worst step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepBudget {
+    /// Mean instructions per explained step.
+    pub mean: u64,
+    /// The worst explained step.
+    pub max: u64,
 }
 
 impl Budget {
-    /// The budget as one line: `flash=<B> ram=<B> stack=<B> insn=<n> (<what insn counts>)`.
+    /// The budget as one line: `flash=<B> ram=<B> stack=<B> insn=<n> (<what insn counts>)`
+    /// and, with a step budget, `step_mean=<n> step_max=<n>`.
     pub fn line(&self) -> String {
+        let step = self.step.map_or(String::new(), |s| format!(" step_mean={} step_max={}", s.mean, s.max));
         format!(
-            "flash={} ram={} stack={} insn={} ({})",
+            "flash={} ram={} stack={} insn={} ({}){step}",
             self.flash, self.ram, self.stack, self.insn, self.insn_what
         )
     }
 
-    /// One line per figure over its budget (empty when all fit).
-    pub fn over(&self, flash: u64, ram: u64, stack: u64, insn: u64) -> Vec<String> {
+    /// One line per figure over its budget (empty when all fit); `step` is the measured
+    /// (mean, worst) of the whole explained step, checked when the budget has one.
+    pub fn over(&self, flash: u64, ram: u64, stack: u64, insn: u64, step: (u64, u64)) -> Vec<String> {
+        let (mean_max, worst_max) = self.step.map_or((u64::MAX, u64::MAX), |s| (s.mean, s.max));
         [
             ("flash", flash, self.flash, "B"),
             ("static RAM", ram, self.ram, "B"),
             ("stack high-water mark", stack, self.stack, "B"),
             (self.insn_what, insn, self.insn, "instructions"),
+            ("the mean explained step", step.0, mean_max, "instructions"),
+            ("the worst explained step", step.1, worst_max, "instructions"),
         ]
         .into_iter()
         .filter(|(_, have, max, _)| have > max)
@@ -138,6 +161,7 @@ impl Budget {
 struct DeviceStats {
     stack: u64,
     insn_per_step: u64,
+    insn_step_max: u64,
     insn_act_deepshap_max: u64,
     insn_deepshap_max: u64,
     dropped: u64,
@@ -175,6 +199,7 @@ fn check(args: &CheckArgs) -> Result<()> {
     );
     let parts: Vec<String> = stats.parts.iter().map(|(k, v)| format!("{k}={v}")).collect();
     println!("parts app=cartpole (mean instructions per explained step): {}", parts.join(" "));
+    println!("step app=cartpole mean={} max={}", stats.insn_per_step, stats.insn_step_max);
     println!("budget app=cartpole {}", BUDGET.line());
     eprintln!(
         "device: {} records ({} damaged frames, {} missing, {} dropped on the device); act+DeepSHAP max {} insn, DeepSHAP max {} insn over {} references",
@@ -199,7 +224,8 @@ fn check(args: &CheckArgs) -> Result<()> {
             format!("record {first} differs between the device and the host"),
         ));
     }
-    let over = BUDGET.over(flash, ram, stats.stack, stats.insn_act_deepshap_max);
+    let step = (stats.insn_per_step, stats.insn_step_max);
+    let over = BUDGET.over(flash, ram, stats.stack, stats.insn_act_deepshap_max, step);
     if !over.is_empty() {
         return Err(Error::file(&elf, over.join("; ")));
     }
@@ -281,7 +307,7 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
             format!("triage record {first} differs between the device and the host"),
         ));
     }
-    let over = TRIAGE_BUDGET.over(flash, ram, stack, step_max);
+    let over = TRIAGE_BUDGET.over(flash, ram, stack, step_max, (per_step, step_max));
     if !over.is_empty() {
         return Err(Error::file(&elf, over.join("; ")));
     }
@@ -522,6 +548,7 @@ fn parse_stats(text: &str) -> Option<DeviceStats> {
     Some(DeviceStats {
         stack: get("stack")?,
         insn_per_step: get("insn_per_step")?,
+        insn_step_max: get("insn_step_max")?,
         insn_act_deepshap_max: get("insn_act_deepshap_max")?,
         insn_deepshap_max: get("insn_deepshap_max")?,
         dropped: get("dropped")?,
@@ -563,7 +590,6 @@ pub fn host_run(model: &embex_io::mlp::MlpModel, tree: &embex_io::trees::TreeMod
         }
     }
     let danger = tree.view()?;
-    let tree_shap = embex_core::trees::shap::TreeShap::new();
     const F: usize = 4;
     let policy = model.view()?;
     let check = CARTPOLE_CHECK;
@@ -577,7 +603,7 @@ pub fn host_run(model: &embex_io::mlp::MlpModel, tree: &embex_io::trees::TreeMod
         Controller::new(policy, background, &mut scratch).map_err(|e| Error::file(&model.path, e))?;
     let rig: Rig<CartPolePlant> = Rig::new(CartPolePlant::new(u128::from(check.warmup_seed)));
     let mut collect = Collect { records: Vec::new(), tree_error: None };
-    check.run(&rig, &mut ctl, &danger, &tree_shap, &mut collect).map_err(|e| Error::file(&model.path, e))?;
+    check.run(&rig, &mut ctl, &danger, &mut collect).map_err(|e| Error::file(&model.path, e))?;
     if let Some(e) = collect.tree_error {
         return Err(Error::file(&tree.path, e));
     }
@@ -590,16 +616,24 @@ mod tests {
 
     #[test]
     fn budget_names_every_figure_over_it() {
-        assert!(BUDGET.over(65_536, 32_768, 8_192, 1_000_000).is_empty());
-        let over = BUDGET.over(65_537, 32_768, 9_000, 1_000_001);
+        let fits = (3_000_000, 3_360_000);
+        assert!(BUDGET.over(65_536, 32_768, 8_192, 1_000_000, fits).is_empty());
+        let over = BUDGET.over(65_537, 32_768, 9_000, 1_000_001, (3_000_001, 3_360_001));
         assert_eq!(
             over,
             [
                 "flash is 65537 B, over the budget of 65536 B",
                 "stack high-water mark is 9000 B, over the budget of 8192 B",
                 "act + DeepSHAP worst step is 1000001 instructions, over the budget of 1000000 instructions",
+                "the mean explained step is 3000001 instructions, over the budget of 3000000 instructions",
+                "the worst explained step is 3360001 instructions, over the budget of 3360000 instructions",
             ]
         );
-        assert_eq!(BUDGET.over(0, 40_000, 0, 0), ["static RAM is 40000 B, over the budget of 32768 B"]);
+        assert_eq!(
+            BUDGET.over(0, 40_000, 0, 0, (0, 0)),
+            ["static RAM is 40000 B, over the budget of 32768 B"]
+        );
+        // An application without a loop rate has no step budget.
+        assert!(super::TRIAGE_BUDGET.over(0, 0, 0, 0, (u64::MAX, u64::MAX)).is_empty());
     }
 }
