@@ -378,15 +378,16 @@ impl<'a> Layer<'a> {
     /// and is scaled in place by each row's multipliers (`scale`); `out` receives the layer's
     /// `inputs` the same way.
     ///
-    /// A register-tiled product: the units where some row is non-zero (ReLU zeroes many) are
-    /// listed first; then tiles of [`TILE_COLS`] inputs by all rows are accumulated in
-    /// registers over the listed units, one vector of rows per input. Every output value is
+    /// A register-tiled product: after a ReLU or HardTanh layer, whose multipliers are often
+    /// zero, the units where some row is non-zero are listed first; other layers sum over every
+    /// unit without a list. Tiles of [`TILE_COLS`] inputs by all rows are accumulated in
+    /// registers over those units, one vector of rows per input. Every output value is
     /// the sum over the units in ascending order from 0.0, whatever the tile, so every target
     /// and tile size computes the same bits. Skipping zero products never changes a sum's bits
     /// (weights are finite; sums start at +0.0 and never become -0.0).
     fn backward_panel(&self, g: &mut [f32], scale: &Scale<'_>, out: &mut [f32]) {
         // Rows that come in groups sharing one point's multipliers read each once (on the
-        // host; the firmware keeps one copy of the code).
+        // host; the firmware keeps one copy of the code). Only ReLU-like layers list units.
         if !matches!(self.activation, Activation::Relu | Activation::HardTanh) {
             #[cfg(not(target_arch = "arm"))]
             match scale.group {
@@ -503,7 +504,8 @@ impl<'a> Layer<'a> {
     }
 
     /// One tile of `C` inputs starting at `i0` by all [`PANEL_ROWS`] rows, summed over the
-    /// listed units of `g`, written to `out`; returns `C`.
+    /// units `units` yields (each one's column of `g` and row of weights, in ascending order),
+    /// written to `out` (added to what is there when `resume`); returns `C`.
     #[inline(always)]
     fn tile<'g, const C: usize>(
         &self,
@@ -615,8 +617,9 @@ pub const TILE_COLS: usize = 4;
 #[cfg(not(target_arch = "arm"))]
 pub const TILE_COLS: usize = 16;
 
-/// Points [`Mlp::forward_block`] runs at once (independent lanes: eight accumulators and the
-/// eight inputs of one unit stay in the Cortex-M4F's registers).
+/// Points the exact Shapley values' passes run at once ([`crate::shap::exact`]: independent
+/// lanes; two units' sixteen sums and one input's eight values stay in the Cortex-M4F's
+/// registers).
 pub const BLOCK: usize = 8;
 
 /// Partial sums per dot product in [`Layer`]'s affine map.
