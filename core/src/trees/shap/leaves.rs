@@ -287,7 +287,9 @@ mod tests {
         let (features, groups) = (5usize, 2usize);
         let base = [0.25f32, -0.5];
         let mut worst = 0f32;
-        for seed in 0..40u64 {
+        // Miri interprets every instruction: a few forests there, all of them natively.
+        let (seeds, rows) = if cfg!(miri) { (2u64, 3) } else { (40, 20) };
+        for seed in 0..seeds {
             let fo = forest(12, LEAVES_MAX_DEPTH, features as u32, groups as u32, seed);
             let model = Ensemble::new_checked(Parts {
                 features,
@@ -310,7 +312,7 @@ mod tests {
             })
             .unwrap();
             let mut s = seed ^ 0xabcd;
-            for r in 0..20 {
+            for r in 0..rows {
                 // Values on the threshold grid, off it, and missing.
                 let x: std::vec::Vec<f32> = (0..features)
                     .map(|_| match next(&mut s) % 4 {
