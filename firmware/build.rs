@@ -1,17 +1,24 @@
-//! Writes the linker's `memory.x` into OUT_DIR: `memory-cartpole.x` (the CartPole
-//! application), or `memory-triage.x` with `--features triage`. (No `memory.x` sits in the
-//! package root: the linker would find that one first.)
+//! Writes the linker's `memory.x` into OUT_DIR: `memory-cartpole.x` (the CartPole application
+//! on the Cortex-M4F), `memory-triage.x` with `--features triage`, `memory-m0.x` for
+//! `thumbv6m-none-eabi` (QEMU microbit) and `memory-riscv.x` for RISC-V (QEMU virt). (No
+//! `memory.x` sits in the package root: the linker would find that one first.)
 use std::{env, fs, path::PathBuf};
 
 fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("OUT_DIR"));
-    let layout: &[u8] = if env::var_os("CARGO_FEATURE_TRIAGE").is_some() {
+    let target = env::var("TARGET").unwrap_or_default();
+    let layout: &[u8] = if target.starts_with("riscv32") {
+        include_bytes!("memory-riscv.x")
+    } else if target.starts_with("thumbv6m") {
+        include_bytes!("memory-m0.x")
+    } else if env::var_os("CARGO_FEATURE_TRIAGE").is_some() {
         include_bytes!("memory-triage.x")
     } else {
         include_bytes!("memory-cartpole.x")
     };
     fs::write(out.join("memory.x"), layout).expect("write memory.x");
     println!("cargo:rustc-link-search={}", out.display());
-    println!("cargo:rerun-if-changed=memory-cartpole.x");
-    println!("cargo:rerun-if-changed=memory-triage.x");
+    for file in ["memory-cartpole.x", "memory-triage.x", "memory-m0.x", "memory-riscv.x"] {
+        println!("cargo:rerun-if-changed={file}");
+    }
 }

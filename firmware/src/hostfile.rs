@@ -2,7 +2,7 @@
 
 #![allow(unsafe_code)]
 
-use cortex_m_semihosting::nr;
+use crate::board::{nr, syscall};
 
 /// An open host file.
 pub struct HostFile {
@@ -18,8 +18,7 @@ impl HostFile {
         }
         // SAFETY: SYS_OPEN reads `len` bytes of a NUL-terminated name that lives for the whole
         // program; it has no other effect on this program's memory.
-        let fd =
-            unsafe { cortex_m_semihosting::syscall!(OPEN, name.as_ptr(), nr::open::W_TRUNC_BINARY, len) };
+        let fd = unsafe { syscall!(OPEN, name.as_ptr(), nr::open::W_TRUNC_BINARY, len) };
         if fd as isize == -1 { None } else { Some(HostFile { fd }) }
     }
 
@@ -31,7 +30,7 @@ impl HostFile {
             return None;
         }
         // SAFETY: as in `create`: SYS_OPEN only reads the NUL-terminated name.
-        let fd = unsafe { cortex_m_semihosting::syscall!(OPEN, name.as_ptr(), nr::open::R_BINARY, len) };
+        let fd = unsafe { syscall!(OPEN, name.as_ptr(), nr::open::R_BINARY, len) };
         if fd as isize == -1 { None } else { Some(HostFile { fd }) }
     }
 
@@ -40,15 +39,14 @@ impl HostFile {
     pub fn read_exact(&mut self, buf: &mut [u8]) -> bool {
         // SAFETY: SYS_READ writes at most `buf.len()` bytes into the live, exclusively borrowed
         // `buf` and returns how many it did not write.
-        let not_read = unsafe { cortex_m_semihosting::syscall!(READ, self.fd, buf.as_mut_ptr(), buf.len()) };
+        let not_read = unsafe { syscall!(READ, self.fd, buf.as_mut_ptr(), buf.len()) };
         not_read == 0
     }
 
     /// Writes all of `bytes`; false if the host refused.
     pub fn write_all(&mut self, bytes: &[u8]) -> bool {
         // SAFETY: SYS_WRITE only reads `bytes` (pointer and length of a live slice).
-        let not_written =
-            unsafe { cortex_m_semihosting::syscall!(WRITE, self.fd, bytes.as_ptr(), bytes.len()) };
+        let not_written = unsafe { syscall!(WRITE, self.fd, bytes.as_ptr(), bytes.len()) };
         not_written == 0
     }
 

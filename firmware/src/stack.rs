@@ -1,5 +1,6 @@
-//! Stack high-water mark: cortex-m-rt paints the stack with `0xCCCC_CCCC` at reset
-//! (`paint-stack`); the lowest word no longer painted marks the deepest use.
+//! Stack high-water mark: the stack is painted with `0xCCCC_CCCC` (by cortex-m-rt at reset,
+//! `paint-stack`; on RISC-V by [`crate::board::paint_stack`] at the start of `main`); the lowest
+//! word no longer painted marks the deepest use.
 
 #![allow(unsafe_code)]
 
@@ -17,7 +18,7 @@ pub fn high_water() -> u32 {
         // SAFETY: every word between `_stack_end` and `_stack_start` is RAM reserved for the
         // stack by the linker script; reading it has no side effects.
         let word = unsafe { core::ptr::read_volatile(addr as *const u32) };
-        if word != cortex_m_rt::STACK_PAINT_VALUE {
+        if word != crate::board::STACK_PAINT_VALUE {
             break;
         }
         addr += 4;

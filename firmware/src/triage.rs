@@ -11,9 +11,9 @@
 //! feature) as a frame to `embex-triage-frames.bin`. The figures go to
 //! `embex-triage-stats.txt`; `embex firmware check` compares every record with the host's.
 
+use crate::board::insn_since;
 use crate::hostfile::HostFile;
-use crate::{insn_since, stack};
-use cortex_m::peripheral::SYST;
+use crate::stack;
 use embex_core::explain::frame;
 use embex_core::explain::triage::{
     self, COLUMNS, FEATURES, KNOWLEDGE, Label, MAX_CLASSES, NEXT_VICTIM, Selection, feature_values,
@@ -37,7 +37,7 @@ struct Stats {
 
 /// Runs the mission; `true` when every record was written.
 pub fn run(tree_shap: &TreeShap) -> bool {
-    if !crate::start_clock() {
+    if !crate::board::start_clock() {
         return false;
     }
     let models: [(Label, Result<Ensemble<'static>, _>); 2] =
@@ -54,7 +54,7 @@ pub fn run(tree_shap: &TreeShap) -> bool {
         for (v, b) in x.iter_mut().zip(bytes.chunks_exact(4)) {
             *v = f32::from_le_bytes(<[u8; 4]>::try_from(b).unwrap_or([0; 4]));
         }
-        let start = SYST::get_current();
+        let start = crate::board::now();
         for (label, model) in &models {
             let Ok(model) = model else {
                 defmt::error!("{=str} model rejected", label.name);

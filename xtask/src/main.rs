@@ -1,17 +1,19 @@
 //! `cargo xtask test`: every test of the project, with the set-up it needs.
 //!
 //! First installs what the tests need and says so for each: the rustup targets, and QEMU's
-//! `qemu-system-arm` and a C++ compiler through `apt-get` when running as root on
+//! `qemu-system-arm` and `qemu-system-riscv32` (Debian's qemu-system-arm and qemu-system-misc)
+//! and a C++ compiler through `apt-get` when running as root on
 //! Debian/Ubuntu (elsewhere it prints the command to run and exits non-zero). Then runs
 //! the workspace tests (the reference tools for the Python tests download meanwhile); the
 //! Python package's (a virtual environment in the target directory with those tools from PyPI,
-//! `pip install ./python`, and pytest); the firmware in QEMU against the host; the CLI's build
+//! `pip install ./python`, and pytest); the firmware in QEMU against the host (the Cortex-M4F,
+//! Cortex-M0 and RISC-V images, each record compared); the CLI's build
 //! without LunarLander, the core's doc build and its cross builds for the microcontroller
 //! targets with each feature set. Stops at the first failure with the command that failed.
 
 use std::process::{Command, ExitCode};
 
-const TARGETS: [&str; 2] = ["thumbv7em-none-eabihf", "thumbv6m-none-eabi"];
+const TARGETS: [&str; 3] = ["thumbv7em-none-eabihf", "thumbv6m-none-eabi", "riscv32imac-unknown-none-elf"];
 /// Feature sets the core must build with on the device (none, each, all).
 const CORE_FEATURES: [&str; 7] =
     ["", "micromath", "defmt", "serde", "hal", "small-trees", "micromath,defmt,serde,hal,small-trees"];
@@ -69,7 +71,7 @@ fn test() -> Result<(), String> {
     // use it, so neither needs a build of the CLI of its own.
     python_package_tests(&python)?;
     run(
-        "firmware in QEMU, compared with the host record for record",
+        "firmware in QEMU (Cortex-M4F, Cortex-M0, RISC-V), compared with the host record for record",
         Command::new(test_cli()?).args(["firmware", "check"]),
     )?;
     run(
@@ -206,8 +208,9 @@ fn python_package_tests(python: &std::path::Path) -> Result<(), String> {
 }
 
 /// System programs the tests need, with the Debian package that provides each.
-const SYSTEM_TOOLS: [(&str, &str, &str); 2] = [
-    ("qemu-system-arm", "qemu-system-arm", "runs the firmware (Cortex-M4F, mps2-an386)"),
+const SYSTEM_TOOLS: [(&str, &str, &str); 3] = [
+    ("qemu-system-arm", "qemu-system-arm", "runs the firmware (Cortex-M4F, mps2-an386; Cortex-M0, microbit)"),
+    ("qemu-system-riscv32", "qemu-system-misc", "runs the firmware (RISC-V, virt)"),
     ("c++", "g++", "compiles Box2D for LunarLander-v3"),
 ];
 

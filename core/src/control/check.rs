@@ -45,6 +45,11 @@ pub const CARTPOLE_CHECK: CheckRun = CheckRun {
     refs: 32,
 };
 
+/// The CartPole check run for parts with 16 KiB of RAM (the Cortex-M0 image on QEMU's
+/// `microbit`, an nRF51): the same run with 8 references, whose buffer takes 4.3 KiB instead of
+/// 17 KiB.
+pub const CARTPOLE_CHECK_SMALL: CheckRun = CheckRun { refs: 8, ..CARTPOLE_CHECK };
+
 /// What a [`CheckRun`] tells its caller as it goes; every method but [`CheckObserver::explained`]
 /// does nothing unless the caller wants it.
 pub trait CheckObserver {

@@ -21,7 +21,7 @@
 mod check;
 pub mod sim;
 
-pub use check::{CARTPOLE_CHECK, CheckError, CheckObserver, CheckRun};
+pub use check::{CARTPOLE_CHECK, CARTPOLE_CHECK_SMALL, CheckError, CheckObserver, CheckRun};
 
 use crate::explain::{ExplainError, Method, Record};
 use crate::mlp::{Mlp, MlpError};

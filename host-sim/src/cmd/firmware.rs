@@ -1,21 +1,29 @@
-//! `embex firmware check`: build the firmware, run it in QEMU, and compare every record it
-//! wrote with the same run on the host, bit for bit.
+//! `embex firmware check`: build the firmware for each target, run it in QEMU, and compare every
+//! record it wrote with the same run on the host, bit for bit.
 //!
 //! The host runs the very loop the firmware runs (`embex_core::control::run_episode` over the
 //! simulated devices, libm trigonometry, the same reservoir seed), with the policy loaded from
 //! the safetensors file the firmware's compiled-in model was generated from; the generated
 //! source is regenerated and compared first, so a stale `model.rs` is caught.
 //!
-//! Printed: `records=<n> identical=<m> flash=<b> ram=<b> stack=<b> insn_per_step=<n>`, where
-//! flash = .vector_table + .text + .rodata + .data and ram = .data + .bss + .uninit from the ELF,
-//! stack is the high-water mark the device measured (painted stack), and insn_per_step the mean
-//! guest instructions per explained step (act + DeepSHAP + exact Shapley + TreeSHAP + sentence
-//! and frames) under `qemu -icount shift=0`, counted with SysTick (40 instructions per tick).
-//! Then `parts app=cartpole ...` (mean instructions of each part of an explained step: act,
-//! DeepSHAP, exact Shapley, TreeSHAP, sentences and frames), `step app=cartpole mean=<n>
+//! Targets ([`Target`], `--targets`, all by default): the Cortex-M4F (`mps2-an386`), the
+//! Cortex-M0 (`microbit`, soft float, 8 references to fit its 16 KiB of RAM) and RISC-V
+//! (`riscv32imac`, `virt`, soft float). Their images are built one after the other and run in
+//! QEMU side by side. Each counts instructions under `qemu -icount shift=0` (SysTick on
+//! Cortex-M at 40 or 62.5 instructions per tick, `minstret` on RISC-V) and first times a loop of
+//! 2,000,000 instructions; a reading off by more than 0.1% fails the check.
+//!
+//! Printed for the M4F: `records=<n> identical=<m> flash=<b> ram=<b> stack=<b>
+//! insn_per_step=<n>`, where flash is every section the image loads (`.vector_table + .text +
+//! .rodata + .data` on Cortex-M) and ram = .data + .bss + .uninit from the ELF, stack is the
+//! high-water mark the device measured (painted stack), and insn_per_step the mean guest
+//! instructions per explained step (act + DeepSHAP + exact Shapley + TreeSHAP + sentence and
+//! frames). Then `parts app=cartpole ...` (mean instructions of each part of an explained step:
+//! act, DeepSHAP, exact Shapley, TreeSHAP, sentences and frames), `step app=cartpole mean=<n>
 //! max=<n>` (the whole explained step, mean and worst) and `budget app=cartpole ...` (the
-//! limits, among them the 50 Hz loop's); then the same for the triage application
-//! (`app=triage ...`, see [`triage_check`]).
+//! limits, among them the 50 Hz loop's); then the same four lines for each other target, as
+//! `app=cartpole target=<triple> ...`; then the triage application (`app=triage ...`, see
+//! [`triage_check`]).
 
 use clap::{Args, Subcommand};
 use embex_core::background::Admission;
@@ -57,6 +65,75 @@ pub struct CheckArgs {
     /// Keep QEMU's outputs (defmt log, frames) in this folder.
     #[arg(long)]
     pub keep: Option<PathBuf>,
+    /// The targets to build, run and compare (the Cortex-M4F's line comes first, as before).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = Target::ALL)]
+    pub targets: Vec<Target>,
+}
+
+/// A target the CartPole application is built for, with the QEMU machine it runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Target {
+    /// Cortex-M4F (`thumbv7em-none-eabihf`), QEMU `mps2-an386`; also the triage application
+    /// and DeepSHAP's buffer-size sweep.
+    M4f,
+    /// Cortex-M0 (`thumbv6m-none-eabi`, no FPU), QEMU `microbit` (16 KiB of RAM: 8 references).
+    M0,
+    /// RISC-V (`riscv32imac-unknown-none-elf`, no FPU; the ESP32-C3 class), QEMU `virt`.
+    Riscv32,
+}
+
+impl std::fmt::Display for Target {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Target::M4f => "m4f",
+            Target::M0 => "m0",
+            Target::Riscv32 => "riscv32",
+        })
+    }
+}
+
+impl Target {
+    /// Every target, in the order they are reported.
+    pub const ALL: [Target; 3] = [Target::M4f, Target::M0, Target::Riscv32];
+
+    /// The Rust target triple.
+    pub fn triple(self) -> &'static str {
+        match self {
+            Target::M4f => "thumbv7em-none-eabihf",
+            Target::M0 => "thumbv6m-none-eabi",
+            Target::Riscv32 => "riscv32imac-unknown-none-elf",
+        }
+    }
+
+    /// The QEMU program, its machine arguments, and the Debian package that has it.
+    pub fn qemu(self) -> (&'static str, &'static [&'static str], &'static str) {
+        match self {
+            Target::M4f => {
+                ("qemu-system-arm", &["-machine", "mps2-an386", "-cpu", "cortex-m4"], "qemu-system-arm")
+            }
+            Target::M0 => ("qemu-system-arm", &["-machine", "microbit"], "qemu-system-arm"),
+            Target::Riscv32 => {
+                ("qemu-system-riscv32", &["-machine", "virt", "-bios", "none"], "qemu-system-misc")
+            }
+        }
+    }
+
+    /// The check run the image makes (the firmware picks the same one for its target).
+    pub fn check_run(self) -> control::CheckRun {
+        match self {
+            Target::M0 => control::CARTPOLE_CHECK_SMALL,
+            Target::M4f | Target::Riscv32 => CARTPOLE_CHECK,
+        }
+    }
+
+    /// The CartPole application's budgets on this target.
+    pub fn budget(self) -> Budget {
+        match self {
+            Target::M4f => BUDGET,
+            Target::M0 => M0_BUDGET,
+            Target::Riscv32 => RISCV_BUDGET,
+        }
+    }
 }
 
 fn repo() -> PathBuf {
@@ -83,6 +160,32 @@ pub const BUDGET: Budget = Budget {
     insn: 1_000_000,
     insn_what: "act + DeepSHAP worst step",
     step: Some(StepBudget { mean: 3_000_000, max: 3_360_000 }),
+};
+
+/// The Cortex-M0 image's budgets: the microbit's nRF51 (256 KiB of flash, 16 KiB of RAM), its
+/// RAM split into 10 KiB of static data and a 6 KiB stack (cortex-m-rt puts the stack at the
+/// top of RAM, growing towards the static data, so the two must add up to 16 KiB at most). No
+/// instruction budget: soft-float explanation does not fit a 50 Hz loop on an M0 (the README
+/// says how far it is).
+pub const M0_BUDGET: Budget = Budget {
+    flash: 256 * 1024,
+    ram: 10 * 1024,
+    stack: 6 * 1024,
+    insn: u64::MAX,
+    insn_what: "act + DeepSHAP worst step",
+    step: None,
+};
+
+/// The RISC-V image's budgets: the regions of `firmware/memory-riscv.x` (256 KiB for code and
+/// read-only data, 64 KiB of static data, a 16 KiB stack), well inside an ESP32-C3-class part
+/// (4 MiB of flash, 400 KiB of SRAM). No instruction budget, as on the M0.
+pub const RISCV_BUDGET: Budget = Budget {
+    flash: 256 * 1024,
+    ram: 64 * 1024,
+    stack: 16 * 1024,
+    insn: u64::MAX,
+    insn_what: "act + DeepSHAP worst step",
+    step: None,
 };
 
 /// The triage application's budgets (`--features triage`): a 256 KiB-flash Cortex-M4F part
@@ -131,10 +234,12 @@ impl Budget {
     /// and, with a step budget, `step_mean=<n> step_max=<n>`.
     pub fn line(&self) -> String {
         let step = self.step.map_or(String::new(), |s| format!(" step_mean={} step_max={}", s.mean, s.max));
-        format!(
-            "flash={} ram={} stack={} insn={} ({}){step}",
-            self.flash, self.ram, self.stack, self.insn, self.insn_what
-        )
+        let insn = if self.insn == u64::MAX {
+            String::new()
+        } else {
+            format!(" insn={} ({})", self.insn, self.insn_what)
+        };
+        format!("flash={} ram={} stack={}{insn}{step}", self.flash, self.ram, self.stack)
     }
 
     /// One line per figure over its budget (empty when all fit); `step` is the measured
@@ -168,23 +273,100 @@ struct DeviceStats {
     /// Mean instructions per explained step, per part (`act`, `deepshap`, `exact`, `treeshap`,
     /// `sentence_frames`), in the order they run.
     parts: Vec<(String, u64)>,
+    /// The counter's reading of a loop of 2,000,000 instructions.
+    calibration: u64,
 }
 
-fn check(args: &CheckArgs) -> Result<()> {
-    check_tools()?;
-    let (model, tree) = check_models(args)?;
-    eprintln!("building the firmware ({})", args.firmware.display());
-    let elf = build_firmware(&args.firmware, &[])?;
-    let (flash, ram) = elf_sizes(&elf)?;
+/// Instructions of the firmware's calibration loop (`board::calibrate`).
+const CALIBRATION: u64 = 2_000_000;
 
+fn check(args: &CheckArgs) -> Result<()> {
+    let mut targets = args.targets.clone();
+    targets.sort_by_key(|t| Target::ALL.iter().position(|a| a == t));
+    targets.dedup();
+    check_tools(&targets)?;
+    let (model, tree) = check_models(args)?;
     let tmp =
         tempfile::tempdir().map_err(|e| Error::usage(format!("cannot make a temporary folder: {e}")))?;
     let work = args.keep.clone().unwrap_or_else(|| tmp.path().to_path_buf());
     std::fs::create_dir_all(&work).map_err(|e| Error::file(&work, e))?;
-    let (stats, device) = run_device(&elf, &work, args.timeout)?;
 
-    eprintln!("running the same episode on the host");
-    let host = host_run(&model, &tree)?;
+    // Every image first (cargo builds one target at a time), then all of them in QEMU side by
+    // side while the host makes the same runs.
+    let mut images = Vec::new();
+    for &target in &targets {
+        eprintln!("building the firmware for {} ({})", target.triple(), args.firmware.display());
+        let elf = build_firmware(&args.firmware, target, &[])?;
+        let sizes = elf_sizes(&elf)?;
+        let dir = if target == Target::M4f { work.clone() } else { work.join(target.to_string()) };
+        std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+        images.push((target, elf, dir, sizes));
+    }
+    let (devices, hosts) = std::thread::scope(|scope| {
+        let runs: Vec<_> = images
+            .iter()
+            .map(|(target, elf, dir, _)| scope.spawn(move || run_device(*target, elf, dir, args.timeout)))
+            .collect();
+        // The host's runs, one per distinct check run (the M0's keeps 8 references).
+        let mut hosts: Vec<(control::CheckRun, Result<Vec<Record>>)> = Vec::new();
+        for &target in &targets {
+            let run = target.check_run();
+            if !hosts.iter().any(|(r, _)| *r == run) {
+                eprintln!("running the same episode on the host ({} references)", run.refs);
+                hosts.push((run, host_run(&model, &tree, run)));
+            }
+        }
+        let devices: Vec<Result<(DeviceStats, embex_io::frames::Decoded)>> = runs
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|_| Err(Error::usage("the QEMU thread panicked"))))
+            .collect();
+        (devices, hosts)
+    });
+
+    let mut failures: Vec<Error> = Vec::new();
+    for ((target, elf, dir, (flash, ram)), device) in images.iter().zip(devices) {
+        let host = match hosts.iter().find(|(r, _)| *r == target.check_run()) {
+            Some((_, Ok(h))) => h,
+            Some((_, Err(e))) => return Err(Error::file(&model.path, e.to_string())),
+            None => return Err(Error::usage("no host run for a target")),
+        };
+        match device.and_then(|(stats, frames)| {
+            report_target(*target, elf, dir, (*flash, *ram), &stats, &frames, host)
+        }) {
+            Ok(()) => {}
+            Err(e) => failures.push(e),
+        }
+    }
+    if targets.contains(&Target::M4f) {
+        if let Err(e) = triage_check(args, &work) {
+            failures.push(e);
+        }
+        refs_sweep(args, &work)?;
+    }
+    let mut failures = failures.into_iter();
+    match failures.next() {
+        None => Ok(()),
+        Some(first) => {
+            for other in failures {
+                eprintln!("also: {other}");
+            }
+            Err(first)
+        }
+    }
+}
+
+/// Prints one target's lines (the Cortex-M4F's as `records=...` first, the others as
+/// `app=cartpole target=<triple> ...`); fails on a record that differs from the host's, a
+/// counter that misreads the calibration loop, or a budget.
+fn report_target(
+    target: Target,
+    elf: &Path,
+    dir: &Path,
+    (flash, ram): (u64, u64),
+    stats: &DeviceStats,
+    device: &embex_io::frames::Decoded,
+    host: &[Record],
+) -> Result<()> {
     let records = host.len();
     let identical = host
         .iter()
@@ -193,26 +375,37 @@ fn check(args: &CheckArgs) -> Result<()> {
             device.records.get(*i).is_some_and(|(seq, d)| *seq as usize == *i && same_bits(d, h))
         })
         .count();
-    println!(
+    let figures = format!(
         "records={records} identical={identical} flash={flash} ram={ram} stack={} insn_per_step={}",
         stats.stack, stats.insn_per_step
     );
+    let (app, lead) = match target {
+        Target::M4f => ("app=cartpole".to_string(), figures),
+        _ => {
+            let app = format!("app=cartpole target={}", target.triple());
+            (app.clone(), format!("{app} {figures}"))
+        }
+    };
+    println!("{lead}");
     let parts: Vec<String> = stats.parts.iter().map(|(k, v)| format!("{k}={v}")).collect();
-    println!("parts app=cartpole (mean instructions per explained step): {}", parts.join(" "));
-    println!("step app=cartpole mean={} max={}", stats.insn_per_step, stats.insn_step_max);
-    println!("budget app=cartpole {}", BUDGET.line());
+    println!("parts {app} (mean instructions per explained step): {}", parts.join(" "));
+    println!("step {app} mean={} max={}", stats.insn_per_step, stats.insn_step_max);
+    let budget = target.budget();
+    println!("budget {app} {}", budget.line());
+    let (qemu, machine, _) = target.qemu();
     eprintln!(
-        "device: {} records ({} damaged frames, {} missing, {} dropped on the device); act+DeepSHAP max {} insn, DeepSHAP max {} insn over {} references",
+        "{} ({qemu} {}): {} records ({} damaged frames, {} missing, {} dropped on the device); act+DeepSHAP max {} insn, DeepSHAP max {} insn over {} references; calibration loop {} of {CALIBRATION} instructions",
+        target.triple(),
+        machine.join(" "),
         device.records.len(),
         device.damaged.len(),
         device.missing.len(),
         stats.dropped,
         stats.insn_act_deepshap_max,
         stats.insn_deepshap_max,
-        CARTPOLE_CHECK.refs
+        target.check_run().refs,
+        stats.calibration,
     );
-    let triage = triage_check(args, &work);
-    refs_sweep(args, &work)?;
     if identical != records || device.records.len() != records {
         let first = host
             .iter()
@@ -220,16 +413,27 @@ fn check(args: &CheckArgs) -> Result<()> {
             .find(|(i, h)| !device.records.get(*i).is_some_and(|(_, d)| same_bits(d, h)))
             .map_or(records, |(i, _)| i);
         return Err(Error::file(
-            work.join("embex-frames.bin"),
-            format!("record {first} differs between the device and the host"),
+            dir.join("embex-frames.bin"),
+            format!("record {first} differs between the device ({}) and the host", target.triple()),
+        ));
+    }
+    // Within 0.1%: the calling sequence adds a few instructions, a timer tick is up to 62.5.
+    if stats.calibration.abs_diff(CALIBRATION) > CALIBRATION / 1000 {
+        return Err(Error::file(
+            dir.join("embex-stats.txt"),
+            format!(
+                "the instruction counter read {} for a loop of {CALIBRATION} instructions on {}: its instructions-per-tick figure is wrong",
+                stats.calibration,
+                target.triple()
+            ),
         ));
     }
     let step = (stats.insn_per_step, stats.insn_step_max);
-    let over = BUDGET.over(flash, ram, stats.stack, stats.insn_act_deepshap_max, step);
+    let over = budget.over(flash, ram, stats.stack, stats.insn_act_deepshap_max, step);
     if !over.is_empty() {
-        return Err(Error::file(&elf, over.join("; ")));
+        return Err(Error::file(elf, format!("{}: {}", target.triple(), over.join("; "))));
     }
-    triage
+    Ok(())
 }
 
 /// The triage application (`--features triage`): builds it, writes the recorded mission it
@@ -244,7 +448,7 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
         check_generated(&source, &embex_io::codegen::trees_to_rust(model), &model.path)?;
     }
     eprintln!("building the triage application (--features triage)");
-    let elf = build_firmware(&args.firmware, &["--features", "triage"])?;
+    let elf = build_firmware(&args.firmware, Target::M4f, &["--features", "triage"])?;
     let (flash, ram) = elf_sizes(&elf)?;
     let dir = work.join("triage");
     std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
@@ -254,7 +458,7 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
     let input: Vec<u8> = rows.iter().flat_map(|r| r.x.iter().flat_map(|v| v.to_le_bytes())).collect();
     let input_path = dir.join("embex-triage-input.bin");
     std::fs::write(&input_path, &input).map_err(|e| Error::file(&input_path, e))?;
-    let log = run_qemu(&elf, &dir, args.timeout)?;
+    let log = run_qemu(Target::M4f, &elf, &dir, args.timeout)?;
     keep_log(&elf, &dir, &log)?;
     let stats_path = dir.join("embex-triage-stats.txt");
     let text = std::fs::read_to_string(&stats_path).map_err(|e| {
@@ -314,14 +518,18 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
     Ok(())
 }
 
-/// QEMU is on PATH, or an error that says how to install it. (defmt-print, which turns the
-/// firmware's defmt log into text, is optional: the check reads what it needs from files the
-/// firmware writes.)
-fn check_tools() -> Result<()> {
-    if which("qemu-system-arm").is_none() {
-        return Err(Error::usage(
-            "qemu-system-arm not found; install it with: apt-get install qemu-system-arm",
-        ));
+/// Each target's QEMU is on PATH, or an error that says how to install it. (defmt-print, which
+/// turns the firmware's defmt log into text, is optional: the check reads what it needs from
+/// files the firmware writes.)
+fn check_tools(targets: &[Target]) -> Result<()> {
+    for target in targets {
+        let (qemu, _, package) = target.qemu();
+        if which(qemu).is_none() {
+            return Err(Error::usage(format!(
+                "{qemu} not found (runs the {} image); install it with: apt-get install {package}",
+                target.triple()
+            )));
+        }
     }
     Ok(())
 }
@@ -342,9 +550,15 @@ fn check_models(args: &CheckArgs) -> Result<(embex_io::mlp::MlpModel, embex_io::
 }
 
 /// Boots `elf` in QEMU with `work` as its folder; returns the stats line and the decoded frames.
-fn run_device(elf: &Path, work: &Path, timeout: u64) -> Result<(DeviceStats, embex_io::frames::Decoded)> {
-    eprintln!("running it in qemu-system-arm (mps2-an386, -icount shift=0)");
-    let log = run_qemu(elf, work, timeout)?;
+fn run_device(
+    target: Target,
+    elf: &Path,
+    work: &Path,
+    timeout: u64,
+) -> Result<(DeviceStats, embex_io::frames::Decoded)> {
+    let (qemu, machine, _) = target.qemu();
+    eprintln!("running the {} image in {qemu} ({}, -icount shift=0)", target.triple(), machine.join(" "));
+    let log = run_qemu(target, elf, work, timeout)?;
     let text = keep_log(elf, work, &log)?;
     let stats_path = work.join("embex-stats.txt");
     let stats = std::fs::read_to_string(&stats_path).ok().and_then(|s| parse_stats(&s)).ok_or_else(|| {
@@ -362,10 +576,10 @@ fn run_device(elf: &Path, work: &Path, timeout: u64) -> Result<(DeviceStats, emb
 
 /// DeepSHAP's cost per buffer size, from the 64-reference build; leaves the main image in place.
 fn refs_sweep(args: &CheckArgs, work: &Path) -> Result<()> {
-    let sweep_elf = build_firmware(&args.firmware, &["--features", "refs-sweep"])?;
+    let sweep_elf = build_firmware(&args.firmware, Target::M4f, &["--features", "refs-sweep"])?;
     let sweep_dir = work.join("refs-sweep");
     std::fs::create_dir_all(&sweep_dir).map_err(|e| Error::file(&sweep_dir, e))?;
-    keep_log(&sweep_elf, &sweep_dir, &run_qemu(&sweep_elf, &sweep_dir, args.timeout)?)?;
+    keep_log(&sweep_elf, &sweep_dir, &run_qemu(Target::M4f, &sweep_elf, &sweep_dir, args.timeout)?)?;
     let sweep_path = sweep_dir.join("embex-sweep.txt");
     let sweep_text = std::fs::read_to_string(&sweep_path)
         .map_err(|e| Error::file(&sweep_path, format!("the firmware did not write its sweep: {e}")))?;
@@ -378,7 +592,7 @@ fn refs_sweep(args: &CheckArgs, work: &Path) -> Result<()> {
         })
         .collect();
     eprintln!("DeepSHAP alone, instructions per explanation: {}", sweep.join(" "));
-    build_firmware(&args.firmware, &[])?;
+    build_firmware(&args.firmware, Target::M4f, &[])?;
     Ok(())
 }
 
@@ -400,10 +614,10 @@ fn check_generated(generated: &Path, expected: &str, source: &Path) -> Result<()
     ))
 }
 
-/// `cargo build --release` in the firmware workspace; returns the ELF's path.
-fn build_firmware(dir: &Path, extra: &[&str]) -> Result<PathBuf> {
+/// `cargo build --release --target <triple>` in the firmware workspace; returns the ELF's path.
+fn build_firmware(dir: &Path, target: Target, extra: &[&str]) -> Result<PathBuf> {
     let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
-        .args(["build", "--release", "--quiet"])
+        .args(["build", "--release", "--quiet", "--target", target.triple()])
         .args(extra)
         .current_dir(dir)
         .env_remove("CARGO_TARGET_DIR")
@@ -415,10 +629,14 @@ fn build_firmware(dir: &Path, extra: &[&str]) -> Result<PathBuf> {
     if !status.success() {
         return Err(Error::file(
             dir,
-            "firmware build failed (a panic path left in the image fails the link)",
+            format!(
+                "firmware build for {} failed (a panic path left in the image fails the link; a missing target: rustup target add {})",
+                target.triple(),
+                target.triple()
+            ),
         ));
     }
-    Ok(dir.join("target/thumbv7em-none-eabihf/release/embex-firmware"))
+    Ok(dir.join("target").join(target.triple()).join("release/embex-firmware"))
 }
 
 fn same_bits(a: &Record, b: &Record) -> bool {
@@ -436,31 +654,41 @@ fn which(tool: &str) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-/// Flash and static RAM from the ELF's section sizes.
+/// Flash and static RAM from the ELF's sections: flash is every allocated section the image
+/// loads (code, read-only data, `.data`'s initial values; on Cortex-M `.vector_table + .text +
+/// .rodata + .data`), static RAM every writable one (`.data`, `.bss`, `.uninit`), leaving out
+/// the stack and heap regions riscv-rt describes as sections.
 fn elf_sizes(elf: &Path) -> Result<(u64, u64)> {
-    use object::{Object, ObjectSection};
-    let data = std::fs::read(elf).map_err(|e| Error::file(elf, format!("cannot read: {e}")))?;
+    use object::{Object, ObjectSection, SectionFlags, SectionKind, elf};
+    let data = std::fs::read(elf).map_err(|e| Error::file(elf, format!("not readable: {e}")))?;
     let file = object::File::parse(&*data).map_err(|e| Error::file(elf, format!("not an ELF file: {e}")))?;
-    let size = |name: &str| file.section_by_name(name).map_or(0, |s| s.size());
-    let flash = size(".vector_table") + size(".text") + size(".rodata") + size(".data");
-    let ram = size(".data") + size(".bss") + size(".uninit");
+    let (mut flash, mut ram) = (0, 0);
+    for section in file.sections() {
+        let SectionFlags::Elf { sh_flags } = section.flags() else { continue };
+        if sh_flags & u64::from(elf::SHF_ALLOC) == 0 || matches!(section.name(), Ok(".stack" | ".heap")) {
+            continue;
+        }
+        let writable = sh_flags & u64::from(elf::SHF_WRITE) != 0;
+        match section.kind() {
+            SectionKind::UninitializedData | SectionKind::UninitializedTls => ram += section.size(),
+            _ => {
+                flash += section.size();
+                if writable {
+                    ram += section.size();
+                }
+            }
+        }
+    }
     Ok((flash, ram))
 }
 
-/// Runs the image; returns the raw defmt bytes it wrote to the console.
-fn run_qemu(elf: &Path, work: &Path, timeout: u64) -> Result<Vec<u8>> {
-    let mut child = Command::new("qemu-system-arm")
-        .args([
-            "-machine",
-            "mps2-an386",
-            "-cpu",
-            "cortex-m4",
-            "-nographic",
-            "-monitor",
-            "none",
-            "-serial",
-            "none",
-        ])
+/// Runs the image on the target's QEMU machine; returns the raw defmt bytes it wrote to the
+/// console.
+fn run_qemu(target: Target, elf: &Path, work: &Path, timeout: u64) -> Result<Vec<u8>> {
+    let (qemu, machine, _) = target.qemu();
+    let mut child = Command::new(qemu)
+        .args(machine)
+        .args(["-nographic", "-monitor", "none", "-serial", "none"])
         .args(["-icount", "shift=0", "-semihosting-config", "enable=on,target=native", "-kernel"])
         .arg(elf)
         .current_dir(work)
@@ -468,7 +696,7 @@ fn run_qemu(elf: &Path, work: &Path, timeout: u64) -> Result<Vec<u8>> {
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .map_err(|e| Error::usage(format!("cannot start qemu-system-arm: {e}")))?;
+        .map_err(|e| Error::usage(format!("cannot start {qemu}: {e}")))?;
     let mut stdout = child.stdout.take().ok_or_else(|| Error::usage("qemu has no stdout"))?;
     let reader = std::thread::spawn(move || {
         let mut buf = Vec::new();
@@ -552,6 +780,7 @@ fn parse_stats(text: &str) -> Option<DeviceStats> {
         insn_act_deepshap_max: get("insn_act_deepshap_max")?,
         insn_deepshap_max: get("insn_deepshap_max")?,
         dropped: get("dropped")?,
+        calibration: get("calibration")?,
         parts: text
             .lines()
             .find(|l| l.starts_with("parts "))?
@@ -568,7 +797,11 @@ fn parse_stats(text: &str) -> Option<DeviceStats> {
 /// The firmware's run, on the host: the same [`CARTPOLE_CHECK`] run (`CheckRun::run`, the
 /// core code the firmware calls), every record in the order the device numbers them (per step:
 /// DeepSHAP, exact Shapley, then TreeSHAP of the tree model).
-pub fn host_run(model: &embex_io::mlp::MlpModel, tree: &embex_io::trees::TreeModel) -> Result<Vec<Record>> {
+pub fn host_run(
+    model: &embex_io::mlp::MlpModel,
+    tree: &embex_io::trees::TreeModel,
+    check: control::CheckRun,
+) -> Result<Vec<Record>> {
     /// Collects what the device frames: the three records of each explained step.
     struct Collect {
         records: Vec<Record>,
@@ -592,7 +825,6 @@ pub fn host_run(model: &embex_io::mlp::MlpModel, tree: &embex_io::trees::TreeMod
     let danger = tree.view()?;
     const F: usize = 4;
     let policy = model.view()?;
-    let check = CARTPOLE_CHECK;
     let mut inputs = vec![0.0; check.refs * F];
     let mut traces = vec![0.0; check.refs * policy.trace_len()];
     let background =
