@@ -20,12 +20,10 @@ use embex_core::env::cartpole;
 use embex_core::mlp::Mlp;
 use embex_io::error::{Error, Result};
 
-/// LunarLander-v3's observation names, in Gymnasium's order.
-pub const LUNAR_OBSERVATION_NAMES: [&str; 8] =
-    ["x", "y", "vx", "vy", "angle", "angular_velocity", "left_leg_contact", "right_leg_contact"];
-
-/// LunarLander-v3's action names, by index.
-pub const LUNAR_ACTION_NAMES: [&str; 4] = ["noop", "fire left", "fire main", "fire right"];
+/// LunarLander-v3's observation names, in Gymnasium's order, and action names, by index.
+pub use embex_core::env::lunarlander::{
+    ACTION_NAMES as LUNAR_ACTION_NAMES, OBSERVATION_NAMES as LUNAR_OBSERVATION_NAMES,
+};
 
 /// LunarLander-v3's step limit (Gymnasium's `TimeLimit`).
 pub const LUNAR_MAX_EPISODE_STEPS: usize = 1000;

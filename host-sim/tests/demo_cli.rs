@@ -141,6 +141,6 @@ fn demo_lunarlander_files_parse() {
     }
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
-    assert_eq!(run["policy"], "fixtures/mlp/lunarlander_dqn/model.safetensors (built in)");
+    assert_eq!(run["policy"], "fixtures/mlp/lunarlander_dqn_trained/model.safetensors (built in)");
     assert_eq!(run["explained_episode"]["steps_exact"], 3);
 }

@@ -50,6 +50,12 @@ pub const CARTPOLE_CHECK: CheckRun = CheckRun {
 /// 17 KiB.
 pub const CARTPOLE_CHECK_SMALL: CheckRun = CheckRun { refs: 8, ..CARTPOLE_CHECK };
 
+/// The LunarLander check's parameters: the host plays the warm-up and explained episodes in
+/// Box2D with the DQN and records their observations; the device fills its reservoir from the
+/// warm-up states and explains every explained state with DeepSHAP
+/// ([`super::Controller::act_explain_deep`]). LunarLander-v3 truncates at 1000 steps.
+pub const LUNAR_CHECK: CheckRun = CheckRun { max_steps: 1000, ..CARTPOLE_CHECK };
+
 /// What a [`CheckRun`] tells its caller as it goes; every method but [`CheckObserver::explained`]
 /// does nothing unless the caller wants it.
 pub trait CheckObserver {

@@ -21,7 +21,7 @@
 mod check;
 pub mod sim;
 
-pub use check::{CARTPOLE_CHECK, CARTPOLE_CHECK_SMALL, CheckError, CheckObserver, CheckRun};
+pub use check::{CARTPOLE_CHECK, CARTPOLE_CHECK_SMALL, CheckError, CheckObserver, CheckRun, LUNAR_CHECK};
 
 use crate::explain::{ExplainError, Method, Record};
 use crate::mlp::{Mlp, MlpError};
@@ -185,6 +185,17 @@ pub enum Phase {
     Tree,
 }
 
+/// What [`Controller::act_explain_deep`] did with one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeepStep {
+    /// The action sent (the held one on a fault).
+    pub action: usize,
+    /// Why the step has no record, if it has none.
+    pub fault: Option<Fault>,
+    /// The DeepSHAP record of the action's output.
+    pub record: Option<Record>,
+}
+
 /// What one explained step produced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepReport<const F: usize> {
@@ -291,6 +302,25 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         Ok(Controller { policy, background, scratch, safe: 0, held: 0 })
     }
 
+    /// A controller that explains with DeepSHAP alone ([`Controller::act_explain_deep`]): the
+    /// scratch needs only DeepSHAP's [`deep_scratch_len`] (exact Shapley's grows with `2^F`:
+    /// 148 KiB for LunarLander's 8 inputs), and [`Controller::explain`] returns
+    /// `Err(ScratchTooSmall)` when exact Shapley's does not fit.
+    pub fn deep_only(
+        policy: Mlp<'m>,
+        background: DeepBackground<'b>,
+        scratch: &'b mut [f32],
+    ) -> Result<Self, ControlError> {
+        if policy.inputs() != F {
+            return Err(ControlError::Explain(ShapError::StaleCache));
+        }
+        let needed = deep::scratch_len(&policy);
+        if scratch.len() < needed {
+            return Err(ControlError::Explain(ShapError::ScratchTooSmall { needed, found: scratch.len() }));
+        }
+        Ok(Controller { policy, background, scratch, safe: 0, held: 0 })
+    }
+
     /// Sets the action taken on a fault before any action was sent in an episode (default 0;
     /// afterwards a fault holds the previous action). Out-of-range values are clamped to the
     /// last output.
@@ -378,6 +408,43 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         Ok(())
     }
 
+    /// One step explained with DeepSHAP alone (a recorded episode replayed on the device, such
+    /// as LunarLander's, whose 8 inputs make exact Shapley's 256 coalitions too dear per step):
+    /// the action for `state` (the held one on a fault, see [`Controller::decide`]), and the
+    /// DeepSHAP record of the action's output unless the state, an output or an attribution was
+    /// not finite. `hook` sees [`Phase::Acted`] and [`Phase::DeepShap`].
+    pub fn act_explain_deep(
+        &mut self,
+        step: u32,
+        state: &[f32; F],
+        outputs: &mut [f32],
+        hook: &mut impl FnMut(Phase),
+    ) -> Result<DeepStep, ControlError> {
+        let (action, fault) = self.decide(state, outputs)?;
+        hook(Phase::Acted);
+        if fault.is_some() {
+            return Ok(DeepStep { action, fault, record: None });
+        }
+        const MAX_O: usize = crate::explain::MAX_OUTPUTS;
+        let o = self.policy.outputs();
+        let mut phi = [0f32; crate::explain::MAX_FEATURES * MAX_O];
+        let (mut base, mut pred) = ([0f32; MAX_O], [0f32; MAX_O]);
+        let (phi, base, pred) = (
+            phi.get_mut(..o * F).ok_or(ExplainError::TooManyFeatures { found: F })?,
+            base.get_mut(..o).ok_or(ExplainError::TooManyOutputs { found: o })?,
+            pred.get_mut(..o).ok_or(ExplainError::TooManyOutputs { found: o })?,
+        );
+        let refs = self.background.references()?;
+        let mut out = Attribution::new(o, F, phi, base, pred)?;
+        let record = deep_record(&self.policy, self.scratch, step, &refs, state, action, outputs, &mut out)?;
+        hook(Phase::DeepShap);
+        Ok(if record_is_finite(&record) {
+            DeepStep { action, fault: None, record: Some(record) }
+        } else {
+            DeepStep { action, fault: Some(Fault::NonFiniteAttribution), record: None }
+        })
+    }
+
     /// Explains `action` at `state` with DeepSHAP and exact Shapley; `hook` sees the phases.
     pub fn explain(
         &mut self,
@@ -401,15 +468,8 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         let action16 = u16::try_from(action).unwrap_or(u16::MAX);
 
         let mut out = Attribution::new(o, F, phi, base, pred)?;
-        deep::deep_shap(&self.policy, &refs, state, &mut out, self.scratch)?;
-        let deep_rec = Record::new(
-            step,
-            Method::DeepShap,
-            action16,
-            outputs,
-            out.base().get(action).copied().unwrap_or(f32::NAN),
-            out.phi(action),
-        )?;
+        let deep_rec =
+            deep_record(&self.policy, self.scratch, step, &refs, state, action, outputs, &mut out)?;
         hook(Phase::DeepShap);
 
         exact::exact_shapley_refs(&self.policy, &refs, state, &mut out, self.scratch)?;
@@ -424,6 +484,29 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         hook(Phase::Exact);
         Ok((deep_rec, exact_rec))
     }
+}
+
+/// DeepSHAP of `policy` at `state` against `refs` into `out`, as the record of `action`.
+#[allow(clippy::too_many_arguments)]
+fn deep_record<const F: usize>(
+    policy: &Mlp<'_>,
+    scratch: &mut [f32],
+    step: u32,
+    refs: &deep::References<'_>,
+    state: &[f32; F],
+    action: usize,
+    outputs: &[f32],
+    out: &mut Attribution<'_>,
+) -> Result<Record, ControlError> {
+    deep::deep_shap(policy, refs, state, out, scratch)?;
+    Ok(Record::new(
+        step,
+        Method::DeepShap,
+        u16::try_from(action).unwrap_or(u16::MAX),
+        outputs,
+        out.base().get(action).copied().unwrap_or(f32::NAN),
+        out.phi(action),
+    )?)
 }
 
 /// TreeSHAP of a tree model at `state` as a record: for one output group (binary or
@@ -547,6 +630,12 @@ pub const fn scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {
     if deep > exact { deep } else { exact }
 }
 
+/// Scratch values of a [`Controller::deep_only`] for a policy of `inputs` inputs and these
+/// layer widths, as a constant.
+pub const fn deep_scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {
+    deep::scratch_len_for(inputs, layer_outputs)
+}
+
 #[cfg(test)]
 mod tests {
     use super::sim::{CartPolePlant, Plant, Rig};
@@ -654,6 +743,73 @@ mod tests {
                 assert!((rec.base_value + sum - rec.prediction()).abs() < 1e-4, "{rec:?}");
             }
         }
+    }
+
+    /// A DeepSHAP-only controller gives the very DeepSHAP record `explain` gives, with a
+    /// scratch too small for exact Shapley (whose `explain` is then an `Err`, not a panic), and
+    /// no record for a non-finite state. An 8-input tanh policy: exact Shapley's 256 coalitions
+    /// need far more scratch than DeepSHAP.
+    #[test]
+    fn deep_only_steps_match_the_full_controller() {
+        let w1: Vec<f32> = (0..64).map(|i| ((i * 7 % 13) as f32 - 6.0) / 8.0).collect();
+        let b1: Vec<f32> = (0..8).map(|i| (i as f32 - 4.0) / 20.0).collect();
+        let w2: Vec<f32> = (0..16).map(|i| ((i * 5 % 9) as f32 - 4.0) / 5.0).collect();
+        let b2 = [0.1f32, -0.1];
+        let layers = [
+            Layer::new(8, 8, &w1, &b1, Activation::Tanh).unwrap(),
+            Layer::new(8, 2, &w2, &b2, Activation::Identity).unwrap(),
+        ];
+        let mlp = Mlp::new(&layers).unwrap();
+        let state = |k: u32| -> [f32; 8] {
+            core::array::from_fn(|f| (((k * 31 + f as u32 * 17) % 23) as f32 - 11.0) / 7.0)
+        };
+        const T: usize = crate::mlp::trace_len(&[8, 2]);
+        let (mut full_store, mut deep_store): (ReferenceStore<8, 8, T>, ReferenceStore<8, 8, T>) =
+            (ReferenceStore::new(), ReferenceStore::new());
+        let mut full_scratch = vec![0.0; scratch_len(8, &[8, 2])];
+        let mut deep_scratch = vec![0.0; deep_scratch_len(8, &[8, 2])];
+        assert!(deep_scratch.len() < full_scratch.len());
+        let (i, t) = full_store.slices();
+        let bg = DeepBackground::new(&mlp, i, t, Admission::Reservoir, 3).unwrap();
+        let mut full = Controller::new(mlp, bg, &mut full_scratch).unwrap();
+        let (i, t) = deep_store.slices();
+        let bg = DeepBackground::new(&mlp, i, t, Admission::Reservoir, 3).unwrap();
+        assert!(matches!(
+            Controller::<8>::new(mlp, bg, &mut deep_scratch),
+            Err(ControlError::Explain(ShapError::ScratchTooSmall { .. }))
+        ));
+        let (i, t) = deep_store.slices();
+        let bg = DeepBackground::new(&mlp, i, t, Admission::Reservoir, 3).unwrap();
+        let mut deep_only = Controller::deep_only(mlp, bg, &mut deep_scratch).unwrap();
+        for k in 0..40 {
+            full.observe(state(k)).unwrap();
+            deep_only.observe(state(k)).unwrap();
+        }
+        let (mut out_a, mut out_b) = ([0f32; 2], [0f32; 2]);
+        let mut actions = [0usize; 2];
+        for step in 0..20 {
+            let s = state(100 + step);
+            let mut phases = Vec::new();
+            let done = deep_only.act_explain_deep(step, &s, &mut out_b, &mut |p| phases.push(p)).unwrap();
+            assert_eq!(phases, [Phase::Acted, Phase::DeepShap]);
+            let action = full.act(&s, &mut out_a).unwrap();
+            let (deep, _) = full.explain(step, &s, action, &out_a, &mut |_| {}).unwrap();
+            assert_eq!((done.action, done.fault), (action, None));
+            assert_eq!(done.record.as_ref(), Some(&deep));
+            actions[action] += 1;
+        }
+        assert!(actions[0] > 0 && actions[1] > 0, "both actions explained: {actions:?}");
+        let s = state(7);
+        assert!(matches!(
+            deep_only.explain(0, &s, 0, &out_b, &mut |_| {}),
+            Err(ControlError::Explain(ShapError::ScratchTooSmall { .. }))
+        ));
+        let mut bad = s;
+        bad[2] = f32::NAN;
+        let held = deep_only.safe_action();
+        let done = deep_only.act_explain_deep(20, &bad, &mut out_b, &mut |_| {}).unwrap();
+        assert_eq!(done.fault, Some(Fault::NonFiniteState { feature: 2 }));
+        assert_eq!((done.action, done.record), (held, None));
     }
 
     /// CartPole whose sensor reads `value` in state slot `slot` at the listed steps.

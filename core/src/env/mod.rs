@@ -12,6 +12,7 @@
 //! functions (`f64::sin`/`f64::cos`, glibc on Linux) to match Gymnasium bit for bit.
 //!
 //! - [`cartpole`] is CartPole-v1;
+//! - [`lunarlander`] holds LunarLander-v3's names and sentences (its physics are the host's);
 //! - [`np_random`] is numpy's `default_rng` (SeedSequence, PCG64, `uniform`), for Gymnasium's
 //!   seeding.
 //!
@@ -24,6 +25,7 @@
 //! ```
 
 pub mod cartpole;
+pub mod lunarlander;
 pub mod np_random;
 
 use core::fmt;

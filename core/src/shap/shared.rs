@@ -133,6 +133,13 @@ struct Layout {
 }
 
 impl Layout {
+    /// Values per unit in the (unit, output) buffers: `op`, which [`padded`] never makes less
+    /// than 4; the `max` says so to the optimizer, so chunking by it has no panic path (the
+    /// firmware's release image links only without one).
+    fn op(&self) -> usize {
+        self.op.max(4)
+    }
+
     /// The layout of `mlp`.
     fn of(mlp: &Mlp<'_>) -> Self {
         let (n, depth) = sizes(mlp);
@@ -201,7 +208,7 @@ struct Parts<'s> {
 impl<'s> Parts<'s> {
     /// Splits `scratch` (of [`scratch_len`] values) for a network of this layout.
     fn split(scratch: &'s mut [f32], layout: &Layout) -> Self {
-        let (units, op) = (layout.units, layout.op);
+        let (units, op) = (layout.units, layout.op());
         let (pattern, rest) = scratch.split_at_mut(units.min(scratch.len()));
         let (shared, rest) = rest.split_at_mut(layout.shared_len.min(rest.len()));
         let (sums, rest) = rest.split_at_mut((units * op).min(rest.len()));
@@ -346,7 +353,7 @@ impl<'p> Projections<'p, '_> {
 #[inline(always)]
 fn shared_terms(projections: &Projections<'_, '_>, pattern: &[f32], sigma: &mut [f32]) {
     let layout = projections.layout;
-    let (depth, op) = (layout.depth, layout.op);
+    let (depth, op) = (layout.depth, layout.op());
     sigma.fill(0.0);
     let s_out = layout.of_layer(pattern, depth, 1);
     for i in 1..=depth {
@@ -476,7 +483,7 @@ fn propagate(
     sums: &mut [f32],
 ) {
     let layout = projections.layout;
-    let (depth, op) = (layout.depth, layout.op);
+    let (depth, op) = (layout.depth, layout.op());
     let total = corrections.end.get(depth).copied().unwrap_or(0);
     for i in (1..=depth).rev() {
         let (lo, hi) = corrections.span(i);
@@ -534,7 +541,7 @@ fn accumulate(
     phi: &mut [f32],
 ) {
     let layout = projections.layout;
-    let (depth, op) = (layout.depth, layout.op);
+    let (depth, op) = (layout.depth, layout.op());
     let (features, outputs) = (layout.width(0), layout.outputs);
     for o0 in (0..outputs).step_by(4) {
         for f0 in (0..features).step_by(8) {

@@ -30,9 +30,11 @@ static CARTPOLE_PPO: &[u8] = include_bytes!("../../../fixtures/mlp/cartpole_ppo/
 const CARTPOLE_PPO_LABEL: &str = "fixtures/mlp/cartpole_ppo/model.safetensors (built in)";
 
 /// The shipped LunarLander policy: the Q-network of a stable-baselines3 DQN (8-128-64-32-4
-/// relu), acting greedily on its Q-values.
-static LUNAR_DQN: &[u8] = include_bytes!("../../../fixtures/mlp/lunarlander_dqn/model.safetensors");
-const LUNAR_DQN_LABEL: &str = "fixtures/mlp/lunarlander_dqn/model.safetensors (built in)";
+/// relu) trained to a mean return of 254.6 over 100 Gymnasium episodes
+/// (`tools/mlp_fixtures.py`), acting greedily on its Q-values; the LunarLander firmware
+/// application compiles in the same network.
+static LUNAR_DQN: &[u8] = include_bytes!("../../../fixtures/mlp/lunarlander_dqn_trained/model.safetensors");
+const LUNAR_DQN_LABEL: &str = "fixtures/mlp/lunarlander_dqn_trained/model.safetensors (built in)";
 
 /// Default `--exact-every` for LunarLander: exact Shapley costs 256 coalitions x the buffer's
 /// states forward passes per step, too slow for every step of a 1000-step episode.

@@ -59,6 +59,9 @@ pub struct CheckArgs {
     /// The tree model the firmware's `src/danger.rs` was generated from.
     #[arg(long, default_value_os_t = repo().join("fixtures/trees/cartpole_xgb/model.json"))]
     pub tree: PathBuf,
+    /// The policy the firmware's `src/lunar.rs` (the LunarLander application) was generated from.
+    #[arg(long, default_value_os_t = repo().join("fixtures/mlp/lunarlander_dqn_trained/model.safetensors"))]
+    pub lunar_policy: PathBuf,
     /// Give up on QEMU after this many seconds.
     #[arg(long, default_value_t = 600)]
     pub timeout: u64,
@@ -184,6 +187,19 @@ pub const RISCV_BUDGET: Budget = Budget {
     ram: 64 * 1024,
     stack: 16 * 1024,
     insn: u64::MAX,
+    insn_what: "act + DeepSHAP worst step",
+    step: None,
+};
+
+/// The LunarLander application's budgets (`--features lunar`): a 512 KiB-flash / 128 KiB-RAM
+/// Cortex-M4F part (the STM32F411 class, `firmware/memory-lunar.x`), 96 KiB of static data and
+/// a 16 KiB stack; act + DeepSHAP of the worst step within LunarLander's 50 Hz frame on a
+/// 168 MHz core at one instruction per cycle.
+pub const LUNAR_BUDGET: Budget = Budget {
+    flash: 512 * 1024,
+    ram: 96 * 1024,
+    stack: 16 * 1024,
+    insn: 3_360_000,
     insn_what: "act + DeepSHAP worst step",
     step: None,
 };
@@ -339,6 +355,9 @@ fn check(args: &CheckArgs) -> Result<()> {
     }
     if targets.contains(&Target::M4f) {
         if let Err(e) = triage_check(args, &work) {
+            failures.push(e);
+        }
+        if let Err(e) = lunar_check(args, &work) {
             failures.push(e);
         }
         refs_sweep(args, &work)?;
@@ -516,6 +535,153 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
         return Err(Error::file(&elf, over.join("; ")));
     }
     Ok(())
+}
+
+/// The LunarLander application (`--features lunar`): the host plays [`control::LUNAR_CHECK`]'s
+/// episodes in Box2D with the trained DQN and writes their observations; the device fills its
+/// reservoir from the warm-up states and explains every state of the last episode with DeepSHAP;
+/// the host makes the same calls (`Controller::act_explain_deep`) on the same states, and every
+/// record is compared. Prints `app=lunarlander target=thumbv7em-none-eabihf records=...`.
+#[cfg(feature = "lunarlander")]
+fn lunar_check(args: &CheckArgs, work: &Path) -> Result<()> {
+    use crate::env::EnvId;
+    use crate::task::Task;
+    let model = load_mlp(&args.lunar_policy, None)?;
+    let source = args.firmware.join("src/lunar.rs");
+    check_generated(
+        &source,
+        &mlp_to_rust(&model, &embex_io::codegen::source_label(&args.lunar_policy)),
+        &args.lunar_policy,
+    )?;
+    let policy = model.view()?;
+    let task = Task::new(EnvId::LunarLanderV3)?;
+    task.check_policy(&policy, &args.lunar_policy)?;
+    let run = control::LUNAR_CHECK;
+    let mut warmup: Vec<[f32; 8]> = Vec::new();
+    let mut returns = Vec::new();
+    for i in 0..run.warmup_episodes {
+        let e = task.episode(&policy, u64::from(run.warmup_seed + i), |obs, _, _| {
+            warmup.push(<[f32; 8]>::try_from(obs).unwrap_or([f32::NAN; 8]));
+        })?;
+        returns.push(e.ret);
+    }
+    let mut explained: Vec<[f32; 8]> = Vec::new();
+    let episode = task.episode(&policy, u64::from(run.explain_seed), |obs, _, _| {
+        explained.push(<[f32; 8]>::try_from(obs).unwrap_or([f32::NAN; 8]));
+    })?;
+    explained.truncate(run.max_steps as usize);
+    eprintln!(
+        "LunarLander: {} warm-up states (returns {}), an explained episode of {} steps (return {:.1})",
+        warmup.len(),
+        returns.iter().map(|r| format!("{r:.1}")).collect::<Vec<_>>().join(", "),
+        explained.len(),
+        episode.ret
+    );
+    let dir = work.join("lunar");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+    let mut input = u32::try_from(warmup.len()).map_err(Error::usage)?.to_le_bytes().to_vec();
+    input.extend(warmup.iter().chain(&explained).flat_map(|r| r.iter().flat_map(|v| v.to_le_bytes())));
+    let input_path = dir.join("embex-lunar-input.bin");
+    std::fs::write(&input_path, &input).map_err(|e| Error::file(&input_path, e))?;
+
+    eprintln!("building the LunarLander application (--features lunar)");
+    let elf = build_firmware(&args.firmware, Target::M4f, &["--features", "lunar"])?;
+    let (flash, ram) = elf_sizes(&elf)?;
+    let log = run_qemu(Target::M4f, &elf, &dir, args.timeout)?;
+    keep_log(&elf, &dir, &log)?;
+
+    // The host: the same calls on the same states.
+    const F: usize = 8;
+    let mut inputs = vec![0.0; run.refs * F];
+    let mut traces = vec![0.0; run.refs * policy.trace_len()];
+    let background =
+        DeepBackground::new(&policy, &mut inputs, &mut traces, Admission::Reservoir, run.reservoir_seed)
+            .map_err(|e| Error::file(&model.path, e))?;
+    let mut scratch = vec![0.0; embex_core::shap::deep::scratch_len(&policy)];
+    let mut ctl: Controller<'_, '_, F> =
+        Controller::deep_only(policy, background, &mut scratch).map_err(|e| Error::file(&model.path, e))?;
+    for state in &warmup {
+        ctl.observe(*state).map_err(|e| Error::file(&model.path, e))?;
+    }
+    let mut outputs = [0f32; 4];
+    let mut host = Vec::with_capacity(explained.len());
+    for (step, state) in explained.iter().enumerate() {
+        let step = u32::try_from(step).map_err(Error::usage)?;
+        let done = ctl
+            .act_explain_deep(step, state, &mut outputs, &mut |_| {})
+            .map_err(|e| Error::file(&model.path, e))?;
+        host.extend(done.record);
+    }
+
+    let stats_path = dir.join("embex-lunar-stats.txt");
+    let text = std::fs::read_to_string(&stats_path).map_err(|e| {
+        Error::file(&stats_path, format!("the LunarLander application did not write its stats: {e}"))
+    })?;
+    let field = |key: &str| -> Result<u64> {
+        text.split_whitespace()
+            .find_map(|kv| kv.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
+            .ok_or_else(|| Error::file(&stats_path, format!("no {key}=<number>")))
+    };
+    let frames_path = dir.join("embex-lunar-frames.bin");
+    let bytes =
+        std::fs::read(&frames_path).map_err(|e| Error::file(&frames_path, format!("not readable: {e}")))?;
+    let device = decode_stream(&bytes);
+    let identical = host
+        .iter()
+        .enumerate()
+        .filter(|(i, h)| {
+            device.records.get(*i).is_some_and(|(seq, d)| *seq as usize == *i && same_bits(d, h))
+        })
+        .count();
+    let (stack, per_step, step_max) = (field("stack")?, field("insn_per_step")?, field("insn_step_max")?);
+    let act_deep_max = field("insn_act_deepshap_max")?;
+    println!(
+        "app=lunarlander target=thumbv7em-none-eabihf records={} identical={identical} flash={flash} ram={ram} stack={stack} insn_per_step={per_step}",
+        host.len()
+    );
+    println!(
+        "parts app=lunarlander (mean instructions per explained step): act={} deepshap={}",
+        field("insn_act")?,
+        field("insn_deepshap")?
+    );
+    println!("step app=lunarlander mean={per_step} max={step_max}");
+    println!("budget app=lunarlander {}", LUNAR_BUDGET.line());
+    let calibration = field("calibration")?;
+    eprintln!(
+        "lunarlander: {} records ({} on the device, {} faults); act+DeepSHAP max {act_deep_max} insn over {} references; calibration loop {calibration} of {CALIBRATION}",
+        host.len(),
+        device.records.len(),
+        field("faults")?,
+        field("refs")?
+    );
+    if identical != host.len() || device.records.len() != host.len() || host.is_empty() {
+        let first = (0..host.len())
+            .find(|&i| !device.records.get(i).is_some_and(|(_, d)| same_bits(d, &host[i])))
+            .unwrap_or(host.len());
+        return Err(Error::file(
+            &frames_path,
+            format!("LunarLander record {first} differs between the device and the host"),
+        ));
+    }
+    if calibration.abs_diff(CALIBRATION) > CALIBRATION / 1000 {
+        return Err(Error::file(
+            &stats_path,
+            format!("the instruction counter read {calibration} for a loop of {CALIBRATION} instructions"),
+        ));
+    }
+    let over = LUNAR_BUDGET.over(flash, ram, stack, act_deep_max, (per_step, step_max));
+    if !over.is_empty() {
+        return Err(Error::file(&elf, over.join("; ")));
+    }
+    Ok(())
+}
+
+/// Without LunarLander (Box2D) in this build, the LunarLander application cannot be fed.
+#[cfg(not(feature = "lunarlander"))]
+fn lunar_check(_args: &CheckArgs, _work: &Path) -> Result<()> {
+    Err(Error::usage(
+        "the LunarLander application needs LunarLander-v3's physics: build embex with its default features (lunarlander)",
+    ))
 }
 
 /// Each target's QEMU is on PATH, or an error that says how to install it. (defmt-print, which
