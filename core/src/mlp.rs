@@ -849,7 +849,9 @@ impl<'a> Mlp<'a> {
     /// Back-propagates every output for a block of points at once.
     ///
     /// The rows are numbered over (point, output) pairs, point-major: row `k` is output
-    /// `k % outputs` of point `k / outputs`. This call takes `rows` (1 to [`PANEL_ROWS`]) rows
+    /// `k % outputs` of point `k / outputs`; with `only = Some(o)`, one row per point, the
+    /// point's output `o` (row `k` is point `k`; each row's values are the bits the
+    /// all-outputs numbering gives that row). This call takes `rows` (1 to [`PANEL_ROWS`]) rows
     /// from row `first` on. On return `panel` holds, for each input `i`, the run
     /// `panel[i * PANEL_ROWS..][..rows]`: the multipliers of input `i` for those rows. Going
     /// down the layers, `fill(layer, offset, point, m)` writes into `m` (one value per unit of
@@ -857,21 +859,25 @@ impl<'a> Mlp<'a> {
     /// derivative for gradients, DeepLIFT's rescale ratio for DeepSHAP. `offset` is where the
     /// layer's `z` starts in a trace (its `a` follows). `panel`, `tmp` and `m` each hold
     /// `max_width * PANEL_ROWS` values.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn backprop(
         &self,
         first: usize,
         rows: usize,
+        only: Option<usize>,
         panel: &mut [f32],
         tmp: &mut [f32],
         m: &mut [f32],
         mut fill: impl FnMut(&Layer<'a>, usize, usize, &mut [f32]),
     ) {
-        let outputs = self.outputs().max(1);
+        // One output per point: rows are points, each seeded at that output.
+        let outputs = if only.is_some() { 1 } else { self.outputs().max(1) };
         let rows = rows.min(PANEL_ROWS);
         // Seed: row r is the unit vector of its output.
         panel.fill(0.0);
         for r in 0..rows {
-            if let Some(v) = panel.get_mut(((first + r) % outputs) * PANEL_ROWS + r) {
+            let output = only.unwrap_or((first + r) % outputs);
+            if let Some(v) = panel.get_mut(output * PANEL_ROWS + r) {
                 *v = 1.0;
             }
         }

@@ -361,8 +361,8 @@ fn report(stats: &Stats, summary: &control::Summary) {
     );
 }
 
-/// DeepSHAP alone over the first 8, 16, 32 and 64 references, mean instructions over a few
-/// states, logged as `sweep refs=<n> insn_deepshap=<n>` and written so to the host file
+/// DeepSHAP alone (of output 0, as a step explains its action) over the first 8, 16, 32 and 64
+/// references, mean instructions over a few states, logged as `sweep refs=<n> insn_deepshap=<n>` and written so to the host file
 /// `embex-sweep.txt`.
 fn refs_sweep(ctl: &mut Controller<'_, '_, F>) {
     let mut file = hostfile::HostFile::create(b"embex-sweep.txt\0");
@@ -372,7 +372,7 @@ fn refs_sweep(ctl: &mut Controller<'_, '_, F>) {
     for n in [8usize, 16, 32, 64] {
         let start = board::now();
         for s in &STATES {
-            if ctl.deep_shap_first(n, s, &mut phi).is_err() {
+            if ctl.deep_shap_first(n, s, 0, &mut phi).is_err() {
                 defmt::error!("sweep over {=usize} references failed", n);
                 return;
             }

@@ -387,12 +387,14 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         Ok(self.background.observe(&self.policy, &state)?)
     }
 
-    /// DeepSHAP alone at `state` against the first `refs` references, all outputs into `phi`
-    /// (outputs x features): the cost the firmware reports per buffer size.
+    /// DeepSHAP alone at `state` against the first `refs` references, of output `output` as a
+    /// step explains its action ([`deep::deep_shap_output`]; `phi` is outputs x features, the
+    /// other outputs' rows NaN): the cost the firmware reports per buffer size.
     pub fn deep_shap_first(
         &mut self,
         refs: usize,
         state: &[f32; F],
+        output: usize,
         phi: &mut [f32],
     ) -> Result<(), ControlError> {
         const MAX_O: usize = crate::explain::MAX_OUTPUTS;
@@ -404,7 +406,7 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         );
         let refs = self.background.references()?.first(refs);
         let mut out = Attribution::new(o, F, phi, base, pred)?;
-        deep::deep_shap(&self.policy, &refs, state, &mut out, self.scratch)?;
+        deep::deep_shap_output(&self.policy, &refs, state, output, &mut out, self.scratch)?;
         Ok(())
     }
 
@@ -486,7 +488,8 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
     }
 }
 
-/// DeepSHAP of `policy` at `state` against `refs` into `out`, as the record of `action`.
+/// DeepSHAP of `policy`'s output `action` at `state` against `refs` into `out`, as the
+/// record of `action`.
 #[allow(clippy::too_many_arguments)]
 fn deep_record<const F: usize>(
     policy: &Mlp<'_>,
@@ -498,7 +501,8 @@ fn deep_record<const F: usize>(
     outputs: &[f32],
     out: &mut Attribution<'_>,
 ) -> Result<Record, ControlError> {
-    deep::deep_shap(policy, refs, state, out, scratch)?;
+    // The action's output alone: the record holds nothing else.
+    deep::deep_shap_output(policy, refs, state, action, out, scratch)?;
     Ok(Record::new(
         step,
         Method::DeepShap,

@@ -171,18 +171,39 @@ pub fn deep_shap(
     scratch: &mut [f32],
 ) -> Result<(), ShapError> {
     refs.check(mlp)?;
-    explain(mlp, refs.inputs, refs.traces, refs.trace_len, x, out, scratch)
+    explain(mlp, refs, x, None, out, scratch)
+}
+
+/// DeepSHAP attributions of `x` against `refs` for output `output` alone (what a controller
+/// records for the action it took): `out`'s row of `output` holds the very bits [`deep_shap`]
+/// gives it, the other outputs' rows are NaN (not computed); base values and predictions are
+/// every output's. Networks without a shared-pattern path back-propagate only that output's
+/// rows (half the work for two outputs); the others compute every output. `output` past the
+/// last is an `Err`.
+pub fn deep_shap_output(
+    mlp: &Mlp<'_>,
+    refs: &References<'_>,
+    x: &[f32],
+    output: usize,
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
+    refs.check(mlp)?;
+    if output >= mlp.outputs() {
+        return Err(ShapError::NoSuchOutput { output, outputs: mlp.outputs() });
+    }
+    explain(mlp, refs, x, Some(output), out, scratch)
 }
 
 fn explain(
     mlp: &Mlp<'_>,
-    inputs: &[f32],
-    traces: &[f32],
-    trace_len: usize,
+    refs: &References<'_>,
     x: &[f32],
+    only: Option<usize>,
     out: &mut Attribution<'_>,
     scratch: &mut [f32],
 ) -> Result<(), ShapError> {
+    let (inputs, traces, trace_len) = (refs.inputs, refs.traces, refs.trace_len);
     mlp.check_input(x)?;
     let (features, outputs) = (mlp.inputs(), mlp.outputs());
     out.check(outputs, features)?;
@@ -196,14 +217,22 @@ fn explain(
     if shared::applies(mlp) {
         shared::explain(mlp, inputs, traces, trace_len, x, x_trace, phi, rest);
     } else {
-        panels(mlp, inputs, traces, trace_len, x, x_trace, phi, rest);
+        panels(mlp, inputs, traces, trace_len, x, x_trace, only, phi, rest);
+    }
+    if let Some(o) = only {
+        for (j, row) in phi.chunks_exact_mut(features.max(1)).enumerate() {
+            if j != o {
+                row.fill(f32::NAN);
+            }
+        }
     }
     expected_value(mlp, traces, trace_len, base)?;
     copy(prediction, mlp.trace_output(x_trace));
     Ok(())
 }
 
-/// DeepSHAP by back-propagating panels of (reference, output) rows through every unit.
+/// DeepSHAP by back-propagating panels of (reference, output) rows through every unit (with
+/// `only = Some(o)`, (reference) rows of output `o`: its row of `phi` alone is written).
 /// `scratch` holds `3 * PANEL_ROWS * max_width` values.
 #[allow(clippy::too_many_arguments)]
 fn panels(
@@ -213,6 +242,7 @@ fn panels(
     trace_len: usize,
     x: &[f32],
     x_trace: &[f32],
+    only: Option<usize>,
     phi: &mut [f32],
     scratch: &mut [f32],
 ) {
@@ -224,13 +254,15 @@ fn panels(
     phi.fill(0.0);
     let t = trace_len.max(1);
     let count = (traces.len() / t).min(inputs.len() / features.max(1));
-    // Rows are (reference, output) pairs, reference-major, back-propagated a panel at a time;
-    // every phi sums its references in ascending order whatever the panel size.
-    let total = count * outputs;
+    // Rows are (reference, output) pairs, reference-major (or references, for one output),
+    // back-propagated a panel at a time; every phi sums its references in ascending order
+    // whatever the panel size.
+    let per_ref = if only.is_some() { 1 } else { outputs.max(1) };
+    let total = count * per_ref;
     let mut first = 0;
     while first < total {
         let rows = (total - first).min(PANEL_ROWS);
-        mlp.backprop(first, rows, panel, tmp, m, |layer, offset, b, m| {
+        mlp.backprop(first, rows, only, panel, tmp, m, |layer, offset, b, m| {
             let act = layer.activation();
             if act == Activation::Identity {
                 m.fill(1.0);
@@ -243,7 +275,7 @@ fn panels(
             rescale(act, m, z, a, zr, ar);
         });
         for (r, k) in (first..first + rows).enumerate() {
-            let (b, j) = (k / outputs.max(1), k % outputs.max(1));
+            let (b, j) = (k / per_ref, only.unwrap_or(k % per_ref));
             let r_in = inputs.get(b * features..(b + 1) * features).unwrap_or(&[]);
             let Some(phi_j) = phi.get_mut(j * features..(j + 1) * features) else { continue };
             for (i, (p, (xi, ri))) in phi_j.iter_mut().zip(x.iter().zip(r_in)).enumerate() {
@@ -424,7 +456,9 @@ mod tests {
                     let mut x_trace = vec![0.0; mlp.trace_len()];
                     mlp.trace(&x, &mut x_trace);
                     type Path = fn(&Mlp<'_>, &[f32], &[f32], usize, &[f32], &[f32], &mut [f32], &mut [f32]);
-                    let [via_shared, via_panels] = [shared::explain as Path, panels].map(|path| {
+                    let all_panels: Path =
+                        |m, i, t, tl, x, xt, phi, s| panels(m, i, t, tl, x, xt, None, phi, s);
+                    let [via_shared, via_panels] = [shared::explain as Path, all_panels].map(|path| {
                         let mut phi = vec![f32::NAN; outputs * features];
                         let mut scratch = vec![0.0; scratch_len(&mlp)];
                         let (traces, t) = (references.traces, references.trace_len);
@@ -440,6 +474,75 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// One output's DeepSHAP gives that output's row of every output's, bit for bit (tanh,
+    /// sigmoid and ReLU networks; two and five outputs; 13 references, so panels hold different
+    /// references in the two numberings), NaN in the other rows, and rejects an output past
+    /// the last.
+    #[test]
+    fn one_output_is_that_row_of_all_outputs() {
+        let mut rng = SplitMix64::new(5);
+        for (sizes, act) in [
+            (&[4usize, 32, 32, 2][..], Activation::Tanh),
+            (&[3, 9, 5][..], Activation::Sigmoid),
+            (&[6, 10, 7, 5][..], Activation::Relu),
+        ] {
+            let params: Vec<(Vec<f32>, Vec<f32>)> = sizes
+                .windows(2)
+                .map(|w| {
+                    (
+                        (0..w[0] * w[1]).map(|_| rng.symmetric_f32()).collect(),
+                        (0..w[1]).map(|_| 0.2 * rng.symmetric_f32()).collect(),
+                    )
+                })
+                .collect();
+            let depth = params.len();
+            let layers: Vec<Layer<'_>> = params
+                .iter()
+                .zip(sizes.windows(2))
+                .enumerate()
+                .map(|(l, ((w, b), s))| {
+                    Layer::new(s[0], s[1], w, b, if l + 1 < depth { act } else { Activation::Identity })
+                        .unwrap()
+                })
+                .collect();
+            let mlp = Mlp::new(&layers).unwrap();
+            let (features, outputs) = (sizes[0], *sizes.last().unwrap());
+            let refs = if cfg!(miri) { 3 } else { 13 };
+            let background: Vec<f32> = (0..refs * features).map(|_| 2.0 * rng.symmetric_f32()).collect();
+            let mut traces = vec![0.0; refs * mlp.trace_len()];
+            let references = References::build(&mlp, &background, &mut traces).unwrap();
+            let x: Vec<f32> = (0..features).map(|_| 2.0 * rng.symmetric_f32()).collect();
+            let mut scratch = vec![0.0; scratch_len(&mlp)];
+            let (mut phi, mut base, mut pred) =
+                (vec![0.0; outputs * features], vec![0.0; outputs], vec![0.0; outputs]);
+            let mut all = Attribution::new(outputs, features, &mut phi, &mut base, &mut pred).unwrap();
+            deep_shap(&mlp, &references, &x, &mut all, &mut scratch).unwrap();
+            for o in 0..outputs {
+                let (mut phi1, mut base1, mut pred1) =
+                    (vec![0.0; outputs * features], vec![0.0; outputs], vec![0.0; outputs]);
+                let mut one = Attribution::new(outputs, features, &mut phi1, &mut base1, &mut pred1).unwrap();
+                deep_shap_output(&mlp, &references, &x, o, &mut one, &mut scratch).unwrap();
+                for j in 0..outputs {
+                    if j == o {
+                        let bits = |a: &[f32]| a.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(bits(one.phi(j)), bits(all.phi(j)), "{act:?} output {o}");
+                    } else {
+                        assert!(one.phi(j).iter().all(|v| v.is_nan()), "{act:?} row {j} of output {o}");
+                    }
+                }
+                assert_eq!(one.base(), all.base());
+                assert_eq!(one.prediction(), all.prediction());
+            }
+            let (mut phi1, mut base1, mut pred1) =
+                (vec![0.0; outputs * features], vec![0.0; outputs], vec![0.0; outputs]);
+            let mut one = Attribution::new(outputs, features, &mut phi1, &mut base1, &mut pred1).unwrap();
+            assert_eq!(
+                deep_shap_output(&mlp, &references, &x, outputs, &mut one, &mut scratch),
+                Err(ShapError::NoSuchOutput { output: outputs, outputs })
+            );
         }
     }
 }

@@ -69,7 +69,7 @@ pub fn integrated_gradients(
             mlp.trace(point, trace);
         }
         let traces = &*traces;
-        mlp.backprop(first, rows, grad, tmp, m, |layer, offset, step, m| {
+        mlp.backprop(first, rows, None, grad, tmp, m, |layer, offset, step, m| {
             let trace = traces.get((step - p0) * t..(step - p0 + 1) * t).unwrap_or(&[]);
             derivatives(layer, trace, offset, m);
         });
@@ -142,7 +142,9 @@ fn gradient_at(
     let mut first = 0;
     while first < outputs {
         let rows = (outputs - first).min(PANEL_ROWS);
-        mlp.backprop(first, rows, grad, tmp, m, |layer, offset, _, m| derivatives(layer, trace, offset, m));
+        mlp.backprop(first, rows, None, grad, tmp, m, |layer, offset, _, m| {
+            derivatives(layer, trace, offset, m)
+        });
         for (i, column) in grad.chunks_exact(PANEL_ROWS).take(mlp.inputs()).enumerate() {
             for (j, &g) in (first..).zip(column.iter().take(rows)) {
                 each(j, i, g);

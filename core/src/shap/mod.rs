@@ -72,6 +72,13 @@ pub enum ShapError {
         /// Steps asked for.
         steps: usize,
     },
+    /// An output index past the model's last output.
+    NoSuchOutput {
+        /// The index asked for.
+        output: usize,
+        /// The model's outputs.
+        outputs: usize,
+    },
 }
 
 impl From<MlpError> for ShapError {
@@ -106,6 +113,9 @@ impl fmt::Display for ShapError {
             }
             ShapError::InvalidSteps { steps } => {
                 write!(f, "{steps} quadrature steps: expected 1 to {}", crate::quadrature::MAX_POINTS)
+            }
+            ShapError::NoSuchOutput { output, outputs } => {
+                write!(f, "output {output} asked for, the model has {outputs}")
             }
         }
     }

@@ -155,12 +155,14 @@ pub fn run(cmd: &FirmwareCommand) -> Result<()> {
 /// flash length; static RAM, the stack and the instructions are checked here, naming the figure
 /// that is over. The whole explained step (act, DeepSHAP, exact Shapley, TreeSHAP, sentence and
 /// frames) must fit CartPole's 50 Hz loop on a 168 MHz part at one instruction per cycle:
-/// 3,360,000 instructions at worst, 3,000,000 on average.
+/// 3,360,000 instructions at worst, 3,000,000 on average; the action and its DeepSHAP
+/// explanation within a tenth of it (300,000 at worst), so a step can be acted on and explained
+/// early and the exact values follow.
 pub const BUDGET: Budget = Budget {
     flash: 64 * 1024,
     ram: 32 * 1024,
     stack: 8 * 1024,
-    insn: 1_000_000,
+    insn: 300_000,
     insn_what: "act + DeepSHAP worst step",
     step: Some(StepBudget { mean: 3_000_000, max: 3_360_000 }),
 };
@@ -1015,14 +1017,14 @@ mod tests {
     #[test]
     fn budget_names_every_figure_over_it() {
         let fits = (3_000_000, 3_360_000);
-        assert!(BUDGET.over(65_536, 32_768, 8_192, 1_000_000, fits).is_empty());
-        let over = BUDGET.over(65_537, 32_768, 9_000, 1_000_001, (3_000_001, 3_360_001));
+        assert!(BUDGET.over(65_536, 32_768, 8_192, 300_000, fits).is_empty());
+        let over = BUDGET.over(65_537, 32_768, 9_000, 300_001, (3_000_001, 3_360_001));
         assert_eq!(
             over,
             [
                 "flash is 65537 B, over the budget of 65536 B",
                 "stack high-water mark is 9000 B, over the budget of 8192 B",
-                "act + DeepSHAP worst step is 1000001 instructions, over the budget of 1000000 instructions",
+                "act + DeepSHAP worst step is 300001 instructions, over the budget of 300000 instructions",
                 "the mean explained step is 3000001 instructions, over the budget of 3000000 instructions",
                 "the worst explained step is 3360001 instructions, over the budget of 3360000 instructions",
             ]
