@@ -9,7 +9,8 @@
 //! `pip install ./python`, and pytest); the firmware in QEMU against the host (the Cortex-M4F,
 //! Cortex-M0 and RISC-V images, each record compared); the CLI's build
 //! without LunarLander, the core's doc build and its cross builds for the microcontroller
-//! targets with each feature set. Stops at the first failure with the command that failed.
+//! targets with each feature set, and the board examples' builds (`firmware/boards/`). Stops
+//! at the first failure with the command that failed.
 
 use std::process::{Command, ExitCode};
 
@@ -102,8 +103,24 @@ fn test() -> Result<(), String> {
             run(&format!("embex-core for {target} [{features}] ({verb})"), &mut cmd)?;
         }
     }
+    // The board examples build for their parts (there is no hardware here to run them).
+    for board in BOARDS {
+        run(
+            &format!("board example firmware/boards/{board} (build)"),
+            cargo()
+                .args(["build", "--release", "--quiet"])
+                .current_dir(format!("firmware/boards/{board}"))
+                .env_remove("CARGO_TARGET_DIR")
+                .env_remove("RUSTFLAGS")
+                .env_remove("CARGO_ENCODED_RUSTFLAGS")
+                .env_remove("CARGO_BUILD_TARGET"),
+        )?;
+    }
     Ok(())
 }
+
+/// The board examples in `firmware/boards/` (STM32F407 Discovery, nRF52840-DK).
+const BOARDS: [&str; 2] = ["stm32f4", "nrf52840"];
 
 /// The CLI as the workspace tests build it (target/debug/embex; the test profile, the core
 /// optimised), after a build that is a no-op once those tests have run.

@@ -1,0 +1,6 @@
+/* nRF52840_xxAA (nRF52840-DK), no SoftDevice: 1 MiB of flash, 256 KiB of RAM. */
+MEMORY
+{
+  FLASH : ORIGIN = 0x00000000, LENGTH = 1024K
+  RAM   : ORIGIN = 0x20000000, LENGTH = 256K
+}
