@@ -768,7 +768,9 @@ mod tests {
             core::array::from_fn(|f| (((k * 31 + f as u32 * 17) % 23) as f32 - 11.0) / 7.0)
         };
         const T: usize = crate::mlp::trace_len(&[8, 2]);
-        let (mut full_store, mut deep_store): (ReferenceStore<8, 8, T>, ReferenceStore<8, 8, T>) =
+        // Under Miri (about 1000 times slower) two references, fewer states and one step.
+        const N: usize = if cfg!(miri) { 2 } else { 8 };
+        let (mut full_store, mut deep_store): (ReferenceStore<N, 8, T>, ReferenceStore<N, 8, T>) =
             (ReferenceStore::new(), ReferenceStore::new());
         let mut full_scratch = vec![0.0; scratch_len(8, &[8, 2])];
         let mut deep_scratch = vec![0.0; deep_scratch_len(8, &[8, 2])];
@@ -785,13 +787,14 @@ mod tests {
         let (i, t) = deep_store.slices();
         let bg = DeepBackground::new(&mlp, i, t, Admission::Reservoir, 3).unwrap();
         let mut deep_only = Controller::deep_only(mlp, bg, &mut deep_scratch).unwrap();
-        for k in 0..40 {
+        let (warm, steps) = if cfg!(miri) { (4, 1) } else { (40, 20) };
+        for k in 0..warm {
             full.observe(state(k)).unwrap();
             deep_only.observe(state(k)).unwrap();
         }
         let (mut out_a, mut out_b) = ([0f32; 2], [0f32; 2]);
         let mut actions = [0usize; 2];
-        for step in 0..20 {
+        for step in 0..steps {
             let s = state(100 + step);
             let mut phases = Vec::new();
             let done = deep_only.act_explain_deep(step, &s, &mut out_b, &mut |p| phases.push(p)).unwrap();
@@ -802,7 +805,9 @@ mod tests {
             assert_eq!(done.record.as_ref(), Some(&deep));
             actions[action] += 1;
         }
-        assert!(actions[0] > 0 && actions[1] > 0, "both actions explained: {actions:?}");
+        if !cfg!(miri) {
+            assert!(actions[0] > 0 && actions[1] > 0, "both actions explained: {actions:?}");
+        }
         let s = state(7);
         assert!(matches!(
             deep_only.explain(0, &s, 0, &out_b, &mut |_| {}),
