@@ -292,14 +292,8 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         background: DeepBackground<'b>,
         scratch: &'b mut [f32],
     ) -> Result<Self, ControlError> {
-        if policy.inputs() != F {
-            return Err(ControlError::Explain(ShapError::StaleCache));
-        }
         let needed = Self::scratch_needed(&policy);
-        if scratch.len() < needed {
-            return Err(ControlError::Explain(ShapError::ScratchTooSmall { needed, found: scratch.len() }));
-        }
-        Ok(Controller { policy, background, scratch, safe: 0, held: 0 })
+        Self::with_scratch(policy, background, scratch, needed)
     }
 
     /// A controller that explains with DeepSHAP alone ([`Controller::act_explain_deep`]): the
@@ -311,10 +305,20 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         background: DeepBackground<'b>,
         scratch: &'b mut [f32],
     ) -> Result<Self, ControlError> {
+        let needed = deep::scratch_len(&policy);
+        Self::with_scratch(policy, background, scratch, needed)
+    }
+
+    /// The controller, once `policy` has `F` inputs and `scratch` at least `needed` values.
+    fn with_scratch(
+        policy: Mlp<'m>,
+        background: DeepBackground<'b>,
+        scratch: &'b mut [f32],
+        needed: usize,
+    ) -> Result<Self, ControlError> {
         if policy.inputs() != F {
             return Err(ControlError::Explain(ShapError::StaleCache));
         }
-        let needed = deep::scratch_len(&policy);
         if scratch.len() < needed {
             return Err(ControlError::Explain(ShapError::ScratchTooSmall { needed, found: scratch.len() }));
         }

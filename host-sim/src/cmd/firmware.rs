@@ -389,13 +389,7 @@ fn report_target(
     host: &[Record],
 ) -> Result<()> {
     let records = host.len();
-    let identical = host
-        .iter()
-        .enumerate()
-        .filter(|(i, h)| {
-            device.records.get(*i).is_some_and(|(seq, d)| *seq as usize == *i && same_bits(d, h))
-        })
-        .count();
+    let (identical, first_difference) = compare_records(host, device);
     let figures = format!(
         "records={records} identical={identical} flash={flash} ram={ram} stack={} insn_per_step={}",
         stats.stack, stats.insn_per_step
@@ -427,12 +421,7 @@ fn report_target(
         target.check_run().refs,
         stats.calibration,
     );
-    if identical != records || device.records.len() != records {
-        let first = host
-            .iter()
-            .enumerate()
-            .find(|(i, h)| !device.records.get(*i).is_some_and(|(_, d)| same_bits(d, h)))
-            .map_or(records, |(i, _)| i);
+    if let Some(first) = first_difference {
         return Err(Error::file(
             dir.join("embex-frames.bin"),
             format!("record {first} differs between the device ({}) and the host", target.triple()),
@@ -481,19 +470,8 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
     std::fs::write(&input_path, &input).map_err(|e| Error::file(&input_path, e))?;
     let log = run_qemu(Target::M4f, &elf, &dir, args.timeout)?;
     keep_log(&elf, &dir, &log)?;
-    let stats_path = dir.join("embex-triage-stats.txt");
-    let text = std::fs::read_to_string(&stats_path).map_err(|e| {
-        Error::file(&stats_path, format!("the triage application did not write its stats: {e}"))
-    })?;
-    let field = |key: &str| -> Result<u64> {
-        text.split_whitespace()
-            .find_map(|kv| kv.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
-            .ok_or_else(|| Error::file(&stats_path, format!("no {key}=<number>")))
-    };
-    let frames_path = dir.join("embex-triage-frames.bin");
-    let bytes =
-        std::fs::read(&frames_path).map_err(|e| Error::file(&frames_path, format!("cannot read: {e}")))?;
-    let device = decode_stream(&bytes);
+    let (stats, frames_path, device) = AppOutput::read(&dir, "triage", "the triage application")?;
+    let field = |key: &str| stats.field(key);
     // The host: the same rows through the same core functions (`triage::predict`, TreeSHAP,
     // `triage::record`), in the device's order (per second: next victim, then knowledge).
     let shap = embex_core::trees::shap::TreeShap::new();
@@ -504,13 +482,7 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
             host.push(demo::explain(&shap, models.primary(l), view, second as u32, &row.x)?.record);
         }
     }
-    let identical = host
-        .iter()
-        .enumerate()
-        .filter(|(i, h)| {
-            device.records.get(*i).is_some_and(|(seq, d)| *seq as usize == *i && same_bits(d, h))
-        })
-        .count();
+    let (identical, first_difference) = compare_records(&host, &device);
     let stack = field("stack")?;
     let (per_step, step_max, per_prediction) =
         (field("insn_per_step")?, field("insn_step_max")?, field("insn_per_prediction")?);
@@ -523,10 +495,7 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
         "triage: {} mission seconds, 2 predictions each; instructions per prediction (predict + TreeSHAP + sentence + frame) {per_prediction}, worst second {step_max}",
         rows.len()
     );
-    if identical != host.len() || device.records.len() != host.len() {
-        let first = (0..host.len())
-            .find(|&i| !device.records.get(i).is_some_and(|(_, d)| same_bits(d, &host[i])))
-            .unwrap_or(host.len());
+    if let Some(first) = first_difference {
         return Err(Error::file(
             &frames_path,
             format!("triage record {first} differs between the device and the host"),
@@ -615,26 +584,9 @@ fn lunar_check(args: &CheckArgs, work: &Path) -> Result<()> {
         host.extend(done.record);
     }
 
-    let stats_path = dir.join("embex-lunar-stats.txt");
-    let text = std::fs::read_to_string(&stats_path).map_err(|e| {
-        Error::file(&stats_path, format!("the LunarLander application did not write its stats: {e}"))
-    })?;
-    let field = |key: &str| -> Result<u64> {
-        text.split_whitespace()
-            .find_map(|kv| kv.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
-            .ok_or_else(|| Error::file(&stats_path, format!("no {key}=<number>")))
-    };
-    let frames_path = dir.join("embex-lunar-frames.bin");
-    let bytes =
-        std::fs::read(&frames_path).map_err(|e| Error::file(&frames_path, format!("not readable: {e}")))?;
-    let device = decode_stream(&bytes);
-    let identical = host
-        .iter()
-        .enumerate()
-        .filter(|(i, h)| {
-            device.records.get(*i).is_some_and(|(seq, d)| *seq as usize == *i && same_bits(d, h))
-        })
-        .count();
+    let (stats, frames_path, device) = AppOutput::read(&dir, "lunar", "the LunarLander application")?;
+    let field = |key: &str| stats.field(key);
+    let (identical, first_difference) = compare_records(&host, &device);
     let (stack, per_step, step_max) = (field("stack")?, field("insn_per_step")?, field("insn_step_max")?);
     let act_deep_max = field("insn_act_deepshap_max")?;
     println!(
@@ -656,10 +608,10 @@ fn lunar_check(args: &CheckArgs, work: &Path) -> Result<()> {
         field("faults")?,
         field("refs")?
     );
-    if identical != host.len() || device.records.len() != host.len() || host.is_empty() {
-        let first = (0..host.len())
-            .find(|&i| !device.records.get(i).is_some_and(|(_, d)| same_bits(d, &host[i])))
-            .unwrap_or(host.len());
+    if host.is_empty() {
+        return Err(Error::file(&input_path, "the recorded LunarLander episode has no step to explain"));
+    }
+    if let Some(first) = first_difference {
         return Err(Error::file(
             &frames_path,
             format!("LunarLander record {first} differs between the device and the host"),
@@ -667,7 +619,7 @@ fn lunar_check(args: &CheckArgs, work: &Path) -> Result<()> {
     }
     if calibration.abs_diff(CALIBRATION) > CALIBRATION / 1000 {
         return Err(Error::file(
-            &stats_path,
+            &stats.path,
             format!("the instruction counter read {calibration} for a loop of {CALIBRATION} instructions"),
         ));
     }
@@ -805,6 +757,48 @@ fn build_firmware(dir: &Path, target: Target, extra: &[&str]) -> Result<PathBuf>
         ));
     }
     Ok(dir.join("target").join(target.triple()).join("release/embex-firmware"))
+}
+
+/// How many of the host's records the device wrote identically (numbered as the host's, the
+/// same bits), and the first record that differs or is missing, unless every one matched and
+/// the device wrote no more.
+fn compare_records(host: &[Record], device: &embex_io::frames::Decoded) -> (usize, Option<usize>) {
+    let matches = |i: usize, h: &Record| {
+        device.records.get(i).is_some_and(|(seq, d)| *seq as usize == i && same_bits(d, h))
+    };
+    let identical = host.iter().enumerate().filter(|(i, h)| matches(*i, h)).count();
+    if identical == host.len() && device.records.len() == host.len() {
+        return (identical, None);
+    }
+    let first = host.iter().enumerate().position(|(i, h)| !matches(i, h)).unwrap_or(host.len());
+    (identical, Some(first))
+}
+
+/// An application's stats file (`embex-<app>-stats.txt`, `key=value` fields).
+struct AppOutput {
+    path: PathBuf,
+    text: String,
+}
+
+impl AppOutput {
+    /// The stats, the frames' path and the decoded frames (`embex-<app>-frames.bin`) that the
+    /// application (`what`, for the error) left in `dir`.
+    fn read(dir: &Path, app: &str, what: &str) -> Result<(AppOutput, PathBuf, embex_io::frames::Decoded)> {
+        let path = dir.join(format!("embex-{app}-stats.txt"));
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| Error::file(&path, format!("{what} did not write its stats: {e}")))?;
+        let frames = dir.join(format!("embex-{app}-frames.bin"));
+        let bytes = std::fs::read(&frames).map_err(|e| Error::file(&frames, format!("not readable: {e}")))?;
+        Ok((AppOutput { path, text }, frames, decode_stream(&bytes)))
+    }
+
+    /// Field `key`, or an error naming the file.
+    fn field(&self, key: &str) -> Result<u64> {
+        self.text
+            .split_whitespace()
+            .find_map(|kv| kv.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
+            .ok_or_else(|| Error::file(&self.path, format!("no {key}=<number>")))
+    }
 }
 
 fn same_bits(a: &Record, b: &Record) -> bool {
@@ -1013,6 +1007,31 @@ pub fn host_run(
 #[cfg(test)]
 mod tests {
     use super::BUDGET;
+
+    /// Records match by number and bits; the first one that differs, is missing or is numbered
+    /// wrongly is named, and a device that wrote more than the host is not a match.
+    #[test]
+    fn compare_records_names_the_first_difference() {
+        use embex_core::explain::{Method, Record};
+        let rec = |step: u32, phi: f32| {
+            Record::new(step, Method::DeepShap, 0, &[1.0, 0.0], 0.5, &[phi, 0.5]).unwrap()
+        };
+        let host: Vec<Record> = (0..4).map(|i| rec(i, 0.25)).collect();
+        let device =
+            |recs: Vec<(u32, Record)>| embex_io::frames::Decoded { records: recs, ..Default::default() };
+        let same: Vec<(u32, Record)> = host.iter().cloned().enumerate().map(|(i, r)| (i as u32, r)).collect();
+        assert_eq!(super::compare_records(&host, &device(same.clone())), (4, None));
+        let mut changed = same.clone();
+        changed[2].1 = rec(2, 0.25 + f32::EPSILON);
+        assert_eq!(super::compare_records(&host, &device(changed)), (3, Some(2)));
+        assert_eq!(super::compare_records(&host, &device(same[..3].to_vec())), (3, Some(3)));
+        let mut renumbered = same.clone();
+        renumbered[1].0 = 7;
+        assert_eq!(super::compare_records(&host, &device(renumbered)), (3, Some(1)));
+        let mut extra = same;
+        extra.push((4, rec(4, 0.25)));
+        assert_eq!(super::compare_records(&host, &device(extra)), (4, Some(4)));
+    }
 
     #[test]
     fn budget_names_every_figure_over_it() {
