@@ -11,11 +11,13 @@
 //!   words `generate_state(4, uint64)` returns (state high, state low, increment high,
 //!   increment low), as numpy's `pcg64_set_seed` does;
 //! - [`Generator`]: `random()` is `(next_uint64 >> 11) * 2^-53` and `uniform(low, high)` is
-//!   `low + (high - low) * random()`, numpy's `random_standard_uniform` and `random_uniform`.
+//!   `low + (high - low) * random()`, numpy's `random_standard_uniform` and `random_uniform`;
+//!   `integers(low, high)` is Lemire's bounded draw (see [`Generator::integers`]).
 //!
-//! Everything is integer arithmetic except the last two lines, which are single IEEE
+//! Everything is integer arithmetic except `random` and `uniform`, which are single IEEE
 //! operations: the results are the same bits on every target. Tested against values printed by
-//! numpy 2.4 (`tools/gym_traces.py`, `tests/tests/env_cartpole.rs`).
+//! numpy 2.4 (`tools/gym_traces.py`, `tests/tests/env_cartpole.rs`; `integers` by
+//! `tools/fourrooms_layouts.py`, `core/tests/fourrooms.rs`).
 //!
 //! ```
 //! use embex_core::env::np_random::Generator;
@@ -140,6 +142,9 @@ impl SeedSequence {
 pub struct Pcg64 {
     state: u128,
     inc: u128,
+    /// The upper half of the last 64-bit output when only its lower half was used by a 32-bit
+    /// draw (numpy's `has_uint32` / `uinteger`).
+    buffered_u32: Option<u32>,
 }
 
 /// The 128-bit LCG multiplier (`PCG_DEFAULT_MULTIPLIER_128`).
@@ -148,7 +153,7 @@ const PCG_MULT: u128 = 0x2360_ed05_1fc6_5da4_4385_df64_9fcc_f645;
 impl Pcg64 {
     /// `pcg64_srandom_r(initstate, initseq)`: the increment is `2 * initseq + 1`.
     pub fn new(initstate: u128, initseq: u128) -> Self {
-        let mut rng = Pcg64 { state: 0, inc: (initseq << 1) | 1 };
+        let mut rng = Pcg64 { state: 0, inc: (initseq << 1) | 1, buffered_u32: None };
         rng.step();
         rng.state = rng.state.wrapping_add(initstate);
         rng.step();
@@ -179,6 +184,26 @@ impl Pcg64 {
         let s = self.state;
         let xored = ((s >> 64) as u64) ^ (s as u64); // high ^ low halves; truncation intended
         xored.rotate_right((s >> 122) as u32)
+    }
+
+    /// The next 32 bits (`next_uint32`, numpy's `pcg64_next32`): the lower half of a fresh
+    /// 64-bit output, keeping its upper half for the following call.
+    ///
+    /// The kept half lives in the bit generator, so it carries over from one `integers` call
+    /// to the next; 64-bit draws ([`Pcg64::next_u64`], `random`) neither use nor clear it.
+    pub fn next_u32(&mut self) -> u32 {
+        if let Some(upper) = self.buffered_u32.take() {
+            return upper;
+        }
+        let next = self.next_u64();
+        self.buffered_u32 = Some((next >> 32) as u32); // the upper half; truncation intended
+        next as u32 // the lower half; truncation intended
+    }
+
+    /// The upper half kept by the last [`Pcg64::next_u32`], if unused (numpy's
+    /// `state["has_uint32"]` and `state["uinteger"]`).
+    pub fn buffered_u32(&self) -> Option<u32> {
+        self.buffered_u32
     }
 }
 
@@ -215,6 +240,76 @@ impl Generator {
     /// `uniform(low, high)`: `low + (high - low) * random()`, one draw.
     pub fn uniform(&mut self, low: f64, high: f64) -> f64 {
         low + (high - low) * self.random()
+    }
+
+    /// `integers(low, high)`: an integer in `[low, high)`, numpy's default `int64` dtype with
+    /// `endpoint=False`, bit for bit.
+    ///
+    /// numpy (`random_bounded_uint64_fill`) draws `off + x` with `off = low` and `x` uniform in
+    /// `0..=rng`, `rng = high - 1 - low`, by one of four paths:
+    ///
+    /// - `rng == 0` (one value): no draw;
+    /// - `rng < 2^32 - 1`: Lemire's method on 32-bit draws (`buffered_bounded_lemire_uint32`),
+    ///   each the lower or the kept upper half of a 64-bit output ([`Pcg64::next_u32`]);
+    /// - `rng == 2^32 - 1`: one 32-bit draw as it is;
+    /// - wider: Lemire's method on 64-bit draws (`bounded_lemire_uint64`).
+    ///
+    /// Lemire's method takes `m = draw * (rng + 1)` in double width, redraws while the low
+    /// half is below `2^bits mod (rng + 1)`, and returns the high half.
+    ///
+    /// numpy raises `ValueError` for an empty range (`high <= low`); this returns `low` and
+    /// draws nothing. (numpy also accepts `high = 2^63`, which an `i64` cannot hold.)
+    pub fn integers(&mut self, low: i64, high: i64) -> i64 {
+        if high <= low {
+            return low;
+        }
+        // high - 1 - low in two's complement: the span fits in u64 even for i64::MIN..i64::MAX.
+        let rng = (high as u64).wrapping_sub(1).wrapping_sub(low as u64);
+        let x = if rng == 0 {
+            0
+        } else if rng < u64::from(u32::MAX) {
+            u64::from(self.bounded_lemire_u32(rng as u32)) // rng < 2^32 - 1 here
+        } else if rng == u64::from(u32::MAX) {
+            u64::from(self.bits.next_u32())
+        } else {
+            self.bounded_lemire_u64(rng)
+        };
+        (low as u64).wrapping_add(x) as i64
+    }
+
+    /// Uniform in `0..=rng` from 32-bit draws, for `rng < 2^32 - 1` (numpy's
+    /// `buffered_bounded_lemire_uint32`).
+    fn bounded_lemire_u32(&mut self, rng: u32) -> u32 {
+        let rng_excl = rng.wrapping_add(1);
+        let draw = |bits: &mut Pcg64| u64::from(bits.next_u32()) * u64::from(rng_excl);
+        let mut m = draw(&mut self.bits);
+        let mut leftover = m as u32; // the low half; truncation intended
+        if leftover < rng_excl {
+            // 2^32 mod rng_excl, as numpy computes it: (UINT32_MAX - rng) % rng_excl.
+            let threshold = (u32::MAX - rng) % rng_excl;
+            while leftover < threshold {
+                m = draw(&mut self.bits);
+                leftover = m as u32;
+            }
+        }
+        (m >> 32) as u32
+    }
+
+    /// Uniform in `0..=rng` from 64-bit draws, for `2^32 - 1 < rng < 2^64 - 1` (numpy's
+    /// `bounded_lemire_uint64`).
+    fn bounded_lemire_u64(&mut self, rng: u64) -> u64 {
+        let rng_excl = rng.wrapping_add(1);
+        let draw = |bits: &mut Pcg64| u128::from(bits.next_u64()) * u128::from(rng_excl);
+        let mut m = draw(&mut self.bits);
+        let mut leftover = m as u64; // the low half; truncation intended
+        if leftover < rng_excl {
+            let threshold = (u64::MAX - rng) % rng_excl;
+            while leftover < threshold {
+                m = draw(&mut self.bits);
+                leftover = m as u64;
+            }
+        }
+        (m >> 64) as u64
     }
 }
 
