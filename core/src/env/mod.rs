@@ -12,9 +12,10 @@
 //! functions (`f64::sin`/`f64::cos`, glibc on Linux) to match Gymnasium bit for bit.
 //!
 //! - [`cartpole`] is CartPole-v1;
+//! - [`fourrooms`] is Minigrid's FourRooms map generator (walls, doors, agent, goal);
 //! - [`lunarlander`] holds LunarLander-v3's names and sentences (its physics are the host's);
-//! - [`np_random`] is numpy's `default_rng` (SeedSequence, PCG64, `uniform`), for Gymnasium's
-//!   seeding.
+//! - [`np_random`] is numpy's `default_rng` (SeedSequence, PCG64, `random`, `uniform`,
+//!   `integers`), for Gymnasium's seeding.
 //!
 //! ```
 //! use embex_core::env::{Environment, cartpole::{CartPole, Push}};
@@ -25,6 +26,7 @@
 //! ```
 
 pub mod cartpole;
+pub mod fourrooms;
 pub mod lunarlander;
 pub mod np_random;
 
