@@ -24,6 +24,8 @@
 //! // np.random.default_rng(42).random() == 0.7739560485559633
 //! let mut rng = Generator::default_rng(42);
 //! assert_eq!(rng.random(), 0.7739560485559633);
+//! // np.random.default_rng(0).integers(-2**63, 2**63 - 1) == 2526497193922298462
+//! assert_eq!(Generator::default_rng(0).integers(i64::MIN, i64::MAX), 2526497193922298462);
 //! ```
 
 /// Words in numpy's entropy pool (`DEFAULT_POOL_SIZE`).
@@ -325,6 +327,30 @@ mod tests {
         // Short entropy is padded with zero words up to the pool size, as numpy does.
         assert_eq!(SeedSequence::new(&[5]), SeedSequence::new(&[5, 0, 0, 0]));
         assert_ne!(SeedSequence::new(&[5, 0, 0, 0]), SeedSequence::new(&[5, 0, 0, 0, 0]));
+    }
+
+    #[test]
+    fn next_u32_halves_one_output_low_first_and_keeps_the_rest_across_u64_draws() {
+        let seq = SeedSequence::from_u128(11);
+        let (mut a, mut b) = (Pcg64::from_seed_sequence(&seq), Pcg64::from_seed_sequence(&seq));
+        let whole = b.next_u64();
+        assert_eq!(a.next_u32(), whole as u32);
+        assert_eq!(a.buffered_u32(), Some((whole >> 32) as u32));
+        // A 64-bit draw in between uses the next output and leaves the kept half alone.
+        assert_eq!(a.next_u64(), b.next_u64());
+        assert_eq!(a.next_u32(), (whole >> 32) as u32);
+        assert_eq!(a.buffered_u32(), None);
+    }
+
+    #[test]
+    fn integers_of_one_value_or_an_empty_range_draw_nothing() {
+        let mut rng = Generator::default_rng(3);
+        let before = rng;
+        assert_eq!(rng.integers(5, 6), 5);
+        assert_eq!(rng.integers(i64::MIN, i64::MIN + 1), i64::MIN);
+        assert_eq!(rng.integers(7, 7), 7);
+        assert_eq!(rng.integers(7, -1), 7);
+        assert_eq!(rng, before);
     }
 
     #[test]
