@@ -31,31 +31,31 @@ fn field<'a>(line: (usize, &'a str), tag: &str) -> Vec<&'a str> {
     words.collect()
 }
 
-fn layouts() -> Vec<Recorded> {
+/// The recorded layouts, parsed as they are consumed (under Miri only the first few are).
+fn layouts() -> impl Iterator<Item = Recorded> {
     // Comment lines start with '#', as do wall rows: a row is exactly SIZE characters.
     let mut lines = data_lines(LAYOUTS);
-    let mut out = Vec::new();
-    while let Some(first) = lines.next() {
+    core::iter::from_fn(move || {
+        let first = lines.next()?;
         let seed = field(first, "seed")[0].parse().unwrap();
         let a = field(lines.next().unwrap(), "agent");
         let g = field(lines.next().unwrap(), "goal");
         let rows = (0..SIZE).map(|_| lines.next().unwrap().1.to_owned()).collect();
-        out.push(Recorded {
+        Some(Recorded {
             line: first.0,
             seed,
             agent: (a[0].parse().unwrap(), a[1].parse().unwrap(), a[2].parse().unwrap()),
             goal: (g[0].parse().unwrap(), g[1].parse().unwrap()),
             rows,
-        });
-    }
-    out
+        })
+    })
 }
 
 #[test]
 fn layouts_match_minigrid() {
-    let recorded = layouts();
-    assert_eq!(recorded.len(), 206);
-    for r in recorded.iter().take(budget()) {
+    let mut checked = 0;
+    for r in layouts().take(budget()) {
+        checked += 1;
         let layout = FourRooms::generate(r.seed);
         let at = format!("seed {} (fixture line {})", r.seed, r.line);
         let agent = layout.agent();
@@ -66,6 +66,7 @@ fn layouts_match_minigrid() {
             assert_eq!(&got, want, "row {y}, {at}");
         }
     }
+    assert_eq!(checked, if cfg!(miri) { budget() } else { 206 });
 }
 
 #[test]
@@ -73,15 +74,21 @@ fn integers_match_numpy() {
     let mut rng = None;
     let (mut seeds, mut calls) = (0, 0);
     for line in INTEGERS.lines().enumerate().map(|(i, l)| (i + 1, l)).filter(|(_, l)| !l.starts_with('#')) {
+        // Splitting a line costs Miri tens of milliseconds: skip the rest of a seed's calls
+        // before splitting them.
+        if cfg!(miri) && calls >= 20 && !line.1.starts_with("seed") {
+            continue;
+        }
         let words: Vec<&str> = line.1.split_whitespace().collect();
         match words[..] {
             ["seed", seed] => {
                 seeds += 1;
-                rng = (seeds <= budget()).then(|| Generator::default_rng(seed.parse().unwrap()));
+                if seeds > budget() {
+                    break;
+                }
+                rng = Some(Generator::default_rng(seed.parse().unwrap()));
                 calls = 0;
             }
-            _ if rng.is_none() => {}
-            _ if cfg!(miri) && calls >= 40 => {}
             ["integers", low, high, value] => {
                 calls += 1;
                 let (low, high): (i64, i64) = (low.parse().unwrap(), high.parse().unwrap());
@@ -96,7 +103,7 @@ fn integers_match_numpy() {
             _ => panic!("line {}: unexpected {:?}", line.0, line.1),
         }
     }
-    assert_eq!(seeds, 7);
+    assert_eq!(seeds, if cfg!(miri) { budget() + 1 } else { 7 });
 }
 
 #[test]
