@@ -10,6 +10,8 @@
 //! - [`shap`]: DeepSHAP, integrated gradients, gradients, exact Shapley values.
 //! - [`trees`]: tree ensembles (XGBoost, LightGBM, scikit-learn) and TreeSHAP.
 //! - [`explain`]: explanation records and sentence selection.
+//! - [`nav`]: occupancy grids, field of view, frontiers, A*, and explained navigation decisions
+//!   (nearest-frontier exploration, embedding-guided object search, the goal rule).
 //! - [`math`], [`quadrature`]: the numeric backend.
 //!
 //! The host (`embex-host-sim`) runs exactly this code on models it loads at run time.
@@ -27,6 +29,7 @@ pub mod env;
 pub mod explain;
 pub mod math;
 pub mod mlp;
+pub mod nav;
 pub mod quadrature;
 pub mod shap;
 mod slices;
