@@ -19,12 +19,40 @@
 //! Coordinates: `x` grows to the east (column), `y` to the south (row), as in Minigrid; the
 //! row-major index of a cell is `y * width + x` and breaks every tie.
 //!
+//!
+//! ```
+//! use embex_core::nav::astar::{Planner, UnknownCells};
+//! use embex_core::nav::grid::{words, Grid};
+//! use embex_core::nav::{fov, nfbe, Cell};
+//!
+//! let truth: Grid<5, 3, { words(5, 3) }> = Grid::parse(&[
+//!     ".....",
+//!     ".#.#.",
+//!     ".....",
+//! ])?;
+//! let mut belief: Grid<5, 3, { words(5, 3) }> = Grid::new(5, 3)?;
+//! let agent = Cell::new(0, 0);
+//! let seen = fov::observe(&fov::Fov::around(2), &truth, &mut belief, agent)?;
+//! assert!(seen > 0);
+//!
+//! let mut planner: Planner<15, 15> = Planner::new(UnknownCells::Blocked);
+//! let mut path = [Cell::new(0, 0); 15];
+//! let record = nfbe::nearest_frontier::<5, 3, { words(5, 3) }, 15, 15, 4>(
+//!     &mut planner, &belief, agent, 2, &mut path,
+//! )?
+//! .expect("the east half is still unknown");
+//! assert_eq!(path[record.chosen.path_len as usize], record.chosen.frontier.cell);
+//! # Ok::<(), embex_core::nav::NavError>(())
+//! ```
 
 pub mod astar;
 mod error;
 pub mod fov;
 pub mod frontier;
+pub mod goal;
 pub mod grid;
+pub mod nfbe;
+pub mod search;
 
 pub use error::NavError;
 
