@@ -5,8 +5,10 @@
 //!
 //! 1. **Range**: `dx² + dy² <= range²` (a disc of radius `range` cells, centre to centre).
 //! 2. **Cone**: `t == a`, or the view is all-around (half-angle >= π), or
-//!    `dx * hx + dy * hy >= cos(half_angle) * sqrt(dx² + dy²)` with `(hx, hy)` the heading's unit
-//!    vector (in f32, correctly rounded operations only).
+//!    the angle between `(dx, dy)` and the heading's unit vector `(hx, hy)` is at most the
+//!    half-angle: with `d = dx * hx + dy * hy`, `c = cos(half_angle)` and `r² = dx² + dy²`,
+//!    `d >= 0 && d² >= c² r²` when `c >= 0`, and `d >= 0 || d² <= c² r²` when `c < 0` (in f32,
+//!    no square root: products and sums only, exact for cardinal headings within range 2048).
 //! 3. **Line of sight**: the segment from the centre of `a` to the centre of `t` is not
 //!    stopped. Walk the cells the segment passes through (the supercover line, in exact integer
 //!    arithmetic); every cell strictly between `a` and `t` that is Blocked in the ground truth
@@ -120,7 +122,9 @@ impl Fov {
             return true;
         }
         let (fx, fy) = (dx as f32, dy as f32);
-        fx * self.hx + fy * self.hy >= self.cos_half * crate::math::sqrt(fx * fx + fy * fy)
+        let d = fx * self.hx + fy * self.hy;
+        let c2d2 = self.cos_half * self.cos_half * (fx * fx + fy * fy);
+        if self.cos_half >= 0.0 { d >= 0.0 && d * d >= c2d2 } else { d >= 0.0 || d * d <= c2d2 }
     }
 
     /// True when `agent` sees `target` in `truth` (all three rules); false off the map.

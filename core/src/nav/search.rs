@@ -17,7 +17,9 @@
 //! The agent executes the first `steps = ceil(beta * path_len)` moves of the plan (`0 < beta
 //! <= 1`, at least one move on a non-empty path), then observes and decides again; the path
 //! buffer receives those `steps + 1` cells, agent first. Cosine similarity is
-//! `a·b / (sqrt(a·a) sqrt(b·b))` summed in index order in f32, clamped to `[-1, 1]`.
+//! `a·b / (sqrt(a·a) sqrt(b·b))` summed in index order in f32, clamped to `[-1, 1]`; the square
+//! root is [`sqrt`], correctly rounded in integer arithmetic (the same bits everywhere, and no
+//! inline assembly, so Miri runs it).
 //!
 //! ```
 //! use embex_core::nav::astar::{Planner, UnknownCells};
@@ -102,10 +104,40 @@ impl<'a> Embeddings<'a> {
     /// Cosine similarity of two classes' embeddings in `[-1, 1]`, or `None` for an unknown class.
     pub fn cosine(&self, a: u16, b: u16) -> Option<f32> {
         let (ra, rb) = (self.row(a)?, self.row(b)?);
-        let c = dot(ra, rb) / (crate::math::sqrt(dot(ra, ra)) * crate::math::sqrt(dot(rb, rb)));
+        let c = dot(ra, rb) / (sqrt(dot(ra, ra)) * sqrt(dot(rb, rb)));
         // + 0.0 turns -0.0 into +0.0, so equal similarities compare equal bit for bit.
         Some(c.clamp(-1.0, 1.0) + 0.0)
     }
+}
+
+/// The square root of `x`, correctly rounded (equal to IEEE `sqrt`), in integer arithmetic.
+/// `sqrt(±0) = ±0`, `sqrt(inf) = inf`, NaN for NaN and negative `x`.
+pub fn sqrt(x: f32) -> f32 {
+    if x.is_nan() || x < 0.0 {
+        return f32::NAN;
+    }
+    if x == 0.0 || x.is_infinite() {
+        return x;
+    }
+    // x = m * 2^e with m the integer significand (subnormals included).
+    let bits = x.to_bits();
+    let (exp, frac) = ((bits >> 23) & 0xff, u64::from(bits & 0x7f_ffff));
+    let (mut m, mut e) = if exp == 0 { (frac, -149i32) } else { (frac | 0x80_0000, exp as i32 - 150) };
+    if e & 1 != 0 {
+        m <<= 1;
+        e -= 1;
+    }
+    // Shift m by an even amount so its top bit lands at 50 or 51: isqrt then has 26 bits.
+    let top = 63 - m.leading_zeros() as i32;
+    let shift = (50 - top + 1) & !1;
+    let big = m << shift;
+    let r = big.isqrt();
+    // Append a sticky bit (the root is inexact): the u64 -> f32 cast then rounds to nearest
+    // exactly as the true root would.
+    let r2 = (r << 1) | u64::from(r * r != big);
+    // sqrt(x) = r2 / 2 * 2^((e - shift) / 2); the result is a normal f32 (k in -101..=38).
+    let k = (e - shift) / 2 - 1;
+    (r2 as f32) * f32::from_bits(((k + 127) as u32) << 23)
 }
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {
@@ -384,6 +416,19 @@ mod tests {
         assert!(Search::new(e, 0, 1, 1.0).is_ok());
         assert_eq!(e.cosine(0, 3), Some(0.0));
         assert!((e.cosine(2, 2).unwrap() - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn sqrt_is_correctly_rounded() {
+        let mut rng = crate::background::SplitMix64::new(7);
+        let n = if cfg!(miri) { 200 } else { 200_000 };
+        let specials = [0.0, -0.0, 1.0, 2.0, 4.0, 0.68, f32::MIN_POSITIVE, 1e-45, f32::MAX, 3.0e-39];
+        let random = (0..n).map(|_| f32::from_bits((rng.next_u64() >> 33) as u32));
+        for x in specials.into_iter().chain(random).filter(|x| !x.is_nan()) {
+            assert_eq!(sqrt(x).to_bits(), x.sqrt().to_bits(), "{x:e}");
+        }
+        assert!(sqrt(-1.0).is_nan() && sqrt(f32::NAN).is_nan());
+        assert_eq!(sqrt(f32::INFINITY), f32::INFINITY);
     }
 
     #[test]
