@@ -5,7 +5,7 @@
 //! - Frontier cells equal the definition (Free, 4-adjacent to Unknown); clusters equal a
 //!   brute-force 8-connected labelling (count, order, sizes, representatives, reveal counts).
 //!
-//! A few cases under Miri, 256 natively.
+//! Two cases of at most 8 x 8 cells under Miri, 256 of up to 20 x 20 natively.
 
 // Tests may panic: the core's no-panic lints are for library code (as in lib.rs under cfg(test)).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)]
@@ -22,12 +22,18 @@ type G = Grid<S, S, { words(S, S) }>;
 type P = Planner<{ S * S }, { 4 * S * S + 1 }>;
 
 fn cases() -> ProptestConfig {
-    ProptestConfig::with_cases(if cfg!(miri) { 2 } else { 256 })
+    // No failure-persistence file: Miri's isolation forbids the file system (getcwd).
+    ProptestConfig {
+        failure_persistence: None,
+        ..ProptestConfig::with_cases(if cfg!(miri) { 2 } else { 256 })
+    }
 }
 
 /// A random map: size, then a cell code per cell with the given weights (Unknown, Free, Blocked).
 fn map(weights: (u32, u32, u32)) -> impl Strategy<Value = G> {
-    (1..=S, 1..=S).prop_flat_map(move |(w, h)| {
+    // Small maps under Miri (it interprets every instruction), up to S x S natively.
+    let max = if cfg!(miri) { 8 } else { S };
+    (1..=max, 1..=max).prop_flat_map(move |(w, h)| {
         let kind = prop_oneof![
             weights.0 => Just(0u8),
             weights.1 => Just(1u8),
