@@ -47,6 +47,7 @@
 
 pub mod astar;
 mod error;
+pub mod explore;
 pub mod fov;
 pub mod frontier;
 pub mod goal;

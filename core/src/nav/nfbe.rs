@@ -28,7 +28,7 @@ pub struct FrontierChoice {
 
 impl FrontierChoice {
     /// The ranking key: shorter path, then larger reveal count, then lower row-major index.
-    fn key(&self) -> (u16, Reverse<u16>, (u16, u16)) {
+    pub(super) fn key(&self) -> (u16, Reverse<u16>, (u16, u16)) {
         (self.path_len, Reverse(self.frontier.reveal), self.frontier.cell.row_major_key())
     }
 }
