@@ -403,6 +403,27 @@ mod tests {
     }
 
     #[test]
+    fn a_scorer_of_minus_the_path_length_goes_to_a_nearest_frontier() {
+        use crate::mlp::{Activation, Dense};
+        let w = Dense::<FEATURES, 1>::new([[-1.0, 0.0, 0.0, 0.0]], [0.0]);
+        let layers = [w.layer(Activation::Identity).unwrap()];
+        let net = Mlp::new(&layers).unwrap();
+        let mut scratch = [0.0; 2];
+        let mut chooser = Scored { net: &net, scratch: &mut scratch };
+        let layout = FourRooms::generate(3);
+        let mut decisions = 0;
+        run(&layout, &Config::HUMAN, &mut chooser, &mut planner(), |d| {
+            let best = d.candidates.iter().map(|c| c.path_len).min().unwrap();
+            assert_eq!(d.candidates[d.chosen].path_len, best);
+            // Ties go to the earlier candidate.
+            assert_eq!(d.candidates.iter().position(|c| c.path_len == best), Some(d.chosen));
+            decisions += 1;
+        })
+        .unwrap();
+        assert!(decisions > 1);
+    }
+
+    #[test]
     fn reachable_cells_of_an_open_room_and_a_walled_cell() {
         let g = FourRoomsGrid::parse(&["...", ".#.", "..."]).unwrap();
         let g: FourRoomsGrid = {
