@@ -47,6 +47,10 @@ pub enum DemoEnv {
     Cartpole,
     /// LunarLander-v3 with the shipped DQN Q-network.
     Lunarlander,
+    /// Frontier exploration in Minigrid's FourRooms with clutter (thesis chapter 7): NFBE
+    /// against a learned frontier scorer, coverage per clutter density (`--episodes` maps,
+    /// default 100; the policy and buffer options do not apply).
+    Fourrooms,
     /// The thesis's search-and-rescue triage ("Towards Explainable Embodied AI", chapter 4): `embex triage demo --out DIR` with its defaults
     /// (the policy and buffer options do not apply).
     Triage,
@@ -70,9 +74,10 @@ pub struct DemoArgs {
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// Rollout episodes that fill the reference buffer.
-    #[arg(long, default_value_t = 10)]
-    pub episodes: usize,
+    /// Rollout episodes that fill the reference buffer (default 10); for fourrooms, the
+    /// evaluation maps per clutter density (default 100).
+    #[arg(long)]
+    pub episodes: Option<usize>,
     /// Seed of the episodes and the reservoir; the explained episode uses seed + episodes.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -105,7 +110,7 @@ fn env_id(env: DemoEnv) -> Result<EnvId> {
     match env {
         DemoEnv::Cartpole => Ok(EnvId::CartPoleV1),
         DemoEnv::Lunarlander => Ok(EnvId::LunarLanderV3),
-        DemoEnv::Triage => Err(Error::usage("triage is not a control environment")),
+        DemoEnv::Triage | DemoEnv::Fourrooms => Err(Error::usage("not a control environment")),
     }
 }
 
@@ -114,12 +119,20 @@ fn load_policy(args: &DemoArgs) -> Result<MlpModel> {
         (Some(p), _) => embex_io::mlp::load_with(p, None, args.obs_normalization.as_deref()),
         (None, DemoEnv::Cartpole) => parse_mlp(Path::new(CARTPOLE_PPO_LABEL), CARTPOLE_PPO, None),
         (None, DemoEnv::Lunarlander) => parse_mlp(Path::new(LUNAR_DQN_LABEL), LUNAR_DQN, None),
-        (None, DemoEnv::Triage) => Err(Error::usage("demo triage has no policy")),
+        (None, DemoEnv::Triage | DemoEnv::Fourrooms) => Err(Error::usage("this demo has no policy file")),
     }
 }
 
 /// Runs `embex demo`.
 pub fn run(args: &DemoArgs) -> Result<()> {
+    if args.env == DemoEnv::Fourrooms {
+        return crate::nav::demo(
+            &args.out,
+            args.episodes.unwrap_or(100),
+            args.threads,
+            crate::nav::Cem::DEMO,
+        );
+    }
     if args.env == DemoEnv::Triage {
         return crate::triage::demo::run(&crate::triage::demo::DemoArgs::defaults(args.out.clone()));
     }
@@ -128,7 +141,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let pool = crate::cmd::thread_pool(args.threads)?;
     std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, format!("cannot create: {e}")))?;
     let config = Config {
-        episodes: args.episodes,
+        episodes: args.episodes.unwrap_or(10),
         seed: args.seed,
         buffer: args.buffer,
         admission: match args.admission {
@@ -139,7 +152,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         exact_every: args.exact_every.unwrap_or(match args.env {
             DemoEnv::Cartpole => 1,
             DemoEnv::Lunarlander => LUNAR_EXACT_EVERY,
-            DemoEnv::Triage => 1,
+            DemoEnv::Triage | DemoEnv::Fourrooms => 1,
         }),
     };
     let start = Instant::now();

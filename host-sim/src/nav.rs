@@ -1,0 +1,324 @@
+//! `embex demo fourrooms`: frontier exploration in Minigrid's FourRooms with clutter (thesis
+//! chapter 7, the form of its Fig. 7.4), run on the core's `nav::explore` episodes.
+//!
+//! For every clutter density gamma in {0.01, 0.03, 0.1, 0.3} two methods explore the same
+//! seeded maps (Minigrid's layout for seed `s`, then each empty cell blocked with probability
+//! gamma, drawn from `np.random.default_rng(2^64 + s)`) for [`explore::Config::HUMAN`]'s 60
+//! steps with its 120-degree, 6-cell view:
+//!
+//! - `nfbe`: nearest-frontier exploration (A*);
+//! - `learned`: a 4-8-1 tanh network scoring each frontier by [`explore::features`], trained
+//!   here per gamma by the cross-entropy method on other seeds (training maps never overlap
+//!   the evaluation maps); the highest score wins.
+//!
+//! Each decision of the learned policy on the first evaluation map is explained with DeepSHAP:
+//! the chosen frontier's score over its four features, against the features of the frontiers
+//! it chose on earlier training maps (a bounded buffer, as for the control policies).
+
+use embex_core::env::fourrooms::{FourRooms, FourRoomsLayout};
+use embex_core::env::np_random::Generator;
+use embex_core::mlp::{Activation, Layer, Mlp};
+use embex_core::nav::explore::{self, Chooser, Config, FEATURE_NAMES, FEATURES, Nearest, Scored};
+use embex_core::shap::Attribution;
+use embex_core::shap::deep::{References, deep_shap, scratch_len};
+use embex_io::error::{Error, Result};
+use embex_io::table::write_atomic;
+use rayon::prelude::*;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The clutter densities of the thesis's Fig. 7.4.
+pub const GAMMAS: [f64; 4] = [0.01, 0.03, 0.1, 0.3];
+/// Hidden units of the learned scorer.
+const HIDDEN: usize = 8;
+/// Parameters of the 4-8-1 scorer.
+const PARAMS: usize = HIDDEN * FEATURES + HIDDEN + HIDDEN + 1;
+
+/// The cross-entropy method's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Cem {
+    /// Iterations (each refits the Gaussian).
+    pub iterations: usize,
+    /// Samples per iteration.
+    pub population: usize,
+    /// Best samples the Gaussian is refitted to.
+    pub elite: usize,
+    /// Training maps every sample of an iteration is scored on (new maps each iteration).
+    pub maps: usize,
+}
+
+impl Cem {
+    /// The demo's settings: 25 iterations of 32 samples, elite 8, 24 maps each (19,200
+    /// training episodes per gamma).
+    pub const DEMO: Cem = Cem { iterations: 25, population: 32, elite: 8, maps: 24 };
+}
+/// First seed of the training maps (evaluation uses seeds from 0).
+const TRAIN_SEED: u64 = 1_000_000;
+/// References of the DeepSHAP buffer.
+const BUFFER: usize = 100;
+
+/// A seeded map with clutter `gamma`.
+pub fn layout(seed: u64, gamma: f64) -> FourRoomsLayout {
+    let mut l = FourRooms::generate(seed);
+    l.clutter(gamma, &mut Generator::default_rng((1u128 << 64) + u128::from(seed)));
+    l
+}
+
+/// The learned scorer's parameters: `W1` (8 x 4, row-major), `b1`, `W2` (1 x 8), `b2`.
+#[derive(Debug, Clone)]
+pub struct Scorer {
+    params: Vec<f32>,
+}
+
+impl Scorer {
+    fn layers(&self) -> Result<[Layer<'_>; 2]> {
+        let (w1, rest) = self.params.split_at(HIDDEN * FEATURES);
+        let (b1, rest) = rest.split_at(HIDDEN);
+        let (w2, b2) = rest.split_at(HIDDEN);
+        let bad = |e| Error::usage(format!("fourrooms scorer: {e}"));
+        Ok([
+            Layer::new(FEATURES, HIDDEN, w1, b1, Activation::Tanh).map_err(bad)?,
+            Layer::new(HIDDEN, 1, w2, b2, Activation::Identity).map_err(bad)?,
+        ])
+    }
+}
+
+fn run_episode<C: Chooser>(l: &FourRoomsLayout, chooser: &mut C) -> Result<f32> {
+    let mut planner = explore::planner();
+    explore::run(l, &Config::HUMAN, chooser, &mut planner, |_| {})
+        .map(|e| e.coverage())
+        .map_err(|e| Error::usage(format!("fourrooms episode: {e}")))
+}
+
+fn scored_episode(scorer: &Scorer, l: &FourRoomsLayout) -> Result<f32> {
+    let layers = scorer.layers()?;
+    let net = Mlp::new(&layers).map_err(|e| Error::usage(format!("fourrooms scorer: {e}")))?;
+    let mut scratch = vec![0.0; net.trace_len()];
+    run_episode(l, &mut Scored { net: &net, scratch: &mut scratch })
+}
+
+fn mean(v: &[f32]) -> f64 {
+    v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
+}
+
+fn sd(v: &[f32]) -> f64 {
+    let m = mean(v);
+    (v.iter().map(|&x| (f64::from(x) - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt()
+}
+
+/// Trains the scorer for `gamma` by the cross-entropy method (a Gaussian over the parameters,
+/// refitted to the best `elite` of `population` samples per iteration; every sample of an
+/// iteration is scored on the same `maps` training maps). Returns the final mean.
+pub fn train(gamma: f64, seed: u64, cem: Cem) -> Result<Scorer> {
+    if cem.elite == 0 || cem.elite > cem.population || cem.maps == 0 {
+        return Err(Error::usage("fourrooms training: need 1 <= elite <= population and at least one map"));
+    }
+    let mut rng = Generator::default_rng(u128::from(seed) + 7);
+    let mut normal = move || {
+        // Box-Muller over numpy-compatible uniforms.
+        let (u, v) = (1.0 - rng.random(), rng.random());
+        ((-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()) as f32
+    };
+    let mut mu = vec![0.0f32; PARAMS];
+    let mut sigma = vec![0.5f32; PARAMS];
+    for it in 0..cem.iterations {
+        let pop: Vec<Scorer> = (0..cem.population)
+            .map(|_| Scorer { params: mu.iter().zip(&sigma).map(|(m, s)| m + s * normal()).collect() })
+            .collect();
+        let first = TRAIN_SEED + (it * cem.maps) as u64;
+        let scores: Vec<f64> = pop
+            .par_iter()
+            .map(|p| -> Result<f64> {
+                let c: Result<Vec<f32>> =
+                    (first..first + cem.maps as u64).map(|s| scored_episode(p, &layout(s, gamma))).collect();
+                Ok(mean(&c?))
+            })
+            .collect::<Result<_>>()?;
+        let mut order: Vec<usize> = (0..cem.population).collect();
+        order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+        let elite: Vec<&Scorer> = order.iter().take(cem.elite).map(|&i| &pop[i]).collect();
+        for k in 0..PARAMS {
+            let m = elite.iter().map(|e| e.params[k]).sum::<f32>() / cem.elite as f32;
+            let v = elite.iter().map(|e| (e.params[k] - m).powi(2)).sum::<f32>() / cem.elite as f32;
+            mu[k] = m;
+            // A floor keeps the search from collapsing early.
+            sigma[k] = v.sqrt().max(0.02);
+        }
+    }
+    Ok(Scorer { params: mu })
+}
+
+/// One gamma's results.
+struct Row {
+    gamma: f64,
+    nfbe: Vec<f32>,
+    learned: Vec<f32>,
+}
+
+/// Features and DeepSHAP of every learned decision on the first evaluation map at `gamma`,
+/// against the features chosen on training maps; one JSON object per decision.
+fn explain_decisions(scorer: &Scorer, gamma: f64) -> Result<String> {
+    let layers = scorer.layers()?;
+    let bad = |e: &dyn std::fmt::Display| Error::usage(format!("fourrooms explanation: {e}"));
+    let net = Mlp::new(&layers).map_err(|e| bad(&e))?;
+    let mut scratch = vec![0.0; net.trace_len()];
+    // The buffer: features of the frontiers chosen on training maps, the first BUFFER of them.
+    let mut background: Vec<f32> = Vec::new();
+    let mut s = TRAIN_SEED;
+    while background.len() < BUFFER * FEATURES && s < TRAIN_SEED + 1000 {
+        let l = layout(s, gamma);
+        let mut chooser = Scored { net: &net, scratch: &mut scratch };
+        explore::run(&l, &Config::HUMAN, &mut chooser, &mut explore::planner(), |d| {
+            if background.len() < BUFFER * FEATURES
+                && let Some(c) = d.candidates.get(d.chosen)
+            {
+                background.extend(explore::features(c, d.agent, d.heading));
+            }
+        })
+        .map_err(|e| bad(&e))?;
+        s += 1;
+    }
+    let mut traces = vec![0.0; background.len() / FEATURES * net.trace_len()];
+    let refs = References::build(&net, &background, &mut traces).map_err(|e| bad(&e))?;
+    let mut deep_scratch = vec![0.0; scratch_len(&net)];
+    let mut decisions: Vec<([f32; FEATURES], usize, usize, u16, u16)> = Vec::new();
+    let l = layout(0, gamma);
+    let mut chooser = Scored { net: &net, scratch: &mut scratch };
+    let mut out = String::new();
+    explore::run(&l, &Config::HUMAN, &mut chooser, &mut explore::planner(), |d| {
+        if let Some(c) = d.candidates.get(d.chosen) {
+            decisions.push((
+                explore::features(c, d.agent, d.heading),
+                d.step as usize,
+                d.candidates.len(),
+                c.frontier.cell.x,
+                c.frontier.cell.y,
+            ));
+        }
+    })
+    .map_err(|e| bad(&e))?;
+    for (x, step, candidates, fx, fy) in decisions {
+        let (mut phi, mut base, mut pred) = ([0.0f32; FEATURES], [0.0f32], [0.0f32]);
+        let mut a = Attribution::new(1, FEATURES, &mut phi, &mut base, &mut pred).map_err(|e| bad(&e))?;
+        deep_shap(&net, &refs, &x, &mut a, &mut deep_scratch).map_err(|e| bad(&e))?;
+        let features: serde_json::Map<String, serde_json::Value> =
+            FEATURE_NAMES.iter().zip(x).map(|(n, v)| (n.to_string(), serde_json::json!(v))).collect();
+        let shap: serde_json::Map<String, serde_json::Value> =
+            FEATURE_NAMES.iter().zip(a.phi(0)).map(|(n, v)| (n.to_string(), serde_json::json!(v))).collect();
+        let line = serde_json::json!({
+            "step": step, "frontier": [fx, fy], "candidates": candidates,
+            "score": a.prediction()[0], "base_value": a.base()[0],
+            "features": features, "deepshap": shap,
+        });
+        let _ = writeln!(out, "{line}");
+    }
+    Ok(out)
+}
+
+/// Runs `embex demo fourrooms`: prints one coverage line per method and gamma, writes
+/// `coverage.csv`, `results.json` and `decisions_gamma<g>.jsonl` to `out`.
+pub fn demo(out: &Path, episodes: usize, threads: Option<usize>, cem: Cem) -> Result<()> {
+    if episodes == 0 {
+        return Err(Error::usage("demo fourrooms: --episodes must be at least 1"));
+    }
+    let pool = crate::cmd::thread_pool(threads)?;
+    std::fs::create_dir_all(out).map_err(|e| Error::file(out, format!("cannot create: {e}")))?;
+    let seeds = 0..episodes as u64;
+    let mut rows = Vec::new();
+    let mut files = Vec::new();
+    for gamma in GAMMAS {
+        let (scorer, nfbe, learned) = pool.install(|| -> Result<_> {
+            let scorer = train(gamma, 0, cem)?;
+            let nfbe: Vec<f32> = seeds
+                .clone()
+                .into_par_iter()
+                .map(|s| run_episode(&layout(s, gamma), &mut Nearest))
+                .collect::<Result<_>>()?;
+            let learned: Vec<f32> = seeds
+                .clone()
+                .into_par_iter()
+                .map(|s| scored_episode(&scorer, &layout(s, gamma)))
+                .collect::<Result<_>>()?;
+            Ok((scorer, nfbe, learned))
+        })?;
+        for (name, v) in [("nfbe", &nfbe), ("learned", &learned)] {
+            println!(
+                "coverage {name} gamma={gamma}: {:.1}% (sd {:.1}, {} episodes)",
+                100.0 * mean(v),
+                100.0 * sd(v),
+                v.len()
+            );
+        }
+        let name = format!("decisions_gamma{gamma}.jsonl");
+        write_atomic(&out.join(&name), explain_decisions(&scorer, gamma)?.as_bytes())?;
+        files.push(name);
+        rows.push(Row { gamma, nfbe, learned });
+    }
+    let mut csv = String::from("gamma,method,seed,coverage\n");
+    for r in &rows {
+        for (name, v) in [("nfbe", &r.nfbe), ("learned", &r.learned)] {
+            for (s, c) in v.iter().enumerate() {
+                let _ = writeln!(csv, "{},{name},{s},{c}", r.gamma);
+            }
+        }
+    }
+    write_atomic(&out.join("coverage.csv"), csv.as_bytes())?;
+    let results = serde_json::json!({
+        "config": {"half_angle_rad": Config::HUMAN.half_angle, "range": Config::HUMAN.range,
+                   "steps": Config::HUMAN.steps, "reveal_radius": Config::HUMAN.reveal_radius,
+                   "episodes": episodes, "cem": cem},
+        "coverage": rows.iter().map(|r| serde_json::json!({
+            "gamma": r.gamma,
+            "nfbe": {"mean": mean(&r.nfbe), "sd": sd(&r.nfbe)},
+            "learned": {"mean": mean(&r.learned), "sd": sd(&r.learned)},
+        })).collect::<Vec<_>>(),
+    });
+    write_atomic(&out.join("results.json"), format!("{results:#}\n").as_bytes())?;
+    println!("wrote coverage.csv, results.json, {} to {}", files.join(", "), out.display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demo_writes_coverage_and_additive_explanations() {
+        let dir = tempfile::tempdir().unwrap();
+        let tiny = Cem { iterations: 2, population: 4, elite: 2, maps: 2 };
+        demo(dir.path(), 3, Some(2), tiny).unwrap();
+        let csv = std::fs::read_to_string(dir.path().join("coverage.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + GAMMAS.len() * 2 * 3);
+        for line in csv.lines().skip(1) {
+            let c: f64 = line.rsplit(',').next().unwrap().parse().unwrap();
+            assert!((0.0..=1.0).contains(&c), "{line}");
+        }
+        for gamma in GAMMAS {
+            let text =
+                std::fs::read_to_string(dir.path().join(format!("decisions_gamma{gamma}.jsonl"))).unwrap();
+            assert!(text.lines().count() > 1);
+            for line in text.lines() {
+                let v: serde_json::Value = serde_json::from_str(line).unwrap();
+                let sum: f64 = FEATURE_NAMES.iter().map(|n| v["deepshap"][n].as_f64().unwrap()).sum();
+                let (base, score) = (v["base_value"].as_f64().unwrap(), v["score"].as_f64().unwrap());
+                assert!((base + sum - score).abs() < 1e-4, "{line}");
+            }
+        }
+    }
+
+    #[test]
+    fn nfbe_coverage_does_not_depend_on_threads() {
+        let one: Vec<f32> = (0..4).map(|s| run_episode(&layout(s, 0.1), &mut Nearest).unwrap()).collect();
+        let pool = crate::cmd::thread_pool(Some(2)).unwrap();
+        let two: Vec<f32> = pool.install(|| {
+            (0..4u64).into_par_iter().map(|s| run_episode(&layout(s, 0.1), &mut Nearest).unwrap()).collect()
+        });
+        assert_eq!(one, two);
+    }
+
+    #[test]
+    fn bad_settings_are_errors() {
+        assert!(train(0.1, 0, Cem { iterations: 1, population: 2, elite: 3, maps: 1 }).is_err());
+        assert!(demo(Path::new("/nonexistent-embex/x"), 0, None, Cem::DEMO).is_err());
+    }
+}
