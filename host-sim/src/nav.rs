@@ -15,10 +15,12 @@
 //! the chosen frontier's score over its four features, against the features of the frontiers
 //! it chose on earlier training maps (a bounded buffer, as for the control policies).
 
+use crate::plot::{CoveragePlot, FrontierAttribution, MapCell, MapPlot};
 use embex_core::env::fourrooms::{FourRooms, FourRoomsLayout};
 use embex_core::env::np_random::Generator;
 use embex_core::mlp::{Activation, Layer, Mlp};
 use embex_core::nav::explore::{self, Chooser, Config, FEATURE_NAMES, FEATURES, Nearest, Scored};
+use embex_core::nav::grid::CellKind;
 use embex_core::shap::Attribution;
 use embex_core::shap::deep::{References, deep_shap, scratch_len};
 use embex_io::error::{Error, Result};
@@ -155,9 +157,13 @@ struct Row {
     learned: Vec<f32>,
 }
 
+/// The map at one decision: belief cells, the trail so far, the frontiers, the chosen one, and
+/// the decision's index.
+type Snapshot = (Vec<MapCell>, Vec<(u16, u16)>, Vec<(u16, u16)>, (u16, u16), usize);
+
 /// Features and DeepSHAP of every learned decision on the first evaluation map at `gamma`,
 /// against the features chosen on training maps; one JSON object per decision.
-fn explain_decisions(scorer: &Scorer, gamma: f64) -> Result<String> {
+fn explain_decisions(scorer: &Scorer, gamma: f64, plots: Option<&Path>) -> Result<String> {
     let layers = scorer.layers()?;
     let bad = |e: &dyn std::fmt::Display| Error::usage(format!("fourrooms explanation: {e}"));
     let net = Mlp::new(&layers).map_err(|e| bad(&e))?;
@@ -185,19 +191,53 @@ fn explain_decisions(scorer: &Scorer, gamma: f64) -> Result<String> {
     let l = layout(0, gamma);
     let mut chooser = Scored { net: &net, scratch: &mut scratch };
     let mut out = String::new();
-    explore::run(&l, &Config::HUMAN, &mut chooser, &mut explore::planner(), |d| {
-        if let Some(c) = d.candidates.get(d.chosen) {
-            decisions.push((
-                explore::features(c, d.agent, d.heading),
-                d.step as usize,
-                d.candidates.len(),
-                c.frontier.cell.x,
-                c.frontier.cell.y,
-            ));
-        }
-    })
+    let start = l.agent();
+    let mut trail = vec![(start.x as u16, start.y as u16)];
+    // The map at the decision with the most candidates (the first such): belief, trail, frontiers.
+    let mut snapshot: Option<Snapshot> = None;
+    let trail_cell = std::cell::RefCell::new(&mut trail);
+    explore::run_traced(
+        &l,
+        &Config::HUMAN,
+        &mut chooser,
+        &mut explore::planner(),
+        |d| {
+            if snapshot.as_ref().is_none_or(|s| d.candidates.len() > s.2.len())
+                && let Some(c) = d.candidates.get(d.chosen)
+            {
+                let b = d.belief;
+                let cells = (0..b.len())
+                    .filter_map(|i| b.cell(i))
+                    .map(|c| match b.get(c) {
+                        Some(CellKind::Free) => MapCell::Free,
+                        Some(CellKind::Blocked) => MapCell::Blocked,
+                        _ => MapCell::Unknown,
+                    })
+                    .collect();
+                let fronts = d.candidates.iter().map(|f| (f.frontier.cell.x, f.frontier.cell.y)).collect();
+                snapshot = Some((
+                    cells,
+                    trail_cell.borrow().clone(),
+                    fronts,
+                    (c.frontier.cell.x, c.frontier.cell.y),
+                    decisions.len(),
+                ));
+            }
+            if let Some(c) = d.candidates.get(d.chosen) {
+                decisions.push((
+                    explore::features(c, d.agent, d.heading),
+                    d.step as usize,
+                    d.candidates.len(),
+                    c.frontier.cell.x,
+                    c.frontier.cell.y,
+                ));
+            }
+        },
+        |c, _| trail_cell.borrow_mut().push((c.x, c.y)),
+    )
     .map_err(|e| bad(&e))?;
-    for (x, step, candidates, fx, fy) in decisions {
+    let mut shown = None;
+    for (k, (x, step, candidates, fx, fy)) in decisions.into_iter().enumerate() {
         let (mut phi, mut base, mut pred) = ([0.0f32; FEATURES], [0.0f32], [0.0f32]);
         let mut a = Attribution::new(1, FEATURES, &mut phi, &mut base, &mut pred).map_err(|e| bad(&e))?;
         deep_shap(&net, &refs, &x, &mut a, &mut deep_scratch).map_err(|e| bad(&e))?;
@@ -211,12 +251,39 @@ fn explain_decisions(scorer: &Scorer, gamma: f64) -> Result<String> {
             "features": features, "deepshap": shap,
         });
         let _ = writeln!(out, "{line}");
+        if snapshot.as_ref().is_some_and(|s| s.4 == k) {
+            shown = Some((x, a.phi(0).to_vec(), a.base()[0], a.prediction()[0], step));
+        }
+    }
+    if let (Some(dir), Some((cells, trail, fronts, chosen, _)), Some((x, phi, base, score, step))) =
+        (plots, snapshot, shown)
+    {
+        MapPlot {
+            title: &format!("seed 0, gamma {gamma}: learned policy, step {step} (ring: chosen frontier)"),
+            cells: &cells,
+            width: embex_core::env::fourrooms::SIZE,
+            trajectory: &trail,
+            frontiers: &fronts,
+            chosen,
+        }
+        .save(dir, &format!("map_gamma{gamma}"))?;
+        let feats: Vec<(&str, f32)> = FEATURE_NAMES.iter().copied().zip(x).collect();
+        FrontierAttribution {
+            title: format!(
+                "Why this frontier (step {step}): score {score:.3} = base {base:.3} + sum of the bars"
+            ),
+            features: &feats,
+            phi: &phi,
+        }
+        .save(dir, &format!("frontier_attribution_gamma{gamma}"))?;
     }
     Ok(out)
 }
 
 /// Runs `embex demo fourrooms`: prints one coverage line per method and gamma, writes
-/// `coverage.csv`, `results.json` and `decisions_gamma<g>.jsonl` to `out`.
+/// `coverage.csv`, `results.json`, `decisions_gamma<g>.jsonl` and the plots (coverage against
+/// gamma; per gamma the map of the explained episode at its widest decision with the trail,
+/// the frontiers and the chosen one, and that decision's attributions) to `out`.
 pub fn demo(out: &Path, episodes: usize, threads: Option<usize>, cem: Cem) -> Result<()> {
     if episodes == 0 {
         return Err(Error::usage("demo fourrooms: --episodes must be at least 1"));
@@ -250,7 +317,7 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>, cem: Cem) -> Re
             );
         }
         let name = format!("decisions_gamma{gamma}.jsonl");
-        write_atomic(&out.join(&name), explain_decisions(&scorer, gamma)?.as_bytes())?;
+        write_atomic(&out.join(&name), explain_decisions(&scorer, gamma, Some(out))?.as_bytes())?;
         files.push(name);
         rows.push(Row { gamma, nfbe, learned });
     }
@@ -263,6 +330,11 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>, cem: Cem) -> Re
         }
     }
     write_atomic(&out.join("coverage.csv"), csv.as_bytes())?;
+    let methods: Vec<(&str, Vec<(f64, f64)>)> = vec![
+        ("nfbe", rows.iter().map(|r| (mean(&r.nfbe), sd(&r.nfbe))).collect()),
+        ("learned (CEM)", rows.iter().map(|r| (mean(&r.learned), sd(&r.learned))).collect()),
+    ];
+    CoveragePlot { gammas: &GAMMAS, methods: &methods }.save(out)?;
     let results = serde_json::json!({
         "config": {"half_angle_rad": Config::HUMAN.half_angle, "range": Config::HUMAN.range,
                    "steps": Config::HUMAN.steps, "reveal_radius": Config::HUMAN.reveal_radius,
@@ -274,7 +346,11 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>, cem: Cem) -> Re
         })).collect::<Vec<_>>(),
     });
     write_atomic(&out.join("results.json"), format!("{results:#}\n").as_bytes())?;
-    println!("wrote coverage.csv, results.json, {} to {}", files.join(", "), out.display());
+    println!(
+        "wrote coverage.csv, results.json, {}, coverage_gamma, map_gamma<g> and frontier_attribution_gamma<g> (svg, png) to {}",
+        files.join(", "),
+        out.display()
+    );
     Ok(())
 }
 
@@ -293,7 +369,13 @@ mod tests {
             let c: f64 = line.rsplit(',').next().unwrap().parse().unwrap();
             assert!((0.0..=1.0).contains(&c), "{line}");
         }
+        assert!(dir.path().join("coverage_gamma.png").is_file());
         for gamma in GAMMAS {
+            for stem in ["map_gamma", "frontier_attribution_gamma"] {
+                for ext in ["svg", "png"] {
+                    assert!(dir.path().join(format!("{stem}{gamma}.{ext}")).is_file(), "{stem}{gamma}.{ext}");
+                }
+            }
             let text =
                 std::fs::read_to_string(dir.path().join(format!("decisions_gamma{gamma}.jsonl"))).unwrap();
             assert!(text.lines().count() > 1);

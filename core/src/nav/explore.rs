@@ -281,7 +281,20 @@ pub fn run<C: Chooser>(
     config: &Config,
     chooser: &mut C,
     planner: &mut FourRoomsPlanner,
+    on_decision: impl FnMut(&Decision<'_>),
+) -> Result<Episode, NavError> {
+    run_traced(layout, config, chooser, planner, on_decision, |_, _| {})
+}
+
+/// [`run`], also calling `on_step` with the agent's cell and heading after every step (a move
+/// or a turn), for trajectories.
+pub fn run_traced<C: Chooser>(
+    layout: &FourRoomsLayout,
+    config: &Config,
+    chooser: &mut C,
+    planner: &mut FourRoomsPlanner,
     mut on_decision: impl FnMut(&Decision<'_>),
+    mut on_step: impl FnMut(Cell, Direction),
 ) -> Result<Episode, NavError> {
     let truth = truth(layout)?;
     let start = layout.agent();
@@ -358,6 +371,7 @@ pub fn run<C: Chooser>(
             target = None;
         }
         steps += 1;
+        on_step(agent, heading);
         fov::observe(&Fov::facing(heading, config.half_angle, config.range)?, &truth, &mut belief, agent)?;
     }
     let seen = (0..belief.len())
