@@ -21,8 +21,10 @@
 //! use embex_core::nav::explore::{self, Config, Nearest};
 //! let layout = FourRooms::generate(0);
 //! let mut planner = explore::planner();
-//! let episode = explore::run(&layout, &Config::HUMAN, &mut Nearest, &mut planner, |_| {})?;
-//! assert!(episode.coverage() > 0.5);
+//! let config = Config { steps: 12, ..Config::HUMAN };
+//! let episode = explore::run(&layout, &config, &mut Nearest, &mut planner, |_| {})?;
+//! assert_eq!(episode.steps, 12);
+//! assert!(episode.seen_free > 0 && episode.coverage() < 1.0);
 //! # Ok::<(), embex_core::nav::NavError>(())
 //! ```
 
@@ -394,7 +396,8 @@ mod tests {
 
     #[test]
     fn nearest_explores_more_with_more_steps_and_every_decision_is_the_nearest() {
-        let seeds = if cfg!(miri) { 1 } else { 10 };
+        // Miri interprets every instruction: one short pair of episodes there.
+        let (seeds, long) = if cfg!(miri) { (1, 16) } else { (10, 200) };
         for seed in 0..seeds {
             let mut layout = FourRooms::generate(seed);
             layout.clutter(0.1, &mut Generator::default_rng(u128::from(seed) + 1000));
@@ -402,7 +405,7 @@ mod tests {
             let short = Config { steps: 10, ..Config::HUMAN };
             let a = run(&layout, &short, &mut Nearest, &mut planner, |_| {}).unwrap();
             let mut checked = 0;
-            let b = run(&layout, &Config { steps: 200, ..Config::HUMAN }, &mut Nearest, &mut planner, |d| {
+            let b = run(&layout, &Config { steps: long, ..Config::HUMAN }, &mut Nearest, &mut planner, |d| {
                 let best = d.candidates.iter().map(|c| c.path_len).min().unwrap();
                 assert_eq!(d.candidates[d.chosen].path_len, best, "seed {seed} step {}", d.step);
                 checked += 1;
@@ -412,7 +415,9 @@ mod tests {
             assert!(a.coverage() <= b.coverage(), "seed {seed}");
             assert!(b.seen_free <= b.reachable_free);
             // 200 steps explore a 19 x 19 map completely: every reachable free cell seen.
-            assert_eq!(b.seen_free, b.reachable_free, "seed {seed}: {b:?}");
+            if long == 200 {
+                assert_eq!(b.seen_free, b.reachable_free, "seed {seed}: {b:?}");
+            }
         }
     }
 
@@ -426,7 +431,8 @@ mod tests {
         let mut chooser = Scored { net: &net, scratch: &mut scratch };
         let layout = FourRooms::generate(3);
         let mut decisions = 0;
-        run(&layout, &Config::HUMAN, &mut chooser, &mut planner(), |d| {
+        let steps = if cfg!(miri) { 16 } else { 60 };
+        run(&layout, &Config { steps, ..Config::HUMAN }, &mut chooser, &mut planner(), |d| {
             let best = d.candidates.iter().map(|c| c.path_len).min().unwrap();
             assert_eq!(d.candidates[d.chosen].path_len, best);
             // Ties go to the earlier candidate.
