@@ -9,6 +9,7 @@
 //! - [`nfbe`]: nearest-frontier exploration, with the record of why that frontier.
 //! - [`search`]: embedding-guided object search (thesis Algorithm 2).
 //! - [`goal`]: go to the closest unvisited object matching a goal's attributes.
+//! - [`explain`]: a sentence for a person from each of those decisions' records.
 //!
 //! Every decision returns a plain record (chosen target, its path length, the runner-up, how
 //! many candidates were weighed) beside the path, so the agent can say why it went there.
@@ -47,6 +48,7 @@
 
 pub mod astar;
 mod error;
+pub mod explain;
 pub mod explore;
 pub mod fov;
 pub mod frontier;
