@@ -19,11 +19,14 @@ use crate::plot::{CoveragePlot, FrontierAttribution, MapCell, MapPlot};
 use embex_core::env::fourrooms::{FourRooms, FourRoomsLayout};
 use embex_core::env::np_random::Generator;
 use embex_core::mlp::{Activation, Layer, Mlp};
+use embex_core::nav::explain::write_learned;
 use embex_core::nav::explore::{self, Chooser, Config, FEATURE_NAMES, FEATURES, Nearest, Scored};
 use embex_core::nav::grid::CellKind;
+use embex_core::nav::nfbe::FrontierChoice;
 use embex_core::shap::Attribution;
 use embex_core::shap::deep::{References, deep_shap, scratch_len};
 use embex_io::error::{Error, Result};
+use embex_io::mlp::{DenseParams, MlpModel};
 use embex_io::table::write_atomic;
 use rayon::prelude::*;
 use std::fmt::Write as _;
@@ -85,6 +88,37 @@ impl Scorer {
     }
 }
 
+impl Scorer {
+    /// The scorer as an `nn.Sequential(Linear(4, 8), Tanh(), Linear(8, 1))`, the model every
+    /// MLP command reads (`explain-mlp`, `predict`, the Python package).
+    pub fn to_model(&self) -> Result<MlpModel> {
+        let layers = self.layers()?;
+        let dense = layers
+            .iter()
+            .enumerate()
+            .map(|(i, l)| DenseParams {
+                name: format!("{}.weight", 2 * i),
+                inputs: l.inputs(),
+                outputs: l.outputs(),
+                weights: l.weights().to_vec(),
+                bias: l.bias().to_vec(),
+                activation: l.activation(),
+            })
+            .collect();
+        MlpModel::new(Path::new("fourrooms scorer"), "nn.Sequential", dense)
+    }
+}
+
+/// Coverage (0-1) of the scorer on the maps of `seeds` at clutter `gamma`, one per map.
+pub fn evaluate(scorer: &Scorer, gamma: f64, seeds: std::ops::Range<u64>) -> Result<Vec<f32>> {
+    seeds.into_par_iter().map(|s| scored_episode(scorer, &layout(s, gamma))).collect()
+}
+
+/// Coverage (0-1) of nearest-frontier exploration on the same maps.
+pub fn evaluate_nfbe(gamma: f64, seeds: std::ops::Range<u64>) -> Result<Vec<f32>> {
+    seeds.into_par_iter().map(|s| run_episode(&layout(s, gamma), &mut Nearest)).collect()
+}
+
 fn run_episode<C: Chooser>(l: &FourRoomsLayout, chooser: &mut C) -> Result<f32> {
     let mut planner = explore::planner();
     explore::run(l, &Config::HUMAN, chooser, &mut planner, |_| {})
@@ -99,11 +133,11 @@ fn scored_episode(scorer: &Scorer, l: &FourRoomsLayout) -> Result<f32> {
     run_episode(l, &mut Scored { net: &net, scratch: &mut scratch })
 }
 
-fn mean(v: &[f32]) -> f64 {
+pub(crate) fn mean(v: &[f32]) -> f64 {
     v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
 }
 
-fn sd(v: &[f32]) -> f64 {
+pub(crate) fn sd(v: &[f32]) -> f64 {
     let m = mean(v);
     (v.iter().map(|&x| (f64::from(x) - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt()
 }
@@ -112,6 +146,15 @@ fn sd(v: &[f32]) -> f64 {
 /// refitted to the best `elite` of `population` samples per iteration; every sample of an
 /// iteration is scored on the same `maps` training maps). Returns the final mean.
 pub fn train(gamma: f64, seed: u64, cem: Cem) -> Result<Scorer> {
+    train_with(gamma, seed, cem, |_, _| {})
+}
+
+/// [`train`], calling `progress(iteration, elite)` after each iteration with the mean coverage
+/// (0-1) of that iteration's elite samples on its training maps.
+pub fn train_with(gamma: f64, seed: u64, cem: Cem, mut progress: impl FnMut(usize, f64)) -> Result<Scorer> {
+    if !(0.0..1.0).contains(&gamma) {
+        return Err(Error::usage(format!("fourrooms training: clutter density {gamma} is not in [0, 1)")));
+    }
     if cem.elite == 0 || cem.elite > cem.population || cem.maps == 0 {
         return Err(Error::usage("fourrooms training: need 1 <= elite <= population and at least one map"));
     }
@@ -139,6 +182,7 @@ pub fn train(gamma: f64, seed: u64, cem: Cem) -> Result<Scorer> {
         let mut order: Vec<usize> = (0..cem.population).collect();
         order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
         let elite: Vec<&Scorer> = order.iter().take(cem.elite).map(|&i| &pop[i]).collect();
+        progress(it, order.iter().take(cem.elite).map(|&i| scores[i]).sum::<f64>() / cem.elite as f64);
         for k in 0..PARAMS {
             let m = elite.iter().map(|e| e.params[k]).sum::<f32>() / cem.elite as f32;
             let v = elite.iter().map(|e| (e.params[k] - m).powi(2)).sum::<f32>() / cem.elite as f32;
@@ -187,7 +231,7 @@ fn explain_decisions(scorer: &Scorer, gamma: f64, plots: Option<&Path>) -> Resul
     let mut traces = vec![0.0; background.len() / FEATURES * net.trace_len()];
     let refs = References::build(&net, &background, &mut traces).map_err(|e| bad(&e))?;
     let mut deep_scratch = vec![0.0; scratch_len(&net)];
-    let mut decisions: Vec<([f32; FEATURES], usize, usize, u16, u16)> = Vec::new();
+    let mut decisions: Vec<([f32; FEATURES], usize, usize, FrontierChoice)> = Vec::new();
     let l = layout(0, gamma);
     let mut chooser = Scored { net: &net, scratch: &mut scratch };
     let mut out = String::new();
@@ -228,8 +272,7 @@ fn explain_decisions(scorer: &Scorer, gamma: f64, plots: Option<&Path>) -> Resul
                     explore::features(c, d.agent, d.heading),
                     d.step as usize,
                     d.candidates.len(),
-                    c.frontier.cell.x,
-                    c.frontier.cell.y,
+                    *c,
                 ));
             }
         },
@@ -237,7 +280,8 @@ fn explain_decisions(scorer: &Scorer, gamma: f64, plots: Option<&Path>) -> Resul
     )
     .map_err(|e| bad(&e))?;
     let mut shown = None;
-    for (k, (x, step, candidates, fx, fy)) in decisions.into_iter().enumerate() {
+    for (k, (x, step, candidates, choice)) in decisions.into_iter().enumerate() {
+        let (fx, fy) = (choice.frontier.cell.x, choice.frontier.cell.y);
         let (mut phi, mut base, mut pred) = ([0.0f32; FEATURES], [0.0f32], [0.0f32]);
         let mut a = Attribution::new(1, FEATURES, &mut phi, &mut base, &mut pred).map_err(|e| bad(&e))?;
         deep_shap(&net, &refs, &x, &mut a, &mut deep_scratch).map_err(|e| bad(&e))?;
@@ -245,10 +289,12 @@ fn explain_decisions(scorer: &Scorer, gamma: f64, plots: Option<&Path>) -> Resul
             FEATURE_NAMES.iter().zip(x).map(|(n, v)| (n.to_string(), serde_json::json!(v))).collect();
         let shap: serde_json::Map<String, serde_json::Value> =
             FEATURE_NAMES.iter().zip(a.phi(0)).map(|(n, v)| (n.to_string(), serde_json::json!(v))).collect();
+        let mut sentence = String::new();
+        write_learned(&choice, a.prediction()[0], a.phi(0), &x, &mut sentence).map_err(|e| bad(&e))?;
         let line = serde_json::json!({
             "step": step, "frontier": [fx, fy], "candidates": candidates,
             "score": a.prediction()[0], "base_value": a.base()[0],
-            "features": features, "deepshap": shap,
+            "features": features, "deepshap": shap, "sentence": sentence,
         });
         let _ = writeln!(out, "{line}");
         if snapshot.as_ref().is_some_and(|s| s.4 == k) {
@@ -296,16 +342,8 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>, cem: Cem) -> Re
     for gamma in GAMMAS {
         let (scorer, nfbe, learned) = pool.install(|| -> Result<_> {
             let scorer = train(gamma, 0, cem)?;
-            let nfbe: Vec<f32> = seeds
-                .clone()
-                .into_par_iter()
-                .map(|s| run_episode(&layout(s, gamma), &mut Nearest))
-                .collect::<Result<_>>()?;
-            let learned: Vec<f32> = seeds
-                .clone()
-                .into_par_iter()
-                .map(|s| scored_episode(&scorer, &layout(s, gamma)))
-                .collect::<Result<_>>()?;
+            let nfbe = evaluate_nfbe(gamma, seeds.clone())?;
+            let learned = evaluate(&scorer, gamma, seeds.clone())?;
             Ok((scorer, nfbe, learned))
         })?;
         for (name, v) in [("nfbe", &nfbe), ("learned", &learned)] {
@@ -384,6 +422,8 @@ mod tests {
                 let sum: f64 = FEATURE_NAMES.iter().map(|n| v["deepshap"][n].as_f64().unwrap()).sum();
                 let (base, score) = (v["base_value"].as_f64().unwrap(), v["score"].as_f64().unwrap());
                 assert!((base + sum - score).abs() < 1e-4, "{line}");
+                let at = format!("to the frontier at ({}, {}) (score ", v["frontier"][0], v["frontier"][1]);
+                assert!(v["sentence"].as_str().unwrap().starts_with(&at), "{line}");
             }
         }
     }

@@ -68,3 +68,51 @@ fn a_short_lunarlander_run_improves_on_the_initial_population() {
     let shapes: Vec<(usize, usize)> = trained.model.layers.iter().map(|l| (l.inputs, l.outputs)).collect();
     assert_eq!(shapes, [(8, 8), (8, 4)]);
 }
+
+#[test]
+fn train_fourrooms_writes_the_frontier_scorer() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("scorer.safetensors");
+    let run = Command::new(env!("CARGO_BIN_EXE_embex"))
+        .args(["train", "--env", "fourrooms", "--gamma", "0.3", "--generations", "2", "--population", "8"])
+        .args(["--episodes", "2", "--threads", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let line = stdout.lines().last().unwrap();
+    assert!(
+        line.starts_with("mean coverage: ")
+            && line.contains(" over 100 maps at gamma 0.3; nearest frontier "),
+        "{line}"
+    );
+    let model = load_mlp(&out, None).unwrap();
+    let shapes: Vec<(usize, usize, Activation)> =
+        model.layers.iter().map(|l| (l.inputs, l.outputs, l.activation)).collect();
+    assert_eq!(shapes, [(4, 8, Activation::Tanh), (8, 1, Activation::Identity)]);
+}
+
+#[test]
+fn train_fourrooms_refuses_what_does_not_apply() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("scorer.safetensors");
+    for (extra, says) in [
+        (&["--hidden", "16"][..], "--hidden, --activation and --target do not apply"),
+        (&["--gamma", "1.5"][..], "clutter density 1.5 is not in [0, 1)"),
+        (&["--population", "0"][..], "must be at least 1"),
+    ] {
+        let run = Command::new(env!("CARGO_BIN_EXE_embex"))
+            .args(["train", "--env", "fourrooms"])
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(!run.status.success(), "{extra:?}");
+        let stderr = String::from_utf8(run.stderr).unwrap();
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(says), "{extra:?}: {stderr}");
+        assert!(!out.exists(), "{extra:?} left a file");
+    }
+}
