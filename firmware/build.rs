@@ -1,6 +1,6 @@
 //! Writes the linker's `memory.x` into OUT_DIR: `memory-cartpole.x` (the CartPole application
 //! on the Cortex-M4F), `memory-triage.x` with `--features triage`, `memory-lunar.x` with
-//! `--features lunar`, `memory-m0.x` for
+//! `--features lunar`, `memory-explore.x` with `--features explore`, `memory-m0.x` for
 //! `thumbv6m-none-eabi` (QEMU microbit) and `memory-riscv.x` for RISC-V (QEMU virt). (No
 //! `memory.x` sits in the package root: the linker would find that one first.)
 use std::{env, fs, path::PathBuf};
@@ -16,12 +16,21 @@ fn main() {
         include_bytes!("memory-triage.x")
     } else if env::var_os("CARGO_FEATURE_LUNAR").is_some() {
         include_bytes!("memory-lunar.x")
+    } else if env::var_os("CARGO_FEATURE_EXPLORE").is_some() {
+        include_bytes!("memory-explore.x")
     } else {
         include_bytes!("memory-cartpole.x")
     };
     fs::write(out.join("memory.x"), layout).expect("write memory.x");
     println!("cargo:rustc-link-search={}", out.display());
-    for file in ["memory-cartpole.x", "memory-triage.x", "memory-lunar.x", "memory-m0.x", "memory-riscv.x"] {
+    for file in [
+        "memory-cartpole.x",
+        "memory-triage.x",
+        "memory-lunar.x",
+        "memory-explore.x",
+        "memory-m0.x",
+        "memory-riscv.x",
+    ] {
         println!("cargo:rerun-if-changed={file}");
     }
 }

@@ -16,7 +16,7 @@
 //! it chose on earlier training maps (a bounded buffer, as for the control policies).
 
 use crate::plot::{CoveragePlot, FrontierAttribution, MapCell, MapPlot};
-use embex_core::env::fourrooms::{FourRooms, FourRoomsLayout};
+use embex_core::env::fourrooms::FourRoomsLayout;
 use embex_core::env::np_random::Generator;
 use embex_core::mlp::{Activation, Layer, Mlp};
 use embex_core::nav::explain::write_learned;
@@ -64,9 +64,7 @@ const BUFFER: usize = 100;
 
 /// A seeded map with clutter `gamma`.
 pub fn layout(seed: u64, gamma: f64) -> FourRoomsLayout {
-    let mut l = FourRooms::generate(seed);
-    l.clutter(gamma, &mut Generator::default_rng((1u128 << 64) + u128::from(seed)));
-    l
+    explore::layout(seed, gamma)
 }
 
 /// The learned scorer's parameters: `W1` (8 x 4, row-major), `b1`, `W2` (1 x 8), `b2`.

@@ -68,6 +68,60 @@ pub fn encode<'b>(seq: u32, record: &Record, buf: &'b mut [u8]) -> Result<&'b [u
     let used = postcard::to_slice(&(seq, record), body.get_mut(..MAX_BODY - 4).unwrap_or(&mut []))
         .map_err(|_| FrameError::BufferTooSmall)?
         .len();
+    seal(body, used, buf)
+}
+
+/// Encodes a record of fixed-width words (the navigation records' `to_words`) with sequence
+/// number `seq`: the body is `seq` and each word as 4 little-endian bytes (no varints, so no
+/// panic path on the device), then the checksum and COBS as for [`encode`]. At most 61 words.
+///
+/// ```
+/// use embex_core::explain::frame::{self, FrameError};
+/// let mut buf = [0u8; frame::MAX_FRAME];
+/// let bytes = frame::encode_words(7, &[1, 0, 70_000], &mut buf)?;
+/// let body = &bytes[..bytes.len() - 1];
+/// let mut scratch = [0u8; frame::MAX_FRAME];
+/// assert_eq!(frame::decode_words::<3>(body, &mut scratch)?, (7, [1, 0, 70_000]));
+/// assert_eq!(frame::decode_words::<2>(body, &mut scratch), Err(FrameError::Malformed));
+/// let mut flipped = body.to_vec();
+/// flipped[3] ^= 1;
+/// assert!(frame::decode_words::<3>(&flipped, &mut scratch).is_err());
+/// assert_eq!(frame::encode_words(0, &[0; 62], &mut buf), Err(FrameError::BufferTooSmall));
+/// # Ok::<(), FrameError>(())
+/// ```
+pub fn encode_words<'b>(seq: u32, words: &[u32], buf: &'b mut [u8]) -> Result<&'b [u8], FrameError> {
+    let mut body = [0u8; MAX_BODY];
+    let used = 4 * (words.len() + 1);
+    if used > MAX_BODY - 4 {
+        return Err(FrameError::BufferTooSmall);
+    }
+    for (chunk, w) in body.chunks_exact_mut(4).zip(core::iter::once(&seq).chain(words)) {
+        crate::slices::copy(chunk, &w.to_le_bytes());
+    }
+    seal(body, used, buf)
+}
+
+/// Decodes a frame [`encode_words`] wrote: `(seq, words)`, checksum-checked; a body of other
+/// than `N` words is [`FrameError::Malformed`].
+pub fn decode_words<const N: usize>(
+    encoded: &[u8],
+    scratch: &mut [u8],
+) -> Result<(u32, [u32; N]), FrameError> {
+    let payload = open(encoded, scratch)?;
+    if payload.len() != 4 * (N + 1) {
+        return Err(FrameError::Malformed);
+    }
+    let mut words = payload.chunks_exact(4).map(|c| <[u8; 4]>::try_from(c).map_or(0, u32::from_le_bytes));
+    let seq = words.next().ok_or(FrameError::Malformed)?;
+    let mut out = [0u32; N];
+    for (o, w) in out.iter_mut().zip(words) {
+        *o = w;
+    }
+    Ok((seq, out))
+}
+
+/// Appends the checksum of `body[..used]`, COBS-encodes it into `buf` and terminates it.
+fn seal(mut body: [u8; MAX_BODY], used: usize, buf: &mut [u8]) -> Result<&[u8], FrameError> {
     let crc = CRC32.checksum(body.get(..used).unwrap_or(&[]));
     crate::slices::copy(body.get_mut(used..used + 4).ok_or(FrameError::BufferTooSmall)?, &crc.to_le_bytes());
     let body = body.get(..used + 4).ok_or(FrameError::BufferTooSmall)?;
@@ -80,6 +134,17 @@ pub fn encode<'b>(seq: u32, record: &Record, buf: &'b mut [u8]) -> Result<&'b [u
 /// ([`MAX_FRAME`] bytes) for the COBS-decoded body. Never returns a record whose checksum
 /// failed.
 pub fn decode(encoded: &[u8], scratch: &mut [u8]) -> Result<(u32, Record), FrameError> {
+    let payload = open(encoded, scratch)?;
+    let (value, rest): ((u32, Record), &[u8]) =
+        postcard::take_from_bytes(payload).map_err(|_| FrameError::Malformed)?;
+    if !rest.is_empty() || !value.1.is_consistent() {
+        return Err(FrameError::Malformed);
+    }
+    Ok(value)
+}
+
+/// COBS-decodes a frame body into `scratch` and checks its checksum: the payload.
+fn open<'s>(encoded: &[u8], scratch: &'s mut [u8]) -> Result<&'s [u8], FrameError> {
     if encoded.len() > scratch.len() {
         return Err(FrameError::Framing);
     }
@@ -98,10 +163,5 @@ pub fn decode(encoded: &[u8], scratch: &mut [u8]) -> Result<(u32, Record), Frame
     if CRC32.checksum(payload) != stored {
         return Err(FrameError::Checksum);
     }
-    let (value, rest): ((u32, Record), &[u8]) =
-        postcard::take_from_bytes(payload).map_err(|_| FrameError::Malformed)?;
-    if !rest.is_empty() || !value.1.is_consistent() {
-        return Err(FrameError::Malformed);
-    }
-    Ok(value)
+    Ok(payload)
 }

@@ -32,9 +32,10 @@ use super::astar::{Planner, UnknownCells};
 use super::fov::{self, Direction, Fov};
 use super::frontier;
 use super::grid::{CellKind, Grid, words};
-use super::nfbe::FrontierChoice;
+use super::nfbe::{FrontierChoice, NfbeRecord};
 use super::{Cell, NavError};
 use crate::env::fourrooms::{self as fr, FourRoomsLayout, SIZE};
+use crate::env::np_random::Generator;
 use crate::mlp::Mlp;
 use heapless::Vec;
 
@@ -183,6 +184,148 @@ pub struct Decision<'a> {
     /// The belief the decision was taken on.
     pub belief: &'a FourRoomsGrid,
 }
+
+impl Decision<'_> {
+    /// The decision as a record (heap-free, integers only: the device's and the host's compare
+    /// with `==`): where the agent stood and faced, the chosen frontier, and the runner-up in
+    /// NFBE's order (shortest path, then larger reveal count, then lower row-major index) among
+    /// the other candidates.
+    pub fn record(&self, episode: u16) -> Record {
+        let chosen = self.candidates.get(self.chosen).copied().unwrap_or(FrontierChoice {
+            frontier: super::frontier::Frontier { cell: self.agent, size: 0, reveal: 0 },
+            path_len: 0,
+        });
+        let runner_up = self
+            .candidates
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != self.chosen)
+            .map(|(_, c)| *c)
+            .min_by_key(|c| c.key());
+        Record {
+            episode,
+            step: self.step,
+            agent: self.agent,
+            heading: self.heading,
+            decision: NfbeRecord {
+                chosen,
+                runner_up,
+                considered: (self.candidates.len() as u16).saturating_add(self.unreachable),
+                unreachable: self.unreachable,
+            },
+        }
+    }
+}
+
+/// One exploration decision as the device logs it and the host checks it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Record {
+    /// Index of the episode in its run.
+    pub episode: u16,
+    /// Step at which it was taken.
+    pub step: u16,
+    /// Where the agent stood.
+    pub agent: Cell,
+    /// Where it faced.
+    pub heading: Direction,
+    /// The chosen frontier, the runner-up and how many were weighed (for a learned chooser the
+    /// chosen one need not be the nearest).
+    pub decision: NfbeRecord,
+}
+
+/// Words of [`Record::to_words`].
+pub const RECORD_WORDS: usize = 18;
+
+impl Record {
+    /// The record as integers in a fixed order: `episode, step, agent x, agent y, heading
+    /// (Minigrid's 0-3), chosen x, y, size, reveal, path length, 1 if a runner-up follows (else
+    /// 0 and five zeros), its x, y, size, reveal, path length, considered, unreachable`: what the
+    /// device frames ([`crate::explain::frame::encode_words`]).
+    pub fn to_words(&self) -> [u32; RECORD_WORDS] {
+        let f = |c: &FrontierChoice| {
+            [c.frontier.cell.x, c.frontier.cell.y, c.frontier.size, c.frontier.reveal, c.path_len]
+                .map(u32::from)
+        };
+        let heading = match self.heading {
+            Direction::East => 0,
+            Direction::South => 1,
+            Direction::West => 2,
+            Direction::North => 3,
+        };
+        let chosen = f(&self.decision.chosen);
+        let (has, runner) = self.decision.runner_up.as_ref().map_or((0, [0; 5]), |r| (1, f(r)));
+        [
+            u32::from(self.episode),
+            u32::from(self.step),
+            u32::from(self.agent.x),
+            u32::from(self.agent.y),
+            heading,
+            chosen[0],
+            chosen[1],
+            chosen[2],
+            chosen[3],
+            chosen[4],
+            has,
+            runner[0],
+            runner[1],
+            runner[2],
+            runner[3],
+            runner[4],
+            u32::from(self.decision.considered),
+            u32::from(self.decision.unreachable),
+        ]
+    }
+
+    /// The record [`to_words`](Self::to_words) wrote; `None` for words no record gives (a
+    /// value past `u16`, a heading past 3, a runner-up flag past 1 or zeros missing after 0).
+    pub fn from_words(w: &[u32; RECORD_WORDS]) -> Option<Record> {
+        let h = |i: usize| w.get(i).and_then(|&v| u16::try_from(v).ok());
+        let f = |i: usize| -> Option<FrontierChoice> {
+            Some(FrontierChoice {
+                frontier: super::frontier::Frontier {
+                    cell: Cell::new(h(i)?, h(i + 1)?),
+                    size: h(i + 2)?,
+                    reveal: h(i + 3)?,
+                },
+                path_len: h(i + 4)?,
+            })
+        };
+        let heading = match w.get(4)? {
+            0 => Direction::East,
+            1 => Direction::South,
+            2 => Direction::West,
+            3 => Direction::North,
+            _ => return None,
+        };
+        let runner_up = match w.get(10)? {
+            0 if w.get(11..16)?.iter().all(|&v| v == 0) => None,
+            1 => Some(f(11)?),
+            _ => return None,
+        };
+        Some(Record {
+            episode: h(0)?,
+            step: h(1)?,
+            agent: Cell::new(h(2)?, h(3)?),
+            heading,
+            decision: NfbeRecord { chosen: f(5)?, runner_up, considered: h(16)?, unreachable: h(17)? },
+        })
+    }
+}
+
+/// The FourRooms map of `seed` with clutter of density `gamma`, drawn from numpy's
+/// `default_rng(2**64 + seed)` (the map itself from Minigrid's `seed`): the maps of `embex demo
+/// fourrooms` and of the device's exploration check.
+pub fn layout(seed: u64, gamma: f64) -> FourRoomsLayout {
+    let mut l = fr::FourRooms::generate(seed);
+    l.clutter(gamma, &mut Generator::default_rng((1u128 << 64) + u128::from(seed)));
+    l
+}
+
+/// The episodes the firmware's exploration application runs and `embex firmware check` replays
+/// on the host: (seed, clutter density), one per density of the thesis's Fig. 7.4.
+pub const CHECK_EPISODES: [(u64, f64); 4] = [(0, 0.01), (1, 0.03), (2, 0.1), (3, 0.3)];
 
 /// What an episode achieved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -392,7 +535,6 @@ pub fn run_traced<C: Chooser>(
 mod tests {
     use super::*;
     use crate::env::fourrooms::FourRooms;
-    use crate::env::np_random::Generator;
 
     #[test]
     fn nearest_explores_more_with_more_steps_and_every_decision_is_the_nearest() {
@@ -408,6 +550,21 @@ mod tests {
             let b = run(&layout, &Config { steps: long, ..Config::HUMAN }, &mut Nearest, &mut planner, |d| {
                 let best = d.candidates.iter().map(|c| c.path_len).min().unwrap();
                 assert_eq!(d.candidates[d.chosen].path_len, best, "seed {seed} step {}", d.step);
+                // The record: NFBE's choice first in its order, the runner-up second.
+                let r = d.record(7);
+                let mut sorted: std::vec::Vec<FrontierChoice> = d.candidates.to_vec();
+                sorted.sort_by_key(|c| {
+                    (
+                        c.path_len,
+                        core::cmp::Reverse(c.frontier.reveal),
+                        (c.frontier.cell.y, c.frontier.cell.x),
+                    )
+                });
+                assert_eq!(r.decision.chosen, sorted[0]);
+                assert_eq!(r.decision.runner_up, sorted.get(1).copied());
+                assert_eq!((r.episode, r.step, r.agent, r.heading), (7, d.step, d.agent, d.heading));
+                assert_eq!(r.decision.considered, d.candidates.len() as u16 + d.unreachable);
+                assert_eq!(Record::from_words(&r.to_words()), Some(r));
                 checked += 1;
             })
             .unwrap();
@@ -419,6 +576,21 @@ mod tests {
                 assert_eq!(b.seen_free, b.reachable_free, "seed {seed}: {b:?}");
             }
         }
+    }
+
+    #[test]
+    fn words_that_no_record_gives_are_refused() {
+        let mut w = [0u32; RECORD_WORDS];
+        assert!(Record::from_words(&w).is_some());
+        w[4] = 4; // heading
+        assert_eq!(Record::from_words(&w), None);
+        w[4] = 0;
+        w[12] = 3; // a runner-up field without the flag
+        assert_eq!(Record::from_words(&w), None);
+        w[10] = 1;
+        assert!(Record::from_words(&w).is_some_and(|r| r.decision.runner_up.is_some()));
+        w[0] = 1 << 16; // past u16
+        assert_eq!(Record::from_words(&w), None);
     }
 
     #[test]

@@ -168,8 +168,13 @@ impl<const W: usize, const H: usize, const N: usize> Grid<W, H, N> {
 
     /// The cell at row-major `index`, or `None` past the last cell.
     pub fn cell(&self, index: usize) -> Option<Cell> {
-        // index < len <= MAX_CELLS, so both coordinates fit a u16.
-        (index < self.len()).then(|| Cell::new((index % self.width()) as u16, (index / self.width()) as u16))
+        // index < len <= MAX_CELLS, so both coordinates fit a u16; a non-empty grid has a
+        // non-zero width (checked division: no panic path on the device).
+        if index >= self.len() {
+            return None;
+        }
+        let w = self.width();
+        Some(Cell::new(index.checked_rem(w)? as u16, index.checked_div(w)? as u16))
     }
 
     /// The kind of `cell`, or `None` outside the map.

@@ -206,6 +206,19 @@ pub const LUNAR_BUDGET: Budget = Budget {
     step: None,
 };
 
+/// The exploration application's budgets (`--features explore`): a 256 KiB-flash / 64 KiB-RAM
+/// Cortex-M4F part (`firmware/memory-explore.x`), 32 KiB of static data, a 16 KiB stack, and
+/// every decision (its planning and the moves and looks since the last one) within 10 ms of a
+/// 168 MHz core at one instruction per cycle.
+pub const EXPLORE_BUDGET: Budget = Budget {
+    flash: 256 * 1024,
+    ram: 32 * 1024,
+    stack: 16 * 1024,
+    insn: 1_680_000,
+    insn_what: "worst decision",
+    step: None,
+};
+
 /// The triage application's budgets (`--features triage`): a 256 KiB-flash Cortex-M4F part
 /// (`firmware/memory-triage.x`), 32 KiB of static data, a 16 KiB stack, and for the worst
 /// mission second (both labels predicted, explained and said) half a second of a 168 MHz core
@@ -360,6 +373,9 @@ fn check(args: &CheckArgs) -> Result<()> {
             failures.push(e);
         }
         if let Err(e) = lunar_check(args, &work) {
+            failures.push(e);
+        }
+        if let Err(e) = explore_check(args, &work) {
             failures.push(e);
         }
         refs_sweep(args, &work)?;
@@ -762,6 +778,104 @@ fn build_firmware(dir: &Path, target: Target, extra: &[&str]) -> Result<PathBuf>
 /// How many of the host's records the device wrote identically (numbered as the host's, the
 /// same bits), and the first record that differs or is missing, unless every one matched and
 /// the device wrote no more.
+/// The exploration application (`--features explore`): the device explores the maps of
+/// [`explore::CHECK_EPISODES`] with NFBE and frames every decision; the host runs the same
+/// episodes and every record is compared, then the coverage. Prints `app=explore
+/// target=thumbv7em-none-eabihf records=...` (`insn_per_step` is per decision).
+fn explore_check(args: &CheckArgs, work: &Path) -> Result<()> {
+    use embex_core::nav::explore::{self, CHECK_EPISODES, Config, Nearest, RECORD_WORDS};
+    let dir = work.join("explore");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+    eprintln!("building the exploration application (--features explore)");
+    let elf = build_firmware(&args.firmware, Target::M4f, &["--features", "explore"])?;
+    let (flash, ram) = elf_sizes(&elf)?;
+    let log = run_qemu(Target::M4f, &elf, &dir, args.timeout)?;
+    keep_log(&elf, &dir, &log)?;
+
+    let mut host = Vec::new();
+    let (mut seen, mut reachable) = (0u64, 0u64);
+    let mut planner = Box::new(explore::planner());
+    for (episode, &(seed, gamma)) in CHECK_EPISODES.iter().enumerate() {
+        let e =
+            explore::run(&explore::layout(seed, gamma), &Config::HUMAN, &mut Nearest, &mut planner, |d| {
+                host.push(d.record(episode as u16))
+            })
+            .map_err(|e| Error::usage(format!("exploration episode {episode} on the host: {e}")))?;
+        seen += u64::from(e.seen_free);
+        reachable += u64::from(e.reachable_free);
+    }
+
+    let stats_path = dir.join("embex-explore-stats.txt");
+    let text = std::fs::read_to_string(&stats_path).map_err(|e| {
+        Error::file(&stats_path, format!("the exploration application did not write its stats: {e}"))
+    })?;
+    let stats = AppOutput { path: stats_path, text };
+    let frames_path = dir.join("embex-explore-frames.bin");
+    let bytes =
+        std::fs::read(&frames_path).map_err(|e| Error::file(&frames_path, format!("not readable: {e}")))?;
+    let mut scratch = [0u8; embex_core::explain::frame::MAX_FRAME];
+    let device: Vec<Option<(u32, explore::Record)>> = bytes
+        .split(|b| *b == 0)
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            let (seq, words) =
+                embex_core::explain::frame::decode_words::<RECORD_WORDS>(p, &mut scratch).ok()?;
+            Some((seq, explore::Record::from_words(&words)?))
+        })
+        .collect();
+    let matches = |i: usize, h: &explore::Record| {
+        device.get(i).is_some_and(|d| d.is_some_and(|(seq, r)| seq as usize == i && r == *h))
+    };
+    let identical = host.iter().enumerate().filter(|(i, h)| matches(*i, h)).count();
+    let field = |key: &str| stats.field(key);
+    let (stack, per_decision, decision_max) =
+        (field("stack")?, field("insn_per_decision")?, field("insn_decision_max")?);
+    println!(
+        "app=explore target=thumbv7em-none-eabihf records={} identical={identical} flash={flash} ram={ram} stack={stack} insn_per_step={per_decision}",
+        host.len()
+    );
+    println!("step app=explore mean={per_decision} max={decision_max}");
+    println!("budget app=explore {}", EXPLORE_BUDGET.line());
+    let (dev_seen, dev_reachable) = (field("seen_free")?, field("reachable_free")?);
+    let calibration = field("calibration")?;
+    eprintln!(
+        "explore: {} decisions over {} episodes ({} on the device); coverage {dev_seen} of {dev_reachable} reachable free cells on the device, {seen} of {reachable} on the host; calibration loop {calibration} of {CALIBRATION}",
+        host.len(),
+        CHECK_EPISODES.len(),
+        device.len()
+    );
+    if identical != host.len() || device.len() != host.len() {
+        let first = host.iter().enumerate().position(|(i, h)| !matches(i, h)).unwrap_or(host.len());
+        return Err(Error::file(
+            &frames_path,
+            format!(
+                "exploration record {first} differs between the device and the host ({identical} of {} identical, {} on the device)",
+                host.len(),
+                device.len()
+            ),
+        ));
+    }
+    if (dev_seen, dev_reachable) != (seen, reachable) {
+        return Err(Error::file(
+            &stats.path,
+            format!(
+                "the device saw {dev_seen} of {dev_reachable} free cells, the host {seen} of {reachable}"
+            ),
+        ));
+    }
+    if calibration.abs_diff(CALIBRATION) > CALIBRATION / 1000 {
+        return Err(Error::file(
+            &stats.path,
+            format!("the instruction counter read {calibration} for a loop of {CALIBRATION} instructions"),
+        ));
+    }
+    let over = EXPLORE_BUDGET.over(flash, ram, stack, decision_max, (0, 0));
+    if !over.is_empty() {
+        return Err(Error::file(&elf, over.join("; ")));
+    }
+    Ok(())
+}
+
 fn compare_records(host: &[Record], device: &embex_io::frames::Decoded) -> (usize, Option<usize>) {
     let matches = |i: usize, h: &Record| {
         device.records.get(i).is_some_and(|(seq, d)| *seq as usize == i && same_bits(d, h))
