@@ -10,6 +10,7 @@
 //! - [`search`]: embedding-guided object search (thesis Algorithm 2).
 //! - [`goal`]: go to the closest unvisited object matching a goal's attributes.
 //! - [`explain`]: a sentence for a person from each of those decisions' records.
+//! - [`instruction`]: an instruction in words (`go to the red ball in room 4`) to a goal.
 //!
 //! Every decision returns a plain record (chosen target, its path length, the runner-up, how
 //! many candidates were weighed) beside the path, so the agent can say why it went there.
@@ -54,6 +55,7 @@ pub mod fov;
 pub mod frontier;
 pub mod goal;
 pub mod grid;
+pub mod instruction;
 pub mod nfbe;
 pub mod search;
 
