@@ -6,6 +6,7 @@
 pub mod cmd;
 pub mod demo;
 pub mod env;
+pub mod goalnav;
 pub mod nav;
 pub mod plot;
 pub mod task;

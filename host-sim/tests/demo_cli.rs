@@ -144,3 +144,35 @@ fn demo_lunarlander_files_parse() {
     assert_eq!(run["policy"], "fixtures/mlp/lunarlander_dqn_trained/model.safetensors (built in)");
     assert_eq!(run["explained_episode"]["steps_exact"], 3);
 }
+
+#[test]
+fn demo_goal_prints_sr_and_spl_and_writes_its_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let stdout = run_demo(&["goal", "--episodes", "3"], dir.path());
+    let first = stdout.lines().next().unwrap();
+    assert!(
+        first.starts_with("goal rule: SR=")
+            && first.contains(" SPL=")
+            && first.ends_with("(3 episodes; expert SR=1 SPL=1)"),
+        "{first}"
+    );
+    assert_eq!(stdout.lines().filter(|l| l.starts_with("goal rule l")).count(), 3, "{stdout}");
+    let csv = std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 4);
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("results.json")).unwrap()).unwrap();
+    let sr = results["goal_rule"]["sr"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&sr));
+    let decisions = std::fs::read_to_string(dir.path().join("decisions.txt")).unwrap();
+    assert!(decisions.lines().nth(1).is_some_and(|l| l.starts_with("step 0: ")), "{decisions}");
+    for ext in ["svg", "png"] {
+        assert!(dir.path().join(format!("map_episode0.{ext}")).is_file());
+    }
+    let zero = Command::new(env!("CARGO_BIN_EXE_embex"))
+        .args(["demo", "goal", "--episodes", "0", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!zero.status.success());
+    assert_eq!(String::from_utf8(zero.stderr).unwrap().trim_end().lines().count(), 1);
+}

@@ -51,6 +51,10 @@ pub enum DemoEnv {
     /// against a learned frontier scorer, coverage per clutter density (`--episodes` maps,
     /// default 100; the policy and buffer options do not apply).
     Fourrooms,
+    /// The goal rule of the thesis's chapter 6 on 100 x 50 house maps against a fully observing
+    /// expert: SR and SPL over `--episodes` seeded instructions (default 100; the policy and
+    /// buffer options do not apply).
+    Goal,
     /// The thesis's search-and-rescue triage ("Towards Explainable Embodied AI", chapter 4): `embex triage demo --out DIR` with its defaults
     /// (the policy and buffer options do not apply).
     Triage,
@@ -110,7 +114,9 @@ fn env_id(env: DemoEnv) -> Result<EnvId> {
     match env {
         DemoEnv::Cartpole => Ok(EnvId::CartPoleV1),
         DemoEnv::Lunarlander => Ok(EnvId::LunarLanderV3),
-        DemoEnv::Triage | DemoEnv::Fourrooms => Err(Error::usage("not a control environment")),
+        DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal => {
+            Err(Error::usage("not a control environment"))
+        }
     }
 }
 
@@ -119,7 +125,9 @@ fn load_policy(args: &DemoArgs) -> Result<MlpModel> {
         (Some(p), _) => embex_io::mlp::load_with(p, None, args.obs_normalization.as_deref()),
         (None, DemoEnv::Cartpole) => parse_mlp(Path::new(CARTPOLE_PPO_LABEL), CARTPOLE_PPO, None),
         (None, DemoEnv::Lunarlander) => parse_mlp(Path::new(LUNAR_DQN_LABEL), LUNAR_DQN, None),
-        (None, DemoEnv::Triage | DemoEnv::Fourrooms) => Err(Error::usage("this demo has no policy file")),
+        (None, DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal) => {
+            Err(Error::usage("this demo has no policy file"))
+        }
     }
 }
 
@@ -132,6 +140,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             args.threads,
             crate::nav::Cem::DEMO,
         );
+    }
+    if args.env == DemoEnv::Goal {
+        return crate::goalnav::demo(&args.out, args.episodes.unwrap_or(100), args.threads);
     }
     if args.env == DemoEnv::Triage {
         return crate::triage::demo::run(&crate::triage::demo::DemoArgs::defaults(args.out.clone()));
@@ -152,7 +163,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         exact_every: args.exact_every.unwrap_or(match args.env {
             DemoEnv::Cartpole => 1,
             DemoEnv::Lunarlander => LUNAR_EXACT_EVERY,
-            DemoEnv::Triage | DemoEnv::Fourrooms => 1,
+            DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal => 1,
         }),
     };
     let start = Instant::now();
