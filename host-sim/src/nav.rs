@@ -19,7 +19,7 @@ use crate::plot::{CoveragePlot, FrontierAttribution, MapCell, MapPlot};
 use embex_core::env::fourrooms::FourRoomsLayout;
 use embex_core::env::np_random::Generator;
 use embex_core::mlp::{Activation, Layer, Mlp};
-use embex_core::nav::explain::write_learned;
+use embex_core::nav::explain::{write_learned, write_nfbe};
 use embex_core::nav::explore::{self, Chooser, Config, FEATURE_NAMES, FEATURES, Nearest, Scored};
 use embex_core::nav::grid::CellKind;
 use embex_core::nav::nfbe::FrontierChoice;
@@ -324,8 +324,37 @@ fn explain_decisions(scorer: &Scorer, gamma: f64, plots: Option<&Path>) -> Resul
     Ok(out)
 }
 
+/// NFBE's decisions on the first map at `gamma`, one JSON line each: the record the device
+/// frames (`explore::Record`: where the agent stood and faced, the chosen frontier, the
+/// runner-up, how many were weighed) and its sentence.
+fn nfbe_decisions(gamma: f64) -> Result<String> {
+    let mut out = String::new();
+    let mut failed = None;
+    explore::run(&layout(0, gamma), &Config::HUMAN, &mut Nearest, &mut explore::planner(), |d| {
+        let record = d.record(0);
+        let mut sentence = String::new();
+        let line = write_nfbe(&record.decision, &mut sentence)
+            .map_err(|e| e.to_string())
+            .and_then(|()| serde_json::to_value(record).map_err(|e| e.to_string()));
+        match line {
+            Ok(mut v) => {
+                v["sentence"] = sentence.into();
+                let _ = writeln!(out, "{v}");
+            }
+            Err(e) => failed = Some(e),
+        }
+    })
+    .map_err(|e| Error::usage(format!("fourrooms NFBE episode: {e}")))?;
+    match failed {
+        Some(e) => Err(Error::usage(format!("fourrooms NFBE decision: {e}"))),
+        None => Ok(out),
+    }
+}
+
 /// Runs `embex demo fourrooms`: prints one coverage line per method and gamma, writes
-/// `coverage.csv`, `results.json`, `decisions_gamma<g>.jsonl` and the plots (coverage against
+/// `coverage.csv`, `results.json`, `decisions_gamma<g>.jsonl` (the learned scorer's decisions
+/// on the first map with their DeepSHAP attributions and sentences),
+/// `nfbe_decisions_gamma<g>.jsonl` (NFBE's, with their records and sentences) and the plots (coverage against
 /// gamma; per gamma the map of the explained episode at its widest decision with the trail,
 /// the frontiers and the chosen one, and that decision's attributions) to `out`.
 pub fn demo(out: &Path, episodes: usize, threads: Option<usize>, cem: Cem) -> Result<()> {
@@ -354,6 +383,9 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>, cem: Cem) -> Re
         }
         let name = format!("decisions_gamma{gamma}.jsonl");
         write_atomic(&out.join(&name), explain_decisions(&scorer, gamma, Some(out))?.as_bytes())?;
+        files.push(name);
+        let name = format!("nfbe_decisions_gamma{gamma}.jsonl");
+        write_atomic(&out.join(&name), nfbe_decisions(gamma)?.as_bytes())?;
         files.push(name);
         rows.push(Row { gamma, nfbe, learned });
     }
@@ -422,6 +454,16 @@ mod tests {
                 assert!((base + sum - score).abs() < 1e-4, "{line}");
                 let at = format!("to the frontier at ({}, {}) (score ", v["frontier"][0], v["frontier"][1]);
                 assert!(v["sentence"].as_str().unwrap().starts_with(&at), "{line}");
+            }
+            let text = std::fs::read_to_string(dir.path().join(format!("nfbe_decisions_gamma{gamma}.jsonl")))
+                .unwrap();
+            assert!(text.lines().count() > 1);
+            for line in text.lines() {
+                let v: serde_json::Value = serde_json::from_str(line).unwrap();
+                let cell = &v["decision"]["chosen"]["frontier"]["cell"];
+                let at = format!("to the frontier at ({}, {}), the nearest: ", cell["x"], cell["y"]);
+                assert!(v["sentence"].as_str().unwrap().starts_with(&at), "{line}");
+                assert_eq!(v["episode"], 0, "{line}");
             }
         }
     }
