@@ -230,6 +230,8 @@ impl Instruction {
 /// What one episode gave.
 #[derive(Debug, Clone)]
 pub struct Outcome {
+    /// The instruction, in words.
+    pub instruction: String,
     /// Stood on the object meant within the budget.
     pub success: bool,
     /// Moves taken.
@@ -281,6 +283,7 @@ pub fn episode(seed: u64, keep_sentences: bool) -> Result<Outcome> {
     let mut frontier_target: Option<Cell> = None;
     let mut need = true;
     let mut out = Outcome {
+        instruction: text,
         success: false,
         steps: 0,
         shortest,
@@ -404,11 +407,10 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>) -> Result<()> {
     }
     let mut csv = String::from("seed,instruction,matches,success,steps,shortest,spl\n");
     for (s, r) in runs.iter().enumerate() {
-        let (house, _) = House::generate(s as u64)?;
-        let text = Instruction::draw(s as u64, &house).text();
         let _ = writeln!(
             csv,
-            "{s},{text},{},{},{},{},{}",
+            "{s},{},{},{},{},{},{}",
+            r.instruction,
             r.matches,
             u8::from(r.success),
             r.steps,
@@ -427,7 +429,7 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>) -> Result<()> {
     let first = &runs[0];
     let (house, _) = House::generate(0)?;
     let ins = Instruction::draw(0, &house);
-    let mut text = format!("episode 0: {} ({} matching objects)\n", ins.text(), first.matches);
+    let mut text = format!("episode 0: {} ({} matching objects)\n", first.instruction, first.matches);
     for (step, s) in &first.sentences {
         let _ = writeln!(text, "step {step}: {s}");
     }

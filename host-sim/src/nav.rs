@@ -62,10 +62,8 @@ const TRAIN_SEED: u64 = 1_000_000;
 /// References of the DeepSHAP buffer.
 const BUFFER: usize = 100;
 
-/// A seeded map with clutter `gamma`.
-pub fn layout(seed: u64, gamma: f64) -> FourRoomsLayout {
-    explore::layout(seed, gamma)
-}
+/// A seeded map with clutter `gamma` (the core's, shared with the firmware's check).
+pub use embex_core::nav::explore::layout;
 
 /// The learned scorer's parameters: `W1` (8 x 4, row-major), `b1`, `W2` (1 x 8), `b2`.
 #[derive(Debug, Clone)]
@@ -84,9 +82,7 @@ impl Scorer {
             Layer::new(HIDDEN, 1, w2, b2, Activation::Identity).map_err(bad)?,
         ])
     }
-}
 
-impl Scorer {
     /// The scorer as an `nn.Sequential(Linear(4, 8), Tanh(), Linear(8, 1))`, the model every
     /// MLP command reads (`explain-mlp`, `predict`, the Python package).
     pub fn to_model(&self) -> Result<MlpModel> {

@@ -633,12 +633,7 @@ fn lunar_check(args: &CheckArgs, work: &Path) -> Result<()> {
             format!("LunarLander record {first} differs between the device and the host"),
         ));
     }
-    if calibration.abs_diff(CALIBRATION) > CALIBRATION / 1000 {
-        return Err(Error::file(
-            &stats.path,
-            format!("the instruction counter read {calibration} for a loop of {CALIBRATION} instructions"),
-        ));
-    }
+    stats.check_calibration(calibration)?;
     let over = LUNAR_BUDGET.over(flash, ram, stack, act_deep_max, (per_step, step_max));
     if !over.is_empty() {
         return Err(Error::file(&elf, over.join("; ")));
@@ -805,14 +800,7 @@ fn explore_check(args: &CheckArgs, work: &Path) -> Result<()> {
         reachable += u64::from(e.reachable_free);
     }
 
-    let stats_path = dir.join("embex-explore-stats.txt");
-    let text = std::fs::read_to_string(&stats_path).map_err(|e| {
-        Error::file(&stats_path, format!("the exploration application did not write its stats: {e}"))
-    })?;
-    let stats = AppOutput { path: stats_path, text };
-    let frames_path = dir.join("embex-explore-frames.bin");
-    let bytes =
-        std::fs::read(&frames_path).map_err(|e| Error::file(&frames_path, format!("not readable: {e}")))?;
+    let (stats, frames_path, bytes) = AppOutput::read_raw(&dir, "explore", "the exploration application")?;
     let mut scratch = [0u8; embex_core::explain::frame::MAX_FRAME];
     let device: Vec<Option<(u32, explore::Record)>> = bytes
         .split(|b| *b == 0)
@@ -863,12 +851,7 @@ fn explore_check(args: &CheckArgs, work: &Path) -> Result<()> {
             ),
         ));
     }
-    if calibration.abs_diff(CALIBRATION) > CALIBRATION / 1000 {
-        return Err(Error::file(
-            &stats.path,
-            format!("the instruction counter read {calibration} for a loop of {CALIBRATION} instructions"),
-        ));
-    }
+    stats.check_calibration(calibration)?;
     let over = EXPLORE_BUDGET.over(flash, ram, stack, decision_max, (0, 0));
     if !over.is_empty() {
         return Err(Error::file(&elf, over.join("; ")));
@@ -898,12 +881,32 @@ impl AppOutput {
     /// The stats, the frames' path and the decoded frames (`embex-<app>-frames.bin`) that the
     /// application (`what`, for the error) left in `dir`.
     fn read(dir: &Path, app: &str, what: &str) -> Result<(AppOutput, PathBuf, embex_io::frames::Decoded)> {
+        let (stats, frames, bytes) = AppOutput::read_raw(dir, app, what)?;
+        Ok((stats, frames, decode_stream(&bytes)))
+    }
+
+    /// [`read`](Self::read) with the frames' bytes undecoded.
+    fn read_raw(dir: &Path, app: &str, what: &str) -> Result<(AppOutput, PathBuf, Vec<u8>)> {
         let path = dir.join(format!("embex-{app}-stats.txt"));
         let text = std::fs::read_to_string(&path)
             .map_err(|e| Error::file(&path, format!("{what} did not write its stats: {e}")))?;
         let frames = dir.join(format!("embex-{app}-frames.bin"));
         let bytes = std::fs::read(&frames).map_err(|e| Error::file(&frames, format!("not readable: {e}")))?;
-        Ok((AppOutput { path, text }, frames, decode_stream(&bytes)))
+        Ok((AppOutput { path, text }, frames, bytes))
+    }
+
+    /// An error naming this file when the counter's reading of the calibration loop is not
+    /// within 0.1% of [`CALIBRATION`].
+    fn check_calibration(&self, calibration: u64) -> Result<()> {
+        if calibration.abs_diff(CALIBRATION) > CALIBRATION / 1000 {
+            return Err(Error::file(
+                &self.path,
+                format!(
+                    "the instruction counter read {calibration} for a loop of {CALIBRATION} instructions"
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Field `key`, or an error naming the file.
