@@ -8,6 +8,7 @@ pub mod demo;
 pub mod env;
 pub mod goalnav;
 pub mod nav;
+pub mod objectnav;
 pub mod plot;
 pub mod task;
 pub mod train;

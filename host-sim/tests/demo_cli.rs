@@ -176,3 +176,44 @@ fn demo_goal_prints_sr_and_spl_and_writes_its_files() {
     assert!(!zero.status.success());
     assert_eq!(String::from_utf8(zero.stderr).unwrap().trim_end().lines().count(), 1);
 }
+
+#[test]
+fn demo_objectnav_prints_the_contract_lines_and_writes_its_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let stdout = run_demo(&["objectnav", "--episodes", "8"], dir.path());
+    let lines: Vec<&str> = stdout.lines().collect();
+    // Four room types and `all`, three embeddings each, then the goal rule.
+    assert_eq!(lines.len(), 16, "{stdout}");
+    let rooms = ["kitchen", "living_room", "bedroom", "bathroom", "all"];
+    for (k, room) in rooms.iter().enumerate() {
+        for (m, emb) in ["deepwalk", "text", "random"].iter().enumerate() {
+            let l = lines[3 * k + m];
+            let prefix = format!("objectnav {room} {emb}: SR=");
+            assert!(l.starts_with(&prefix) && l.contains(" SPL=") && l.contains(" l<10="), "{l}");
+            assert!(l.contains(" l10-20=") && l.contains(" l>=20="), "{l}");
+        }
+    }
+    assert!(lines[4 * 3 + 2].ends_with("(8 episodes)"), "{stdout}");
+    assert!(lines[15].starts_with("goal rule: SR=") && lines[15].contains(" SPL="), "{stdout}");
+    let csv = std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 9);
+    let graph = std::fs::read_to_string(dir.path().join("relations.csv")).unwrap();
+    assert!(graph.lines().any(|l| l == "milk,refrigerator,in"), "{graph}");
+    assert!(graph.lines().any(|l| l == "room:kitchen,refrigerator,has"), "{graph}");
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("results.json")).unwrap()).unwrap();
+    assert_eq!(results["results"].as_array().unwrap().len(), 5 * 4);
+    for m in ["deepwalk", "text", "random", "goal_rule"] {
+        let d = std::fs::read_to_string(dir.path().join(format!("decisions_{m}.txt"))).unwrap();
+        assert!(d.starts_with("episode 0: find the "), "{d}");
+        assert!(d.lines().nth(1).is_some_and(|l| l.starts_with("step 0: ")), "{d}");
+        assert!(dir.path().join(format!("map_episode0_{m}.png")).is_file());
+    }
+    let zero = Command::new(env!("CARGO_BIN_EXE_embex"))
+        .args(["demo", "objectnav", "--episodes", "0", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!zero.status.success());
+    assert_eq!(String::from_utf8(zero.stderr).unwrap().trim_end(), "error: demo objectnav: --episodes must be at least 1");
+}

@@ -55,6 +55,11 @@ pub enum DemoEnv {
     /// expert: SR and SPL over `--episodes` seeded instructions (default 100; the policy and
     /// buffer options do not apply).
     Goal,
+    /// Embedding-guided object search (thesis chapter 5, Algorithm 2) in household grid
+    /// worlds: SR and SPL per embedding (DeepWalk, text, random), room type and path length,
+    /// and the chapter-6 goal rule on the same episodes (`--episodes` houses, default 200; the
+    /// policy and buffer options do not apply).
+    Objectnav,
     /// The thesis's search-and-rescue triage ("Towards Explainable Embodied AI", chapter 4): `embex triage demo --out DIR` with its defaults
     /// (the policy and buffer options do not apply).
     Triage,
@@ -114,7 +119,7 @@ fn env_id(env: DemoEnv) -> Result<EnvId> {
     match env {
         DemoEnv::Cartpole => Ok(EnvId::CartPoleV1),
         DemoEnv::Lunarlander => Ok(EnvId::LunarLanderV3),
-        DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal => {
+        DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal | DemoEnv::Objectnav => {
             Err(Error::usage("not a control environment"))
         }
     }
@@ -125,7 +130,7 @@ fn load_policy(args: &DemoArgs) -> Result<MlpModel> {
         (Some(p), _) => embex_io::mlp::load_with(p, None, args.obs_normalization.as_deref()),
         (None, DemoEnv::Cartpole) => parse_mlp(Path::new(CARTPOLE_PPO_LABEL), CARTPOLE_PPO, None),
         (None, DemoEnv::Lunarlander) => parse_mlp(Path::new(LUNAR_DQN_LABEL), LUNAR_DQN, None),
-        (None, DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal) => {
+        (None, DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal | DemoEnv::Objectnav) => {
             Err(Error::usage("this demo has no policy file"))
         }
     }
@@ -140,6 +145,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             args.threads,
             crate::nav::Cem::DEMO,
         );
+    }
+    if args.env == DemoEnv::Objectnav {
+        return crate::objectnav::demo(&args.out, args.episodes.unwrap_or(200), args.threads);
     }
     if args.env == DemoEnv::Goal {
         return crate::goalnav::demo(&args.out, args.episodes.unwrap_or(100), args.threads);
@@ -163,7 +171,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         exact_every: args.exact_every.unwrap_or(match args.env {
             DemoEnv::Cartpole => 1,
             DemoEnv::Lunarlander => LUNAR_EXACT_EVERY,
-            DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal => 1,
+            DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal | DemoEnv::Objectnav => 1,
         }),
     };
     let start = Instant::now();

@@ -88,7 +88,8 @@ impl FromStr for TrainEnv {
     }
 }
 
-fn progress_bar(len: usize, unit: &str) -> Option<ProgressBar> {
+/// A progress bar on a terminal (none when stderr is not one).
+pub(crate) fn progress_bar(len: usize, unit: &str) -> Option<ProgressBar> {
     std::io::stderr().is_terminal().then(|| {
         let bar = ProgressBar::new(len as u64);
         bar.set_style(
