@@ -324,8 +324,9 @@ pub struct Item {
     pub room: usize,
     /// Furniture (a landmark), not an object one can search for.
     pub furniture: bool,
-    /// Seen only from a cell next to it (`in` a container).
-    pub hidden: bool,
+    /// The cells of the piece it is `in` (empty otherwise): it is seen only from a cell next to
+    /// one of them or to it, where the agent opens the container.
+    pub container: Vec<Cell>,
     /// The cells whose sight shows it: the piece's cells, or the object's cell.
     pub sight: Vec<Cell>,
 }
@@ -465,10 +466,15 @@ impl House {
                 }) else {
                     continue;
                 };
-                let sight = (r.0..r.0 + r.2)
-                    .flat_map(|x| (r.1..r.1 + r.3).map(move |y| Cell::new(x as u16, y as u16)))
-                    .collect();
-                items.push(Item { cell, class: piece.class, room: t, furniture: true, hidden: false, sight });
+                let sight = cells_of(r);
+                items.push(Item {
+                    cell,
+                    class: piece.class,
+                    room: t,
+                    furniture: true,
+                    container: Vec::new(),
+                    sight,
+                });
             }
             // Objects, each with its probability, on distinct cells.
             for o in &household.rooms[t].objects {
@@ -483,12 +489,13 @@ impl House {
                     continue;
                 }
                 let cell = cells[draw(&mut rng, cells.len())];
+                let container = if o.relation == Relation::In { cells_of(r) } else { Vec::new() };
                 items.push(Item {
                     cell,
                     class: o.class,
                     room: t,
                     furniture: false,
-                    hidden: o.relation == Relation::In,
+                    container,
                     sight: vec![cell],
                 });
             }
@@ -509,9 +516,15 @@ impl House {
 
     /// Whether the agent at `agent` sees item `i` in `belief`.
     fn sees(&self, i: &Item, belief: &HouseGrid, agent: Cell) -> bool {
-        let near = agent.x.abs_diff(i.cell.x).max(agent.y.abs_diff(i.cell.y)) <= 1;
-        (!i.hidden || near) && i.sight.iter().any(|&c| belief.get(c) != Some(CellKind::Unknown))
+        let next_to = |c: &Cell| agent.x.abs_diff(c.x).max(agent.y.abs_diff(c.y)) <= 1;
+        let open = i.container.is_empty() || next_to(&i.cell) || i.container.iter().any(next_to);
+        open && i.sight.iter().any(|&c| belief.get(c) != Some(CellKind::Unknown))
     }
+}
+
+/// The cells of rectangle `(x0, y0, w, h)`.
+fn cells_of(r: (usize, usize, usize, usize)) -> Vec<Cell> {
+    (r.0..r.0 + r.2).flat_map(|x| (r.1..r.1 + r.3).map(move |y| Cell::new(x as u16, y as u16))).collect()
 }
 
 /// Free cells of room `k` at Chebyshev distance `lo..=hi` from rectangle `r`, in row order.
@@ -895,12 +908,36 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>) -> Result<()> {
         let _ = writeln!(graph, "{a},{b},{r}");
     }
     write_atomic(&out.join("relations.csv"), graph.as_bytes())?;
+    // Each table against the random control, paired over the same episodes: the mean SPL
+    // difference and the half-width of its 95% interval (normal approximation).
+    let random = tables.iter().position(|t| t.name == "random");
+    let mut paired = Vec::new();
+    for (m, t) in tables.iter().enumerate() {
+        let Some(r) = random.filter(|&r| r != m) else { continue };
+        for (name, lo, hi) in [("all", 0, usize::MAX)].into_iter().chain(BUCKETS) {
+            let d: Vec<f64> = runs
+                .iter()
+                .filter(|e| (lo..hi).contains(&e.query.shortest))
+                .map(|e| e.outcomes[m].spl(e.query.shortest) - e.outcomes[r].spl(e.query.shortest))
+                .collect();
+            let n = d.len() as f64;
+            let mu = mean(d.iter().copied());
+            let sd = if d.len() > 1 {
+                (d.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+            } else {
+                0.0
+            };
+            paired.push(serde_json::json!({"method": t.name, "bucket": name, "episodes": d.len(),
+                "spl_minus_random": mu, "ci95": 1.96 * sd / n.max(1.0).sqrt()}));
+        }
+    }
     let results = serde_json::json!({
         "config": {"width": W, "height": H, "view_range": VIEW, "beta": BETA, "reach": REACH,
                    "max_steps": MAX_STEPS, "episodes": episodes, "episodes_with_query": runs.len(),
                    "embeddings": tables.iter().map(|t| serde_json::json!({"name": t.name, "dim": t.dim}))
                        .collect::<Vec<_>>()},
         "results": rows,
+        "paired_vs_random": paired,
         "expert": {"sr": 1.0, "spl": 1.0},
     });
     write_atomic(&out.join("results.json"), format!("{results:#}\n").as_bytes())?;
@@ -1021,7 +1058,10 @@ mod tests {
                     Relation::On | Relation::In => assert_eq!(d, 1, "{seed}: {i:?}"),
                     Relation::Near => assert!((2..=3).contains(&d), "{seed}: {i:?}"),
                 }
-                assert_eq!(i.hidden, spec.relation == Relation::In);
+                assert_eq!(!i.container.is_empty(), spec.relation == Relation::In);
+                if spec.relation == Relation::In {
+                    assert_eq!(i.container, p.sight);
+                }
             }
             objects += a.items.iter().filter(|i| !i.furniture).count();
         }

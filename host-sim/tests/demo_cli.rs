@@ -215,5 +215,8 @@ fn demo_objectnav_prints_the_contract_lines_and_writes_its_files() {
         .output()
         .unwrap();
     assert!(!zero.status.success());
-    assert_eq!(String::from_utf8(zero.stderr).unwrap().trim_end(), "error: demo objectnav: --episodes must be at least 1");
+    assert_eq!(
+        String::from_utf8(zero.stderr).unwrap().trim_end(),
+        "error: demo objectnav: --episodes must be at least 1"
+    );
 }

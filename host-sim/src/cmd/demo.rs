@@ -57,7 +57,7 @@ pub enum DemoEnv {
     Goal,
     /// Embedding-guided object search (thesis chapter 5, Algorithm 2) in household grid
     /// worlds: SR and SPL per embedding (DeepWalk, text, random), room type and path length,
-    /// and the chapter-6 goal rule on the same episodes (`--episodes` houses, default 200; the
+    /// and the chapter-6 goal rule on the same episodes (`--episodes` rooms, default 1000; the
     /// policy and buffer options do not apply).
     Objectnav,
     /// The thesis's search-and-rescue triage ("Towards Explainable Embodied AI", chapter 4): `embex triage demo --out DIR` with its defaults
@@ -147,7 +147,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         );
     }
     if args.env == DemoEnv::Objectnav {
-        return crate::objectnav::demo(&args.out, args.episodes.unwrap_or(200), args.threads);
+        return crate::objectnav::demo(&args.out, args.episodes.unwrap_or(1000), args.threads);
     }
     if args.env == DemoEnv::Goal {
         return crate::goalnav::demo(&args.out, args.episodes.unwrap_or(100), args.threads);
