@@ -545,11 +545,13 @@ impl<'a> Layer<'a> {
                 let _ = i;
             }};
         }
-        const { assert!(matches!(C, 1 | 4 | 8 | 16), "tile widths are 1, 4, 8 and 16") };
+        const { assert!(matches!(C, 1 | 4 | 8 | 12 | 14 | 16), "tile widths are 1, 4, 8, 12, 14 and 16") };
         match C {
             1 => body!(a0),
             4 => body!(a0 a1 a2 a3),
             8 => body!(a0 a1 a2 a3 a4 a5 a6 a7),
+            12 => body!(a0 a1 a2 a3 a4 a5 a6 a7 a8 a9 a10 a11),
+            14 => body!(a0 a1 a2 a3 a4 a5 a6 a7 a8 a9 a10 a11 a12 a13),
             _ => body!(a0 a1 a2 a3 a4 a5 a6 a7 a8 a9 a10 a11 a12 a13 a14 a15), // 16
         }
         C
@@ -613,9 +615,16 @@ pub const PANEL_ROWS: usize = 8;
 /// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each).
 #[cfg(target_arch = "arm")]
 pub const TILE_COLS: usize = 4;
-/// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each).
-#[cfg(not(target_arch = "arm"))]
+/// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each): with
+/// AVX-512's 32 vector registers 16 accumulators leave room for the operands; AVX2 has 16
+/// registers, so 12 accumulators, one column and one weight stay in registers without spilling.
+#[cfg(all(not(target_arch = "arm"), target_feature = "avx512f"))]
 pub const TILE_COLS: usize = 16;
+/// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each): with
+/// AVX-512's 32 vector registers 16 accumulators leave room for the operands; AVX2 has 16
+/// registers, so 12 accumulators, one column and one weight stay in registers without spilling.
+#[cfg(all(not(target_arch = "arm"), not(target_feature = "avx512f")))]
+pub const TILE_COLS: usize = 12;
 
 /// Points the exact Shapley values' passes run at once ([`crate::shap::exact`]: independent
 /// lanes; two units' sixteen sums and one input's eight values stay in the Cortex-M4F's
