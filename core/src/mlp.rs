@@ -545,13 +545,12 @@ impl<'a> Layer<'a> {
                 let _ = i;
             }};
         }
-        const { assert!(matches!(C, 1 | 4 | 8 | 12 | 14 | 16), "tile widths are 1, 4, 8, 12, 14 and 16") };
+        const { assert!(matches!(C, 1 | 4 | 8 | 12 | 16), "tile widths are 1, 4, 8, 12 and 16") };
         match C {
             1 => body!(a0),
             4 => body!(a0 a1 a2 a3),
             8 => body!(a0 a1 a2 a3 a4 a5 a6 a7),
             12 => body!(a0 a1 a2 a3 a4 a5 a6 a7 a8 a9 a10 a11),
-            14 => body!(a0 a1 a2 a3 a4 a5 a6 a7 a8 a9 a10 a11 a12 a13),
             _ => body!(a0 a1 a2 a3 a4 a5 a6 a7 a8 a9 a10 a11 a12 a13 a14 a15), // 16
         }
         C
