@@ -808,6 +808,19 @@ fn score(runs: &[&Episode], m: usize) -> (f64, f64, [Option<f64>; 3], usize) {
     (sr, spl, b, runs.len())
 }
 
+/// Per path-length bucket of method `m` over `runs`: its name, episodes, SR and SPL.
+fn bucket_json(runs: &[&Episode], m: usize) -> serde_json::Value {
+    BUCKETS
+        .iter()
+        .map(|&(name, lo, hi)| {
+            let inside: Vec<&Episode> =
+                runs.iter().copied().filter(|e| (lo..hi).contains(&e.query.shortest)).collect();
+            let (sr, spl, _, n) = score(&inside, m);
+            serde_json::json!({"bucket": name, "episodes": n, "sr": sr, "spl": spl})
+        })
+        .collect()
+}
+
 fn bucket_text(b: Option<f64>) -> String {
     b.map_or_else(|| "-".to_string(), |v| format!("{v:.3}"))
 }
@@ -866,12 +879,12 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>) -> Result<()> {
                 bucket_text(b[2]),
             );
             rows.push(serde_json::json!({"room": room, "method": name, "episodes": n, "sr": sr, "spl": spl,
-                "spl_buckets": b}));
+                "buckets": bucket_json(&subset, m)}));
         }
-        let (sr, spl, b, n) = score(&subset, tables.len());
+        let (sr, spl, _, n) = score(&subset, tables.len());
         rows.push(
             serde_json::json!({"room": room, "method": "goal_rule", "episodes": n, "sr": sr, "spl": spl,
-            "spl_buckets": b}),
+            "buckets": bucket_json(&subset, tables.len())}),
         );
     }
     let all: Vec<&Episode> = runs.iter().collect();
