@@ -156,7 +156,21 @@ impl Default for TreeShap {
 
 /// Rows [`TreeShap::explain_rows`] walks each tree with at once: the node data, cover fractions
 /// and reciprocals are shared, only the path products differ per row.
-pub const BATCH: usize = 4;
+pub const BATCH: usize = 8;
+
+/// One edge of the path as the edges below it and its credit need it: the same for every row
+/// but the one fractions (a bit per row).
+#[derive(Debug, Clone, Copy)]
+struct Cut<const Q: usize> {
+    /// Bit `r`: row `r` followed every edge of the feature on the path (its one fraction `o`).
+    one: u32,
+    /// Cumulative zero fraction `p` of the feature up to this edge (the same for every row).
+    zero: f64,
+    /// `1 / (p + (1 - p) t_q)` and `1 / (p (1 - t_q))`: the reciprocal of this edge's cumulative
+    /// factor for rows with `o = 1` and `o = 0` (0 where the factor is 0).
+    inv_hot: [f64; Q],
+    inv_cold: [f64; Q],
+}
 
 /// One level of the path-dependent walk for `R` rows at once.
 #[derive(Debug, Clone, Copy)]
@@ -168,22 +182,18 @@ struct Frame<const Q: usize, const R: usize> {
     prev: u8,
     /// Bit `r`: row `r` goes left at this node (set when the first child is entered).
     x_left: u32,
-    /// Bit `r`: row `r` followed every edge of `feature` on the path (its one fraction `o`).
-    one: u32,
     /// Feature of the edge into this node (unused at the root).
     feature: u32,
-    /// Cumulative zero fraction `p` of `feature` up to this edge (the same for every row).
-    zero: f64,
     /// Product of all cover fractions to here (for the tree's mean).
     cover_product: f64,
-    /// `1 / (p + (1 - p) t_q)` and `1 / (p (1 - t_q))`: the reciprocal of this edge's cumulative
-    /// factor for rows with `o = 1` and `o = 0` (0 where the factor is 0).
-    inv_hot: [f64; Q],
-    inv_cold: [f64; Q],
-    /// Per row, `prod_j (p_j + (o_j - p_j) t_q)` over the distinct features of the path.
-    g: [[f64; Q]; R],
-    /// Per row, the sum over the leaves below of `v * g_leaf(t_q)`.
-    h: [[f64; Q]; R],
+    /// The edge into this node.
+    cut: Cut<Q>,
+    /// Per node `t_q`, per row, `prod_j (p_j + (o_j - p_j) t_q)` over the distinct features of
+    /// the path. Rows are the inner index so that each step is one vector operation across the
+    /// rows (no per-row horizontal sums, the row's case chosen by a blend).
+    g: [[f64; R]; Q],
+    /// Per node `t_q`, per row, the sum over the leaves below of `v * g_leaf(t_q)`.
+    h: [[f64; R]; Q],
 }
 
 const NONE: u8 = u8::MAX;
@@ -194,14 +204,11 @@ impl<const Q: usize, const R: usize> Frame<Q, R> {
         state: 0,
         prev: NONE,
         x_left: 0,
-        one: u32::MAX,
         feature: u32::MAX,
-        zero: 1.0,
         cover_product: 1.0,
-        inv_hot: [1.0; Q],
-        inv_cold: [1.0; Q],
-        g: [[1.0; Q]; R],
-        h: [[0.0; Q]; R],
+        cut: Cut { one: u32::MAX, zero: 1.0, inv_hot: [1.0; Q], inv_cold: [1.0; Q] },
+        g: [[1.0; R]; Q],
+        h: [[0.0; R]; Q],
     };
 }
 
@@ -376,15 +383,23 @@ impl TreeShap {
             if let Some((c, hot)) = child {
                 let feature = m.feature(node) as u32;
                 let ratio = f64::from(m.cover(c)) / f64::from(m.cover(node));
+                let edge = Edge { child: c as u32, feature, ratio, hot };
                 // `split_at_mut_checked`: the depth bound was validated, but the optimizer cannot
                 // see it, and a plain split would leave a panic path in the firmware.
                 let Some((head, tail)) = levels.split_at_mut_checked(d + 1) else { break };
-                let (Some(parent), Some(next)) = (head.last(), tail.first_mut()) else { break };
                 let prev = previous_edge(&feats, head, d, feature);
+                if m.right(c).is_none() {
+                    let prev = prev.map(|(_, l)| l.cut);
+                    let Some(parent) = head.last_mut() else { break };
+                    let v = f64::from(m.value(c));
+                    mean += parent.leaf_child(edge, prev.as_ref(), v, &rule, phi, row_len, group * f, scale);
+                    continue;
+                }
+                let (Some(parent), Some(next)) = (head.last(), tail.first_mut()) else { break };
                 if let Some(slot) = feats.get_mut(d + 1) {
                     *slot = feature;
                 }
-                next.enter(Edge { child: c as u32, feature, ratio, hot }, parent, prev, &rule);
+                next.enter(edge, parent, prev.map(|(i, l)| (i, &l.cut)), &rule);
                 d += 1;
                 continue;
             }
@@ -394,9 +409,9 @@ impl TreeShap {
             }
             let Some((head, tail)) = levels.split_at_mut_checked(d) else { break };
             let Some(done) = tail.first() else { break };
-            let prev = head.get(usize::from(done.prev));
+            let prev = head.get(usize::from(done.prev)).map(|l| &l.cut);
             let mut coef = [[[0.0; Q]; 2]; 2];
-            done.credit_coefficients(prev, &rule.w, &mut coef);
+            done.cut.credit_coefficients(prev, &rule.w, &mut coef);
             done.credit(prev, &coef, phi, row_len, group * f, scale);
             if let Some(parent) = head.last_mut() {
                 parent.absorb(done);
@@ -446,9 +461,11 @@ struct Edge {
 /// Bit `i`: row `i` of `xs` (`R` rows of `f` features) goes left at `node`.
 #[inline(always)]
 fn left_rows<const R: usize>(m: &Ensemble<'_>, node: usize, xs: &[f32], f: usize) -> u32 {
+    let feature = m.feature(node);
     let mut mask = 0u32;
-    for (i, x) in rows(xs, f).take(R).enumerate() {
-        if m.goes_left(node, x) {
+    for i in 0..R {
+        let v = xs.get(i * f + feature).copied().unwrap_or(f32::NAN);
+        if m.goes_left_value(node, v) {
             mask |= 1 << i;
         }
     }
@@ -470,14 +487,91 @@ fn previous_edge<'a, const Q: usize, const R: usize>(
         .and_then(|i| head.get(i + 1).map(|l| (i + 1, l)))
 }
 
+impl<const Q: usize> Cut<Q> {
+    /// The edge of cover fraction `ratio` that the rows `hot` follow, merged with `prev`, the
+    /// previous edge of its feature on the path (zero fractions multiply, one fractions and),
+    /// with its reciprocals.
+    #[inline(always)]
+    fn new(ratio: f64, hot: u32, prev: Option<&Self>, rule: &Rule<Q>) -> Self {
+        let (prev_one, prev_zero) = prev.map_or((u32::MAX, 1.0), |l| (l.one, l.zero));
+        let zero = prev_zero * ratio;
+        let inv_zero = if zero == 0.0 { 0.0 } else { 1.0 / zero };
+        let mut cut = Cut { one: prev_one & hot, zero, inv_hot: [0.0; Q], inv_cold: [0.0; Q] };
+        for ((ih, ic), (tq, iq)) in
+            cut.inv_hot.iter_mut().zip(&mut cut.inv_cold).zip(rule.t.iter().zip(&rule.inv_1mt))
+        {
+            *ih = 1.0 / (zero + (1.0 - zero) * tq);
+            *ic = inv_zero * iq;
+        }
+        cut
+    }
+
+    /// Fills `mult` with the edge's factor at each `t_q`, `[previous][this]` for the hot (1) /
+    /// cold (0) cases: hot `p + (1 - p) t`, cold `p (1 - t)`, divided by the factor the previous
+    /// edge of the feature (if any) put into `g`. Four cases, so computed once for all rows.
+    #[inline(always)]
+    fn factors(&self, prev: Option<&Self>, t: &[f64; Q], mult: &mut [[[f64; Q]; 2]; 2]) {
+        let zero = self.zero;
+        let f_sel = [t.map(|tq| zero * (1.0 - tq)), t.map(|tq| zero + (1.0 - zero) * tq)];
+        *mult = [f_sel, f_sel];
+        if let Some(pl) = prev {
+            for (m2, pinv) in mult.iter_mut().zip([&pl.inv_cold, &pl.inv_hot]) {
+                for mv in m2.iter_mut() {
+                    mv.iter_mut().zip(pinv).for_each(|(a, b)| *a *= b);
+                }
+            }
+        }
+    }
+
+    /// Fills `coef` with `w_q (diff / f - prev_diff / prev_f)` at each `t_q`, `[previous][this]`
+    /// for the hot / cold cases: what `h` is weighed by to credit this edge's feature
+    /// (`diff = o - p`, `f` the cumulative factor, the previous edge of the feature, if any,
+    /// taken back out).
+    #[inline(always)]
+    fn credit_coefficients(&self, prev: Option<&Self>, w: &[f64; Q], coef: &mut [[[f64; Q]; 2]; 2]) {
+        let this = [(-self.zero, &self.inv_cold), (1.0 - self.zero, &self.inv_hot)];
+        for (pb, c2) in coef.iter_mut().enumerate() {
+            let (pdiff, pinv) = match (prev, pb) {
+                (None, _) => (0.0, &self.inv_hot),
+                (Some(pl), 0) => (-pl.zero, &pl.inv_cold),
+                (Some(pl), _) => (1.0 - pl.zero, &pl.inv_hot),
+            };
+            for (c, (diff, inv)) in c2.iter_mut().zip(this) {
+                for (((cq, wq), iq), piq) in c.iter_mut().zip(w).zip(inv).zip(pinv) {
+                    *cq = wq * (diff * iq - pdiff * piq);
+                }
+            }
+        }
+    }
+}
+
+/// The row's case of four per-`t_q` arrays `[previous][this]` (see [`Cut::factors`]) at `t_q`
+/// for each row, by the rows' lane masks of this edge (`hot`) and the previous one (`prev_hot`).
+#[inline(always)]
+fn row_case<const Q: usize>(cases: &[[[f64; Q]; 2]; 2], q: usize, hot: u64, prev_hot: u64) -> f64 {
+    let [[c00, c01], [c10, c11]] = cases;
+    let at = |c: &[f64; Q]| c.get(q).copied().unwrap_or(0.0);
+    select(prev_hot, select(hot, at(c11), at(c10)), select(hot, at(c01), at(c00)))
+}
+
+/// Adds `scale * acc[r]` to row `r`'s attribution at `col` of its `row_len` values in `phi`.
+#[inline(always)]
+fn add_credit<const R: usize>(acc: &[f64; R], phi: &mut [f32], row_len: usize, col: usize, scale: f64) {
+    for (r, a) in acc.iter().enumerate() {
+        if let Some(p) = phi.get_mut(r * row_len + col) {
+            *p += (scale * a) as f32;
+        }
+    }
+}
+
 impl<const Q: usize, const R: usize> Frame<Q, R> {
     /// At a leaf of value `v`: `h = v g` for every row; returns `v` times the cover product
     /// (the leaf's share of the tree's mean).
     #[inline(always)]
     fn leaf(&mut self, v: f64) -> f64 {
         let share = v * self.cover_product;
-        for (hr, gr) in self.h.iter_mut().zip(&self.g) {
-            *hr = gr.map(|gq| v * gq);
+        for (hq, gq) in self.h.iter_mut().zip(&self.g) {
+            *hq = gq.map(|g| v * g);
         }
         share
     }
@@ -505,93 +599,30 @@ impl<const Q: usize, const R: usize> Frame<Q, R> {
         }
     }
 
-    /// Makes this the frame below `parent` across `edge`, merged with `prev`, the previous edge
-    /// of its feature on the path (zero fractions multiply, one fractions and): then the
-    /// reciprocals, `g` extended by the edge's factor, and `h` cleared.
+    /// Makes this the frame below `parent` across `edge`, merged with `prev` (its level and
+    /// edge), the previous edge of its feature on the path: `g` extended by the edge's factor,
+    /// and `h` cleared.
     #[inline(always)]
-    fn enter(&mut self, edge: Edge, parent: &Self, prev: Option<(usize, &Self)>, rule: &Rule<Q>) {
-        let (prev_one, prev_zero) = prev.map_or((u32::MAX, 1.0), |(_, l)| (l.one, l.zero));
-        let zero = prev_zero * edge.ratio;
+    fn enter(&mut self, edge: Edge, parent: &Self, prev: Option<(usize, &Cut<Q>)>, rule: &Rule<Q>) {
         self.node = edge.child;
         self.state = 0;
         self.prev = prev.map_or(NONE, |(i, _)| i as u8);
         self.feature = edge.feature;
-        self.one = prev_one & edge.hot;
-        self.zero = zero;
         self.cover_product = parent.cover_product * edge.ratio;
-        self.set_reciprocals(rule);
         let prev = prev.map(|(_, l)| l);
+        self.cut = Cut::new(edge.ratio, edge.hot, prev, rule);
         // `factors` and `credit_coefficients` fill the caller's arrays: returned by value, they
         // were copied once more (the walk on xgb_forest about 3% slower, measured).
         let mut mult = [[[0.0; Q]; 2]; 2];
-        Self::factors(zero, prev, &rule.t, &mut mult);
-        self.extend_products(parent, prev, &mult);
-        self.h = [[0.0; Q]; R];
-    }
-
-    /// `inv_hot` and `inv_cold` from this edge's cumulative zero fraction (see the fields).
-    #[inline(always)]
-    fn set_reciprocals(&mut self, rule: &Rule<Q>) {
-        let zero = self.zero;
-        let inv_zero = if zero == 0.0 { 0.0 } else { 1.0 / zero };
-        for ((ih, ic), (tq, iq)) in
-            self.inv_hot.iter_mut().zip(&mut self.inv_cold).zip(rule.t.iter().zip(&rule.inv_1mt))
-        {
-            *ih = 1.0 / (zero + (1.0 - zero) * tq);
-            *ic = inv_zero * iq;
-        }
-    }
-
-    /// Fills `mult` with the edge's factor at each `t_q`, `[previous][this]` for the hot (1) /
-    /// cold (0) cases: hot `p + (1 - p) t`, cold `p (1 - t)`, divided by the factor the previous
-    /// edge of the feature (if any) put into `g`. Four cases, so computed once for all rows.
-    #[inline(always)]
-    fn factors(zero: f64, prev: Option<&Self>, t: &[f64; Q], mult: &mut [[[f64; Q]; 2]; 2]) {
-        let f_sel = [t.map(|tq| zero * (1.0 - tq)), t.map(|tq| zero + (1.0 - zero) * tq)];
-        *mult = [f_sel, f_sel];
-        if let Some(pl) = prev {
-            for (m2, pinv) in mult.iter_mut().zip([&pl.inv_cold, &pl.inv_hot]) {
-                for mv in m2.iter_mut() {
-                    mv.iter_mut().zip(pinv).for_each(|(a, b)| *a *= b);
-                }
+        self.cut.factors(prev, &rule.t, &mut mult);
+        let hot = row_masks::<R>(self.cut.one);
+        let prev_hot = row_masks::<R>(prev.map_or(0, |pl| pl.one));
+        for (q, (gq, pq)) in self.g.iter_mut().zip(&parent.g).enumerate() {
+            for (((g, p), &b), &pb) in gq.iter_mut().zip(pq).zip(&hot).zip(&prev_hot) {
+                *g = p * row_case(&mult, q, b, pb);
             }
         }
-    }
-
-    /// Per row, `g` = the parent's `g` times the row's case of the edge factors (`factors`).
-    #[inline(always)]
-    fn extend_products(&mut self, parent: &Self, prev: Option<&Self>, mult: &[[[f64; Q]; 2]; 2]) {
-        let one = self.one;
-        let prev_one_bits = prev.map_or(0, |pl| pl.one);
-        for (r, (gr, pg)) in self.g.iter_mut().zip(&parent.g).enumerate() {
-            let b = ((one >> r) & 1) as usize;
-            let pb = ((prev_one_bits >> r) & 1) as usize;
-            let Some(mv) = mult.get(pb).and_then(|m2| m2.get(b)) else { continue };
-            for ((gq, pq), fq) in gr.iter_mut().zip(pg).zip(mv) {
-                *gq = pq * fq;
-            }
-        }
-    }
-
-    /// Fills `coef` with `w_q (diff / f - prev_diff / prev_f)` at each `t_q`, `[previous][this]`
-    /// for the hot / cold cases: what `h` is weighed by to credit this edge's feature
-    /// (`diff = o - p`, `f` the cumulative factor, the previous edge of the feature, if any,
-    /// taken back out).
-    #[inline(always)]
-    fn credit_coefficients(&self, prev: Option<&Self>, w: &[f64; Q], coef: &mut [[[f64; Q]; 2]; 2]) {
-        let this = [(-self.zero, &self.inv_cold), (1.0 - self.zero, &self.inv_hot)];
-        for (pb, c2) in coef.iter_mut().enumerate() {
-            let (pdiff, pinv) = match (prev, pb) {
-                (None, _) => (0.0, &self.inv_hot),
-                (Some(pl), 0) => (-pl.zero, &pl.inv_cold),
-                (Some(pl), _) => (1.0 - pl.zero, &pl.inv_hot),
-            };
-            for (c, (diff, inv)) in c2.iter_mut().zip(this) {
-                for (((cq, wq), iq), piq) in c.iter_mut().zip(w).zip(inv).zip(pinv) {
-                    *cq = wq * (diff * iq - pdiff * piq);
-                }
-            }
-        }
+        self.h = [[0.0; R]; Q];
     }
 
     /// Adds `scale * sum_q h_q coef_q` (the row's case) to each row's attribution of this
@@ -599,32 +630,82 @@ impl<const Q: usize, const R: usize> Frame<Q, R> {
     #[inline(always)]
     fn credit(
         &self,
-        prev: Option<&Self>,
+        prev: Option<&Cut<Q>>,
         coef: &[[[f64; Q]; 2]; 2],
         phi: &mut [f32],
         row_len: usize,
         group_col: usize,
         scale: f64,
     ) {
-        let prev_one_bits = prev.map_or(0, |pl| pl.one);
-        for (r, (hr, ph)) in self.h.iter().zip(rows_mut(phi, row_len)).enumerate() {
-            let b = ((self.one >> r) & 1) as usize;
-            let pb = ((prev_one_bits >> r) & 1) as usize;
-            let Some(c) = coef.get(pb).and_then(|c2| c2.get(b)) else { continue };
-            let acc: f64 = hr.iter().zip(c).map(|(hq, cq)| hq * cq).sum();
-            if let Some(p) = ph.get_mut(group_col + self.feature as usize) {
-                *p += (scale * acc) as f32;
+        let hot = row_masks::<R>(self.cut.one);
+        let prev_hot = row_masks::<R>(prev.map_or(0, |pl| pl.one));
+        // The sum over q in order, as `Iterator::sum` (from -0.0), for all rows at once.
+        let mut acc = [-0.0f64; R];
+        for (q, hq) in self.h.iter().enumerate() {
+            for (((a, h), &b), &pb) in acc.iter_mut().zip(hq).zip(&hot).zip(&prev_hot) {
+                *a += h * row_case(coef, q, b, pb);
             }
         }
+        add_credit(&acc, phi, row_len, group_col + self.feature as usize, scale);
+    }
+
+    /// A leaf child of value `v` across `edge` (merged with `prev`), without a frame of its
+    /// own: what `enter`, `leaf`, `credit` and `absorb` do for it, in their order and with their
+    /// arithmetic, in one pass over `t_q` and the rows (half the nodes are leaves: the walk of
+    /// a 500-tree depth-7 forest about 20% faster, measured). Returns the leaf's share of the
+    /// mean.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn leaf_child(
+        &mut self,
+        edge: Edge,
+        prev: Option<&Cut<Q>>,
+        v: f64,
+        rule: &Rule<Q>,
+        phi: &mut [f32],
+        row_len: usize,
+        group_col: usize,
+        scale: f64,
+    ) -> f64 {
+        let cut = Cut::new(edge.ratio, edge.hot, prev, rule);
+        let mut mult = [[[0.0; Q]; 2]; 2];
+        cut.factors(prev, &rule.t, &mut mult);
+        let mut coef = [[[0.0; Q]; 2]; 2];
+        cut.credit_coefficients(prev, &rule.w, &mut coef);
+        let hot = row_masks::<R>(cut.one);
+        let prev_hot = row_masks::<R>(prev.map_or(0, |pl| pl.one));
+        let mut acc = [-0.0f64; R];
+        for (q, (hq, gq)) in self.h.iter_mut().zip(&self.g).enumerate() {
+            for ((((a, ph), pg), &b), &pb) in acc.iter_mut().zip(hq).zip(gq).zip(&hot).zip(&prev_hot) {
+                let h = v * (pg * row_case(&mult, q, b, pb));
+                *a += h * row_case(&coef, q, b, pb);
+                *ph += h;
+            }
+        }
+        add_credit(&acc, phi, row_len, group_col + edge.feature as usize, scale);
+        v * (self.cover_product * edge.ratio)
     }
 
     /// Adds a finished child's `h` into this frame's.
     #[inline(always)]
     fn absorb(&mut self, child: &Self) {
-        for (pr, dr) in self.h.iter_mut().zip(&child.h) {
-            pr.iter_mut().zip(dr).for_each(|(a, b)| *a += b);
+        for (pq, dq) in self.h.iter_mut().zip(&child.h) {
+            pq.iter_mut().zip(dq).for_each(|(a, b)| *a += b);
         }
     }
+}
+
+/// Bit `r` of `bits` for each of the `R` rows, as an all-ones or all-zeros lane mask.
+#[inline(always)]
+fn row_masks<const R: usize>(bits: u32) -> [u64; R] {
+    core::array::from_fn(|r| 0u64.wrapping_sub(u64::from((bits >> r) & 1)))
+}
+
+/// `a` where `mask` is all ones, else `b`: a bit select, which the compiler turns into one
+/// vector operation across the rows (a `bool` choice stayed scalar branches, measured).
+#[inline(always)]
+fn select(mask: u64, a: f64, b: f64) -> f64 {
+    f64::from_bits((a.to_bits() & mask) | (b.to_bits() & !mask))
 }
 
 /// Interventional TreeSHAP of `x` against `background` (`rows x features`, row-major), for
