@@ -294,9 +294,10 @@ pub struct TreeJob {
 }
 
 impl TreeJob {
-    /// Consecutive rows explained together by [`TreeJob::run`] (the fast algorithm
-    /// reads each tree once per [`BATCH`] rows).
-    pub const BLOCK: usize = 4 * BATCH;
+    /// Consecutive rows explained together by [`TreeJob::run`] (the fast algorithm reads each
+    /// tree once per [`BATCH`] rows; two batches a block, so that a few hundred rows still make
+    /// several blocks for the threads).
+    pub const BLOCK: usize = 2 * BATCH;
 
     /// Checks the tables' widths against the model and that a background has rows.
     pub fn new(

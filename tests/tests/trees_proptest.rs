@@ -10,7 +10,7 @@
 
 use embex_core::background::SplitMix64;
 use embex_core::shap::Attribution;
-use embex_core::trees::shap::{TreeShap, explain_classic, interventional};
+use embex_core::trees::shap::{BATCH, TreeShap, explain_classic, interventional};
 use embex_core::trees::{Ensemble, Link, Parts, Source, flags};
 use proptest::prelude::*;
 
@@ -218,7 +218,8 @@ proptest! {
         let a = ensemble(seed);
         let m = a.view();
         let mut rng = SplitMix64::new(xseed);
-        let (f, g, n) = (a.features, a.groups, 7);
+        let (f, g, n) = (a.features, a.groups, BATCH + BATCH / 4 + 3);
+        // A whole batch, a quarter batch and single rows (explain_rows' three steps).
         let xs: Vec<f32> = (0..n).flat_map(|_| input(&mut rng, f)).collect();
         let (mut phi, mut base, mut pred) = (vec![0.0; n * g * f], vec![0.0; g], vec![0.0; n * g]);
         let shap = TreeShap::new();

@@ -155,8 +155,13 @@ impl Default for TreeShap {
 }
 
 /// Rows [`TreeShap::explain_rows`] walks each tree with at once: the node data, cover fractions
-/// and reciprocals are shared, only the path products differ per row.
-pub const BATCH: usize = 8;
+/// and reciprocals are shared, only the path products differ per row. 16 rows are four vectors
+/// of f64 per `t_q` on AVX2 and still keep a depth-8 walk's frames in L1: on the 500-tree
+/// depth-7 forest of tools/bench_trees.py, 8 rows took 748 us/row, 16 rows 493, 32 rows 540.
+pub const BATCH: usize = 16;
+
+/// What the rows left after the whole batches are walked by first.
+const QUARTER_BATCH: usize = BATCH / 4;
 
 /// One edge of the path as the edges below it and its credit need it: the same for every row
 /// but the one fractions (a bit per row).
@@ -265,9 +270,10 @@ impl TreeShap {
 
     /// Path-dependent TreeSHAP of many rows: `xs` is `rows x features`, `phi` receives
     /// `rows x groups x features`, `prediction` `rows x groups` margins, `base` the `groups`
-    /// base values (the same for every row). Rows are walked [`BATCH`] at a time, which shares
-    /// the tree walk between them (the frames take `BATCH` times the stack of [`stack_bytes`]);
-    /// the values are those of [`TreeShap::explain`] for each row.
+    /// base values (the same for every row). Rows are walked [`BATCH`] at a time (the rest a
+    /// quarter batch at a time, then one by one), which shares the tree walk between them (the
+    /// frames take `BATCH` times the stack of [`stack_bytes`]); the values are those of
+    /// [`TreeShap::explain`] for each row, bit for bit.
     pub fn explain_rows(
         &self,
         model: &Ensemble<'_>,
@@ -290,16 +296,33 @@ impl TreeShap {
         for (x, p) in rows(xs, f).zip(rows_mut(prediction, g)) {
             model.predict_margin(x, p)?;
         }
-        for (x, ph) in blocks(xs, f * BATCH).zip(blocks_mut(phi, g * f * BATCH)) {
-            if x.len() == f * BATCH {
-                self.rows::<BATCH>(model, x, ph, base);
-            } else {
-                for (xr, pr) in rows(x, f).zip(rows_mut(ph, g * f)) {
-                    self.rows::<1>(model, xr, pr, base);
-                }
-            }
-        }
+        // Whole batches, then the rest by a quarter batch, then one by one.
+        let (xs, phi) = self.batches::<BATCH>(model, xs, phi, base);
+        let (xs, phi) = self.batches::<QUARTER_BATCH>(model, xs, phi, base);
+        self.batches::<1>(model, xs, phi, base);
         Ok(())
+    }
+
+    /// Attributions of the whole blocks of `R` rows at the start of `xs` (see `rows`); returns
+    /// the rows left and their part of `phi`.
+    fn batches<'x, 'p, const R: usize>(
+        &self,
+        model: &Ensemble<'_>,
+        xs: &'x [f32],
+        phi: &'p mut [f32],
+        base: &mut [f32],
+    ) -> (&'x [f32], &'p mut [f32]) {
+        let (f, g) = (model.features(), model.groups());
+        let whole = xs.len() / (f * R).max(1);
+        let (Some((done, xs_rest)), Some((phi_done, phi_rest))) =
+            (xs.split_at_checked(whole * f * R), phi.split_at_mut_checked(whole * g * f * R))
+        else {
+            return (&[], &mut []); // the callers checked the lengths
+        };
+        for (x, ph) in blocks(done, f * R).zip(blocks_mut(phi_done, g * f * R)) {
+            self.rows::<R>(model, x, ph, base);
+        }
+        (xs_rest, phi_rest)
     }
 
     /// Attributions of `R` rows (`xs`: `R x features`) into `phi` (`R x groups x features`),
