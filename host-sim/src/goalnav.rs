@@ -249,11 +249,17 @@ pub struct Outcome {
 impl Outcome {
     /// Success weighted by path length.
     pub fn spl(&self) -> f64 {
-        if !self.success {
-            return 0.0;
-        }
-        self.shortest as f64 / self.steps.max(self.shortest).max(1) as f64
+        spl(self.success, self.shortest, self.steps)
     }
+}
+
+/// Success weighted by path length: `success * shortest / max(taken, shortest)` (Anderson et
+/// al.'s SPL, as the thesis uses it).
+pub(crate) fn spl(success: bool, shortest: usize, steps: usize) -> f64 {
+    if !success {
+        return 0.0;
+    }
+    shortest as f64 / steps.max(shortest).max(1) as f64
 }
 
 /// Runs episode `seed`: the goal rule from the start, and the expert's shortest path.
@@ -373,13 +379,15 @@ pub fn episode(seed: u64, keep_sentences: bool) -> Result<Outcome> {
     Ok(out)
 }
 
-fn mean(v: impl Iterator<Item = f64>) -> f64 {
+/// The mean of `v`, 0 when it is empty.
+pub(crate) fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 { 0.0 } else { s / n as f64 }
 }
 
 /// Path-length buckets of the thesis's Table 5.1 form.
-const BUCKETS: [(&str, usize, usize); 3] = [("l<10", 0, 10), ("l10-20", 10, 20), ("l>=20", 20, usize::MAX)];
+pub(crate) const BUCKETS: [(&str, usize, usize); 3] =
+    [("l<10", 0, 10), ("l10-20", 10, 20), ("l>=20", 20, usize::MAX)];
 
 /// `embex demo goal`: `episodes` seeded episodes; prints `goal rule: SR=<x> SPL=<y>` and the
 /// same per path-length bucket, writes `episodes.csv`, `results.json`, `decisions.txt` (the first
@@ -434,13 +442,7 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>) -> Result<()> {
         let _ = writeln!(text, "step {step}: {s}");
     }
     write_atomic(&out.join("decisions.txt"), text.as_bytes())?;
-    let cells: Vec<MapCell> = (0..house.truth.len())
-        .filter_map(|k| house.truth.cell(k))
-        .map(|c| match house.truth.get(c) {
-            Some(CellKind::Blocked) => MapCell::Blocked,
-            _ => MapCell::Free,
-        })
-        .collect();
+    let cells = MapCell::of_truth(&house.truth);
     let objects: Vec<(u16, u16)> =
         house.objects.iter().filter(|o| ins.goal.matches(o)).map(|o| (o.cell.x, o.cell.y)).collect();
     let target = house.objects[ins.target].cell;

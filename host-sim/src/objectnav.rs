@@ -26,6 +26,7 @@
 //! DeepWalk on the relation graph (the thesis's 20 walks of 8, window 3, 25 dimensions), a
 //! text embedding (FastText trained on WordNet 3.0's glosses) and a random control.
 
+use crate::goalnav::{BUCKETS, mean};
 use crate::plot::{MapCell, MapPlot};
 use embex_core::env::np_random::Generator;
 use embex_core::nav::astar::{Planner, UnknownCells};
@@ -608,10 +609,7 @@ pub struct Outcome {
 impl Outcome {
     /// Success weighted by path length against `shortest`.
     pub fn spl(&self, shortest: usize) -> f64 {
-        if !self.success {
-            return 0.0;
-        }
-        shortest as f64 / self.steps.max(shortest).max(1) as f64
+        crate::goalnav::spl(self.success, shortest, self.steps)
     }
 }
 
@@ -785,44 +783,42 @@ pub fn episode(household: &Household, tables: &[Table], seed: u64, keep: bool) -
     Ok(Some(Episode { seed, query, outcomes }))
 }
 
-fn mean(v: impl Iterator<Item = f64>) -> f64 {
-    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    if n == 0 { 0.0 } else { s / n as f64 }
+/// What one method gave over some episodes.
+#[derive(Debug, Clone, Copy)]
+struct Score {
+    episodes: usize,
+    sr: f64,
+    spl: f64,
 }
 
-/// Path-length buckets of the thesis's Table 5.1.
-pub const BUCKETS: [(&str, usize, usize); 3] =
-    [("l<10", 0, 10), ("l10-20", 10, 20), ("l>=20", 20, usize::MAX)];
-
-/// SR, SPL and the SPL per bucket (`None` for an empty bucket) of method `m` over `runs`.
-fn score(runs: &[&Episode], m: usize) -> (f64, f64, [Option<f64>; 3], usize) {
-    let sr = mean(runs.iter().map(|e| f64::from(u8::from(e.outcomes[m].success))));
-    let spl = mean(runs.iter().map(|e| e.outcomes[m].spl(e.query.shortest)));
-    let mut b = [None; 3];
-    for (slot, (_, lo, hi)) in b.iter_mut().zip(BUCKETS) {
-        let inside: Vec<&&Episode> = runs.iter().filter(|e| (lo..hi).contains(&e.query.shortest)).collect();
-        if !inside.is_empty() {
-            *slot = Some(mean(inside.iter().map(|e| e.outcomes[m].spl(e.query.shortest))));
+/// SR and SPL of method `m` over `runs`, overall and per path-length bucket.
+fn score(runs: &[&Episode], m: usize) -> (Score, [Score; 3]) {
+    let of = |runs: &mut dyn Iterator<Item = &&Episode>| {
+        let runs: Vec<&&Episode> = runs.collect();
+        Score {
+            episodes: runs.len(),
+            sr: mean(runs.iter().map(|e| f64::from(u8::from(e.outcomes[m].success)))),
+            spl: mean(runs.iter().map(|e| e.outcomes[m].spl(e.query.shortest))),
         }
-    }
-    (sr, spl, b, runs.len())
+    };
+    let buckets =
+        BUCKETS.map(|(_, lo, hi)| of(&mut runs.iter().filter(|e| (lo..hi).contains(&e.query.shortest))));
+    (of(&mut runs.iter()), buckets)
 }
 
-/// Per path-length bucket of method `m` over `runs`: its name, episodes, SR and SPL.
-fn bucket_json(runs: &[&Episode], m: usize) -> serde_json::Value {
+/// The per-bucket scores as `results.json` holds them.
+fn bucket_json(b: &[Score; 3]) -> serde_json::Value {
     BUCKETS
         .iter()
-        .map(|&(name, lo, hi)| {
-            let inside: Vec<&Episode> =
-                runs.iter().copied().filter(|e| (lo..hi).contains(&e.query.shortest)).collect();
-            let (sr, spl, _, n) = score(&inside, m);
-            serde_json::json!({"bucket": name, "episodes": n, "sr": sr, "spl": spl})
-        })
+        .zip(b)
+        .map(|((name, ..), s)| serde_json::json!({"bucket": name, "episodes": s.episodes, "sr": s.sr, "spl": s.spl}))
         .collect()
 }
 
-fn bucket_text(b: Option<f64>) -> String {
-    b.map_or_else(|| "-".to_string(), |v| format!("{v:.3}"))
+/// `l<10=<spl> l10-20=<spl> l>=20=<spl>`, `-` for an empty bucket.
+fn bucket_text(b: &[Score; 3]) -> String {
+    let one = |s: &Score| if s.episodes == 0 { "-".to_string() } else { format!("{:.3}", s.spl) };
+    format!("l<10={} l10-20={} l>=20={}", one(&b[0]), one(&b[1]), one(&b[2]))
 }
 
 /// `embex demo objectnav`: `episodes` seeded episodes; prints `objectnav <room> <embedding>:
@@ -870,30 +866,29 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>) -> Result<()> {
         .collect();
     for (room, k) in &rooms {
         let subset: Vec<&Episode> = runs.iter().filter(|e| k.is_none_or(|k| e.query.room == k)).collect();
-        for (m, name) in methods.iter().enumerate().take(tables.len()) {
-            let (sr, spl, b, n) = score(&subset, m);
-            println!(
-                "objectnav {room} {name}: SR={sr:.3} SPL={spl:.3} l<10={} l10-20={} l>=20={} ({n} episodes)",
-                bucket_text(b[0]),
-                bucket_text(b[1]),
-                bucket_text(b[2]),
+        for (m, name) in methods.iter().enumerate() {
+            let (all, b) = score(&subset, m);
+            if m < tables.len() {
+                println!(
+                    "objectnav {room} {name}: SR={:.3} SPL={:.3} {} ({} episodes)",
+                    all.sr,
+                    all.spl,
+                    bucket_text(&b),
+                    all.episodes
+                );
+            }
+            rows.push(
+                serde_json::json!({"room": room, "method": name, "episodes": all.episodes, "sr": all.sr,
+                "spl": all.spl, "buckets": bucket_json(&b)}),
             );
-            rows.push(serde_json::json!({"room": room, "method": name, "episodes": n, "sr": sr, "spl": spl,
-                "buckets": bucket_json(&subset, m)}));
         }
-        let (sr, spl, _, n) = score(&subset, tables.len());
-        rows.push(
-            serde_json::json!({"room": room, "method": "goal_rule", "episodes": n, "sr": sr, "spl": spl,
-            "buckets": bucket_json(&subset, tables.len())}),
-        );
     }
-    let all: Vec<&Episode> = runs.iter().collect();
-    let (sr, spl, b, _) = score(&all, tables.len());
+    let (all, b) = score(&runs.iter().collect::<Vec<_>>(), tables.len());
     println!(
-        "goal rule: SR={sr:.3} SPL={spl:.3} l<10={} l10-20={} l>=20={} ({} episodes; expert SR=1 SPL=1)",
-        bucket_text(b[0]),
-        bucket_text(b[1]),
-        bucket_text(b[2]),
+        "goal rule: SR={:.3} SPL={:.3} {} ({} episodes; expert SR=1 SPL=1)",
+        all.sr,
+        all.spl,
+        bucket_text(&b),
         runs.len()
     );
     let mut csv = String::from("seed,query,room,shortest");
@@ -958,13 +953,7 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>) -> Result<()> {
     let first = &runs[0];
     let (house, _) = House::generate(&household, first.seed)?;
     let query = &household.classes[usize::from(first.query.class)];
-    let cells: Vec<MapCell> = (0..house.truth.len())
-        .filter_map(|k| house.truth.cell(k))
-        .map(|c| match house.truth.get(c) {
-            Some(CellKind::Blocked) => MapCell::Blocked,
-            _ => MapCell::Free,
-        })
-        .collect();
+    let cells = MapCell::of_truth(&house.truth);
     let targets: Vec<(u16, u16)> = house
         .items
         .iter()

@@ -1370,6 +1370,19 @@ pub enum MapCell {
     Blocked,
 }
 
+impl MapCell {
+    /// A true map's cells, row-major: blocked or free (nothing is unknown on it).
+    pub fn of_truth<const W: usize, const H: usize, const N: usize>(
+        g: &embex_core::nav::grid::Grid<W, H, N>,
+    ) -> Vec<MapCell> {
+        use embex_core::nav::grid::CellKind;
+        (0..g.len())
+            .filter_map(|k| g.cell(k))
+            .map(|c| if g.get(c) == Some(CellKind::Blocked) { MapCell::Blocked } else { MapCell::Free })
+            .collect()
+    }
+}
+
 /// The agent's belief map with its trajectory, the frontiers of one decision and the chosen one
 /// (the form of the thesis's Figs. 7.1-7.2).
 #[derive(Debug, Clone)]
