@@ -373,64 +373,70 @@ impl<'a> Layer<'a> {
         }
     }
 
-    /// `out = W^T (m * g)` for a panel of [`PANEL_ROWS`] gradient rows stored column-wise: `g`
-    /// holds the layer's `outputs` units, each a run of `PANEL_ROWS` values (one per row),
-    /// and is scaled in place by each row's multipliers (`scale`); `out` receives the layer's
-    /// `inputs` the same way.
+    /// `out = W^T (m * g)` for a panel of [`PANEL_ROWS`] gradient rows, each a run of `width`
+    /// values (row `r`'s value of unit `u` at `r * width + u`): `g` holds the layer's
+    /// `outputs` units in each row and is scaled in place by each row's multipliers
+    /// (`scale`); `out` receives the layer's `inputs` the same way.
     ///
     /// A register-tiled product: after a ReLU or HardTanh layer, whose multipliers are often
     /// zero, the units where some row is non-zero are listed first; other layers sum over every
-    /// unit without a list. Tiles of [`TILE_COLS`] inputs by all rows are accumulated in
-    /// registers over those units, one vector of rows per input. Every output value is
-    /// the sum over the units in ascending order from 0.0, whatever the tile, so every target
-    /// and tile size computes the same bits. Skipping zero products never changes a sum's bits
-    /// (weights are finite; sums start at +0.0 and never become -0.0).
-    fn backward_panel(&self, g: &mut [f32], scale: &Scale<'_>, out: &mut [f32]) {
-        // Rows that come in groups sharing one point's multipliers read each once (on the
-        // host; the firmware keeps one copy of the code). Only ReLU-like layers list units.
-        if !matches!(self.activation, Activation::Relu | Activation::HardTanh) {
-            #[cfg(not(target_arch = "arm"))]
-            match scale.group {
-                2 => return self.backward_dense::<2>(g, scale, out),
-                4 => return self.backward_dense::<4>(g, scale, out),
-                _ => {}
+    /// unit without a list. A tile is [`TILE_ROWS`] rows by [`TILE_COLS`] (or fewer) inputs:
+    /// for each unit the tile loads that unit's weights of its inputs (contiguous, a vector
+    /// load on the host) once and multiplies them by each row's value of the unit, so its sums
+    /// stay in registers and each weight serves every row. Every output value is the sum over
+    /// the units in ascending order from 0.0, whatever the tile, so every target and tile size
+    /// computes the same bits. Skipping zero products never changes a sum's bits (weights are
+    /// finite; sums start at +0.0 and never become -0.0).
+    fn backward_panel(&self, g: &mut [f32], scale: &Scale<'_>, width: usize, out: &mut [f32]) {
+        let n_out = self.outputs;
+        // Row by row against its multipliers (contiguous runs); a row past the block has none
+        // and is multiplied by 0.
+        for (r, m) in scale.rows.iter().enumerate() {
+            let Some(row) = g.get_mut(r * width..).and_then(|g| g.get_mut(..n_out)) else { continue };
+            if m.len() >= row.len() {
+                for (v, mu) in row.iter_mut().zip(*m) {
+                    *v *= mu;
+                }
+            } else {
+                for (u, v) in row.iter_mut().enumerate() {
+                    *v *= m.get(u).copied().unwrap_or(0.0);
+                }
             }
-            return self.backward_dense::<1>(g, scale, out);
         }
-        #[cfg(not(target_arch = "arm"))]
-        match scale.group {
-            2 => return self.backward_grouped::<2>(g, scale, out),
-            4 => return self.backward_grouped::<4>(g, scale, out),
-            _ => {}
+        let g = &*g;
+        if matches!(self.activation, Activation::Relu | Activation::HardTanh) {
+            self.backward_listed(g, width, out);
+        } else {
+            // Every unit, in order: the rows' runs side by side with the weight rows.
+            let n_in = self.inputs.max(1);
+            self.tiles(out, width, false, |r0| {
+                let row = |r: usize| g.get((r0 + r) * width..).and_then(|g| g.get(..n_out)).unwrap_or(&[]);
+                row(0)
+                    .iter()
+                    .zip(row(1))
+                    .zip(row(2))
+                    .zip(row(3))
+                    .zip(self.weights.chunks_exact(n_in))
+                    .map(|((((&a, &b), &c), &d), w)| ([a, b, c, d], w))
+            });
         }
-        self.backward_grouped::<1>(g, scale, out)
     }
 
-    /// [`Layer::backward_panel`] with rows `G * k .. G * (k + 1)` scaled by `scale.rows[G * k]`.
-    #[inline(always)]
-    fn backward_grouped<const G: usize>(&self, g: &mut [f32], scale: &Scale<'_>, out: &mut [f32]) {
+    /// [`Layer::backward_panel`]'s product over the units where some row is non-zero, listed
+    /// in chunks of [`UNIT_CHUNK`] (one chunk for every layer of a policy); later chunks carry
+    /// on from the partial sums the earlier ones stored.
+    fn backward_listed(&self, g: &[f32], width: usize, out: &mut [f32]) {
         let (n_in, n_out) = (self.inputs, self.outputs);
         let mut units = [0u32; UNIT_CHUNK];
-        // Units in chunks of UNIT_CHUNK (one chunk for every layer of a policy); later chunks
-        // carry on from the partial sums the earlier ones stored.
         let mut u0 = 0;
         while u0 < n_out {
             let u1 = (u0 + UNIT_CHUNK).min(n_out);
             let mut n = 0;
             for (u, slot) in (u0..u1).zip(u0 as u32..) {
-                let active = column_mut(g, u).is_some_and(|c| {
-                    // (A loop, not `array::map`: that is not always inlined.)
-                    let mut m = [0f32; PANEL_ROWS];
-                    for (m, row) in m.chunks_exact_mut(G).zip(scale.rows.iter().step_by(G)) {
-                        m.fill(row.get(u).copied().unwrap_or(0.0));
-                    }
-                    let mut any = false;
-                    for (v, m) in c.iter_mut().zip(m) {
-                        *v *= m;
-                        any |= *v != 0.0;
-                    }
-                    any
-                });
+                let mut active = false;
+                for r in 0..PANEL_ROWS {
+                    active |= g.get(r * width + u).is_some_and(|v| *v != 0.0);
+                }
                 // Branch-free compaction: always write, advance only when active.
                 if let Some(s) = units.get_mut(n) {
                     *s = slot;
@@ -438,120 +444,91 @@ impl<'a> Layer<'a> {
                 n += usize::from(active);
             }
             let listed = units.get(..n).unwrap_or(&[]);
-            let g = &*g;
-            self.tiles(out, u0 > 0, || {
+            self.tiles(out, width, u0 > 0, |r0| {
                 listed.iter().filter_map(move |&u| {
                     let u = u as usize;
-                    Some((column(g, u)?, self.weights.get(u * n_in..(u + 1) * n_in)?))
+                    let at = |r: usize| g.get((r0 + r) * width + u).copied();
+                    Some(([at(0)?, at(1)?, at(2)?, at(3)?], self.weights.get(u * n_in..(u + 1) * n_in)?))
                 })
             });
             u0 = u1;
         }
     }
 
-    /// `out = W^T g` over every unit, for layers whose multipliers are rarely zero (tanh,
-    /// sigmoid, identity): `g` is scaled in place, and the tiles run over all units without
-    /// listing them (the sums, in ascending unit order, have the same bits: skipping a zero
-    /// product never changes one).
-    fn backward_dense<const G: usize>(&self, g: &mut [f32], scale: &Scale<'_>, out: &mut [f32]) {
-        let (n_in, n_out) = (self.inputs, self.outputs);
-        let (cols, _) = g.as_chunks_mut::<PANEL_ROWS>();
-        let cols = cols.get_mut(..n_out).unwrap_or(&mut []);
-        // Row by row, each against its multipliers (a group's first row's); a row past the block
-        // has none and is multiplied by 0, as in `backward_grouped`.
-        for r in 0..PANEL_ROWS {
-            let m = scale.rows.get(r / G * G).copied().unwrap_or(&[]);
-            if m.len() >= cols.len() {
-                for (c, mu) in cols.iter_mut().zip(m) {
-                    if let Some(v) = c.get_mut(r) {
-                        *v *= mu;
-                    }
-                }
-            } else {
-                for (u, c) in cols.iter_mut().enumerate() {
-                    if let Some(v) = c.get_mut(r) {
-                        *v *= m.get(u).copied().unwrap_or(0.0);
-                    }
-                }
-            }
-        }
-        let (cols, _) = g.as_chunks::<PANEL_ROWS>();
-        let rows = || cols.iter().take(n_out).zip(self.weights.chunks_exact(n_in.max(1)));
-        self.tiles(out, false, rows);
-    }
-
-    /// The tiles of every input, widest first (every width sums in the same order); `units()`
-    /// yields each summed unit's column of `g` and its row of weights.
+    /// The tiles of every row and input, widest first (every width sums in the same order);
+    /// `units(r0)` yields, for each summed unit in ascending order, rows `r0..r0 + 4`'s values
+    /// of it and its row of weights.
     #[inline(always)]
-    fn tiles<'g, I>(&self, out: &mut [f32], resume: bool, units: impl Fn() -> I)
+    fn tiles<'g, I>(&self, out: &mut [f32], width: usize, resume: bool, units: impl Fn(usize) -> I)
     where
-        I: Iterator<Item = (&'g [f32; PANEL_ROWS], &'g [f32])>,
+        I: Iterator<Item = ([f32; TILE_ROWS], &'g [f32])>,
     {
         let n_in = self.inputs;
-        let mut i0 = 0;
-        while i0 < n_in {
-            let left = n_in - i0;
-            i0 += if left >= TILE_COLS {
-                self.tile::<TILE_COLS>(units(), resume, i0, out)
-            } else if left >= 8 {
-                self.tile::<8>(units(), resume, i0, out)
-            } else if left >= 4 {
-                self.tile::<4>(units(), resume, i0, out)
-            } else {
-                self.tile::<1>(units(), resume, i0, out)
-            };
+        for r0 in (0..PANEL_ROWS).step_by(TILE_ROWS) {
+            let mut i0 = 0;
+            while i0 < n_in {
+                let left = n_in - i0;
+                let at = Tile { r0, i0, width, resume };
+                // (The conditions on TILE_COLS are constants: narrower targets drop the
+                // widths they never take.)
+                i0 += if left >= TILE_COLS {
+                    at.sum::<TILE_COLS>(units(r0), out)
+                } else if TILE_COLS > 16 && left >= 16 {
+                    at.sum::<16>(units(r0), out)
+                } else if TILE_COLS > 8 && left >= 8 {
+                    at.sum::<8>(units(r0), out)
+                } else if TILE_COLS > 4 && left >= 4 {
+                    at.sum::<4>(units(r0), out)
+                } else {
+                    at.sum::<1>(units(r0), out)
+                };
+            }
         }
     }
+}
 
-    /// One tile of `C` inputs starting at `i0` by all [`PANEL_ROWS`] rows, summed over the
-    /// units `units` yields (each one's column of `g` and row of weights, in ascending order),
-    /// written to `out` (added to what is there when `resume`); returns `C`.
+/// Where a tile of the backward product sits in its panels: rows `r0..r0 + TILE_ROWS`,
+/// inputs from `i0`, rows `width` apart; `resume` adds to the sums already in the output.
+#[derive(Clone, Copy)]
+struct Tile {
+    r0: usize,
+    i0: usize,
+    width: usize,
+    resume: bool,
+}
+
+impl Tile {
+    /// The tile's `C` inputs by [`TILE_ROWS`] rows, summed over the units `units` yields
+    /// (each one's values in the tile's rows and its row of weights, in ascending order),
+    /// written to `out`; returns `C`.
     #[inline(always)]
-    fn tile<'g, const C: usize>(
-        &self,
-        units: impl Iterator<Item = (&'g [f32; PANEL_ROWS], &'g [f32])>,
-        resume: bool,
-        i0: usize,
+    fn sum<'g, const C: usize>(
+        self,
+        units: impl Iterator<Item = ([f32; TILE_ROWS], &'g [f32])>,
         out: &mut [f32],
     ) -> usize {
-        // One accumulator local per input, so the compiler keeps each in a vector register
-        // (an array of them gets vectorised across inputs, through shuffles).
-        macro_rules! body {
-            ($($a:ident)*) => {{
-                let mut i = i0;
-                $(
-                    let mut $a = [0f32; PANEL_ROWS];
-                    if resume {
-                        if let Some(src) = column(out, i) {
-                            $a = *src;
-                        }
-                    }
-                    i += 1;
-                )*
-                let _ = i;
-                for (col, row) in units {
-                    let Some(Ok(w)) = row.get(i0..i0 + C).map(<&[f32; C]>::try_from) else { continue };
-                    let col = *col;
-                    let mut w = w.iter();
-                    $(axpy(&mut $a, w.next().copied().unwrap_or(0.0), &col);)*
-                }
-                let mut i = i0;
-                $(
-                    if let Some(dst) = column_mut(out, i) {
-                        *dst = $a;
-                    }
-                    i += 1;
-                )*
-                let _ = i;
-            }};
+        let Tile { r0, i0, width, resume } = self;
+        let run = |r: usize| (r0 + r) * width + i0..(r0 + r) * width + i0 + C;
+        // One accumulator local per row, so the compiler keeps each in vector registers (an
+        // array of them gets vectorised across rows, through shuffles).
+        let load = |r: usize| -> [f32; C] {
+            match out.get(run(r)).map(<[f32; C]>::try_from) {
+                Some(Ok(v)) if resume => v,
+                _ => [0.0; C],
+            }
+        };
+        let (mut a0, mut a1, mut a2, mut a3) = (load(0), load(1), load(2), load(3));
+        for (g, row) in units {
+            let Some(Ok(w)) = row.get(i0..i0 + C).map(<&[f32; C]>::try_from) else { continue };
+            axpy(&mut a0, g[0], w);
+            axpy(&mut a1, g[1], w);
+            axpy(&mut a2, g[2], w);
+            axpy(&mut a3, g[3], w);
         }
-        const { assert!(matches!(C, 1 | 4 | 8 | 12 | 16), "tile widths are 1, 4, 8, 12 and 16") };
-        match C {
-            1 => body!(a0),
-            4 => body!(a0 a1 a2 a3),
-            8 => body!(a0 a1 a2 a3 a4 a5 a6 a7),
-            12 => body!(a0 a1 a2 a3 a4 a5 a6 a7 a8 a9 a10 a11),
-            _ => body!(a0 a1 a2 a3 a4 a5 a6 a7 a8 a9 a10 a11 a12 a13 a14 a15), // 16
+        for (r, a) in [a0, a1, a2, a3].iter().enumerate() {
+            if let Some(dst) = out.get_mut(run(r)) {
+                dst.copy_from_slice(a);
+            }
         }
         C
     }
@@ -561,10 +538,6 @@ impl<'a> Layer<'a> {
 /// `rows[r]`, one per unit of the layer (an empty slice for rows past the block: 0).
 struct Scale<'a> {
     rows: [&'a [f32]; PANEL_ROWS],
-    /// Rows come in aligned groups of this many with the same multipliers (1, 2 or 4); the
-    /// firmware reads every row's own.
-    #[cfg_attr(target_arch = "arm", allow(dead_code))]
-    group: usize,
 }
 
 /// Units listed at a time by [`Layer::backward_panel`] (the list lives on the stack).
@@ -574,18 +547,6 @@ const UNIT_CHUNK: usize = 128;
 #[cfg(not(target_arch = "arm"))]
 const UNIT_CHUNK: usize = 512;
 
-/// Unit `u`'s run of [`PANEL_ROWS`] values in a panel.
-#[inline(always)]
-fn column(panel: &[f32], u: usize) -> Option<&[f32; PANEL_ROWS]> {
-    panel.get(u * PANEL_ROWS..(u + 1) * PANEL_ROWS).and_then(|c| c.try_into().ok())
-}
-
-/// Unit `u`'s run of [`PANEL_ROWS`] values in a panel, to write.
-#[inline(always)]
-fn column_mut(panel: &mut [f32], u: usize) -> Option<&mut [f32; PANEL_ROWS]> {
-    panel.get_mut(u * PANEL_ROWS..(u + 1) * PANEL_ROWS).and_then(|c| c.try_into().ok())
-}
-
 /// `a += g * w`, lane by lane.
 #[inline(always)]
 pub(crate) fn axpy<const C: usize>(a: &mut [f32; C], g: f32, w: &[f32; C]) {
@@ -594,36 +555,41 @@ pub(crate) fn axpy<const C: usize>(a: &mut [f32; C], g: f32, w: &[f32; C]) {
     }
 }
 
-/// Gradient rows back-propagated together, stored side by side for each unit (a panel): a
-/// vector register's worth on the host, four on the Cortex-M4F (its 32 single-precision
-/// registers then hold a 4 x 4 tile of sums and the operands without spilling).
+/// Gradient rows back-propagated together (a panel, each row a run of the network's widest
+/// layer's values): four on the Cortex-M4F (one tile of [`TILE_ROWS`]), more on the host,
+/// where each tile's weight loads then serve more rows.
 #[cfg(target_arch = "arm")]
 pub const PANEL_ROWS: usize = 4;
-/// Gradient rows back-propagated together, stored side by side for each unit (a panel): a
-/// vector register's worth on the host (16 with AVX-512, 8 otherwise), four on the Cortex-M4F
-/// (its 32 single-precision registers then hold a 4 x 4 tile of sums and the operands
-/// without spilling).
+/// Gradient rows back-propagated together (a panel, each row a run of the network's widest
+/// layer's values): four on the Cortex-M4F (one tile of [`TILE_ROWS`]), more on the host
+/// (16 with AVX-512, 8 otherwise), where each tile's weight loads then serve more rows.
 #[cfg(all(not(target_arch = "arm"), target_feature = "avx512f"))]
 pub const PANEL_ROWS: usize = 16;
-/// Gradient rows back-propagated together, stored side by side for each unit (a panel): a
-/// vector register's worth on the host (16 with AVX-512, 8 otherwise), four on the Cortex-M4F
-/// (its 32 single-precision registers then hold a 4 x 4 tile of sums and the operands
-/// without spilling).
+/// Gradient rows back-propagated together (a panel, each row a run of the network's widest
+/// layer's values): four on the Cortex-M4F (one tile of [`TILE_ROWS`]), more on the host
+/// (16 with AVX-512, 8 otherwise), where each tile's weight loads then serve more rows.
 #[cfg(all(not(target_arch = "arm"), not(target_feature = "avx512f")))]
 pub const PANEL_ROWS: usize = 8;
-/// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each).
+/// Rows per tile of the backward product: each of a unit's weight loads serves four rows.
+pub const TILE_ROWS: usize = 4;
+const _: () = assert!(PANEL_ROWS.is_multiple_of(TILE_ROWS), "a panel is whole tiles of rows");
+/// Inputs per tile of the backward product (one accumulator of them per row of the tile): on
+/// the Cortex-M4F, 4 x 4 sums, four weights and four row values take 24 of its 32
+/// single-precision registers.
 #[cfg(target_arch = "arm")]
 pub const TILE_COLS: usize = 4;
-/// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each): with
-/// AVX-512's 32 vector registers 16 accumulators leave room for the operands; AVX2 has 16
-/// registers, so 12 accumulators, one column and one weight stay in registers without spilling.
+/// Inputs per tile of the backward product (one accumulator of them per row of the tile):
+/// with AVX-512, two 16-lane vectors per row (eight independent sums hide the adds'
+/// latency) and the two weight vectors fit in its 32 registers; with AVX2 the same in 8-lane
+/// vectors, eight sums, two weights, one broadcast row value and one product in 12 of its 16.
 #[cfg(all(not(target_arch = "arm"), target_feature = "avx512f"))]
-pub const TILE_COLS: usize = 16;
-/// Inputs per tile of the backward product (one accumulator of [`PANEL_ROWS`] each): with
-/// AVX-512's 32 vector registers 16 accumulators leave room for the operands; AVX2 has 16
-/// registers, so 12 accumulators, one column and one weight stay in registers without spilling.
+pub const TILE_COLS: usize = 32;
+/// Inputs per tile of the backward product (one accumulator of them per row of the tile):
+/// with AVX-512, two 16-lane vectors per row (eight independent sums hide the adds'
+/// latency) and the two weight vectors fit in its 32 registers; with AVX2 the same in 8-lane
+/// vectors, eight sums, two weights, one broadcast row value and one product in 12 of its 16.
 #[cfg(all(not(target_arch = "arm"), not(target_feature = "avx512f")))]
-pub const TILE_COLS: usize = 12;
+pub const TILE_COLS: usize = 16;
 
 /// Points the exact Shapley values' passes run at once ([`crate::shap::exact`]: independent
 /// lanes; two units' sixteen sums and one input's eight values stay in the Cortex-M4F's
@@ -841,6 +807,12 @@ impl<'a> Mlp<'a> {
         cur
     }
 
+    /// Row `r` of a panel [`Mlp::backprop`] returned: its multipliers of every input.
+    pub(crate) fn panel_row<'p>(&self, panel: &'p [f32], r: usize) -> &'p [f32] {
+        let width = self.max_width();
+        panel.get(r * width..).and_then(|row| row.get(..self.inputs())).unwrap_or(&[])
+    }
+
     /// The output activations inside a trace.
     pub(crate) fn trace_output<'t>(&self, trace: &'t [f32]) -> &'t [f32] {
         let n = self.outputs();
@@ -860,11 +832,12 @@ impl<'a> Mlp<'a> {
     /// `k % outputs` of point `k / outputs`; with `only = Some(o)`, one row per point, the
     /// point's output `o` (row `k` is point `k`; each row's values are the bits the
     /// all-outputs numbering gives that row). This call takes `rows` (1 to [`PANEL_ROWS`]) rows
-    /// from row `first` on. On return `panel` holds, for each input `i`, the run
-    /// `panel[i * PANEL_ROWS..][..rows]`: the multipliers of input `i` for those rows. Going
+    /// from row `first` on. On return row `r` of `panel` ([`Mlp::panel_row`]) holds the
+    /// multipliers of every input for the `r`-th of those rows. Going
     /// down the layers, `fill(layer, offset, point, m)` writes into `m` (one value per unit of
     /// the layer) how the gradient of `point` scales through each unit's activation: the
-    /// derivative for gradients, DeepLIFT's rescale ratio for DeepSHAP. `offset` is where the
+    /// derivative for gradients, DeepLIFT's rescale ratio for DeepSHAP (a linear output layer
+    /// is not asked: its multipliers are 1 in every method). `offset` is where the
     /// layer's `z` starts in a trace (its `a` follows). `panel`, `tmp` and `m` each hold
     /// `max_width * PANEL_ROWS` values.
     #[allow(clippy::too_many_arguments)]
@@ -881,27 +854,44 @@ impl<'a> Mlp<'a> {
         // One output per point: rows are points, each seeded at that output.
         let outputs = if only.is_some() { 1 } else { self.outputs().max(1) };
         let rows = rows.min(PANEL_ROWS);
-        // Seed: row r is the unit vector of its output.
-        panel.fill(0.0);
-        for r in 0..rows {
-            let output = only.unwrap_or((first + r) % outputs);
-            if let Some(v) = panel.get_mut(output * PANEL_ROWS + r) {
-                *v = 1.0;
-            }
-        }
+        let width = self.max_width();
+        let output = |r: usize| only.unwrap_or((first + r) % outputs);
         // The block's points, and which of them each row belongs to (past the block: none).
         let p0 = first / outputs;
         let points = (first + rows).div_ceil(outputs) - p0;
         let point: [Option<usize>; PANEL_ROWS] =
             core::array::from_fn(|r| (r < rows).then(|| (first + r) / outputs - p0));
-        // A point's rows are consecutive; when every point has all of its outputs in the
-        // block they form aligned groups (the first row is a point's first output).
-        let group =
-            if first.is_multiple_of(outputs) && PANEL_ROWS.is_multiple_of(outputs) { outputs } else { 1 };
         let (mut cur, mut next) = (panel, tmp);
         let mut in_panel = true;
         let mut end = self.trace_len();
-        for layer in self.layers().iter().rev() {
+        let mut layers = self.layers().iter().rev().peekable();
+        if let Some(last) = layers.next_if(|l| l.activation == Activation::Identity) {
+            // A linear output layer (every method's multipliers there are 1) passes row r's
+            // unit vector back as its output's weights: the ascending sum of the products
+            // is 0.0 + w (every other product is +-0.0), the bits of the product without it.
+            end = end.saturating_sub(2 * last.outputs);
+            let n_in = last.inputs;
+            for r in 0..PANEL_ROWS {
+                let Some(dst) = next.get_mut(r * width..).and_then(|d| d.get_mut(..n_in)) else { continue };
+                let src = (r < rows).then(|| output(r)).and_then(|o| last.weights.get(o * n_in..(o + 1) * n_in));
+                match src {
+                    Some(src) => dst.iter_mut().zip(src).for_each(|(d, w)| *d = 0.0 + w),
+                    // Past the block: a zero row.
+                    None => dst.fill(0.0),
+                }
+            }
+            core::mem::swap(&mut cur, &mut next);
+            in_panel = false;
+        } else {
+            // Seed: row r is the unit vector of its output.
+            cur.fill(0.0);
+            for r in 0..rows {
+                if let Some(v) = cur.get_mut(r * width + output(r)) {
+                    *v = 1.0;
+                }
+            }
+        }
+        for layer in layers {
             let n_out = layer.outputs;
             end = end.saturating_sub(2 * n_out);
             for (p, mp) in crate::slices::rows_mut(m, n_out).take(points).enumerate() {
@@ -909,7 +899,7 @@ impl<'a> Mlp<'a> {
             }
             let m = &*m;
             let rows = point.map(|p| p.and_then(|p| m.get(p * n_out..(p + 1) * n_out)).unwrap_or(&[]));
-            layer.backward_panel(cur, &Scale { rows, group }, next);
+            layer.backward_panel(cur, &Scale { rows }, width, next);
             core::mem::swap(&mut cur, &mut next);
             in_panel = !in_panel;
         }
@@ -929,47 +919,68 @@ mod tests {
 
     /// The tiled backward product gives the same bits as the plain ascending-order sum for
     /// every row, whatever the zero pattern, the tile widths a layer's inputs split into, the
-    /// chunks its units split into (the device and the host tile differently) and whether
-    /// rows read their multipliers one by one or in groups of a point's outputs.
+    /// chunks its units split into (the device and the host tile differently), the width of
+    /// the panels' rows, and whether rows read their own multipliers or share a point's.
     #[test]
     fn backward_panel_is_the_ascending_sum() {
         let mut rng = SplitMix64::new(7);
-        let shapes =
-            [(1, 1), (3, 5), (4, 64), (8, 128), (33, 17), (64, 64), (128, 8), (5, 2 * UNIT_CHUNK + 3)];
-        // Under Miri (about 1000 times slower) the smaller shapes and the chunked one, rows in
-        // groups of 1 and 2.
-        let (shapes, groups): (&[(usize, usize)], &[usize]) = if cfg!(miri) {
-            (&[(1, 1), (3, 5), (33, 17), (5, 2 * UNIT_CHUNK + 3)], &[1, 2])
-        } else {
-            (&shapes, &[1, 2, 4])
-        };
+        let shapes = [
+            (1, 1),
+            (3, 5),
+            (4, 64),
+            (8, 128),
+            (33, 17),
+            (64, 64),
+            (128, 8),
+            (53, 61),
+            (5, 2 * UNIT_CHUNK + 3),
+        ];
+        // Under Miri (about 1000 times slower) the smaller shapes and the chunked one.
+        let shapes: &[(usize, usize)] =
+            if cfg!(miri) { &[(1, 1), (3, 5), (33, 17), (5, 2 * UNIT_CHUNK + 3)] } else { &shapes };
         for &(n_in, n_out) in shapes {
-            let w: Vec<f32> = (0..n_in * n_out).map(|_| rng.symmetric_f32()).collect();
-            let b = vec![0.0; n_out];
-            let layer = Layer::new(n_in, n_out, &w, &b, Activation::Relu).unwrap();
-            // Every third value zero, and unit 1 zero in every row (skipped).
-            let g: Vec<f32> = (0..n_out * PANEL_ROWS)
-                .map(|k| if k % 3 == 0 || k / PANEL_ROWS == 1 { 0.0 } else { rng.symmetric_f32() })
-                .collect();
-            // Multipliers per row, and rows in groups of 2 and 4 sharing one point's.
-            let m: Vec<Vec<f32>> =
-                (0..PANEL_ROWS).map(|_| (0..n_out).map(|_| rng.symmetric_f32()).collect()).collect();
-            for &group in groups {
-                let rows: [&[f32]; PANEL_ROWS] = core::array::from_fn(|r| &m[r / group * group][..]);
-                let mut out = vec![f32::NAN; n_in * PANEL_ROWS];
-                let mut scaled = g.clone();
-                layer.backward_panel(&mut scaled, &Scale { rows, group }, &mut out);
-                for r in 0..PANEL_ROWS {
-                    for i in 0..n_in {
-                        let mut naive = 0f32;
-                        for u in 0..n_out {
-                            naive += (g[u * PANEL_ROWS + r] * rows[r][u]) * w[u * n_in + i];
+            for activation in [Activation::Relu, Activation::Tanh] {
+                let w: Vec<f32> = (0..n_in * n_out).map(|_| rng.symmetric_f32()).collect();
+                let b = vec![0.0; n_out];
+                let layer = Layer::new(n_in, n_out, &w, &b, activation).unwrap();
+                // Rows longer than either side, and past the layer's units values that must
+                // not be read.
+                let width = n_in.max(n_out) + 3;
+                // Every third value zero, and unit 1 zero in every row (skipped).
+                let g: Vec<f32> = (0..width * PANEL_ROWS)
+                    .map(|k| match (k / width, k % width) {
+                        (_, u) if u >= n_out => f32::NAN,
+                        (_, 1) => 0.0,
+                        _ if k % 3 == 0 => 0.0,
+                        _ => rng.symmetric_f32(),
+                    })
+                    .collect();
+                // Multipliers per row, rows in pairs sharing a point's, and the last row past
+                // the block (none: 0).
+                let m: Vec<Vec<f32>> =
+                    (0..PANEL_ROWS).map(|_| (0..n_out).map(|_| rng.symmetric_f32()).collect()).collect();
+                for shared in [false, true] {
+                    let rows: [&[f32]; PANEL_ROWS] = core::array::from_fn(|r| match r {
+                        r if r == PANEL_ROWS - 1 => &[][..],
+                        r if shared => &m[r / 2 * 2][..],
+                        r => &m[r][..],
+                    });
+                    let mut out = vec![f32::NAN; width * PANEL_ROWS];
+                    let mut scaled = g.clone();
+                    layer.backward_panel(&mut scaled, &Scale { rows }, width, &mut out);
+                    for r in 0..PANEL_ROWS {
+                        for i in 0..n_in {
+                            let mut naive = 0f32;
+                            for u in 0..n_out {
+                                let mu = rows[r].get(u).copied().unwrap_or(0.0);
+                                naive += (g[r * width + u] * mu) * w[u * n_in + i];
+                            }
+                            assert_eq!(
+                                out[r * width + i].to_bits(),
+                                naive.to_bits(),
+                                "{n_in}x{n_out} {activation:?} shared {shared} row {r} input {i}"
+                            );
                         }
-                        assert_eq!(
-                            out[i * PANEL_ROWS + r].to_bits(),
-                            naive.to_bits(),
-                            "{n_in}x{n_out} group {group} row {r} input {i}"
-                        );
                     }
                 }
             }

@@ -278,8 +278,8 @@ fn panels(
             let (b, j) = (k / per_ref, only.unwrap_or(k % per_ref));
             let r_in = inputs.get(b * features..(b + 1) * features).unwrap_or(&[]);
             let Some(phi_j) = phi.get_mut(j * features..(j + 1) * features) else { continue };
-            for (i, (p, (xi, ri))) in phi_j.iter_mut().zip(x.iter().zip(r_in)).enumerate() {
-                *p += (xi - ri) * panel.get(i * PANEL_ROWS + r).copied().unwrap_or(0.0);
+            for (p, ((xi, ri), g)) in phi_j.iter_mut().zip(x.iter().zip(r_in).zip(mlp.panel_row(panel, r))) {
+                *p += (xi - ri) * g;
             }
         }
         first += rows;

@@ -77,8 +77,8 @@ pub fn integrated_gradients(
             let (step, j) = (k / outputs_1, k % outputs_1);
             let weight = weights.get(step - p0).copied().unwrap_or(0.0);
             let Some(phi_j) = phi.get_mut(j * features..(j + 1) * features) else { continue };
-            for (i, p) in phi_j.iter_mut().enumerate() {
-                *p += weight * grad.get(i * PANEL_ROWS + r).copied().unwrap_or(0.0);
+            for (p, g) in phi_j.iter_mut().zip(mlp.panel_row(grad, r)) {
+                *p += weight * g;
             }
         }
         first += rows;
@@ -145,8 +145,8 @@ fn gradient_at(
         mlp.backprop(first, rows, None, grad, tmp, m, |layer, offset, _, m| {
             derivatives(layer, trace, offset, m)
         });
-        for (i, column) in grad.chunks_exact(PANEL_ROWS).take(mlp.inputs()).enumerate() {
-            for (j, &g) in (first..).zip(column.iter().take(rows)) {
+        for (j, r) in (first..).zip(0..rows) {
+            for (i, &g) in mlp.panel_row(grad, r).iter().enumerate() {
                 each(j, i, g);
             }
         }
