@@ -7,8 +7,10 @@ median pass. A benchmark script repeats that for several *runs* and reports, per
 minimum, median and maximum over the runs (`spread`).
 
 embex is timed by its own `embex bench ...` command, whose last line is `us_per_row=<median
-pass>`; `--seconds 0` makes it one warm-up and three timed passes, so one call is one short
-pass of its side.
+pass>`; `--seconds 0` makes it warm up for a quarter of a second (the default `--warmup`: a
+pass over a few rows of a small network lasts about a millisecond, and a core that has just
+woken runs the first tens of milliseconds slower) and then time three passes, so one call is
+one short pass of its side at the clock the reference tools' long passes run at.
 """
 
 from __future__ import annotations

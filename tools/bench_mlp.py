@@ -17,8 +17,9 @@ Sides, one thread each, the same rows of the same model:
 * shap: ``DeepExplainer(seq, background).shap_values(rows)``, all outputs, one row per call
 * captum: ``IntegratedGradients(seq).attribute(row, baselines=background mean, target=j,
   n_steps=50, method="gausslegendre")`` for every output j, one row per call
-* embex: ``embex bench explain-mlp ... --method deepshap|ig --threads 1 --seconds 0`` (one
-  warm-up and three timed passes in the process; it prints its median pass)
+* embex: ``embex bench explain-mlp ... --method deepshap|ig --threads 1 --seconds 0`` (a
+  quarter of a second of warm-up passes, then three timed passes in the process; it prints
+  its median pass)
 
 Per run, the sides take turns pass after pass (tools/bench_common.py), so a slow period of
 the machine hits all of them; each side's figure is its median pass, and the run's ratio is

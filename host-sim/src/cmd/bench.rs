@@ -1,8 +1,11 @@
 //! `embex bench`: attribution time per row, for comparison with the reference tools.
 //!
 //! Only the attribution is timed (model and CSV loading, and the one-off forward passes of the
-//! background that fill the reference cache, are not). The rows are explained in passes until
-//! `--seconds` have elapsed (at least three passes after a warm-up); the last line printed is
+//! background that fill the reference cache, are not). The rows are explained in passes for
+//! `--warmup` seconds (at least one pass; a core that has just woken takes tens of
+//! milliseconds to reach its steady clock, and a pass over a few rows of a small network lasts
+//! about a millisecond), then until `--seconds` have elapsed (at least three timed passes);
+//! the last line printed is
 //! `us_per_row=<float>`, the time per row for all outputs of the median pass (the statistic
 //! `tools/bench_mlp.py` takes for the reference tools, and one that a pass slowed by another
 //! process does not move); the line before it also gives the mean.
@@ -33,6 +36,9 @@ pub struct BenchTreesArgs {
     /// Minimum time to measure for.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
+    /// Minimum time of untimed passes first (at least one), for the core's clock to settle.
+    #[arg(long, default_value_t = 0.25)]
+    pub warmup: f64,
 }
 
 /// Arguments of `embex bench explain-mlp`.
@@ -45,6 +51,9 @@ pub struct BenchMlpArgs {
     /// Minimum time to measure for.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
+    /// Minimum time of untimed passes first (at least one), for the core's clock to settle.
+    #[arg(long, default_value_t = 0.25)]
+    pub warmup: f64,
 }
 
 /// Runs a benchmark.
@@ -55,18 +64,24 @@ pub fn run(cmd: &BenchCommand) -> Result<()> {
     }
 }
 
-/// Runs `f` (one pass over all rows) in passes for at least `seconds` on `threads` workers (all
-/// cores when `None`); returns the last pass's result, every pass's time and the workers.
+/// Runs `f` (one pass over all rows) untimed for at least `warmup` seconds (one pass at
+/// least), then in timed passes for at least `seconds` (three at least) on `threads` workers
+/// (all cores when `None`); returns the last pass's result, every timed pass's time and the
+/// workers.
 fn timed<T: Send>(
     threads: Option<usize>,
-    seconds: f64,
+    (warmup, seconds): (f64, f64),
     f: impl Fn(bool) -> Result<T> + Sync,
 ) -> Result<(T, Passes, usize)> {
     let pool = crate::cmd::thread_pool(threads)?;
     let workers = pool.current_num_threads();
     let parallel = workers > 1;
     pool.install(|| -> Result<_> {
-        let mut out = f(parallel)?; // warm-up
+        let start = Instant::now();
+        let mut out = f(parallel)?;
+        while start.elapsed().as_secs_f64() < warmup {
+            out = std::hint::black_box(f(parallel)?);
+        }
         let start = Instant::now();
         let mut passes = Passes::default();
         while passes.count() < 3 || start.elapsed().as_secs_f64() < seconds {
@@ -111,7 +126,7 @@ impl Passes {
 
 fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
     let job = explain_trees::load(&args.explain)?;
-    let (rows, passes, workers) = timed(args.explain.threads, args.seconds, |parallel| {
+    let (rows, passes, workers) = timed(args.explain.threads, (args.warmup, args.seconds), |parallel| {
         if parallel { explain_trees::run_parallel(&job) } else { job.run() }
     })?;
     write_attributions(&args.explain.out, &job.data.names, &rows)?;
@@ -138,7 +153,7 @@ fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
     // The reference cache is built once, as on the device when states enter the buffer.
     let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
     let refs = job.references(&mlp, &mut traces)?;
-    let (rows, passes, workers) = timed(args.explain.threads, args.seconds, |parallel| {
+    let (rows, passes, workers) = timed(args.explain.threads, (args.warmup, args.seconds), |parallel| {
         if parallel {
             explain_mlp::run_parallel(&job, &mlp, &refs)
         } else {
