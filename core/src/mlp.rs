@@ -403,53 +403,75 @@ impl<'a> Layer<'a> {
                 }
             }
         }
-        let g = &*g;
         if matches!(self.activation, Activation::Relu | Activation::HardTanh) {
             self.backward_listed(g, width, out);
         } else {
             // Every unit, in order: the rows' runs side by side with the weight rows.
-            let n_in = self.inputs.max(1);
+            let g = &*g;
             self.tiles(out, width, false, |r0| {
-                let row = |r: usize| g.get((r0 + r) * width..).and_then(|g| g.get(..n_out)).unwrap_or(&[]);
-                row(0)
-                    .iter()
-                    .zip(row(1))
-                    .zip(row(2))
-                    .zip(row(3))
-                    .zip(self.weights.chunks_exact(n_in))
-                    .map(|((((&a, &b), &c), &d), w)| ([a, b, c, d], w))
+                rows_of(g, width, r0, 0, n_out).zip(self.weights.chunks_exact(self.inputs.max(1)))
             });
         }
     }
 
     /// [`Layer::backward_panel`]'s product over the units where some row is non-zero, listed
     /// in chunks of [`UNIT_CHUNK`] (one chunk for every layer of a policy); later chunks carry
-    /// on from the partial sums the earlier ones stored.
-    fn backward_listed(&self, g: &[f32], width: usize, out: &mut [f32]) {
+    /// on from the partial sums the earlier ones stored. Each row's listed values are moved to
+    /// the front of the chunk's run (in place: a listed unit never moves back), so the tiles
+    /// read them as contiguous runs.
+    fn backward_listed(&self, g: &mut [f32], width: usize, out: &mut [f32]) {
         let (n_in, n_out) = (self.inputs, self.outputs);
         let mut units = [0u32; UNIT_CHUNK];
+        let mut active = [0u8; UNIT_CHUNK];
         let mut u0 = 0;
         while u0 < n_out {
             let u1 = (u0 + UNIT_CHUNK).min(n_out);
-            let mut n = 0;
-            for (u, slot) in (u0..u1).zip(u0 as u32..) {
-                let mut active = false;
-                for r in 0..PANEL_ROWS {
-                    active |= g.get(r * width + u).is_some_and(|v| *v != 0.0);
+            // Which units some row needs, row by row along the contiguous runs.
+            let active = active.get_mut(..u1 - u0).unwrap_or(&mut []);
+            active.fill(0);
+            for r in 0..PANEL_ROWS {
+                let run = g.get(r * width + u0..r * width + u1).unwrap_or(&[]);
+                for (a, v) in active.iter_mut().zip(run) {
+                    *a |= u8::from(*v != 0.0);
                 }
+            }
+            let mut n = 0;
+            for (&a, slot) in active.iter().zip(u0 as u32..) {
                 // Branch-free compaction: always write, advance only when active.
                 if let Some(s) = units.get_mut(n) {
                     *s = slot;
                 }
-                n += usize::from(active);
+                n += usize::from(a);
             }
             let listed = units.get(..n).unwrap_or(&[]);
+            if n_in < LIST_MIN_INPUTS || 4 * n >= 3 * (u1 - u0) {
+                // Most units listed, or a layer so narrow that moving a unit's values costs
+                // about what its products do: every unit of the chunk without the list costs
+                // less, and sums the same bits (a zero product never changes a sum).
+                let g = &*g;
+                self.tiles(out, width, u0 > 0, |r0| {
+                    let weights = self.weights.get(u0 * n_in..).unwrap_or(&[]).chunks_exact(n_in.max(1));
+                    rows_of(g, width, r0, u0, u1 - u0).zip(weights)
+                });
+                u0 = u1;
+                continue;
+            }
+            for r in 0..PANEL_ROWS {
+                if let Some(run) = g.get_mut(r * width + u0..r * width + u1) {
+                    for (k, &u) in listed.iter().enumerate() {
+                        if let Some(v) = run.get(u as usize - u0).copied()
+                            && let Some(dst) = run.get_mut(k)
+                        {
+                            *dst = v;
+                        }
+                    }
+                }
+            }
+            let g = &*g;
             self.tiles(out, width, u0 > 0, |r0| {
-                listed.iter().filter_map(move |&u| {
-                    let u = u as usize;
-                    let at = |r: usize| g.get((r0 + r) * width + u).copied();
-                    Some(([at(0)?, at(1)?, at(2)?, at(3)?], self.weights.get(u * n_in..(u + 1) * n_in)?))
-                })
+                let weights =
+                    listed.iter().map_while(move |&u| self.weights.get(u as usize * n_in..(u as usize + 1) * n_in));
+                rows_of(g, width, r0, u0, n).zip(weights)
             });
             u0 = u1;
         }
@@ -470,21 +492,30 @@ impl<'a> Layer<'a> {
                 let left = n_in - i0;
                 let at = Tile { r0, i0, width, resume };
                 // (The conditions on TILE_COLS are constants: narrower targets drop the
-                // widths they never take.)
+                // widths they never take.) Fewer than four inputs left: a tile of four over
+                // weights padded with zeros, of which only those inputs are stored.
                 i0 += if left >= TILE_COLS {
-                    at.sum::<TILE_COLS>(units(r0), out)
+                    at.sum::<TILE_COLS, false>(units(r0), TILE_COLS, out)
                 } else if TILE_COLS > 16 && left >= 16 {
-                    at.sum::<16>(units(r0), out)
+                    at.sum::<16, false>(units(r0), 16, out)
                 } else if TILE_COLS > 8 && left >= 8 {
-                    at.sum::<8>(units(r0), out)
-                } else if TILE_COLS > 4 && left >= 4 {
-                    at.sum::<4>(units(r0), out)
+                    at.sum::<8, false>(units(r0), 8, out)
+                } else if left >= 4 {
+                    at.sum::<4, false>(units(r0), 4, out)
                 } else {
-                    at.sum::<1>(units(r0), out)
+                    at.sum::<4, true>(units(r0), left, out)
                 };
             }
         }
     }
+}
+
+/// Rows `r0..r0 + TILE_ROWS` of a panel side by side: each one's values of units
+/// `u0..u0 + n`, in order (none where a row is short).
+#[inline(always)]
+fn rows_of(g: &[f32], width: usize, r0: usize, u0: usize, n: usize) -> impl Iterator<Item = [f32; TILE_ROWS]> + '_ {
+    let row = move |r: usize| g.get((r0 + r) * width + u0..).and_then(|g| g.get(..n)).unwrap_or(&[]);
+    row(0).iter().zip(row(1)).zip(row(2)).zip(row(3)).map(|(((&a, &b), &c), &d)| [a, b, c, d])
 }
 
 /// Where a tile of the backward product sits in its panels: rows `r0..r0 + TILE_ROWS`,
@@ -499,27 +530,41 @@ struct Tile {
 
 impl Tile {
     /// The tile's `C` inputs by [`TILE_ROWS`] rows, summed over the units `units` yields
-    /// (each one's values in the tile's rows and its row of weights, in ascending order),
-    /// written to `out`; returns `C`.
+    /// (each one's values in the tile's rows and its row of weights, in ascending order); the
+    /// first `valid` inputs are written to `out`; returns `valid`. `PAD`: the rows hold fewer
+    /// than `C` weights from the tile's first input on, read into a copy padded with zeros.
     #[inline(always)]
-    fn sum<'g, const C: usize>(
+    fn sum<'g, const C: usize, const PAD: bool>(
         self,
         units: impl Iterator<Item = ([f32; TILE_ROWS], &'g [f32])>,
+        valid: usize,
         out: &mut [f32],
     ) -> usize {
         let Tile { r0, i0, width, resume } = self;
-        let run = |r: usize| (r0 + r) * width + i0..(r0 + r) * width + i0 + C;
+        let run = |r: usize| (r0 + r) * width + i0..(r0 + r) * width + i0 + valid;
         // One accumulator local per row, so the compiler keeps each in vector registers (an
         // array of them gets vectorised across rows, through shuffles).
         let load = |r: usize| -> [f32; C] {
-            match out.get(run(r)).map(<[f32; C]>::try_from) {
-                Some(Ok(v)) if resume => v,
-                _ => [0.0; C],
+            let mut a = [0.0; C];
+            if let (true, Some(src)) = (resume, out.get(run(r))) {
+                a.iter_mut().zip(src).for_each(|(a, s)| *a = *s);
             }
+            a
         };
         let (mut a0, mut a1, mut a2, mut a3) = (load(0), load(1), load(2), load(3));
         for (g, row) in units {
-            let Some(Ok(w)) = row.get(i0..i0 + C).map(<&[f32; C]>::try_from) else { continue };
+            let padded;
+            let w = if PAD {
+                let mut p = [0.0; C];
+                for (k, p) in p.iter_mut().enumerate() {
+                    *p = row.get(i0 + k).copied().unwrap_or(0.0);
+                }
+                padded = p;
+                &padded
+            } else {
+                let Some(Ok(w)) = row.get(i0..i0 + C).map(<&[f32; C]>::try_from) else { continue };
+                w
+            };
             axpy(&mut a0, g[0], w);
             axpy(&mut a1, g[1], w);
             axpy(&mut a2, g[2], w);
@@ -527,10 +572,10 @@ impl Tile {
         }
         for (r, a) in [a0, a1, a2, a3].iter().enumerate() {
             if let Some(dst) = out.get_mut(run(r)) {
-                dst.copy_from_slice(a);
+                dst.iter_mut().zip(a).for_each(|(d, a)| *d = *a);
             }
         }
-        C
+        valid
     }
 }
 
@@ -540,6 +585,14 @@ struct Scale<'a> {
     rows: [&'a [f32]; PANEL_ROWS],
 }
 
+/// Layers with fewer inputs than this sum over every unit rather than list the active ones
+/// (on the host, whose panels of 8 or 16 rows leave few units inactive in all of them).
+#[cfg(target_arch = "arm")]
+const LIST_MIN_INPUTS: usize = 0;
+/// Layers with fewer inputs than this sum over every unit rather than list the active ones
+/// (on the host, whose panels of 8 or 16 rows leave few units inactive in all of them).
+#[cfg(not(target_arch = "arm"))]
+const LIST_MIN_INPUTS: usize = 16;
 /// Units listed at a time by [`Layer::backward_panel`] (the list lives on the stack).
 #[cfg(target_arch = "arm")]
 const UNIT_CHUNK: usize = 128;
@@ -933,11 +986,14 @@ mod tests {
             (64, 64),
             (128, 8),
             (53, 61),
+            (24, 64),
+            (24, 65),
             (5, 2 * UNIT_CHUNK + 3),
+            (17, 2 * UNIT_CHUNK + 3),
         ];
         // Under Miri (about 1000 times slower) the smaller shapes and the chunked one.
         let shapes: &[(usize, usize)] =
-            if cfg!(miri) { &[(1, 1), (3, 5), (33, 17), (5, 2 * UNIT_CHUNK + 3)] } else { &shapes };
+            if cfg!(miri) { &[(1, 1), (3, 5), (33, 17), (17, 2 * UNIT_CHUNK + 3)] } else { &shapes };
         for &(n_in, n_out) in shapes {
             for activation in [Activation::Relu, Activation::Tanh] {
                 let w: Vec<f32> = (0..n_in * n_out).map(|_| rng.symmetric_f32()).collect();
@@ -946,11 +1002,14 @@ mod tests {
                 // Rows longer than either side, and past the layer's units values that must
                 // not be read.
                 let width = n_in.max(n_out) + 3;
-                // Every third value zero, and unit 1 zero in every row (skipped).
+                // Every third value zero, and unit 1 zero in every row (skipped); or, for the
+                // listed path's compaction, all but every fifth unit zero in every row.
+                let sparse = n_out % 2 == 1;
                 let g: Vec<f32> = (0..width * PANEL_ROWS)
                     .map(|k| match (k / width, k % width) {
                         (_, u) if u >= n_out => f32::NAN,
                         (_, 1) => 0.0,
+                        (_, u) if sparse && u % 5 != 0 => 0.0,
                         _ if k % 3 == 0 => 0.0,
                         _ => rng.symmetric_f32(),
                     })
