@@ -444,10 +444,11 @@ impl<'a> Layer<'a> {
                 n += usize::from(a);
             }
             let listed = units.get(..n).unwrap_or(&[]);
-            if n_in < LIST_MIN_INPUTS || 4 * n >= 3 * (u1 - u0) {
-                // Most units listed, or a layer so narrow that moving a unit's values costs
-                // about what its products do: every unit of the chunk without the list costs
-                // less, and sums the same bits (a zero product never changes a sum).
+            if !cfg!(target_arch = "arm") && (n_in < LIST_MIN_INPUTS || 4 * n >= 3 * (u1 - u0)) {
+                // On the host (the Cortex-M4F keeps the one path in its flash), most units
+                // listed or a layer so narrow that moving a unit's values costs about what its
+                // products do: every unit of the chunk without the list costs less, and sums
+                // the same bits (a zero product never changes a sum).
                 let g = &*g;
                 self.tiles(out, width, u0 > 0, |r0| {
                     let weights = self.weights.get(u0 * n_in..).unwrap_or(&[]).chunks_exact(n_in.max(1));
@@ -502,6 +503,9 @@ impl<'a> Layer<'a> {
                     at.sum::<8, false>(units(r0), 8, out)
                 } else if left >= 4 {
                     at.sum::<4, false>(units(r0), 4, out)
+                } else if cfg!(target_arch = "arm") {
+                    // (One input at a time: less code in the device's flash.)
+                    at.sum::<1, false>(units(r0), 1, out)
                 } else {
                     at.sum::<4, true>(units(r0), left, out)
                 };
@@ -585,13 +589,8 @@ struct Scale<'a> {
     rows: [&'a [f32]; PANEL_ROWS],
 }
 
-/// Layers with fewer inputs than this sum over every unit rather than list the active ones
-/// (on the host, whose panels of 8 or 16 rows leave few units inactive in all of them).
-#[cfg(target_arch = "arm")]
-const LIST_MIN_INPUTS: usize = 0;
-/// Layers with fewer inputs than this sum over every unit rather than list the active ones
-/// (on the host, whose panels of 8 or 16 rows leave few units inactive in all of them).
-#[cfg(not(target_arch = "arm"))]
+/// On the host, layers with fewer inputs than this sum over every unit rather than list the
+/// active ones.
 const LIST_MIN_INPUTS: usize = 16;
 /// Units listed at a time by [`Layer::backward_panel`] (the list lives on the stack).
 #[cfg(target_arch = "arm")]
