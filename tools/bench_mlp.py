@@ -164,6 +164,61 @@ def sides(binary: Path, case: str, methods: list[str], check_additivity: bool, o
 REFERENCE = {"deepshap": "shap.DeepExplainer", "ig": "captum IG (50 GL steps, all outputs)"}
 
 
+def work(case: str) -> dict:
+    """What DeepSHAP has to compute for a case, from its network, background and rows.
+
+    * ``dense_macs``: multiply-adds per explained row of the dense backward products, every
+      (reference, output) row through every layer below the output (a linear output layer
+      costs nothing: embex passes it back as its weights): the work of embex's panel path
+      without skipping a zero, and the bound a dense method cannot go under.
+    * ``disagree``: for ReLU networks, the mean share of hidden units, per (row, reference),
+      whose on/off state differs between the row and the reference: the units embex's
+      shared-pattern path corrects per reference (it does no work for the others).
+    """
+    _, seq, bg, x = load_case(case)
+    layers = []  # (Linear, name of the activation after it)
+    mods = list(seq)
+    for i, m in enumerate(mods):
+        if isinstance(m, nn.Linear):
+            nxt = mods[i + 1] if i + 1 < len(mods) else None
+            act = {nn.ReLU: "relu", nn.Tanh: "tanh", nn.Sigmoid: "sigmoid"}.get(type(nxt), "identity")
+            layers.append((m, act))
+    n_out = layers[-1][0].out_features
+    per_row = sum(lin.in_features * lin.out_features for lin, _ in layers)
+    if layers[-1][1] == "identity":
+        per_row -= layers[-1][0].in_features * layers[-1][0].out_features
+    dense = len(bg) * n_out * per_row
+
+    def pre_activations(v: np.ndarray) -> list:
+        zs, a = [], torch.tensor(v)
+        with torch.no_grad():
+            for lin, act in layers:
+                z = lin(a)
+                zs.append((z.numpy(), act))
+                a = {"relu": torch.relu, "tanh": torch.tanh, "sigmoid": torch.sigmoid}.get(act, lambda t: t)(z)
+        return zs
+
+    zx, zr = pre_activations(x), pre_activations(bg)
+    relu = [(a, b) for (a, act), (b, _) in zip(zx, zr) if act == "relu"]
+    disagree = None
+    if relu:
+        differ = sum(((a[:, None, :] > 0) != (b[None, :, :] > 0)).sum(-1) for a, b in relu)
+        units = sum(a.shape[1] for a, _ in relu)
+        disagree = {"units": units, "per_reference": float(differ.mean()), "share": float(differ.mean() / units)}
+    return {"dense_macs": dense, "disagree": disagree}
+
+
+def cpu_mhz() -> float | None:
+    """The nominal clock /proc/cpuinfo reports (None where there is none)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("cpu MHz"):
+                return float(line.split(":")[1])
+    except OSError:
+        pass
+    return None
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="shap/captum vs embex timing, interleaved, on trained policies")
     ap.add_argument("--embex", type=Path, default=REPO / "target" / "release" / "embex", help="embex binary")
@@ -229,6 +284,27 @@ def main(argv=None) -> int:
             f"| {r['case']} (bg {r['n_background']}, {r['n_rows']} rows) | {r['method']} | {REFERENCE[r['method']]} | "
             f"{statistics.median(r['reference_us_per_row']):.0f} | {statistics.median(r['embex_us_per_row']):.1f} | "
             f"{fmt_spread(r['speedup'])} |"
+        )
+    mhz = cpu_mhz()
+    print(
+        f"\nWhere DeepSHAP's time goes (embex's median; multiply-adds per cycle at the nominal "
+        f"{mhz:.0f} MHz):\n" if mhz else "\nWhere DeepSHAP's time goes (embex's median):\n"
+    )
+    print("| case | dense backward, M multiply-adds/row | embex µs/row | G multiply-adds/s | per cycle | ReLU units corrected per reference |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for r in results:
+        if r["method"] != "deepshap":
+            continue
+        w = work(r["case"])
+        r["work"] = w
+        us = statistics.median(r["embex_us_per_row"])
+        rate = w["dense_macs"] / us / 1e3
+        d = w["disagree"]
+        corrected = f"{d['per_reference']:.1f} of {d['units']} ({100 * d['share']:.0f}%)" if d else "-"
+        print(
+            f"| {r['case']} | {w['dense_macs'] / 1e6:.2f} | {us:.1f} | {rate:.1f} | "
+            f"{rate * 1e3 / mhz:.1f} | {corrected} |" if mhz else
+            f"| {r['case']} | {w['dense_macs'] / 1e6:.2f} | {us:.1f} | {rate:.1f} | - | {corrected} |"
         )
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")

@@ -470,8 +470,9 @@ impl<'a> Layer<'a> {
             }
             let g = &*g;
             self.tiles(out, width, u0 > 0, |r0| {
-                let weights =
-                    listed.iter().map_while(move |&u| self.weights.get(u as usize * n_in..(u as usize + 1) * n_in));
+                let weights = listed
+                    .iter()
+                    .map_while(move |&u| self.weights.get(u as usize * n_in..(u as usize + 1) * n_in));
                 rows_of(g, width, r0, u0, n).zip(weights)
             });
             u0 = u1;
@@ -517,7 +518,13 @@ impl<'a> Layer<'a> {
 /// Rows `r0..r0 + TILE_ROWS` of a panel side by side: each one's values of units
 /// `u0..u0 + n`, in order (none where a row is short).
 #[inline(always)]
-fn rows_of(g: &[f32], width: usize, r0: usize, u0: usize, n: usize) -> impl Iterator<Item = [f32; TILE_ROWS]> + '_ {
+fn rows_of(
+    g: &[f32],
+    width: usize,
+    r0: usize,
+    u0: usize,
+    n: usize,
+) -> impl Iterator<Item = [f32; TILE_ROWS]> + '_ {
     let row = move |r: usize| g.get((r0 + r) * width + u0..).and_then(|g| g.get(..n)).unwrap_or(&[]);
     row(0).iter().zip(row(1)).zip(row(2)).zip(row(3)).map(|(((&a, &b), &c), &d)| [a, b, c, d])
 }
@@ -925,7 +932,8 @@ impl<'a> Mlp<'a> {
             let n_in = last.inputs;
             for r in 0..PANEL_ROWS {
                 let Some(dst) = next.get_mut(r * width..).and_then(|d| d.get_mut(..n_in)) else { continue };
-                let src = (r < rows).then(|| output(r)).and_then(|o| last.weights.get(o * n_in..(o + 1) * n_in));
+                let src =
+                    (r < rows).then(|| output(r)).and_then(|o| last.weights.get(o * n_in..(o + 1) * n_in));
                 match src {
                     Some(src) => dst.iter_mut().zip(src).for_each(|(d, w)| *d = 0.0 + w),
                     // Past the block: a zero row.
