@@ -176,30 +176,29 @@ def work(case: str) -> dict:
       shared-pattern path corrects per reference (it does no work for the others).
     """
     _, seq, bg, x = load_case(case)
-    layers = []  # (Linear, name of the activation after it)
+    layers = []  # (Linear, the activation module after it: nn.Identity where there is none)
     mods = list(seq)
     for i, m in enumerate(mods):
         if isinstance(m, nn.Linear):
             nxt = mods[i + 1] if i + 1 < len(mods) else None
-            act = {nn.ReLU: "relu", nn.Tanh: "tanh", nn.Sigmoid: "sigmoid"}.get(type(nxt), "identity")
-            layers.append((m, act))
-    n_out = layers[-1][0].out_features
+            layers.append((m, nxt if isinstance(nxt, (nn.ReLU, nn.Tanh, nn.Sigmoid)) else nn.Identity()))
+    last, last_act = layers[-1]
     per_row = sum(lin.in_features * lin.out_features for lin, _ in layers)
-    if layers[-1][1] == "identity":
-        per_row -= layers[-1][0].in_features * layers[-1][0].out_features
-    dense = len(bg) * n_out * per_row
+    if isinstance(last_act, nn.Identity):
+        per_row -= last.in_features * last.out_features
+    dense = len(bg) * last.out_features * per_row
 
-    def pre_activations(v: np.ndarray) -> list:
+    def relu_pre_activations(v: np.ndarray) -> list:
         zs, a = [], torch.tensor(v)
         with torch.no_grad():
             for lin, act in layers:
                 z = lin(a)
-                zs.append((z.numpy(), act))
-                a = {"relu": torch.relu, "tanh": torch.tanh, "sigmoid": torch.sigmoid}.get(act, lambda t: t)(z)
+                if isinstance(act, nn.ReLU):
+                    zs.append(z.numpy())
+                a = act(z)
         return zs
 
-    zx, zr = pre_activations(x), pre_activations(bg)
-    relu = [(a, b) for (a, act), (b, _) in zip(zx, zr) if act == "relu"]
+    relu = list(zip(relu_pre_activations(x), relu_pre_activations(bg)))
     disagree = None
     if relu:
         differ = sum(((a[:, None, :] > 0) != (b[None, :, :] > 0)).sum(-1) for a, b in relu)
@@ -285,27 +284,22 @@ def main(argv=None) -> int:
             f"{statistics.median(r['reference_us_per_row']):.0f} | {statistics.median(r['embex_us_per_row']):.1f} | "
             f"{fmt_spread(r['speedup'])} |"
         )
+    deepshap = [r for r in results if r["method"] == "deepshap"]
     mhz = cpu_mhz()
-    print(
-        f"\nWhere DeepSHAP's time goes (embex's median; multiply-adds per cycle at the nominal "
-        f"{mhz:.0f} MHz):\n" if mhz else "\nWhere DeepSHAP's time goes (embex's median):\n"
-    )
-    print("| case | dense backward, M multiply-adds/row | embex µs/row | G multiply-adds/s | per cycle | ReLU units corrected per reference |")
-    print("|---|---:|---:|---:|---:|---:|")
-    for r in results:
-        if r["method"] != "deepshap":
-            continue
+    if deepshap:
+        clock = f"; multiply-adds per cycle at the nominal {mhz:.0f} MHz" if mhz else ""
+        print(f"\nWhere DeepSHAP's time goes (embex's median{clock}):\n")
+        print("| case | dense backward, M multiply-adds/row | embex µs/row | G multiply-adds/s | per cycle | ReLU units corrected per reference |")
+        print("|---|---:|---:|---:|---:|---:|")
+    for r in deepshap:
         w = work(r["case"])
         r["work"] = w
         us = statistics.median(r["embex_us_per_row"])
         rate = w["dense_macs"] / us / 1e3
+        per_cycle = f"{rate * 1e3 / mhz:.1f}" if mhz else "-"
         d = w["disagree"]
         corrected = f"{d['per_reference']:.1f} of {d['units']} ({100 * d['share']:.0f}%)" if d else "-"
-        print(
-            f"| {r['case']} | {w['dense_macs'] / 1e6:.2f} | {us:.1f} | {rate:.1f} | "
-            f"{rate * 1e3 / mhz:.1f} | {corrected} |" if mhz else
-            f"| {r['case']} | {w['dense_macs'] / 1e6:.2f} | {us:.1f} | {rate:.1f} | - | {corrected} |"
-        )
+        print(f"| {r['case']} | {w['dense_macs'] / 1e6:.2f} | {us:.1f} | {rate:.1f} | {per_cycle} | {corrected} |")
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     return 0

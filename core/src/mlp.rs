@@ -406,12 +406,19 @@ impl<'a> Layer<'a> {
         if matches!(self.activation, Activation::Relu | Activation::HardTanh) {
             self.backward_listed(g, width, out);
         } else {
-            // Every unit, in order: the rows' runs side by side with the weight rows.
-            let g = &*g;
-            self.tiles(out, width, false, |r0| {
-                rows_of(g, width, r0, 0, n_out).zip(self.weights.chunks_exact(self.inputs.max(1)))
-            });
+            self.backward_every(g, width, 0, n_out, out);
         }
+    }
+
+    /// [`Layer::backward_panel`]'s product over every unit of `u0..u1`, in order, without a
+    /// list: the rows' runs side by side with the weight rows (added to the partial sums in
+    /// `out` after the first chunk of units).
+    fn backward_every(&self, g: &[f32], width: usize, u0: usize, u1: usize, out: &mut [f32]) {
+        let n_in = self.inputs;
+        self.tiles(out, width, u0 > 0, |r0| {
+            let weights = self.weights.get(u0 * n_in..).unwrap_or(&[]).chunks_exact(n_in.max(1));
+            rows_of(g, width, r0, u0, u1 - u0).zip(weights)
+        });
     }
 
     /// [`Layer::backward_panel`]'s product over the units where some row is non-zero, listed
@@ -449,11 +456,7 @@ impl<'a> Layer<'a> {
                 // listed or a layer so narrow that moving a unit's values costs about what its
                 // products do: every unit of the chunk without the list costs less, and sums
                 // the same bits (a zero product never changes a sum).
-                let g = &*g;
-                self.tiles(out, width, u0 > 0, |r0| {
-                    let weights = self.weights.get(u0 * n_in..).unwrap_or(&[]).chunks_exact(n_in.max(1));
-                    rows_of(g, width, r0, u0, u1 - u0).zip(weights)
-                });
+                self.backward_every(g, width, u0, u1, out);
                 u0 = u1;
                 continue;
             }
