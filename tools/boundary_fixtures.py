@@ -163,12 +163,23 @@ def boundary_values(X, j, threshold, cats, lib):
     t32 = np.float32(t)
     for v in (t32, np.nextafter(t32, np.float32(-np.inf)), np.nextafter(t32, np.float32(np.inf))):
         out.append(float(v))
+    out += ZERO_BAND
     seen, uniq = set(), []
     for v in out:
-        if v not in seen:
-            seen.add(v)
+        key = repr(float(v))  # keeps -0.0 apart from 0.0
+        if key not in seen:
+            seen.add(key)
             uniq.append(v)
     return uniq
+
+
+# Inputs at and around zero, at every numeric split: LightGBM reads |x| <= kZeroThreshold (the
+# float32 1e-35, 1.0000000180025095e-35 as float64) as 0.0 before any split and writes
+# +-kZeroThreshold as the thresholds of its zero bin; subnormals and -0.0 test the other
+# libraries' casts and comparisons.
+_KZERO = float(np.float32(1e-35))
+ZERO_BAND = [0.0, -0.0, 1e-35, -1e-35, _KZERO, -_KZERO, float(np.nextafter(_KZERO, np.inf)),
+             float(np.nextafter(-_KZERO, -np.inf)), 5e-324, -5e-324, 1e-40, -1e-40]
 
 
 def boundary_rows(X, trees, leaves, reaches, lib, per_tree_limit=None, plain=40):

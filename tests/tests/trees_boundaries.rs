@@ -11,7 +11,7 @@
 //! margins and probabilities within 1e-6 relative. The rounding rules themselves are property
 //! tests at the end.
 
-use embex_core::trees::{Source, f32_threshold};
+use embex_core::trees::{LIGHTGBM_ZERO, Source, f32_threshold};
 use embex_io::explain::{TreeAlgorithm, TreeJob};
 use embex_io::table::Table;
 use embex_io::trees::grid::InputGrid;
@@ -211,7 +211,35 @@ fn threshold() -> impl Strategy<Value = f64> {
             .fold(f64::from(v), |t, _| if k > 0 { t.next_up() } else { t.next_down() })),
         (-1e6f64..1e6),
         (-3e38f64..3e38),
+        // LightGBM's zero bin (`+-kZeroThreshold`), its neighbours, signed zeros, subnormals.
+        prop::sample::select(zero_band()),
     ]
+}
+
+/// Values at and around LightGBM's `kZeroThreshold` (the f32 `1e-35`).
+fn zero_band() -> Vec<f64> {
+    let z = f64::from(LIGHTGBM_ZERO);
+    vec![
+        0.0,
+        -0.0,
+        z,
+        -z,
+        z.next_up(),
+        (-z).next_down(),
+        z.next_down(),
+        1e-36,
+        -1e-36,
+        5e-324,
+        -5e-324,
+        1e-40,
+    ]
+}
+
+/// LightGBM's decision at a numeric split of missing type `None`: its predictor reads every
+/// `|x| <= kZeroThreshold` as 0.0, then compares `x <= t` in f64.
+fn lightgbm_goes_left(x: f64, t: f64) -> bool {
+    let x = if x.abs() <= f64::from(LIGHTGBM_ZERO) { 0.0 } else { x };
+    x <= t
 }
 
 proptest! {
@@ -240,8 +268,9 @@ proptest! {
         prop_assert_eq!(f32_threshold(Source::Xgboost, t).map(f32::to_bits), Some(v.to_bits()));
     }
 
-    /// The LightGBM input grid: a value it reports as exact falls on the f64 side of every
-    /// threshold; one it reports as not exact lies between two thresholds with the same f32.
+    /// The LightGBM input grid: a value it reports as exact is sent by the core's split (on its
+    /// f32) where LightGBM sends the f64 value, at every threshold; one it reports as not exact
+    /// lies between two thresholds with the same f32.
     #[test]
     fn grid_agrees_with_float64_or_says_why(mut ts in prop::collection::vec(threshold(), 1..8), x in threshold()) {
         // Thresholds close together, as on a feature of large values.
@@ -254,13 +283,20 @@ proptest! {
         let s = grid.snap(0, x);
         let cuts: Vec<(f64, f32)> = ts.iter().filter_map(|&t| Some((t, f32_threshold(Source::Lightgbm, t)?))).collect();
         if s.exact {
-            for &(t, t32) in &cuts {
-                prop_assert_eq!(s.value <= t32, x <= t, "x={} t={} v={}", x, t, s.value);
+            let m = model.view().unwrap();
+            for (tree, &t) in ts.iter().enumerate() {
+                let root = m.parts().tree_start[tree] as usize;
+                prop_assert_eq!(m.goes_left(root, &[s.value]), lightgbm_goes_left(x, t), "x={} t={} v={}", x, t, s.value);
             }
         } else {
             let below = cuts.iter().filter(|c| c.0 < x).map(|c| c.1).fold(f32::NEG_INFINITY, f32::max);
             let above = cuts.iter().filter(|c| c.0 >= x).map(|c| c.1).fold(f32::INFINITY, f32::min);
-            prop_assert!(below >= above, "x={} reported, but {} < {}", x, below, above);
+            // No f32 the core reads in the cell: two thresholds with the same f32, or a cell
+            // inside LightGBM's zero band without 0.0 (thresholds in the band, which the core
+            // reads as 0.0).
+            let in_band = |r: f32| (-LIGHTGBM_ZERO..=LIGHTGBM_ZERO).contains(&r);
+            let band_cell = in_band(below.next_up()) && in_band(above) && !(below < 0.0 && above >= 0.0);
+            prop_assert!(below >= above || band_cell, "x={} reported, but {} < {}", x, below, above);
         }
     }
 }

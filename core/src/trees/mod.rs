@@ -10,8 +10,10 @@
 //! leaf values and covers are finite. After that no method can panic or loop.
 //!
 //! Semantics, per node and per [`Source`]:
+//! - LightGBM's input rule, before any split: every `|x| <=` [`LIGHTGBM_ZERO`] (its
+//!   `kZeroThreshold`) reads as 0.0, as LightGBM's predictor keeps only larger inputs;
 //! - numeric split: left when `x < t` (XGBoost) or `x <= t` (LightGBM, scikit-learn trees and
-//!   HistGradientBoosting);
+//!   HistGradientBoosting; CatBoost as [`Source::Sklearn`]);
 //! - missing values ([`flags::MISSING_ZERO`], [`flags::MISSING_NONE`], else NaN): NaN (and for
 //!   LightGBM's `Zero` type, `|x| <=` [`LIGHTGBM_ZERO`]) goes the default direction
 //!   ([`flags::DEFAULT_LEFT`]); LightGBM's `None` type reads NaN as 0;
@@ -35,6 +37,22 @@
 //! | scikit-learn | f32 input `x <= t`, `t` an f64 | `t` rounded down | every input (sklearn casts to f32 itself) |
 //! | LightGBM | f64 input `x <= t`, `t` an f64 | `t` rounded down | every f32 input |
 //! | scikit-learn HistGradientBoosting | f64 input `x <= t`, `t` an f64 | `t` rounded down | every f32 input |
+//!
+//! What each library does with the inputs where rules differ (observed on the libraries
+//! themselves by `python/tests/test_differential.py`, which holds embex to them on every row;
+//! `docs/exactness.md` has the long form). `t` is the threshold as the file writes it:
+//!
+//! | library | `-1e-35f <= x <= 1e-35f` (-0.0, subnormals) | NaN | +-inf | at `t`, one f64 step either side |
+//! |---|---|---|---|---|
+//! | LightGBM 4.7 | read as 0.0 before every split of every missing type (at its zero bin's `t = -1e-35f`: right) | type NaN: default side; None: 0.0; Zero: default side, as 0.0 | right / left | `t` and below left, above right (f64) |
+//! | XGBoost 3.2 | ordinary f32 values after its cast (-0.0 and 5e-324 become 0.0; 1e-40 stays) | default side | right / left (`inplace_predict`; `DMatrix` refuses them) | all go where `f32(t)` goes: `x < t` on f32 |
+//! | scikit-learn trees, forests | ordinary f32 values after its cast | `missing_go_to_left` (GradientBoosting refuses NaN) | refused by scikit-learn | all go where `f32(x) <= t` sends them |
+//! | HistGradientBoosting | ordinary f64 values | `missing_go_to_left` | right / left (`t` may be `+inf`: the grid sends `+inf` left there) | `t` and below left, above right (f64) |
+//! | CatBoost 1.2 | ordinary f32 values after its cast | `nan_mode` Min: left of every border (the importer's default side); Max: right | right / left | all go where `f32(x) > border` sends them |
+//!
+//! The core follows the f32 column of each (its inputs are f32); the host's grid (`embex-io`'s
+//! `trees::grid`) turns f64 inputs of LightGBM and HistGradientBoosting into the f32 that the core
+//! sends the same way, the zero band included.
 //!
 //! Rounding down is exact for f32 inputs: an f32 `x` is `<= t` exactly when it is `<=` the
 //! largest f32 not above `t`. Rounding to nearest is not: LightGBM writes thresholds such as
@@ -527,6 +545,13 @@ impl<'a> Ensemble<'a> {
     pub(crate) fn goes_left_value(&self, node: usize, v: f32) -> bool {
         let fl = self.p.flags.get(node).copied().unwrap_or(0);
         let default_left = fl & flags::DEFAULT_LEFT != 0;
+        // LightGBM's input rule: its predictor keeps only inputs with `|x| > kZeroThreshold`
+        // (or NaN) and reads every other one as 0.0, before any split of any missing type.
+        let v = if self.p.source == Source::Lightgbm && (-LIGHTGBM_ZERO..=LIGHTGBM_ZERO).contains(&v) {
+            0.0
+        } else {
+            v
+        };
         if fl & flags::CATEGORICAL != 0 {
             if v.is_nan() {
                 return default_left;
@@ -804,6 +829,34 @@ mod tests {
         assert!(!e.goes_left_value(0, 0.0)); // zero is missing, default right
         assert!(!e.goes_left_value(0, LIGHTGBM_ZERO));
         assert!(e.goes_left_value(0, LIGHTGBM_ZERO.next_up())); // not missing, <= 0.5
+    }
+
+    /// LightGBM reads `|x| <= kZeroThreshold` as 0.0 before every split, whatever the missing
+    /// type: at the zero bin's threshold `-kZeroThreshold` that input goes right (`0.0 <= t` is
+    /// false), where comparing it as written would send it left. Other sources compare it as is.
+    #[test]
+    fn lightgbm_reads_the_zero_band_as_zero() {
+        let t = [-LIGHTGBM_ZERO, -1.0, 2.0];
+        for missing in [0, flags::MISSING_NONE] {
+            let mut p = stump(&[2, 0, 0], &[1]);
+            p.value = &t;
+            let fl = [missing, 0, 0];
+            p.flags = &fl;
+            let e = Ensemble::new_checked(p).unwrap();
+            for v in [-LIGHTGBM_ZERO, -0.0, 0.0, 1e-40, -1e-40, LIGHTGBM_ZERO] {
+                assert!(!e.goes_left_value(0, v), "{v} reads as 0.0, right of {}", t[0]);
+            }
+            assert!(e.goes_left_value(0, (-LIGHTGBM_ZERO).next_down()), "outside the band");
+            let mut xgb = p;
+            xgb.source = Source::Xgboost;
+            let e = Ensemble::new_checked(xgb).unwrap();
+            assert!(e.goes_left_value(0, (-LIGHTGBM_ZERO).next_down()));
+            assert!(!e.goes_left_value(0, -LIGHTGBM_ZERO), "x < t");
+            let mut sk = p;
+            sk.source = Source::Sklearn;
+            let e = Ensemble::new_checked(sk).unwrap();
+            assert!(e.goes_left_value(0, -LIGHTGBM_ZERO), "x <= t, compared as written");
+        }
     }
 
     /// Category sets {0, 2}: which values count as categories, per library (XGBoost's

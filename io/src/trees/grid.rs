@@ -14,8 +14,10 @@
 //! with `x` between them (values that differ below f32 resolution, such as large timestamps):
 //! such a cell keeps its nearest f32 and is reported ([`Unresolved`]), never silently changed.
 //!
-//! LightGBM's `Zero` missing type (`|x| <= 1e-35` is missing) and its categorical splits
-//! (truncation toward zero; `x <= -1` and `x >= 2^31` go right) are followed the same way.
+//! LightGBM's input rule (every `|x| <= kZeroThreshold`, the f32 `1e-35`, reads as 0.0 before
+//! any split, whatever the missing type: its predictor keeps only the inputs above it) and its
+//! categorical splits (truncation toward zero; `x <= -1` and `x >= 2^31` go right) are followed
+//! the same way: a value in that band becomes 0.0, a value just outside it stays outside.
 
 use super::TreeModel;
 use crate::table::Table;
@@ -29,9 +31,10 @@ enum Feature {
     /// features).
     Nearest,
     /// Numeric splits of a library that compares in f64: every threshold of the feature (f64,
-    /// ascending, distinct) with its f32 form, and whether a LightGBM `Zero`-type split reads
-    /// the feature.
-    Float64 { cuts: Vec<(f64, f32)>, zero_missing: bool },
+    /// ascending, distinct) with its f32 form, whether `|x| <= 1e-35` reads as 0.0 (LightGBM's
+    /// input rule), and whether a LightGBM `Zero`-type split reads the feature (there 0.0 is
+    /// missing).
+    Float64 { cuts: Vec<(f64, f32)>, zero_band: bool, zero_missing: bool },
     /// LightGBM categorical splits: the category is the value truncated toward zero; `bits` is
     /// one past the largest category any of the feature's bitsets can hold.
     LightgbmCategory { bits: u64 },
@@ -110,9 +113,10 @@ impl InputGrid {
                 continue;
             };
             if !matches!(slot, Feature::Float64 { .. }) {
-                *slot = Feature::Float64 { cuts: Vec::new(), zero_missing: false };
+                let zero_band = model.source == Source::Lightgbm;
+                *slot = Feature::Float64 { cuts: Vec::new(), zero_band, zero_missing: false };
             }
-            if let Feature::Float64 { cuts, zero_missing } = slot {
+            if let Feature::Float64 { cuts, zero_missing, .. } = slot {
                 cuts.push((t64, t32));
                 *zero_missing |= fl & flags::MISSING_ZERO != 0;
             }
@@ -134,7 +138,9 @@ impl InputGrid {
         }
         match self.features.get(feature) {
             None | Some(Feature::Nearest) => nearest,
-            Some(Feature::Float64 { cuts, zero_missing }) => snap_numeric(cuts, *zero_missing, x),
+            Some(Feature::Float64 { cuts, zero_band, zero_missing }) => {
+                snap_numeric(cuts, *zero_band, *zero_missing, x)
+            }
             Some(Feature::LightgbmCategory { bits }) => snap_category(*bits, x),
         }
     }
@@ -231,17 +237,21 @@ impl Unresolved {
     }
 }
 
-/// Numeric feature compared in f64: an f32 strictly above the f32 forms of the thresholds below `x`
-/// and at most those of the thresholds at or above it.
-fn snap_numeric(cuts: &[(f64, f32)], zero_missing: bool, x: f64) -> Snapped {
+/// Numeric feature compared in f64: an f32 that the core reads (LightGBM: a value in the zero
+/// band as 0.0) strictly above the f32 forms of the thresholds below `x` and at most those of
+/// the thresholds at or above it; with `zero_missing`, not 0.0 unless LightGBM reads `x` as 0.0.
+fn snap_numeric(cuts: &[(f64, f32)], zero_band: bool, zero_missing: bool, x: f64) -> Snapped {
     let zero = f64::from(LIGHTGBM_ZERO);
-    if zero_missing && (-zero..=zero).contains(&x) {
-        // Missing at the feature's Zero-type splits, as in LightGBM; 0 is missing for the core too.
+    if zero_band && (-zero..=zero).contains(&x) {
+        // LightGBM reads it as 0.0 (and so does the core).
         return Snapped { value: 0.0, exact: true };
     }
     let k = cuts.partition_point(|c| c.0 < x);
-    let lo = k.checked_sub(1).and_then(|i| cuts.get(i)).map(|c| c.1); // x32 must be > lo
-    let hi = cuts.get(k).map(|c| c.1); // x32 must be <= hi
+    let lo = k.checked_sub(1).and_then(|i| cuts.get(i)).map(|c| c.1); // read(x32) must be > lo
+    let hi = cuts.get(k).map(|c| c.1); // read(x32) must be <= hi
+    let fits =
+        |r: f32| lo.is_none_or(|lo| r > lo) && hi.is_none_or(|hi| r <= hi) && !(zero_missing && r == 0.0);
+    let read = |v: f32| if zero_band && (-LIGHTGBM_ZERO..=LIGHTGBM_ZERO).contains(&v) { 0.0 } else { v };
     let mut v = x as f32;
     if let Some(lo) = lo
         && v <= lo
@@ -253,12 +263,15 @@ fn snap_numeric(cuts: &[(f64, f32)], zero_missing: bool, x: f64) -> Snapped {
     {
         v = hi;
     }
-    if zero_missing && (-LIGHTGBM_ZERO..=LIGHTGBM_ZERO).contains(&v) {
-        // Not missing in f64, so it must not be missing in f32 either.
-        v = if x > 0.0 { LIGHTGBM_ZERO.next_up() } else { (-LIGHTGBM_ZERO).next_down() };
+    if read(v) != v {
+        // Not zero in f64: out of the core's zero band where that fits; else 0.0 may still
+        // fall in the same cell (no threshold between 0 and `x`).
+        let out = if x > 0.0 { LIGHTGBM_ZERO.next_up() } else { (-LIGHTGBM_ZERO).next_down() };
+        if fits(out) {
+            v = out;
+        }
     }
-    let exact = lo.is_none_or(|lo| v > lo) && hi.is_none_or(|hi| v <= hi);
-    if exact { Snapped { value: v, exact } } else { Snapped { value: x as f32, exact } }
+    if fits(read(v)) { Snapped { value: v, exact: true } } else { Snapped { value: x as f32, exact: false } }
 }
 
 /// LightGBM categorical feature: the truncated category as an f32 (exact below 2^24; above,
@@ -285,7 +298,7 @@ mod tests {
         let mut cuts: Vec<(f64, f32)> =
             ts.iter().map(|&t| (t, f32_threshold(Source::Lightgbm, t).unwrap())).collect();
         cuts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        Feature::Float64 { cuts, zero_missing: false }
+        Feature::Float64 { cuts, zero_band: true, zero_missing: false }
     }
 
     fn grid(f: Feature) -> InputGrid {
@@ -327,6 +340,24 @@ mod tests {
             assert_eq!(g.snap(0, x), Snapped { value: v, exact: true }, "{x}");
         }
         assert!(g.snap(0, f64::NAN).value.is_nan());
+    }
+
+    /// The zero bin's thresholds `+-kZeroThreshold`, as LightGBM writes them: a value in the
+    /// band becomes 0.0 (right of `-kZeroThreshold`, left of `+kZeroThreshold`), a value one
+    /// f64 step outside it stays on its own side, at splits of every missing type.
+    #[test]
+    fn lightgbm_zero_band_reads_as_zero() {
+        let z = f64::from(LIGHTGBM_ZERO);
+        let g = grid(numeric(&[-z, z]));
+        let (lo, hi) = (-LIGHTGBM_ZERO, LIGHTGBM_ZERO);
+        for x in [-z, -1e-36, -0.0, 0.0, 5e-324, 1e-40, z] {
+            let s = g.snap(0, x);
+            assert_eq!(s, Snapped { value: 0.0, exact: true }, "{x}");
+        }
+        let below = g.snap(0, (-z).next_down());
+        assert!(below.exact && below.value <= lo, "{below:?}");
+        let above = g.snap(0, z.next_up());
+        assert!(above.exact && above.value > hi, "{above:?}");
     }
 
     #[test]
