@@ -81,3 +81,110 @@ fn fuzz_seeds_are_current_and_valid() {
         }
     }
 }
+
+// What the fuzz targets do after parsing (run the core on an accepted model), shared with them.
+#[path = "../../fuzz/src/lib.rs"]
+mod exercise;
+
+/// The parser (and, for what it accepts, the core) of fuzz target `target` on `bytes`, as
+/// `fuzz/fuzz_targets/<target>.rs` runs it; a panic is a failure of the caller's test.
+fn replay(target: &str, bytes: &[u8]) {
+    let path = Path::new("seed");
+    let trees = |raw: Result<embex_io::trees::RawModel, _>| {
+        if let Ok(raw) = raw
+            && let Ok(model) = TreeModel::build(path, &raw)
+        {
+            exercise::exercise_trees(&model.view().unwrap());
+        }
+    };
+    match target {
+        "safetensors" => {
+            if let Ok(m) = embex_io::mlp::parse(path, bytes, None) {
+                exercise::exercise_mlp(&m.view().unwrap());
+            }
+        }
+        "onnx" => {
+            if let Ok(m) = embex_io::mlp::onnx::parse_mlp(path, bytes, None) {
+                exercise::exercise_mlp(&m.view().unwrap());
+            }
+        }
+        "sb3_zip" => {
+            if let Ok(m) = embex_io::mlp::sb3::parse_zip(path, bytes, None) {
+                exercise::exercise_mlp(&m.view().unwrap());
+            }
+            let _ = embex_io::torch::read_state_dict(path, bytes);
+        }
+        "pickle" => {
+            let _ = embex_io::pickle::parse(path, bytes);
+        }
+        "vec_normalize" => {
+            let _ = embex_io::mlp::normalize::parse(path, bytes);
+        }
+        "csv_table" => {
+            if let Ok(t) = embex_io::table::Table::parse(path, bytes) {
+                let _ = (t.expect_finite(), t.column_means());
+            }
+        }
+        "catboost" => trees(embex_io::trees::catboost::parse(path, bytes)),
+        "lightgbm" => trees(embex_io::trees::lightgbm::parse(path, bytes)),
+        "sklearn" => trees(embex_io::trees::sklearn::parse(path, bytes)),
+        "xgboost" => trees(embex_io::trees::xgboost::parse(path, bytes)),
+        "xgboost_ubj" => {
+            if embex_io::trees::ubjson::decode(path, bytes).is_ok()
+                && embex_io::trees::ubjson::is_ubjson(bytes)
+            {
+                trees(embex_io::trees::xgboost::parse(path, bytes));
+            }
+        }
+        "tree_blob" => {
+            if let Ok(m) = TreeModel::from_blob(path, bytes) {
+                exercise::exercise_trees(&m.view().unwrap());
+            }
+        }
+        "frame" => {
+            let mut scratch = [0u8; frame::MAX_FRAME];
+            let _ = frame::decode(bytes, &mut scratch);
+        }
+        "frame_stream" => {
+            let _ = decode_stream(bytes);
+        }
+        // Targets whose seeds need no replay here (nav_grid: the core's own tests).
+        _ => {}
+    }
+}
+
+/// Every committed seed, including the minimised inputs of crashes the fuzzers found, goes
+/// through its target's parser again without a panic.
+#[test]
+fn committed_fuzz_seeds_replay() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds");
+    let mut n = 0;
+    for dir in std::fs::read_dir(&root).unwrap() {
+        let dir = dir.unwrap().path();
+        let target = dir.file_name().unwrap().to_str().unwrap().to_string();
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+        files.sort();
+        for f in files {
+            let bytes = std::fs::read(&f).unwrap();
+            let r = std::panic::catch_unwind(|| replay(&target, &bytes));
+            assert!(r.is_ok(), "{} panicked its target's parser", f.display());
+            n += 1;
+        }
+    }
+    assert!(n > 0);
+}
+
+/// The minimised inputs of what the long fuzz runs found fail with a one-line error naming
+/// the problem (before, each aborted on an allocation of gigabytes or terabytes).
+#[test]
+fn fuzz_findings_are_clean_errors() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds");
+    let read = |p: &str| std::fs::read(root.join(p)).unwrap();
+    let wide = "attributions per row";
+    let p = Path::new("seed");
+    let raw = embex_io::trees::xgboost::parse(p, &read("xgboost/crash-wide-model.json")).unwrap();
+    let e = TreeModel::build(p, &raw).unwrap_err().to_string();
+    assert!(e.contains(wide), "{e}");
+    let e = TreeModel::from_blob(p, &read("tree_blob/crash-wide-blob")).unwrap_err().to_string();
+    assert!(e.contains(wide), "{e}");
+}

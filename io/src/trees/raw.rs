@@ -154,6 +154,25 @@ pub fn check_groups(path: &Path, key: &str, groups: usize) -> Result<()> {
     Ok(())
 }
 
+/// Most attributions of one row an importer accepts (features x outputs; 64 MiB of f32): real
+/// models have millions of features or thousands of classes, not both, and a few hundred bytes
+/// declaring 10^7 features and 65,536 classes would otherwise make explaining one row allocate
+/// terabytes.
+pub const MAX_ATTRIBUTIONS: usize = 1 << 24;
+
+/// Rejects a model whose one row of attributions (features x outputs) is beyond the limit.
+fn check_width(path: &Path, features: usize, groups: usize) -> Result<()> {
+    if features.saturating_mul(groups) > MAX_ATTRIBUTIONS {
+        return Err(Error::file(
+            path,
+            format!(
+                "{features} features x {groups} outputs is more than the limit of {MAX_ATTRIBUTIONS} attributions per row"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Magic bytes at the start of an `embex convert` blob (then a little-endian u16 version).
 pub const BLOB_MAGIC: &[u8; 8] = b"EMBXTREE";
 /// Blob layout version (2: the file's f64 thresholds and node numbers are kept).
@@ -217,6 +236,7 @@ impl TreeModel {
         if raw.features == 0 || raw.groups == 0 {
             return Err(Error::file(path, "model has no features or no outputs"));
         }
+        check_width(path, raw.features, raw.groups)?;
         if raw.base.len() != raw.groups {
             return Err(Error::file(
                 path,
@@ -405,6 +425,7 @@ impl TreeModel {
         let mut m: TreeModel =
             postcard::from_bytes(body).map_err(|e| Error::file(path, format!("invalid blob: {e}")))?;
         m.path = path.to_path_buf();
+        check_width(path, m.features, m.groups)?;
         m.view()?;
         Ok(m)
     }
