@@ -126,6 +126,10 @@ pub fn source_label(path: &Path) -> String {
 
 /// An f32 literal that parses back to the same bits (`{:?}` is the shortest round-trip form).
 fn literal(v: f32) -> String {
+    if v.is_infinite() {
+        // A threshold of HistGradientBoosting's missing-value splits.
+        return if v > 0.0 { "f32::INFINITY".into() } else { "f32::NEG_INFINITY".into() };
+    }
     let s = format!("{v:?}");
     if s.contains(['.', 'e', 'E']) { s } else { format!("{s}.0") }
 }
@@ -140,5 +144,6 @@ mod tests {
             let parsed: f32 = literal(v).parse().unwrap();
             assert_eq!(parsed.to_bits(), v.to_bits(), "{v}");
         }
+        assert_eq!(literal(f32::INFINITY), "f32::INFINITY");
     }
 }

@@ -200,6 +200,9 @@ def _models():
 
     x, yr, yb, ym = _data()
     xf = np.nan_to_num(x, nan=0.0)
+    # A target that depends on whether feature 2 is missing: splits of the missing values from
+    # all others (HistGradientBoosting writes t = +inf there, and +inf goes left of it).
+    ymiss = yr + 3.0 * np.isnan(x[:, 2])
     lp = {"verbose": -1, "num_leaves": 15, "min_data_in_leaf": 5, "num_threads": 1, "seed": 0}
     xp = {"max_depth": 4, "nthread": 1, "seed": 0}
     cp = {"depth": 4, "verbose": 0, "random_seed": 0, "thread_count": 1, "allow_writing_files": False}
@@ -228,6 +231,9 @@ def _models():
             E.GradientBoostingClassifier(n_estimators=30, max_depth=3, random_state=0).fit(xf, yb), xf)),
         "HistGradientBoostingRegressor": (HistGradientBoosting, lambda: (
             E.HistGradientBoostingRegressor(max_iter=30, random_state=0).fit(x, yr), x)),
+        "HistGradientBoostingRegressor missing splits": (HistGradientBoosting, lambda: (
+            E.HistGradientBoostingRegressor(max_iter=20, random_state=0).fit(x, ymiss), x)),
+        "lgb regression missing splits": (LightGBM, lambda: (lgb.train(lp, lgb.Dataset(x, ymiss), 20), x)),
         "HistGradientBoostingClassifier binary": (HistGradientBoosting, lambda: (
             E.HistGradientBoostingClassifier(max_iter=20, random_state=0).fit(x, yb), x)),
         "HistGradientBoostingClassifier multiclass": (HistGradientBoosting, lambda: (
@@ -588,3 +594,11 @@ def test_saved_files_give_the_same_values(name, tmp_path):
             e = embex.TreeExplainer(str(path), n_threads=1)
         for got, w, what in zip(_explain(e, x), want, ("phi", "base", "prediction")):
             np.testing.assert_array_equal(got, w, err_msg=f"{name}: {path.name} {what}")
+
+
+def test_missing_splits_have_infinite_thresholds():
+    """The case above means what it says: HistGradientBoosting wrote +inf thresholds."""
+    lib, _ = _case("HistGradientBoostingRegressor missing splits")
+    nodes = [p[0].nodes for p in lib.model._predictors]
+    n_inf = sum(int(np.isinf(n["num_threshold"][n["is_leaf"] == 0]).sum()) for n in nodes)
+    assert n_inf > 0

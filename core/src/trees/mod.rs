@@ -7,7 +7,7 @@
 //! loaded at run time: both go through the same [`Ensemble::new_checked`], which proves that
 //! every child index is in range and points forward in pre-order (so there are no cycles), that
 //! no tree is deeper than [`MAX_DEPTH`], that feature ids are in range and that thresholds,
-//! leaf values and covers are finite. After that no method can panic or loop.
+//! leaf values and covers are finite (a threshold may be `+inf` where the rule is `x <= t`). After that no method can panic or loop.
 //!
 //! Semantics, per node and per [`Source`]:
 //! - LightGBM's input rule, before any split: every `|x| <=` [`LIGHTGBM_ZERO`] (its
@@ -47,7 +47,7 @@
 //! | LightGBM 4.7 | read as 0.0 before every split of every missing type (at its zero bin's `t = -1e-35f`: right) | type NaN: default side; None: 0.0; Zero: default side, as 0.0 | right / left | `t` and below left, above right (f64) |
 //! | XGBoost 3.2 | ordinary f32 values after its cast (-0.0 and 5e-324 become 0.0; 1e-40 stays) | default side | right / left (`inplace_predict`; `DMatrix` refuses them) | all go where `f32(t)` goes: `x < t` on f32 |
 //! | scikit-learn trees, forests | ordinary f32 values after its cast | `missing_go_to_left` (GradientBoosting refuses NaN) | refused by scikit-learn | all go where `f32(x) <= t` sends them |
-//! | HistGradientBoosting | ordinary f64 values | `missing_go_to_left` | right / left (`t` may be `+inf`: the grid sends `+inf` left there) | `t` and below left, above right (f64) |
+//! | HistGradientBoosting | ordinary f64 values | `missing_go_to_left` | right / left; `t = +inf` (its split of the missing values from all others) sends `+inf` left, and the core keeps that `t` | `t` and below left, above right (f64) |
 //! | CatBoost 1.2 | ordinary f32 values after its cast | `nan_mode` Min: left of every border (the importer's default side); Max: right | right / left | all go where `f32(x) > border` sends them |
 //!
 //! The core follows the f32 column of each (its inputs are f32); the host's grid (`embex-io`'s
@@ -106,7 +106,9 @@ pub const LIGHTGBM_ZERO: f32 = 1e-35;
 /// (rounded to nearest, which recovers them from their decimal form); scikit-learn's and
 /// LightGBM's f64 thresholds are rounded down, so that for every f32 `x`,
 /// `x <= f32_threshold(t) == (f64::from(x) <= t)`. `None` when `t` is NaN or no finite f32
-/// works (an infinite XGBoost threshold, or `t` below `-f32::MAX`).
+/// works (an infinite XGBoost threshold, or `t` below `-f32::MAX`). `+inf` stays `+inf` for the
+/// `x <= t` sources: HistGradientBoosting writes it for a split of the missing values from all
+/// others, where `+inf` itself goes left (as `f32::MAX` it would go right).
 pub fn f32_threshold(source: Source, t: f64) -> Option<f32> {
     if t.is_nan() {
         return None;
@@ -114,6 +116,9 @@ pub fn f32_threshold(source: Source, t: f64) -> Option<f32> {
     let f = match source {
         Source::Xgboost => t as f32,
         Source::Lightgbm | Source::Sklearn | Source::SklearnHist => {
+            if t == f64::INFINITY {
+                return Some(f32::INFINITY);
+            }
             if t >= f64::from(f32::MAX) {
                 return Some(f32::MAX);
             }
@@ -293,7 +298,7 @@ pub enum TreeError {
         /// The feature id.
         feature: usize,
     },
-    /// A split threshold is NaN or infinite.
+    /// A split threshold is NaN or `-inf`, or `+inf` where the rule is `x < t` (XGBoost).
     Threshold {
         /// Tree index.
         tree: usize,
@@ -738,7 +743,7 @@ fn check_tree(
                     *cat_seen += 1;
                 } else if is_cat_listed {
                     return Err(TreeError::Categories { tree: t, node });
-                } else if !value.is_finite() {
+                } else if !(value.is_finite() || value == f32::INFINITY && p.source.less_or_equal()) {
                     return Err(TreeError::Threshold { tree: t, node });
                 }
                 stack.push((r, d + 1)).map_err(|_| TreeError::TooDeep { tree: t, node })?;
@@ -857,6 +862,31 @@ mod tests {
             let e = Ensemble::new_checked(sk).unwrap();
             assert!(e.goes_left_value(0, -LIGHTGBM_ZERO), "x <= t, compared as written");
         }
+    }
+
+    /// HistGradientBoosting's split of the missing values from all others: `t = +inf`, where
+    /// `+inf` goes left with every other number and only NaN takes the missing side.
+    #[test]
+    fn infinite_threshold_where_the_rule_is_less_or_equal() {
+        let t = [f32::INFINITY, -1.0, 2.0];
+        for source in [Source::SklearnHist, Source::Sklearn, Source::Lightgbm] {
+            assert_eq!(f32_threshold(source, f64::INFINITY), Some(f32::INFINITY));
+            let mut p = stump(&[2, 0, 0], &[1]);
+            p.source = source;
+            p.value = &t;
+            let e = Ensemble::new_checked(p).unwrap();
+            assert!(e.goes_left_value(0, f32::INFINITY) && e.goes_left_value(0, f32::MAX), "{source:?}");
+            assert!(!e.goes_left_value(0, f32::NAN), "{source:?}: NaN takes the default side");
+        }
+        assert_eq!(f32_threshold(Source::Xgboost, f64::INFINITY), None);
+        let mut p = stump(&[2, 0, 0], &[1]);
+        p.source = Source::Xgboost;
+        p.value = &t;
+        assert_eq!(Ensemble::new_checked(p).err(), Some(TreeError::Threshold { tree: 0, node: 0 }));
+        let n = [f32::NEG_INFINITY, -1.0, 2.0];
+        p.source = Source::SklearnHist;
+        p.value = &n;
+        assert_eq!(Ensemble::new_checked(p).err(), Some(TreeError::Threshold { tree: 0, node: 0 }));
     }
 
     /// Category sets {0, 2}: which values count as categories, per library (XGBoost's

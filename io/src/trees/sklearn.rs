@@ -151,7 +151,8 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
             .map(|i| RawNode {
                 split: (tr.children_left[i] != -1).then(|| RawSplit {
                     feature: tr.feature[i],
-                    threshold: tr.threshold[i],
+                    // The schema writes +inf as DBL_MAX (JSON has no infinity).
+                    threshold: if tr.threshold[i] == f64::MAX { f64::INFINITY } else { tr.threshold[i] },
                     left: tr.children_left[i],
                     right: tr.children_right[i],
                     default_left: tr.missing_go_to_left[i] != 0,
