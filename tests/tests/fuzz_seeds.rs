@@ -188,3 +188,25 @@ fn fuzz_findings_are_clean_errors() {
     let e = TreeModel::from_blob(p, &read("tree_blob/crash-wide-blob")).unwrap_err().to_string();
     assert!(e.contains(wide), "{e}");
 }
+
+/// Folding observation normalization into a network builds an `n x n` layer: statistics of
+/// more features than the limit are refused before it is allocated (before, 10^5 features in a
+/// 1 MB pickle and a one-output network asked for 40 GB).
+#[test]
+fn wide_normalization_is_a_clean_error() {
+    use embex_core::mlp::Activation;
+    use embex_io::mlp::{DenseParams, MlpModel, ObsNormalization};
+    let n = 100_000;
+    let head = DenseParams {
+        name: "w".into(),
+        inputs: n,
+        outputs: 1,
+        weights: vec![1.0; n],
+        bias: vec![0.0],
+        activation: Activation::Identity,
+    };
+    let model = MlpModel::new(Path::new("m"), "fuzz", vec![head]).unwrap();
+    let norm = ObsNormalization { mean: vec![0.0; n], var: vec![1.0; n], epsilon: 1e-8, clip: 10.0 };
+    let e = model.with_obs_normalization(&norm, Path::new("vec_normalize.pkl")).unwrap_err().to_string();
+    assert!(e.contains("100000 x 100000 layer is limited to 4096"), "{e}");
+}

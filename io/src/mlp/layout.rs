@@ -125,6 +125,22 @@ impl Layout {
     }
 }
 
+/// Widest diagonal layer built (a folded normalization or rescale is stored dense, `n x n`
+/// weights: 4096 is 64 MiB): without it, a 1.5 MB file with 10^5 action bounds or
+/// normalization statistics makes the importer allocate 40 GB.
+pub const MAX_DIAGONAL: usize = 4096;
+
+/// Fails when a diagonal layer of `n` units (`what`) is wider than [`MAX_DIAGONAL`].
+pub(crate) fn check_diagonal(path: &Path, what: &str, n: usize) -> Result<()> {
+    if n > MAX_DIAGONAL {
+        return Err(Error::file(
+            path,
+            format!("{what} has {n} values: folding it into an {n} x {n} layer is limited to {MAX_DIAGONAL}"),
+        ));
+    }
+    Ok(())
+}
+
 /// The diagonal layer `y = low + 0.5 * (x + 1) * (high - low)` that maps a tanh-squashed action
 /// to the action space (SB3's `unscale_action`), as `w * x + b` with `w = 0.5 * (high - low)`
 /// and `b = low + w`, computed in f32 as SB3 does.
@@ -136,6 +152,7 @@ pub(crate) fn rescale_layer(path: &Path, low: &[f32], high: &[f32]) -> Result<De
             format!("action space bounds have {} and {} values", low.len(), high.len()),
         ));
     }
+    check_diagonal(path, "the action space", n)?;
     let mut weights = vec![0.0f32; n * n];
     let mut bias = vec![0.0f32; n];
     for i in 0..n {
@@ -225,4 +242,17 @@ fn indexed_prefixes(path: &Path, names: &[String], prefix: &str) -> Result<Vec<S
         out.push(base);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rescale_wider_than_the_limit_is_refused_before_allocating() {
+        let n = MAX_DIAGONAL + 1;
+        let e = rescale_layer(Path::new("m.zip"), &vec![-1.0; n], &vec![1.0; n]).unwrap_err().to_string();
+        assert!(e.contains(&format!("the action space has {n} values")), "{e}");
+        assert!(rescale_layer(Path::new("m.zip"), &[-1.0; 3], &[1.0; 3]).is_ok());
+    }
 }

@@ -178,6 +178,7 @@ impl MlpModel {
                 ),
             ));
         }
+        super::layout::check_diagonal(norm_path, "the observation normalization", n)?;
         let clipped = norm.clip.is_finite();
         // The stage's unit i divides by s_i (and by c where it clips) so that its hardtanh
         // clips at +-1; the next layer takes the factor c back.
