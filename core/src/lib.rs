@@ -10,11 +10,11 @@
 //! - [`shap`]: DeepSHAP, integrated gradients, gradients, exact Shapley values.
 //! - [`trees`]: tree ensembles (XGBoost, LightGBM, scikit-learn) and TreeSHAP.
 //! - [`explain`]: explanation records and sentence selection.
-//! - [`nav`]: occupancy grids, field of view, frontiers, A*, and explained navigation decisions
-//!   (nearest-frontier exploration, embedding-guided object search, the goal rule).
 //! - [`math`], [`quadrature`]: the numeric backend.
 //!
-//! The host (`embex-host-sim`) runs exactly this code on models it loads at run time.
+//! The thesis's tasks (CartPole, FourRooms, navigation, the control loop, the triage features)
+//! are the `embex-tasks` crate over this one. The host (`embex-host-sim`) runs exactly this
+//! code on models it loads at run time.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![forbid(unsafe_code)]
 #![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
@@ -23,13 +23,9 @@
 extern crate std;
 
 pub mod background;
-#[cfg(feature = "hal")]
-pub mod control;
-pub mod env;
 pub mod explain;
 pub mod math;
 pub mod mlp;
-pub mod nav;
 pub mod quadrature;
 pub mod shap;
 mod slices;

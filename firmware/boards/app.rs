@@ -5,7 +5,7 @@
 //! `main.rs` (the board's peripherals) differs.
 //!
 //! The loop is the QEMU firmware's (`firmware/src/main.rs`) without the simulated plant, the
-//! frames and the host files: `embex_core::control::run_episode` reads the state over I2C,
+//! frames and the host files: `embex_tasks::control::run_episode` reads the state over I2C,
 //! acts through the PWM channel and the direction pin, and every explained step's sentence is
 //! logged with defmt (RTT on a board). Nothing panics on bad sensor data: a non-finite state is
 //! a fault report (logged, the previous action held), a failed bus transfer ends the episode
@@ -21,15 +21,15 @@ use embedded_hal::digital::OutputPin;
 use embedded_hal::i2c::I2c;
 use embedded_hal::pwm::SetDutyCycle;
 use embex_core::background::Admission;
-use embex_core::control::{
-    self, CARTPOLE_CHECK, ControlError, Controller, Devices, FaultReport, Mode, Phase, Report, StepReport,
-    Summary,
-};
-use embex_core::env::cartpole::{ACTION_NAMES, SENTENCES};
 use embex_core::explain::sentence::SentenceTable;
 use embex_core::mlp::MlpError;
 use embex_core::shap::ShapError;
 use embex_core::shap::deep::{DeepBackground, ReferenceStore};
+use embex_tasks::control::{
+    self, CARTPOLE_CHECK, ControlError, Controller, Devices, FaultReport, Mode, Phase, Report, StepReport,
+    Summary,
+};
+use embex_tasks::env::cartpole::{ACTION_NAMES, SENTENCES};
 
 /// Warm-up episodes before the explained ones (the QEMU check run's figure).
 const WARMUP_EPISODES: u32 = CARTPOLE_CHECK.warmup_episodes;

@@ -19,7 +19,7 @@ pub use cortex_m_semihosting::{debug, nr, syscall};
 pub use riscv_semihosting::{debug, nr, syscall};
 
 /// A part with 16 KiB of RAM (the Cortex-M0 image, for QEMU's `microbit`): the check run keeps
-/// 8 references instead of 32 ([`embex_core::control::CARTPOLE_CHECK_SMALL`]).
+/// 8 references instead of 32 ([`embex_tasks::control::CARTPOLE_CHECK_SMALL`]).
 pub const SMALL_RAM: bool = cfg!(all(target_arch = "arm", not(target_has_atomic = "32")));
 
 #[cfg(target_arch = "arm")]

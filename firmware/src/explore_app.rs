@@ -2,7 +2,7 @@
 //! thesis's chapter 7) on Minigrid's FourRooms with clutter, every decision explained.
 //!
 //! The device builds the maps itself from their seeds (Minigrid's layout, numpy-compatible
-//! clutter: `embex_core::nav::explore::layout`), one episode per clutter density of
+//! clutter: `embex_tasks::nav::explore::layout`), one episode per clutter density of
 //! `explore::CHECK_EPISODES`, and explores each with a human-like view (120 degrees, 6 cells,
 //! 60 steps). Every decision (the chosen frontier, its A* path and reveal count, the runner-up,
 //! the frontiers no path reaches) is said in a sentence on the defmt log and framed
@@ -16,8 +16,8 @@ use crate::stack;
 use core::cell::RefCell;
 use critical_section::Mutex;
 use embex_core::explain::frame;
-use embex_core::nav::explain::write_nfbe;
-use embex_core::nav::explore::{self, CHECK_EPISODES, Config, FourRoomsPlanner, Nearest};
+use embex_tasks::nav::explain::write_nfbe;
+use embex_tasks::nav::explore::{self, CHECK_EPISODES, Config, FourRoomsPlanner, Nearest};
 
 /// The planner's per-cell arrays and open set (about 19 KiB, zeroed: in `.bss`).
 static PLANNER: Mutex<RefCell<FourRoomsPlanner>> = Mutex::new(RefCell::new(explore::planner()));

@@ -20,11 +20,11 @@ use crate::stack;
 use core::cell::RefCell;
 use critical_section::Mutex;
 use embex_core::background::Admission;
-use embex_core::control::{self, Controller, LUNAR_CHECK, Phase};
-use embex_core::env::lunarlander::{ACTION_NAMES, SENTENCES};
 use embex_core::explain::frame;
 use embex_core::explain::sentence::SentenceTable;
 use embex_core::shap::deep::{DeepBackground, ReferenceStore};
+use embex_tasks::control::{self, Controller, LUNAR_CHECK, Phase};
+use embex_tasks::env::lunarlander::{ACTION_NAMES, SENTENCES};
 
 const F: usize = lunar::INPUTS;
 const T: usize = lunar::TRACE_LEN;

@@ -7,7 +7,7 @@
 //! sentence, logged with defmt for people and written as COBS/CRC-32 postcard frames for tools
 //! (`embex decode`, `embex firmware check`). The plant is CartPole behind embedded-hal traits
 //! (an I2C state sensor, a PWM force actuator with a direction pin, a delay); under QEMU they are
-//! the simulated devices of `embex_core::control::sim`, on a board they would be real drivers.
+//! the simulated devices of `embex_tasks::control::sim`, on a board they would be real drivers.
 //!
 //! Nothing allocates; the release build links only if no panic path is left (see
 //! `panic_handler`).
@@ -64,17 +64,17 @@ use board::{debug, insn_since};
 use core::cell::RefCell;
 use critical_section::Mutex;
 use embex_core::background::Admission;
-use embex_core::control::sim::{CartPolePlant, Rig};
-use embex_core::control::{
-    self, CARTPOLE_CHECK, CARTPOLE_CHECK_SMALL, CheckObserver, CheckRun, Controller, FaultReport, Phase,
-    StepReport,
-};
-use embex_core::env::cartpole::{ACTION_NAMES, SENTENCES};
 use embex_core::explain::frame;
 use embex_core::explain::sentence::SentenceTable;
 use embex_core::shap::deep::{DeepBackground, ReferenceStore};
 #[cfg(feature = "triage")]
 use embex_core::trees::shap::TreeShap;
+use embex_tasks::control::sim::{CartPolePlant, Rig};
+use embex_tasks::control::{
+    self, CARTPOLE_CHECK, CARTPOLE_CHECK_SMALL, CheckObserver, CheckRun, Controller, FaultReport, Phase,
+    StepReport,
+};
+use embex_tasks::env::cartpole::{ACTION_NAMES, SENTENCES};
 
 /// The check run this image makes: 8 references on a 16 KiB part (the Cortex-M0 image), else 32.
 const CHECK: CheckRun = if board::SMALL_RAM { CARTPOLE_CHECK_SMALL } else { CARTPOLE_CHECK };
@@ -275,7 +275,7 @@ fn rejected(what: &str, e: impl defmt::Format) -> bool {
     false
 }
 
-/// The check run (`embex_core::control::CARTPOLE_CHECK`, the run the host repeats), then the
+/// The check run (`embex_tasks::control::CARTPOLE_CHECK`, the run the host repeats), then the
 /// stats line the host reads. `true` when every record was written.
 fn run(store: &mut ReferenceStore<REFS, F, T>, scratch: &mut [f32]) -> bool {
     if !board::start_clock() {

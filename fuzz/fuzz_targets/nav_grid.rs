@@ -4,9 +4,9 @@
 //! passable cells whose length `distance` agrees with, and nearest-frontier exploration from
 //! the first free cell plans to the frontier it names and says why in a sentence.
 #![no_main]
-use embex_core::nav::astar::{Planner, UnknownCells};
-use embex_core::nav::grid::{CellKind, Grid, words};
-use embex_core::nav::{Cell, explain, nfbe};
+use embex_tasks::nav::astar::{Planner, UnknownCells};
+use embex_tasks::nav::grid::{CellKind, Grid, words};
+use embex_tasks::nav::{Cell, explain, nfbe};
 use libfuzzer_sys::fuzz_target;
 
 const W: usize = 24;

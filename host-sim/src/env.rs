@@ -14,9 +14,9 @@
 #[cfg(feature = "lunarlander")]
 pub mod lunarlander;
 
-use embex_core::env::Trig;
-use embex_core::env::cartpole::CartPole;
 use embex_io::error::{Error, Result};
+use embex_tasks::env::Trig;
+use embex_tasks::env::cartpole::CartPole;
 use std::fmt;
 use std::str::FromStr;
 

@@ -7,7 +7,7 @@
 //! reachable from the start. An episode's instruction names one object by its class and colour,
 //! and every other time its room; other objects may match what it names (about 2 per
 //! instruction without the room). The agent sees everything within 5 cells (walls and furniture occlude) and follows the
-//! rule (`embex_core::nav::goal`): go to the closest seen, not yet visited object that matches
+//! rule (`embex_tasks::nav::goal`): go to the closest seen, not yet visited object that matches
 //! the instruction, else to the nearest frontier; it re-decides when its plan is used up, its
 //! frontier target stops being one, the next cell turns out blocked or a new match comes into
 //! view, and stands on each match it goes to (a match that is not the object meant is marked
@@ -17,16 +17,16 @@
 //! definition, as the thesis uses it).
 
 use crate::plot::{MapCell, MapPlot};
-use embex_core::env::np_random::Generator;
-use embex_core::nav::astar::{Planner, UnknownCells};
-use embex_core::nav::explain::write_goal;
-use embex_core::nav::fov::{self, Fov};
-use embex_core::nav::goal::{self, Goal, GoalObject};
-use embex_core::nav::grid::{CellKind, Grid, words};
-use embex_core::nav::instruction::parse;
-use embex_core::nav::{Cell, NavError, frontier};
 use embex_io::error::{Error, Result};
 use embex_io::table::write_atomic;
+use embex_tasks::env::np_random::Generator;
+use embex_tasks::nav::astar::{Planner, UnknownCells};
+use embex_tasks::nav::explain::write_goal;
+use embex_tasks::nav::fov::{self, Fov};
+use embex_tasks::nav::goal::{self, Goal, GoalObject};
+use embex_tasks::nav::grid::{CellKind, Grid, words};
+use embex_tasks::nav::instruction::parse;
+use embex_tasks::nav::{Cell, NavError, frontier};
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;

@@ -16,18 +16,18 @@
 //! it chose on earlier training maps (a bounded buffer, as for the control policies).
 
 use crate::plot::{CoveragePlot, FrontierAttribution, MapCell, MapPlot};
-use embex_core::env::fourrooms::FourRoomsLayout;
-use embex_core::env::np_random::Generator;
 use embex_core::mlp::{Activation, Layer, Mlp};
-use embex_core::nav::explain::{write_learned, write_nfbe};
-use embex_core::nav::explore::{self, Chooser, Config, FEATURE_NAMES, FEATURES, Nearest, Scored};
-use embex_core::nav::grid::CellKind;
-use embex_core::nav::nfbe::FrontierChoice;
 use embex_core::shap::Attribution;
 use embex_core::shap::deep::{References, deep_shap, scratch_len};
 use embex_io::error::{Error, Result};
 use embex_io::mlp::{DenseParams, MlpModel};
 use embex_io::table::write_atomic;
+use embex_tasks::env::fourrooms::FourRoomsLayout;
+use embex_tasks::env::np_random::Generator;
+use embex_tasks::nav::explain::{write_learned, write_nfbe};
+use embex_tasks::nav::explore::{self, Chooser, Config, FEATURE_NAMES, FEATURES, Nearest, Scored};
+use embex_tasks::nav::grid::CellKind;
+use embex_tasks::nav::nfbe::FrontierChoice;
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -63,7 +63,7 @@ const TRAIN_SEED: u64 = 1_000_000;
 const BUFFER: usize = 100;
 
 /// A seeded map with clutter `gamma` (the core's, shared with the firmware's check).
-pub use embex_core::nav::explore::layout;
+pub use embex_tasks::nav::explore::layout;
 
 /// The learned scorer's parameters: `W1` (8 x 4, row-major), `b1`, `W2` (1 x 8), `b2`.
 #[derive(Debug, Clone)]
@@ -301,7 +301,7 @@ fn explain_decisions(scorer: &Scorer, gamma: f64, plots: Option<&Path>) -> Resul
         MapPlot {
             title: &format!("seed 0, gamma {gamma}: learned policy, step {step} (ring: chosen frontier)"),
             cells: &cells,
-            width: embex_core::env::fourrooms::SIZE,
+            width: embex_tasks::env::fourrooms::SIZE,
             trajectory: &trail,
             frontiers: &fronts,
             chosen,

@@ -12,11 +12,11 @@
 //! sees one of its cells and goes to the free cell beside it nearest the room's centre.
 //!
 //! The query is the class of a drawn object at least two moves from a drawn start. The agent
-//! sees all around within 6 cells (furniture occludes). Algorithm 2 (`embex_core::nav::search`):
+//! sees all around within 6 cells (furniture occludes). Algorithm 2 (`embex_tasks::nav::search`):
 //! among the objects in view that it has not visited, go to the one whose embedding is most
 //! like the query's (the query itself when in view), else to the nearest frontier; execute the
 //! first half of the plan (beta 0.5), look, decide again. It succeeds when a query object is in
-//! view and one move away, within 300 moves. The goal rule (`embex_core::nav::goal`, chapter
+//! view and one move away, within 300 moves. The goal rule (`embex_tasks::nav::goal`, chapter
 //! 6) runs on the same episodes with the query as its goal: the closest query object in view,
 //! else the nearest frontier, with no similarity. The expert sees the whole room: its path, the
 //! shortest to one move from a query object, gives SPL = success * shortest / max(taken,
@@ -28,16 +28,16 @@
 
 use crate::goalnav::{BUCKETS, mean};
 use crate::plot::{MapCell, MapPlot};
-use embex_core::env::np_random::Generator;
-use embex_core::nav::astar::{Planner, UnknownCells};
-use embex_core::nav::explain::{write_nfbe, write_search};
-use embex_core::nav::fov::{self, Fov};
-use embex_core::nav::goal::{self, Goal, GoalObject};
-use embex_core::nav::grid::{CellKind, Grid, words};
-use embex_core::nav::search::{Embeddings, Object, Search};
-use embex_core::nav::{Cell, NavError};
 use embex_io::error::{Error, Result};
 use embex_io::table::write_atomic;
+use embex_tasks::env::np_random::Generator;
+use embex_tasks::nav::astar::{Planner, UnknownCells};
+use embex_tasks::nav::explain::{write_nfbe, write_search};
+use embex_tasks::nav::fov::{self, Fov};
+use embex_tasks::nav::goal::{self, Goal, GoalObject};
+use embex_tasks::nav::grid::{CellKind, Grid, words};
+use embex_tasks::nav::search::{Embeddings, Object, Search};
+use embex_tasks::nav::{Cell, NavError};
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;

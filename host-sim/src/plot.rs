@@ -1373,9 +1373,9 @@ pub enum MapCell {
 impl MapCell {
     /// A true map's cells, row-major: blocked or free (nothing is unknown on it).
     pub fn of_truth<const W: usize, const H: usize, const N: usize>(
-        g: &embex_core::nav::grid::Grid<W, H, N>,
+        g: &embex_tasks::nav::grid::Grid<W, H, N>,
     ) -> Vec<MapCell> {
-        use embex_core::nav::grid::CellKind;
+        use embex_tasks::nav::grid::CellKind;
         (0..g.len())
             .filter_map(|k| g.cell(k))
             .map(|c| if g.get(c) == Some(CellKind::Blocked) { MapCell::Blocked } else { MapCell::Free })

@@ -3,7 +3,7 @@
 //!
 //! Every task runs a core [`Environment`] (the code the firmware runs), with the C library's
 //! trigonometry on the host ([`crate::env`]). The policy is greedy: the action is the index of
-//! the largest output (logit or Q-value), as `embex_core::control::argmax` picks it on the device.
+//! the largest output (logit or Q-value), as `embex_tasks::control::argmax` picks it on the device.
 //!
 //! Rollouts are generic over any environment whose observation is a slice of f32 and whose action
 //! converts from an index, so a new environment needs one arm in [`Task::episode`] and its names.
@@ -14,14 +14,14 @@
 #[cfg(feature = "lunarlander")]
 use crate::env::lunarlander::LunarLander;
 use crate::env::{EnvId, GymCartPole};
-use embex_core::control::argmax;
-use embex_core::env::Environment;
-use embex_core::env::cartpole;
 use embex_core::mlp::Mlp;
 use embex_io::error::{Error, Result};
+use embex_tasks::control::argmax;
+use embex_tasks::env::Environment;
+use embex_tasks::env::cartpole;
 
 /// LunarLander-v3's observation names, in Gymnasium's order, and action names, by index.
-pub use embex_core::env::lunarlander::{
+pub use embex_tasks::env::lunarlander::{
     ACTION_NAMES as LUNAR_ACTION_NAMES, OBSERVATION_NAMES as LUNAR_OBSERVATION_NAMES,
 };
 

@@ -4,11 +4,11 @@
 //! shipped models, sentences that follow the sign of their attributions in both selections.
 
 use embex_core::explain::sentence::select;
-use embex_core::explain::triage::{COLUMNS, FEATURES, MAX_SENTENCES, MIN_SHARE, SENTENCES};
 use embex_core::explain::{Contribution, TOP_K};
 use embex_core::trees::shap::TreeShap;
 use embex_host_sim::triage::demo::{self, BINS, LABELS, Models};
 use embex_host_sim::triage::features;
+use embex_tasks::triage::{COLUMNS, FEATURES, MAX_SENTENCES, MIN_SHARE, SENTENCES};
 
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
 

@@ -1,11 +1,11 @@
 //! CartPole-v1 and numpy seeding against Gymnasium 1.4 / numpy 2.4 (fixtures by
 //! `tools/gym_traces.py`).
 
-use embex_core::env::cartpole::{CartPole, Push};
-use embex_core::env::np_random::{Generator, Pcg64, SeedSequence};
-use embex_core::env::{Environment, LibmTrig, Trig};
 use embex_host_sim::cmd::replay::{self, ReplayArgs, TrigChoice};
 use embex_host_sim::env::LibcTrig;
+use embex_tasks::env::cartpole::{CartPole, Push};
+use embex_tasks::env::np_random::{Generator, Pcg64, SeedSequence};
+use embex_tasks::env::{Environment, LibmTrig, Trig};
 use embex_tests::fixtures;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -226,7 +226,7 @@ fn max_abs_diff<const N: usize, T: Copy + Into<f64>>(a: [T; N], b: [T; N]) -> f6
 }
 
 /// The firmware's trigonometry (libm) against the C library's (Gymnasium's): how far episodes
-/// drift apart. Measured and printed; the numbers are in `embex_core::env`'s docs.
+/// drift apart. Measured and printed; the numbers are in `embex_tasks::env`'s docs.
 ///
 /// Asserted: the two sin/cos differ by at most 1 ulp (libm's documented error is below 1 ulp,
 /// glibc's is correctly rounded in practice), states stay finite, and a 1-ulp difference, which

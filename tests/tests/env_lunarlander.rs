@@ -23,9 +23,9 @@
 //! The assertions below are those measured figures: exact where it was exact, the measured
 //! bound (rounded up in the last digit) elsewhere.
 
-use embex_core::env::Environment;
 use embex_host_sim::cmd::replay::{self, ReplayArgs, TrigChoice};
 use embex_host_sim::env::lunarlander::{LunarLander, Thrust};
+use embex_tasks::env::Environment;
 use embex_tests::fixtures;
 use serde_json::Value;
 use std::path::{Path, PathBuf};

@@ -16,8 +16,10 @@ use std::process::{Command, ExitCode};
 
 const TARGETS: [&str; 3] = ["thumbv7em-none-eabihf", "thumbv6m-none-eabi", "riscv32imac-unknown-none-elf"];
 /// Feature sets the core must build with on the device (none, each, all).
-const CORE_FEATURES: [&str; 7] =
-    ["", "micromath", "defmt", "serde", "hal", "small-trees", "micromath,defmt,serde,hal,small-trees"];
+const CORE_FEATURES: [&str; 6] =
+    ["", "micromath", "defmt", "serde", "small-trees", "micromath,defmt,serde,small-trees"];
+/// Feature sets the tasks crate must build with on the device (none, the control loop, all).
+const TASKS_FEATURES: [&str; 3] = ["", "hal", "micromath,defmt,serde,hal,small-trees"];
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -81,9 +83,9 @@ fn test() -> Result<(), String> {
     )?;
     run("doc tests", cargo().args(["test", "--workspace", "--doc"]))?;
     run(
-        "core and io docs (warnings are errors)",
+        "core, tasks and io docs (warnings are errors)",
         cargo()
-            .args(["doc", "-p", "embex-core", "-p", "embex-io", "--no-deps"])
+            .args(["doc", "-p", "embex-core", "-p", "embex-tasks", "-p", "embex-io", "--no-deps"])
             .env("RUSTDOCFLAGS", "-D warnings"),
     )?;
     run(
@@ -93,14 +95,16 @@ fn test() -> Result<(), String> {
     // Every feature set type-checks for each target; the last (all features) is also built, as
     // the firmware builds it for the M4F.
     for target in TARGETS {
-        for (k, features) in CORE_FEATURES.iter().enumerate() {
-            let verb = if k + 1 == CORE_FEATURES.len() { "build" } else { "check" };
-            let mut cmd = cargo();
-            cmd.args([verb, "-p", "embex-core", "--no-default-features", "--target", target]);
-            if !features.is_empty() {
-                cmd.args(["--features", features]);
+        for (krate, sets) in [("embex-core", &CORE_FEATURES[..]), ("embex-tasks", &TASKS_FEATURES[..])] {
+            for (k, features) in sets.iter().enumerate() {
+                let verb = if k + 1 == sets.len() { "build" } else { "check" };
+                let mut cmd = cargo();
+                cmd.args([verb, "-p", krate, "--no-default-features", "--target", target]);
+                if !features.is_empty() {
+                    cmd.args(["--features", features]);
+                }
+                run(&format!("{krate} for {target} [{features}] ({verb})"), &mut cmd)?;
             }
-            run(&format!("embex-core for {target} [{features}] ({verb})"), &mut cmd)?;
         }
     }
     // The board examples build for their parts (there is no hardware here to run them).

@@ -20,7 +20,6 @@
 #[cfg(feature = "serde")]
 pub mod frame;
 pub mod sentence;
-pub mod triage;
 
 use core::fmt;
 use heapless::Vec;

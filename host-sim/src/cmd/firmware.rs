@@ -1,7 +1,7 @@
 //! `embex firmware check`: build the firmware for each target, run it in QEMU, and compare every
 //! record it wrote with the same run on the host, bit for bit.
 //!
-//! The host runs the very loop the firmware runs (`embex_core::control::run_episode` over the
+//! The host runs the very loop the firmware runs (`embex_tasks::control::run_episode` over the
 //! simulated devices, libm trigonometry, the same reservoir seed), with the policy loaded from
 //! the safetensors file the firmware's compiled-in model was generated from; the generated
 //! source is regenerated and compared first, so a stale `model.rs` is caught.
@@ -27,14 +27,14 @@
 
 use clap::{Args, Subcommand};
 use embex_core::background::Admission;
-use embex_core::control::sim::{CartPolePlant, Rig};
-use embex_core::control::{self, CARTPOLE_CHECK, Controller};
 use embex_core::explain::Record;
 use embex_core::shap::deep::DeepBackground;
 use embex_io::codegen::mlp_to_rust;
 use embex_io::error::{Error, Result};
 use embex_io::frames::decode_stream;
 use embex_io::mlp::load as load_mlp;
+use embex_tasks::control::sim::{CartPolePlant, Rig};
+use embex_tasks::control::{self, CARTPOLE_CHECK, Controller};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -778,7 +778,7 @@ fn build_firmware(dir: &Path, target: Target, extra: &[&str]) -> Result<PathBuf>
 /// episodes and every record is compared, then the coverage. Prints `app=explore
 /// target=thumbv7em-none-eabihf records=...` (`insn_per_step` is per decision).
 fn explore_check(args: &CheckArgs, work: &Path) -> Result<()> {
-    use embex_core::nav::explore::{self, CHECK_EPISODES, Config, Nearest, RECORD_WORDS};
+    use embex_tasks::nav::explore::{self, CHECK_EPISODES, Config, Nearest, RECORD_WORDS};
     let dir = work.join("explore");
     std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
     eprintln!("building the exploration application (--features explore)");

@@ -25,10 +25,10 @@
 use crate::env::lunarlander::{LunarLander, Thrust};
 use crate::env::{EnvId, LibcTrig};
 use clap::{Args, ValueEnum};
-use embex_core::env::cartpole::{CartPole, Push};
-use embex_core::env::{Environment, LibmTrig, Trig};
 use embex_io::error::{Error, Result};
 use embex_io::table::write_atomic;
+use embex_tasks::env::cartpole::{CartPole, Push};
+use embex_tasks::env::{Environment, LibmTrig, Trig};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -78,7 +78,7 @@ pub struct Replay {
 /// file and the 1-based line.
 pub fn read_actions<A>(
     path: &Path,
-    convert: impl Fn(i64) -> std::result::Result<A, embex_core::env::EnvError>,
+    convert: impl Fn(i64) -> std::result::Result<A, embex_tasks::env::EnvError>,
 ) -> Result<Vec<A>> {
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
     let text = std::str::from_utf8(&bytes).map_err(|e| {

@@ -33,7 +33,7 @@
 //! bodies' angle difference, so the legs' joint limits are relative to their initial ±0.05 rad.
 //!
 //! ```
-//! use embex_core::env::Environment;
+//! use embex_tasks::env::Environment;
 //! use embex_host_sim::env::lunarlander::{LunarLander, Thrust};
 //! let mut env = LunarLander::new(0); // gym.make("LunarLander-v3").reset(seed=0)
 //! let mut steps = 0;
@@ -43,8 +43,8 @@
 //! assert!(steps < 200); // free fall ends on the ground
 //! ```
 
-use embex_core::env::np_random::Generator;
-use embex_core::env::{EnvError, Environment, Step};
+use embex_tasks::env::np_random::Generator;
+use embex_tasks::env::{EnvError, Environment, Step};
 use std::cell::Cell;
 use std::fmt;
 use std::rc::Rc;

@@ -22,15 +22,15 @@ use super::sim::Mission;
 use crate::plot;
 use clap::Args;
 use embex_core::explain::Record;
-use embex_core::explain::triage::{
-    self, KNOWLEDGE, Label, MAX_CLASSES, NEXT_VICTIM, Selection, feature_values, write_line,
-};
 use embex_core::shap::Attribution;
 use embex_core::trees::Ensemble;
 use embex_core::trees::shap::TreeShap;
 use embex_io::error::{Error, Result};
 use embex_io::table::write_atomic;
 use embex_io::trees::TreeModel;
+use embex_tasks::triage::{
+    self, KNOWLEDGE, Label, MAX_CLASSES, NEXT_VICTIM, Selection, feature_values, write_line,
+};
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -25,7 +25,7 @@
 use super::building::{Kind, MapType};
 use super::sim::{Condition, Counters, Mission};
 use embex_core::background::SplitMix64;
-pub use embex_core::explain::triage::{AREA, AREAS, COLUMNS, FEATURES};
+pub use embex_tasks::triage::{AREA, AREAS, COLUMNS, FEATURES};
 use std::fmt::Write;
 
 /// Number of model input columns ([`COLUMNS`]).

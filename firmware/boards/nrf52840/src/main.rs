@@ -8,7 +8,7 @@
 //! 0x2C (an external plant simulator or the cart's sensor board) must answer a write of
 //! register 0x00 followed by a read of 17 bytes with the four CartPole observations (cart
 //! position, cart velocity, pole angle, pole angular velocity) as little-endian f32, then a
-//! status byte (bit 0: terminated, bit 1: truncated), as `embex_core::control::read_state`
+//! status byte (bit 0: terminated, bit 1: truncated), as `embex_tasks::control::read_state`
 //! reads it; after an episode ends it keeps setting a status bit until the plant is reset.
 //! Run it with `cargo run --release` in this folder: `probe-rs run`
 //! (`cargo install probe-rs-tools --locked`) flashes the image over the DK's on-board J-Link,
@@ -28,7 +28,7 @@ mod model;
 use core::convert::Infallible;
 use defmt_rtt as _;
 use embedded_hal::pwm::{ErrorType, SetDutyCycle};
-use embex_core::control::Devices;
+use embex_tasks::control::Devices;
 use nrf52840_hal::clocks::{Clocks, HFCLK_FREQ};
 use nrf52840_hal::gpio::{Level, p0};
 use nrf52840_hal::pac::{self, PWM0};

@@ -7,7 +7,7 @@
 //! board; the bus needs pull-ups) must answer a write of register 0x00 followed by a read of 17
 //! bytes with the four CartPole observations (cart position, cart velocity, pole angle, pole
 //! angular velocity) as little-endian f32, then a status byte (bit 0: terminated, bit 1:
-//! truncated), as `embex_core::control::read_state` reads it; after an episode ends it keeps
+//! truncated), as `embex_tasks::control::read_state` reads it; after an episode ends it keeps
 //! setting a status bit until the plant is reset. Run it with `cargo run --release` in this
 //! folder: `probe-rs run` (`cargo install probe-rs-tools --locked`) flashes the image over the
 //! on-board ST-LINK, resets the part and prints the defmt log over RTT.
@@ -24,7 +24,7 @@ mod app;
 mod model;
 
 use defmt_rtt as _;
-use embex_core::control::Devices;
+use embex_tasks::control::Devices;
 use panic_probe as _;
 use stm32f4xx_hal::i2c::{self, I2c};
 use stm32f4xx_hal::pac;

@@ -17,15 +17,15 @@
 //! removed) that the agent has seen.
 //!
 //! ```
-//! use embex_core::env::fourrooms::FourRooms;
-//! use embex_core::nav::explore::{self, Config, Nearest};
+//! use embex_tasks::env::fourrooms::FourRooms;
+//! use embex_tasks::nav::explore::{self, Config, Nearest};
 //! let layout = FourRooms::generate(0);
 //! let mut planner = explore::planner();
 //! let config = Config { steps: 12, ..Config::HUMAN };
 //! let episode = explore::run(&layout, &config, &mut Nearest, &mut planner, |_| {})?;
 //! assert_eq!(episode.steps, 12);
 //! assert!(episode.seen_free > 0 && episode.coverage() < 1.0);
-//! # Ok::<(), embex_core::nav::NavError>(())
+//! # Ok::<(), embex_tasks::nav::NavError>(())
 //! ```
 
 use super::astar::{Planner, UnknownCells};
@@ -36,7 +36,7 @@ use super::nfbe::{FrontierChoice, NfbeRecord};
 use super::{Cell, NavError};
 use crate::env::fourrooms::{self as fr, FourRoomsLayout, SIZE};
 use crate::env::np_random::Generator;
-use crate::mlp::Mlp;
+use embex_core::mlp::Mlp;
 use heapless::Vec;
 
 /// Cells of a FourRooms map.
@@ -242,7 +242,7 @@ impl Record {
     /// The record as integers in a fixed order: `episode, step, agent x, agent y, heading
     /// (Minigrid's 0-3), chosen x, y, size, reveal, path length, 1 if a runner-up follows (else
     /// 0 and five zeros), its x, y, size, reveal, path length, considered, unreachable`: what the
-    /// device frames ([`crate::explain::frame::encode_words`]).
+    /// device frames ([`embex_core::explain::frame::encode_words`]).
     pub fn to_words(&self) -> [u32; RECORD_WORDS] {
         let f = |c: &FrontierChoice| {
             [c.frontier.cell.x, c.frontier.cell.y, c.frontier.size, c.frontier.reveal, c.path_len]
@@ -595,7 +595,7 @@ mod tests {
 
     #[test]
     fn a_scorer_of_minus_the_path_length_goes_to_a_nearest_frontier() {
-        use crate::mlp::{Activation, Dense};
+        use embex_core::mlp::{Activation, Dense};
         let w = Dense::<FEATURES, 1>::new([[-1.0, 0.0, 0.0, 0.0]], [0.0]);
         let layers = [w.layer(Activation::Identity).unwrap()];
         let net = Mlp::new(&layers).unwrap();

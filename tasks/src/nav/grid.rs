@@ -6,15 +6,15 @@
 //! time, and a map larger than the capacity is an `Err`.
 //!
 //! ```
-//! use embex_core::nav::grid::{words, CellKind, Grid};
-//! use embex_core::nav::Cell;
+//! use embex_tasks::nav::grid::{words, CellKind, Grid};
+//! use embex_tasks::nav::Cell;
 //! let mut g: Grid<8, 8, { words(8, 8) }> = Grid::parse(&["..#", "?.."])?;
 //! assert_eq!((g.width(), g.height()), (3, 2));
 //! assert_eq!(g.get(Cell::new(2, 0)), Some(CellKind::Blocked));
 //! assert_eq!(g.get(Cell::new(3, 0)), None); // outside the 3x2 map
 //! g.set(Cell::new(0, 1), CellKind::Free)?;
 //! assert_eq!(g.count(CellKind::Free), 5);
-//! # Ok::<(), embex_core::nav::NavError>(())
+//! # Ok::<(), embex_tasks::nav::NavError>(())
 //! ```
 
 use super::{Cell, NavError};

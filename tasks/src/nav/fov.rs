@@ -23,16 +23,16 @@
 //! Headings follow Minigrid: 0 rad faces east (+x), π/2 faces south (+y, rows grow down).
 //!
 //! ```
-//! use embex_core::nav::fov::{observe, Direction, Fov};
-//! use embex_core::nav::grid::{words, CellKind, Grid};
-//! use embex_core::nav::Cell;
+//! use embex_tasks::nav::fov::{observe, Direction, Fov};
+//! use embex_tasks::nav::grid::{words, CellKind, Grid};
+//! use embex_tasks::nav::Cell;
 //! let truth: Grid<5, 1, { words(5, 1) }> = Grid::parse(&["..#.."])?;
 //! let mut belief: Grid<5, 1, { words(5, 1) }> = Grid::new(5, 1)?;
 //! let fov = Fov::facing(Direction::East, 0.5, 4)?;
 //! assert_eq!(observe(&fov, &truth, &mut belief, Cell::new(0, 0))?, 3);
 //! assert_eq!(belief.get(Cell::new(2, 0)), Some(CellKind::Blocked)); // the wall is seen
 //! assert_eq!(belief.get(Cell::new(3, 0)), Some(CellKind::Unknown)); // behind it is not
-//! # Ok::<(), embex_core::nav::NavError>(())
+//! # Ok::<(), embex_tasks::nav::NavError>(())
 //! ```
 
 use super::grid::{CellKind, Grid};

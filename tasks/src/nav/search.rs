@@ -22,10 +22,10 @@
 //! inline assembly, so Miri runs it).
 //!
 //! ```
-//! use embex_core::nav::astar::{Planner, UnknownCells};
-//! use embex_core::nav::grid::{words, Grid};
-//! use embex_core::nav::search::{Embeddings, Object, Search};
-//! use embex_core::nav::Cell;
+//! use embex_tasks::nav::astar::{Planner, UnknownCells};
+//! use embex_tasks::nav::grid::{words, Grid};
+//! use embex_tasks::nav::search::{Embeddings, Object, Search};
+//! use embex_tasks::nav::Cell;
 //! // Classes: 0 mug, 1 kettle, 2 sofa; the mug's embedding is near the kettle's.
 //! let table = [1.0, 0.0, 0.9, 0.1, 0.0, 1.0];
 //! let search = Search::new(Embeddings::new(&table, 2)?, 0, 1, 0.5)?;
@@ -39,7 +39,7 @@
 //! assert_eq!(r.chosen.map(|c| c.index), Some(1)); // toward the kettle
 //! assert_eq!((r.path_len, r.steps), (4, 2));
 //! assert_eq!(&path[..3], &[Cell::new(1, 0), Cell::new(2, 0), Cell::new(3, 0)]);
-//! # Ok::<(), embex_core::nav::NavError>(())
+//! # Ok::<(), embex_tasks::nav::NavError>(())
 //! ```
 
 use super::astar::Planner;
@@ -420,7 +420,7 @@ mod tests {
 
     #[test]
     fn sqrt_is_correctly_rounded() {
-        let mut rng = crate::background::SplitMix64::new(7);
+        let mut rng = embex_core::background::SplitMix64::new(7);
         let n = if cfg!(miri) { 200 } else { 200_000 };
         let specials = [0.0, -0.0, 1.0, 2.0, 4.0, 0.68, f32::MIN_POSITIVE, 1e-45, f32::MAX, 3.0e-39];
         let random = (0..n).map(|_| f32::from_bits((rng.next_u64() >> 33) as u32));

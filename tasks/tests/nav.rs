@@ -1,4 +1,4 @@
-//! Properties of `embex_core::nav` on random grids, against brute-force definitions (proptest).
+//! Properties of `embex_tasks::nav` on random grids, against brute-force definitions (proptest).
 //!
 //! - A* path length equals the breadth-first distance (and both agree on unreachable), with
 //!   Unknown cells passable or not; the path is a chain of 4-adjacent passable cells.
@@ -10,10 +10,10 @@
 // Tests may panic: the core's no-panic lints are for library code (as in lib.rs under cfg(test)).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)]
 
-use embex_core::nav::astar::{Planner, UnknownCells};
-use embex_core::nav::frontier::{self, Frontier};
-use embex_core::nav::grid::{CellKind, Grid, words};
-use embex_core::nav::{Cell, NavError};
+use embex_tasks::nav::astar::{Planner, UnknownCells};
+use embex_tasks::nav::frontier::{self, Frontier};
+use embex_tasks::nav::grid::{CellKind, Grid, words};
+use embex_tasks::nav::{Cell, NavError};
 use proptest::prelude::*;
 use std::collections::VecDeque;
 
@@ -199,7 +199,7 @@ fn too_many_frontiers_is_an_error_not_a_truncation() {
 
 #[test]
 fn sizes_for_a_19x19_grid() {
-    use embex_core::nav::{goal::GoalRecord, nfbe::NfbeRecord, search::SearchRecord};
+    use embex_tasks::nav::{goal::GoalRecord, nfbe::NfbeRecord, search::SearchRecord};
     use std::mem::size_of;
     type G19 = Grid<19, 19, { words(19, 19) }>;
     std::println!("Grid<19, 19, 23>: {} B", size_of::<G19>());

@@ -14,7 +14,7 @@
 //! with either [`Selection`]:
 //!
 //! ```
-//! use embex_core::explain::triage::{write_line, Selection, FEATURES, NEXT_VICTIM};
+//! use embex_tasks::triage::{write_line, Selection, FEATURES, NEXT_VICTIM};
 //! let mut phi = [0.0f32; FEATURES.len()];
 //! phi[6] = 0.9; // critical victims seen
 //! phi[0] = -0.4; // mission time
@@ -35,11 +35,11 @@
 //! # Ok::<(), core::fmt::Error>(())
 //! ```
 
-use super::sentence::{Sentence, SentenceTable, write_value};
-use super::{ExplainError, Method, Record};
-use crate::shap::Attribution;
-use crate::trees::{Ensemble, TreeError};
 use core::fmt::{self, Write};
+use embex_core::explain::sentence::{Sentence, SentenceTable, write_value};
+use embex_core::explain::{ExplainError, Method, Record};
+use embex_core::shap::Attribution;
+use embex_core::trees::{Ensemble, TreeError};
 
 /// Feature names (Table A.7), in the order explanations report them.
 pub const FEATURES: [&str; 16] = [
@@ -322,7 +322,7 @@ pub const KNOWLEDGE: Label = Label {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Selection {
     /// The strongest feature, and up to [`MAX_SENTENCES`] in all whose |attribution| is at
-    /// least [`MIN_SHARE`] of the strongest's ([`super::sentence::select`]).
+    /// least [`MIN_SHARE`] of the strongest's ([`embex_core::explain::sentence::select`]).
     #[default]
     Concise,
     /// The thesis's: every feature with a sentence entry, ranked by |attribution|

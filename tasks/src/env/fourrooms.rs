@@ -21,7 +21,7 @@
 //! [`FourRoomsLayout::clutter`] is embex's own extension (thesis Ch. 7), not Minigrid's.
 //!
 //! ```
-//! use embex_core::env::fourrooms::{Cell, Direction, FourRooms, Position};
+//! use embex_tasks::env::fourrooms::{Cell, Direction, FourRooms, Position};
 //! // FourRoomsEnv().reset(seed=0), as tools/fourrooms_layouts.py recorded it.
 //! let layout = FourRooms::generate(0);
 //! assert_eq!(layout.agent(), Position { x: 3, y: 15 });

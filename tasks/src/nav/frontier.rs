@@ -13,17 +13,17 @@
 //!   (`dx² + dy² <= radius²`): what going there could reveal.
 //!
 //! ```
-//! use embex_core::nav::astar::{Planner, UnknownCells};
-//! use embex_core::nav::frontier::find;
-//! use embex_core::nav::grid::{words, Grid};
-//! use embex_core::nav::Cell;
+//! use embex_tasks::nav::astar::{Planner, UnknownCells};
+//! use embex_tasks::nav::frontier::find;
+//! use embex_tasks::nav::grid::{words, Grid};
+//! use embex_tasks::nav::Cell;
 //! let belief: Grid<4, 3, { words(4, 3) }> = Grid::parse(&["..??", "...?", "#..."])?;
 //! let mut planner: Planner<12, 12> = Planner::new(UnknownCells::Blocked);
 //! let frontiers = find::<4, 3, { words(4, 3) }, 12, 12, 4>(&belief, 1, &mut planner)?;
 //! assert_eq!(frontiers.len(), 1); // (1,0), (2,1), (3,2) touch diagonally: one cluster
 //! assert_eq!(frontiers[0].size, 3);
 //! assert_eq!(frontiers[0].cell, Cell::new(2, 1));
-//! # Ok::<(), embex_core::nav::NavError>(())
+//! # Ok::<(), embex_tasks::nav::NavError>(())
 //! ```
 
 use super::astar::{Fits, Planner, step};

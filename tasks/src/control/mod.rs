@@ -23,15 +23,15 @@ pub mod sim;
 
 pub use check::{CARTPOLE_CHECK, CARTPOLE_CHECK_SMALL, CheckError, CheckObserver, CheckRun, LUNAR_CHECK};
 
-use crate::explain::{ExplainError, Method, Record};
-use crate::mlp::{Mlp, MlpError};
-use crate::shap::deep::{self, DeepBackground};
-use crate::shap::{Attribution, ShapError, exact};
 use core::fmt;
 use embedded_hal::delay::DelayNs;
 use embedded_hal::digital::OutputPin;
 use embedded_hal::i2c::I2c;
 use embedded_hal::pwm::SetDutyCycle;
+use embex_core::explain::{ExplainError, Method, Record};
+use embex_core::mlp::{Mlp, MlpError};
+use embex_core::shap::deep::{self, DeepBackground};
+use embex_core::shap::{Attribution, ShapError, exact};
 
 /// I2C address of the state sensor.
 pub const SENSOR_ADDRESS: u8 = 0x2C;
@@ -58,7 +58,7 @@ pub enum ControlError {
     /// The state has more values than [`MAX_STATE`].
     StateTooLarge,
     /// A tree model's explanation failed.
-    Tree(crate::trees::shap::TreeShapError),
+    Tree(embex_core::trees::shap::TreeShapError),
 }
 
 impl From<ShapError> for ControlError {
@@ -401,7 +401,7 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         output: usize,
         phi: &mut [f32],
     ) -> Result<(), ControlError> {
-        const MAX_O: usize = crate::explain::MAX_OUTPUTS;
+        const MAX_O: usize = embex_core::explain::MAX_OUTPUTS;
         let o = self.policy.outputs();
         let (mut base, mut pred) = ([0f32; MAX_O], [0f32; MAX_O]);
         let (base, pred) = (
@@ -431,9 +431,9 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         if fault.is_some() {
             return Ok(DeepStep { action, fault, record: None });
         }
-        const MAX_O: usize = crate::explain::MAX_OUTPUTS;
+        const MAX_O: usize = embex_core::explain::MAX_OUTPUTS;
         let o = self.policy.outputs();
-        let mut phi = [0f32; crate::explain::MAX_FEATURES * MAX_O];
+        let mut phi = [0f32; embex_core::explain::MAX_FEATURES * MAX_O];
         let (mut base, mut pred) = ([0f32; MAX_O], [0f32; MAX_O]);
         let (phi, base, pred) = (
             phi.get_mut(..o * F).ok_or(ExplainError::TooManyFeatures { found: F })?,
@@ -460,9 +460,9 @@ impl<'m, 'b, const F: usize> Controller<'m, 'b, F> {
         outputs: &[f32],
         hook: &mut impl FnMut(Phase),
     ) -> Result<(Record, Record), ControlError> {
-        const MAX_O: usize = crate::explain::MAX_OUTPUTS;
+        const MAX_O: usize = embex_core::explain::MAX_OUTPUTS;
         let o = self.policy.outputs();
-        let mut phi = [0f32; crate::explain::MAX_FEATURES * MAX_O];
+        let mut phi = [0f32; embex_core::explain::MAX_FEATURES * MAX_O];
         let mut base = [0f32; MAX_O];
         let mut pred = [0f32; MAX_O];
         let (phi, base, pred) = (
@@ -520,16 +520,16 @@ fn deep_record<const F: usize>(
 /// TreeSHAP of a tree model at `state` as a record: for one output group (binary or
 /// regression) the margin itself (`action` 0); for several, the group with the largest margin.
 /// Values are margins; `step` numbers the record. The attributions are
-/// [`crate::trees::shap::explain_leaves`]' (f32, no f64 arithmetic: what a single-precision FPU
+/// [`embex_core::trees::shap::explain_leaves`]' (f32, no f64 arithmetic: what a single-precision FPU
 /// runs fast), so the model's trees must be at most
-/// [`crate::trees::shap::LEAVES_MAX_DEPTH`] deep (deeper is `Err`).
+/// [`embex_core::trees::shap::LEAVES_MAX_DEPTH`] deep (deeper is `Err`).
 pub fn explain_tree(
     step: u32,
-    model: &crate::trees::Ensemble<'_>,
+    model: &embex_core::trees::Ensemble<'_>,
     state: &[f32],
 ) -> Result<Record, ControlError> {
-    const MAX_O: usize = crate::explain::MAX_OUTPUTS;
-    const MAX_F: usize = crate::explain::MAX_FEATURES;
+    const MAX_O: usize = embex_core::explain::MAX_OUTPUTS;
+    const MAX_F: usize = embex_core::explain::MAX_FEATURES;
     let (g, f) = (model.groups(), model.features());
     let mut phi = [0f32; MAX_F * MAX_O];
     let (mut base, mut margin) = ([0f32; MAX_O], [0f32; MAX_O]);
@@ -537,7 +537,7 @@ pub fn explain_tree(
     let base = base.get_mut(..g).ok_or(ExplainError::TooManyOutputs { found: g })?;
     let margin = margin.get_mut(..g).ok_or(ExplainError::TooManyOutputs { found: g })?;
     let mut out = Attribution::new(g, f, phi, base, margin)?;
-    crate::trees::shap::explain_leaves(model, state, &mut out).map_err(ControlError::Tree)?;
+    embex_core::trees::shap::explain_leaves(model, state, &mut out).map_err(ControlError::Tree)?;
     let group = argmax(out.prediction());
     let action = u16::try_from(group).unwrap_or(u16::MAX);
     let base_value = out.base().get(group).copied().unwrap_or(f32::NAN);
@@ -584,7 +584,7 @@ where
     L: DelayNs,
 {
     let mut state = [0f32; F];
-    let mut outputs = [0f32; crate::explain::MAX_OUTPUTS];
+    let mut outputs = [0f32; embex_core::explain::MAX_OUTPUTS];
     let o = controller.policy().outputs();
     let outputs = outputs.get_mut(..o).ok_or(ExplainError::TooManyOutputs { found: o })?;
     let (mut steps, mut faults) = (0, 0);
@@ -648,11 +648,11 @@ pub const fn deep_scratch_len(inputs: usize, layer_outputs: &[usize]) -> usize {
 mod tests {
     use super::sim::{CartPolePlant, Plant, Rig};
     use super::*;
-    use crate::background::Admission;
     use crate::env::Environment;
     use crate::env::cartpole::{CartPole, Push};
-    use crate::mlp::{Activation, Layer};
-    use crate::shap::deep::ReferenceStore;
+    use embex_core::background::Admission;
+    use embex_core::mlp::{Activation, Layer};
+    use embex_core::shap::deep::ReferenceStore;
     use std::vec;
     use std::vec::Vec;
 
@@ -708,7 +708,7 @@ mod tests {
             Layer::new(8, 2, &w2, &b2, Activation::Identity).unwrap(),
         ];
         let mlp = Mlp::new(&layers).unwrap();
-        const T: usize = crate::mlp::trace_len(&[8, 2]);
+        const T: usize = embex_core::mlp::trace_len(&[8, 2]);
         let mut store: ReferenceStore<8, 4, T> = ReferenceStore::new();
         let (inputs, traces) = store.slices();
         let background = DeepBackground::new(&mlp, inputs, traces, Admission::Reservoir, 1).unwrap();
@@ -771,7 +771,7 @@ mod tests {
         let state = |k: u32| -> [f32; 8] {
             core::array::from_fn(|f| (((k * 31 + f as u32 * 17) % 23) as f32 - 11.0) / 7.0)
         };
-        const T: usize = crate::mlp::trace_len(&[8, 2]);
+        const T: usize = embex_core::mlp::trace_len(&[8, 2]);
         // Under Miri (about 1000 times slower) two references, fewer states and one step.
         const N: usize = if cfg!(miri) { 2 } else { 8 };
         let (mut full_store, mut deep_store): (ReferenceStore<N, 8, T>, ReferenceStore<N, 8, T>) =
@@ -858,7 +858,7 @@ mod tests {
             Layer::new(8, 2, &w2, &b2, Activation::Identity).unwrap(),
         ];
         let mlp = Mlp::new(&layers).unwrap();
-        const T: usize = crate::mlp::trace_len(&[8, 2]);
+        const T: usize = embex_core::mlp::trace_len(&[8, 2]);
         let mut store: ReferenceStore<8, 4, T> = ReferenceStore::new();
         let (inputs, traces) = store.slices();
         let background = DeepBackground::new(&mlp, inputs, traces, Admission::Ring, 1).unwrap();

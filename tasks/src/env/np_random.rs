@@ -17,10 +17,10 @@
 //! Everything is integer arithmetic except `random` and `uniform`, which are single IEEE
 //! operations: the results are the same bits on every target. Tested against values printed by
 //! numpy 2.4 (`tools/gym_traces.py`, `tests/tests/env_cartpole.rs`; `integers` by
-//! `tools/fourrooms_layouts.py`, `core/tests/fourrooms.rs`).
+//! `tools/fourrooms_layouts.py`, `tasks/tests/fourrooms.rs`).
 //!
 //! ```
-//! use embex_core::env::np_random::Generator;
+//! use embex_tasks::env::np_random::Generator;
 //! // np.random.default_rng(42).random() == 0.7739560485559633
 //! let mut rng = Generator::default_rng(42);
 //! assert_eq!(rng.random(), 0.7739560485559633);

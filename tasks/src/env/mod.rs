@@ -18,7 +18,7 @@
 //!   `integers`), for Gymnasium's seeding.
 //!
 //! ```
-//! use embex_core::env::{Environment, cartpole::{CartPole, Push}};
+//! use embex_tasks::env::{Environment, cartpole::{CartPole, Push}};
 //! let mut env: CartPole = CartPole::new(42); // gym.make("CartPole-v1").reset(seed=42)
 //! assert_eq!(env.observation()[0], 0.027395604);
 //! let step = env.step(Push::Right);

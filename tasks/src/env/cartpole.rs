@@ -19,7 +19,7 @@
 //! within the bound measured in `tests/tests/env_cartpole.rs` with [`LibmTrig`].
 //!
 //! ```
-//! use embex_core::env::{Environment, cartpole::{CartPole, Push}};
+//! use embex_tasks::env::{Environment, cartpole::{CartPole, Push}};
 //! let mut env: CartPole = CartPole::new(0);
 //! let mut steps = 0;
 //! while !env.step(Push::Right).done() {
@@ -27,7 +27,7 @@
 //! }
 //! assert!(steps < 50); // always pushing right tips the pole over quickly
 //! let again = env.reset(Some(0));
-//! assert_eq!(again, CartPole::<embex_core::env::LibmTrig>::new(0).observation());
+//! assert_eq!(again, CartPole::<embex_tasks::env::LibmTrig>::new(0).observation());
 //! ```
 
 use super::np_random::Generator;
@@ -198,17 +198,20 @@ pub const ACTION_NAMES: [&str; 2] = ["push left", "push right"];
 /// Sentences for a feature that pushed the chosen action's logit up (towards the action taken)
 /// or down (against it), in [`OBSERVATION_NAMES`] order; `SentenceTable::write_because` adds
 /// the connectives ("because ...; although ...").
-pub static SENTENCES: [crate::explain::sentence::Sentence<'static>; 4] = [
-    crate::explain::sentence::Sentence { up: "the cart is at {value} m", down: "the cart is at {value} m" },
-    crate::explain::sentence::Sentence {
+pub static SENTENCES: [embex_core::explain::sentence::Sentence<'static>; 4] = [
+    embex_core::explain::sentence::Sentence {
+        up: "the cart is at {value} m",
+        down: "the cart is at {value} m",
+    },
+    embex_core::explain::sentence::Sentence {
         up: "the cart moves at {value} m/s",
         down: "the cart moves at {value} m/s",
     },
-    crate::explain::sentence::Sentence {
+    embex_core::explain::sentence::Sentence {
         up: "the pole leans {value} rad",
         down: "the pole leans {value} rad",
     },
-    crate::explain::sentence::Sentence {
+    embex_core::explain::sentence::Sentence {
         up: "the pole turns at {value} rad/s",
         down: "the pole turns at {value} rad/s",
     },

@@ -11,9 +11,9 @@ use super::{
     ControlError, Controller, FaultReport, Mode, Phase, Report, StepReport, Summary, explain_tree,
     run_episode,
 };
-use crate::explain::Record;
-use crate::trees::Ensemble;
 use core::fmt;
+use embex_core::explain::Record;
+use embex_core::trees::Ensemble;
 
 /// Observed values of the CartPole plant.
 const F: usize = 4;

@@ -23,9 +23,9 @@
 //!
 //!
 //! ```
-//! use embex_core::nav::astar::{Planner, UnknownCells};
-//! use embex_core::nav::grid::{words, Grid};
-//! use embex_core::nav::{fov, nfbe, Cell};
+//! use embex_tasks::nav::astar::{Planner, UnknownCells};
+//! use embex_tasks::nav::grid::{words, Grid};
+//! use embex_tasks::nav::{fov, nfbe, Cell};
 //!
 //! let truth: Grid<5, 3, { words(5, 3) }> = Grid::parse(&[
 //!     ".....",
@@ -44,7 +44,7 @@
 //! )?
 //! .expect("the east half is still unknown");
 //! assert_eq!(path[record.chosen.path_len as usize], record.chosen.frontier.cell);
-//! # Ok::<(), embex_core::nav::NavError>(())
+//! # Ok::<(), embex_tasks::nav::NavError>(())
 //! ```
 
 pub mod astar;

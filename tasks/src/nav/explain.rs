@@ -16,10 +16,10 @@
 //! is written as `class 7` / `colour 3`.
 //!
 //! ```
-//! use embex_core::nav::explain::write_nfbe;
-//! use embex_core::nav::frontier::Frontier;
-//! use embex_core::nav::nfbe::{FrontierChoice, NfbeRecord};
-//! use embex_core::nav::Cell;
+//! use embex_tasks::nav::explain::write_nfbe;
+//! use embex_tasks::nav::frontier::Frontier;
+//! use embex_tasks::nav::nfbe::{FrontierChoice, NfbeRecord};
+//! use embex_tasks::nav::Cell;
 //! let near = FrontierChoice { frontier: Frontier { cell: Cell::new(3, 4), size: 5, reveal: 12 }, path_len: 7 };
 //! let far = FrontierChoice { frontier: Frontier { cell: Cell::new(9, 1), size: 2, reveal: 30 }, path_len: 11 };
 //! let record = NfbeRecord { chosen: near, runner_up: Some(far), considered: 3, unreachable: 1 };
@@ -38,8 +38,8 @@ use super::explore::FEATURES;
 use super::goal::{GoalRecord, ObjectTarget};
 use super::nfbe::{FrontierChoice, NfbeRecord};
 use super::search::{ObjectChoice, SearchRecord};
-use crate::explain::sentence::{Sentence, SentenceTable, write_value};
 use core::fmt::{self, Write};
+use embex_core::explain::sentence::{Sentence, SentenceTable, write_value};
 
 /// What a learned frontier score's features say, for and against the chosen frontier (index as
 /// in [`FEATURE_NAMES`](super::explore::FEATURE_NAMES)).
@@ -114,9 +114,9 @@ fn object<W: Write>(c: &ObjectChoice, names: &[&str], out: &mut W) -> fmt::Resul
 /// class searched for.
 ///
 /// ```
-/// use embex_core::nav::explain::write_search;
-/// use embex_core::nav::search::{Object, ObjectChoice, SearchRecord};
-/// use embex_core::nav::Cell;
+/// use embex_tasks::nav::explain::write_search;
+/// use embex_tasks::nav::search::{Object, ObjectChoice, SearchRecord};
+/// use embex_tasks::nav::Cell;
 /// let kettle = ObjectChoice { index: 1, object: Object { cell: Cell::new(5, 0), class: 1 }, similarity: 0.8944, path_len: 4 };
 /// let sofa = ObjectChoice { index: 0, object: Object { cell: Cell::new(0, 0), class: 2 }, similarity: 0.0, path_len: 1 };
 /// let r = SearchRecord {
@@ -185,9 +185,9 @@ fn target<W: Write>(t: &ObjectTarget, classes: &[&str], colours: &[&str], out: &
 /// Writes why the goal rule goes where it goes, naming classes and colours from the tables.
 ///
 /// ```
-/// use embex_core::nav::explain::write_goal;
-/// use embex_core::nav::goal::{GoalObject, GoalRecord, ObjectTarget};
-/// use embex_core::nav::Cell;
+/// use embex_tasks::nav::explain::write_goal;
+/// use embex_tasks::nav::goal::{GoalObject, GoalRecord, ObjectTarget};
+/// use embex_tasks::nav::Cell;
 /// let red_key = ObjectTarget { index: 1, object: GoalObject { cell: Cell::new(5, 0), class: 1, colour: 0, room: 2 }, path_len: 3 };
 /// let r = GoalRecord { chosen: Some(red_key), runner_up: None, frontier: None, path_len: 3, matching: 1, unreachable: 0 };
 /// let mut s: heapless::String<128> = heapless::String::new();
@@ -231,10 +231,10 @@ pub fn write_goal<W: Write>(
 /// [`FEATURE_NAMES`](super::explore::FEATURE_NAMES) order).
 ///
 /// ```
-/// use embex_core::nav::explain::write_learned;
-/// use embex_core::nav::frontier::Frontier;
-/// use embex_core::nav::nfbe::FrontierChoice;
-/// use embex_core::nav::Cell;
+/// use embex_tasks::nav::explain::write_learned;
+/// use embex_tasks::nav::frontier::Frontier;
+/// use embex_tasks::nav::nfbe::FrontierChoice;
+/// use embex_tasks::nav::Cell;
 /// let c = FrontierChoice { frontier: Frontier { cell: Cell::new(3, 4), size: 5, reveal: 12 }, path_len: 7 };
 /// let mut s: heapless::String<256> = heapless::String::new();
 /// write_learned(&c, 0.42, &[0.3, 0.05, 0.0, -0.1], &[7.0, 12.0, 5.0, -0.5], &mut s)?;

@@ -15,15 +15,15 @@
 //! [`InstructionError`] naming the word (its index) and what was expected.
 //!
 //! ```
-//! use embex_core::nav::goal::Goal;
-//! use embex_core::nav::instruction::parse;
+//! use embex_tasks::nav::goal::Goal;
+//! use embex_tasks::nav::instruction::parse;
 //! let classes = ["key", "ball", "box"];
 //! let colours = ["red", "green", "blue"];
 //! let g = parse("Go to the red ball in room 4.", &classes, &colours)?;
 //! assert_eq!(g, Goal { class: Some(1), colour: Some(0), room: Some(4) });
 //! assert_eq!(parse("find a box", &classes, &colours)?, Goal { class: Some(2), colour: None, room: None });
 //! assert!(parse("go to the red chair", &classes, &colours).is_err());
-//! # Ok::<(), embex_core::nav::instruction::InstructionError>(())
+//! # Ok::<(), embex_tasks::nav::instruction::InstructionError>(())
 //! ```
 
 use super::goal::Goal;

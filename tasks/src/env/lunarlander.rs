@@ -1,7 +1,7 @@
 //! LunarLander-v3's names and sentences (its Box2D physics run on the host, in `embex-host-sim`;
 //! the device explains the states the host's episode recorded).
 
-use crate::explain::sentence::Sentence;
+use embex_core::explain::sentence::Sentence;
 
 /// Observation names, in Gymnasium's order.
 pub const OBSERVATION_NAMES: [&str; 8] =

@@ -2,8 +2,8 @@
 //! (`tools/fourrooms_layouts.py`; versions in the fixtures' headers).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)]
 
-use embex_core::env::fourrooms::{FourRooms, Position, SIZE};
-use embex_core::env::np_random::Generator;
+use embex_tasks::env::fourrooms::{FourRooms, Position, SIZE};
+use embex_tasks::env::np_random::Generator;
 
 const LAYOUTS: &str = include_str!("../../fixtures/nav/fourrooms_layouts.txt");
 const INTEGERS: &str = include_str!("../../fixtures/nav/np_integers.txt");

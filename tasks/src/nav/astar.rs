@@ -18,9 +18,9 @@
 //! so far smaller `Q` (about `C`) suffices on room-sized maps.
 //!
 //! ```
-//! use embex_core::nav::astar::{Planner, UnknownCells};
-//! use embex_core::nav::grid::{words, Grid};
-//! use embex_core::nav::Cell;
+//! use embex_tasks::nav::astar::{Planner, UnknownCells};
+//! use embex_tasks::nav::grid::{words, Grid};
+//! use embex_tasks::nav::Cell;
 //! let g: Grid<4, 3, { words(4, 3) }> = Grid::parse(&["....", ".##.", "...."])?;
 //! let mut planner: Planner<12, 24> = Planner::new(UnknownCells::Blocked);
 //! let mut path = [Cell::default(); 12];
@@ -30,7 +30,7 @@
 //!     Cell::new(0, 1), Cell::new(0, 0), Cell::new(1, 0), Cell::new(2, 0), Cell::new(3, 0),
 //!     Cell::new(3, 1),
 //! ]);
-//! # Ok::<(), embex_core::nav::NavError>(())
+//! # Ok::<(), embex_tasks::nav::NavError>(())
 //! ```
 
 use super::grid::{CellKind, Grid};

@@ -9,10 +9,10 @@
 //! target is written (`path_len + 1` cells, agent first).
 //!
 //! ```
-//! use embex_core::nav::astar::{Planner, UnknownCells};
-//! use embex_core::nav::goal::{self, Goal, GoalObject};
-//! use embex_core::nav::grid::{words, Grid};
-//! use embex_core::nav::Cell;
+//! use embex_tasks::nav::astar::{Planner, UnknownCells};
+//! use embex_tasks::nav::goal::{self, Goal, GoalObject};
+//! use embex_tasks::nav::grid::{words, Grid};
+//! use embex_tasks::nav::Cell;
 //! let belief: Grid<6, 1, { words(6, 1) }> = Grid::parse(&["......"])?;
 //! let red_key = GoalObject { cell: Cell::new(5, 0), class: 1, colour: 0, room: 0 };
 //! let blue_key = GoalObject { cell: Cell::new(1, 0), class: 1, colour: 2, room: 0 };
@@ -25,7 +25,7 @@
 //! )?;
 //! assert_eq!(r.chosen.map(|c| c.index), Some(1)); // the red key, though the blue one is nearer
 //! assert_eq!((r.path_len, r.matching), (3, 1));
-//! # Ok::<(), embex_core::nav::NavError>(())
+//! # Ok::<(), embex_tasks::nav::NavError>(())
 //! ```
 
 use super::astar::Planner;
