@@ -16,6 +16,7 @@
 //! | [`explain`] | a model and a table to attribution rows (DeepSHAP, IG, gradients, exact Shapley, TreeSHAP) |
 //! | [`frames`] | the firmware's record frames, with missing sequence numbers reported |
 //! | [`codegen`] | Rust source of a model for the firmware's flash |
+//! | [`limits`] | what each reader may take: file sizes, caps checked before allocating (`docs/limits.md`) |
 //!
 //! ```
 //! use embex_io::{explain::{TreeAlgorithm, TreeJob}, table::{self, Table}, trees};
@@ -45,6 +46,7 @@ pub mod codegen;
 pub mod error;
 pub mod explain;
 pub mod frames;
+pub mod limits;
 pub mod mlp;
 #[cfg(feature = "parquet")]
 pub mod parquet;

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 /// Reads a network from `path` (format by content or extension, see [`parse`]); `activation`
 /// overrides a safetensors file's hidden activation.
 pub fn load(path: &Path, activation: Option<Activation>) -> Result<MlpModel> {
-    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let bytes = crate::limits::read_file(path, crate::limits::MAX_FILE_BYTES)?;
     parse(path, &bytes, activation)
 }
 
