@@ -16,14 +16,16 @@
 
 use crate::error::{Error, Result};
 use crate::mlp::MlpModel;
-use crate::table::{AttributionRow, Table};
+use crate::table::{AttributionRow, Table, TableReader};
 use crate::trees::TreeModel;
 use embex_core::mlp::Mlp;
 use embex_core::shap::{self, Attribution, deep::References};
 use embex_core::trees::Ensemble;
 use embex_core::trees::shap::{BATCH, TreeShap, explain_classic, explain_leaves, interventional};
 use std::fmt;
+use std::fs::File;
 use std::ops::Range;
+use std::path::Path;
 use std::str::FromStr;
 
 /// Attribution methods for dense networks.
@@ -235,8 +237,26 @@ impl MlpJob {
 
 /// The checks of a table of network inputs: the model's width, then finite values.
 fn check_mlp_table(model: &MlpModel, t: &Table) -> Result<()> {
-    t.expect_width(model.inputs(), &format!("the model ({})", model.path.display()))?;
+    t.expect_width(model.inputs(), &mlp_what(model))?;
     t.expect_finite()
+}
+
+/// The network as width messages name it: `the model (<path>)`.
+fn mlp_what(model: &MlpModel) -> String {
+    format!("the model ({})", model.path.display())
+}
+
+/// Opens the CSV table at `path` as inputs of `model` (a background, data, a baseline): its
+/// header must have one column per network input, checked before any row is read, with the
+/// message [`MlpJob::new`] gives for a table of the wrong width. A table a million columns
+/// wide costs its header line, not a row of a million cells.
+pub fn open_mlp_table(model: &MlpModel, path: &Path) -> Result<TableReader<File>> {
+    TableReader::open_width(path, model.inputs(), &mlp_what(model))
+}
+
+/// [`open_mlp_table`], then every row as one table.
+pub fn read_mlp_table(model: &MlpModel, path: &Path) -> Result<Table> {
+    open_mlp_table(model, path)?.into_table()
 }
 
 /// Path-dependent TreeSHAP algorithms (all exact; the same values to rounding).

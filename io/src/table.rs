@@ -131,10 +131,7 @@ impl Table {
     /// Fails unless the table has `expected` columns.
     pub fn expect_width(&self, expected: usize, what: &str) -> Result<()> {
         if self.width() != expected {
-            return Err(Error::file(
-                &self.path,
-                format!("{} columns, but {what} takes {expected} features", self.width()),
-            ));
+            return Err(width_error(&self.path, self.width(), expected, what));
         }
         Ok(())
     }
@@ -177,10 +174,11 @@ impl Table {
     }
 }
 
-/// Rows a chunk reserves room for up front; more are added as they come (doubling, so a chunk
-/// of a power-of-two length ends with no spare room), and a whole-file read of a wide table
-/// does not reserve gigabytes before its first row.
-const PREALLOCATE_ROWS: usize = 1 << 12;
+/// Cells a chunk reserves room for up front (1 MiB of f64); more are added as rows come
+/// (doubling), so that what is reserved never exceeds what the file has shown: a whole-file
+/// read of a wide table does not reserve gigabytes before its first row (4,096 rows of a
+/// 3,000,001-column header once asked for 98 GB).
+const PREALLOCATE_CELLS: usize = 1 << 17;
 
 /// Reads a CSV table in chunks of rows: the header once, then [`Table`]s of at most
 /// [`TableReader::chunk_rows`] rows each, in file order, so that memory is bounded by a chunk
@@ -205,9 +203,20 @@ pub struct TableReader<R = File> {
 impl TableReader<File> {
     /// Opens a CSV file and reads its header.
     pub fn open(path: &Path) -> Result<TableReader<File>> {
+        TableReader::open_inner(path, None)
+    }
+
+    /// Opens a CSV file whose header must have `width` columns (what `what` takes), and fails
+    /// with [`Table::expect_width`]'s message otherwise, before any row is read and before the
+    /// header's names are copied out: a header of millions of columns costs its line only.
+    pub fn open_width(path: &Path, width: usize, what: &str) -> Result<TableReader<File>> {
+        TableReader::open_inner(path, Some((width, what)))
+    }
+
+    fn open_inner(path: &Path, width: Option<(usize, &str)>) -> Result<TableReader<File>> {
         let file = File::open(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
         let len = file.metadata().ok().map(|m| m.len());
-        let mut reader = TableReader::new(path, file)?;
+        let mut reader = TableReader::new_inner(path, file, width)?;
         reader.len = len;
         Ok(reader)
     }
@@ -221,22 +230,27 @@ impl<R: Read> TableReader<R> {
 
     /// Reads the header from `input`; `path` is used in messages.
     pub fn new(path: &Path, input: R) -> Result<TableReader<R>> {
+        TableReader::new_inner(path, input, None)
+    }
+
+    /// Reads the header, checking its width against `width` (the expected count and what
+    /// takes it) before the names are made.
+    fn new_inner(path: &Path, input: R, width: Option<(usize, &str)>) -> Result<TableReader<R>> {
         let mut csv = csv::ReaderBuilder::new().has_headers(true).flexible(true).from_reader(input);
-        let names: Vec<String> = csv
-            .headers()
-            .map_err(|e| match e.kind() {
-                csv::ErrorKind::Io(io) => Error::file(path, format!("cannot read: {io}")),
-                _ => Error::file(path, format!("cannot read the header: {}", csv_message(&e))),
-            })?
-            .iter()
-            .map(|s| s.trim().to_string())
-            .collect();
-        if names.is_empty() || names.iter().all(String::is_empty) {
+        let header = csv.headers().map_err(|e| match e.kind() {
+            csv::ErrorKind::Io(io) => Error::file(path, format!("cannot read: {io}")),
+            _ => Error::file(path, format!("cannot read the header: {}", csv_message(&e))),
+        })?;
+        if header.iter().all(|s| s.trim().is_empty()) {
             return Err(Error::file(path, "empty file: expected a header of feature names"));
         }
-        if let Some(i) = names.iter().position(String::is_empty) {
+        if let Some((expected, what)) = width.filter(|&(w, _)| w != header.len()) {
+            return Err(width_error(path, header.len(), expected, what));
+        }
+        if let Some(i) = header.iter().position(|s| s.trim().is_empty()) {
             return Err(Error::file(path, format!("header: column {} has no name", i + 1)));
         }
+        let names: Vec<String> = header.iter().map(|s| s.trim().to_string()).collect();
         let chunk_rows = (Self::DEFAULT_CHUNK_CELLS / names.len()).max(1);
         Ok(TableReader {
             path: path.to_path_buf(),
@@ -248,6 +262,15 @@ impl<R: Read> TableReader<R> {
             len: None,
             done: false,
         })
+    }
+
+    /// Fails unless the header has `expected` columns, with [`Table::expect_width`]'s message:
+    /// a table too wide or too narrow for its model is refused before any row is read.
+    pub fn expect_width(&self, expected: usize, what: &str) -> Result<()> {
+        if self.names.len() != expected {
+            return Err(width_error(&self.path, self.names.len(), expected, what));
+        }
+        Ok(())
     }
 
     /// Sets the most rows per chunk (at least 1; `usize::MAX` reads the rest in one chunk).
@@ -303,7 +326,7 @@ impl<R: Read> TableReader<R> {
 
     fn read_chunk(&mut self) -> Result<Option<Table>> {
         let width = self.names.len();
-        let mut exact = Vec::with_capacity(self.chunk_rows.min(PREALLOCATE_ROWS) * width);
+        let mut exact = Vec::with_capacity(self.chunk_rows.saturating_mul(width).min(PREALLOCATE_CELLS));
         let mut rows = 0;
         while rows < self.chunk_rows {
             let more = self.csv.read_record(&mut self.record).map_err(|e| match e.kind() {
@@ -358,6 +381,12 @@ impl<R: Read> Iterator for TableReader<R> {
     fn next(&mut self) -> Option<Result<Table>> {
         self.next_chunk().transpose()
     }
+}
+
+/// The error of a table of `width` columns where `what` (e.g. `the model (m.json)`) takes
+/// `expected`: "`width` columns, but `what` takes `expected` features", about `path`.
+pub fn width_error(path: &Path, width: usize, expected: usize, what: &str) -> Error {
+    Error::file(path, format!("{width} columns, but {what} takes {expected} features"))
 }
 
 fn csv_message(e: &csv::Error) -> String {

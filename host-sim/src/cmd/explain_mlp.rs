@@ -9,7 +9,7 @@ use crate::cmd::{method_arg, parse_activation};
 use clap::Args;
 use embex_core::mlp::{Activation, Mlp};
 use embex_core::shap::{self, deep::References};
-use embex_io::explain::{MlpJob, MlpMethod};
+use embex_io::explain::{MlpJob, MlpMethod, open_mlp_table, read_mlp_table};
 use embex_io::table::{AttributionRow, Table};
 use embex_io::{Result, mlp};
 use rayon::prelude::*;
@@ -73,9 +73,9 @@ const BLOCK: usize = 64;
 /// Loads and checks the files named by `args`.
 pub fn load(args: &ExplainMlpArgs) -> Result<MlpJob> {
     let model = mlp::load_with(&args.model, args.activation, args.obs_normalization.as_deref())?;
-    let background = Table::read(&args.background)?;
-    let data = Table::read(&args.data)?;
-    let baseline = args.baseline.as_deref().map(Table::read).transpose()?;
+    let background = read_mlp_table(&model, &args.background)?;
+    let data = read_mlp_table(&model, &args.data)?;
+    let baseline = args.baseline.as_deref().map(|p| read_mlp_table(&model, p)).transpose()?;
     MlpJob::new(model, background, data, baseline, args.method, args.steps)
 }
 
@@ -99,10 +99,11 @@ pub fn run(args: &ExplainMlpArgs) -> Result<()> {
 
 fn run_here(args: &ExplainMlpArgs) -> Result<()> {
     let model = mlp::load_with(&args.model, args.activation, args.obs_normalization.as_deref())?;
-    let background = Table::read(&args.background)?;
-    let mut data = stream::open(&args.data, args.chunk_rows)?;
+    // Every table's header is checked against the model before its rows are read.
+    let background = read_mlp_table(&model, &args.background)?;
+    let mut data = stream::chunked(open_mlp_table(&model, &args.data)?, args.chunk_rows);
     let first = stream::first_chunk(&mut data, &args.data)?;
-    let baseline = args.baseline.as_deref().map(Table::read).transpose()?;
+    let baseline = args.baseline.as_deref().map(|p| read_mlp_table(&model, p)).transpose()?;
     let mut job = MlpJob::new(model, background, first, baseline, args.method, args.steps)?;
     let first = stream::take_rows(&mut job.data);
     let mlp = job.model.view()?;

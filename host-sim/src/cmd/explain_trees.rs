@@ -95,7 +95,8 @@ pub fn run(args: &ExplainTreesArgs) -> Result<()> {
 
 fn run_here(args: &ExplainTreesArgs) -> Result<()> {
     let model = trees::load(&args.model, args.format)?;
-    let mut data = DataReader::new(&model, stream::open(&args.data, args.chunk_rows)?);
+    let mut data =
+        DataReader::new(&model, stream::chunked(trees::open_data(&model, &args.data)?, args.chunk_rows));
     let first = stream::first_chunk(&mut data, &args.data)?;
     let background = args.background.as_deref().map(|p| trees::load_data(&model, p)).transpose()?;
     let (background, background_warnings) = background.unzip();

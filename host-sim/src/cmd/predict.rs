@@ -57,7 +57,8 @@ fn run_here(args: &PredictArgs) -> Result<()> {
         return predict_mlp(args);
     }
     let model = trees::load(&args.model, args.format)?;
-    let mut data = DataReader::new(&model, stream::open(&args.data, args.chunk_rows)?);
+    let mut data =
+        DataReader::new(&model, stream::chunked(trees::open_data(&model, &args.data)?, args.chunk_rows));
     let first = stream::first_chunk(&mut data, &args.data)?;
     let m = model.view()?;
     let g = m.groups();
@@ -90,23 +91,13 @@ fn run_here(args: &PredictArgs) -> Result<()> {
 /// A network's outputs for every row of `--data`.
 fn predict_mlp(args: &PredictArgs) -> Result<()> {
     let model = embex_io::mlp::load(&args.model, None)?;
-    let mut data = stream::open(&args.data, args.chunk_rows)?;
+    // The header's width is checked before any row is read.
+    let mut data = stream::chunked(embex_io::explain::open_mlp_table(&model, &args.data)?, args.chunk_rows);
     let first = stream::first_chunk(&mut data, &args.data)?;
     let net = model.view()?;
-    let check = |chunk: &Table| {
-        if chunk.width() != net.inputs() {
-            return Err(Error::file(
-                &args.data,
-                format!("{} columns, but the model takes {} inputs", chunk.width(), net.inputs()),
-            ));
-        }
-        Ok(())
-    };
-    check(&first)?;
     let mut out = AtomicFile::create(&args.out)?;
     out.write_bytes(b"row,output,prediction\n")?;
     let work = |chunk: &Table| {
-        check(chunk)?;
         par_blocks(chunk.rows(), BLOCK, |rows| {
             let mut s = String::new();
             let mut y = vec![0.0; net.outputs()];

@@ -19,11 +19,16 @@ use std::path::Path;
 /// Opens `--data` for reading in chunks of `chunk_rows` rows (`--chunk-rows`), or by default
 /// of [`TableReader::DEFAULT_CHUNK_CELLS`] cells (17,476 rows of 30 features).
 pub fn open(path: &Path, chunk_rows: Option<usize>) -> Result<TableReader<File>> {
-    let reader = TableReader::open(path)?;
-    Ok(match chunk_rows {
+    Ok(chunked(TableReader::open(path)?, chunk_rows))
+}
+
+/// `reader` in chunks of `chunk_rows` rows (`--chunk-rows`), or by default of
+/// [`TableReader::DEFAULT_CHUNK_CELLS`] cells.
+pub fn chunked(reader: TableReader<File>, chunk_rows: Option<usize>) -> TableReader<File> {
+    match chunk_rows {
         Some(n) => reader.chunk_rows(n),
         None => reader,
-    })
+    }
 }
 
 /// `--chunk-rows`: a row count of at least 1.

@@ -130,7 +130,7 @@ pub fn detect(path: &Path, bytes: &[u8]) -> Result<TreeFormat> {
 
 /// Loads a tree model in `format` (detected when `None`).
 pub fn load(path: &Path, format: Option<TreeFormat>) -> Result<TreeModel> {
-    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let bytes = crate::limits::read_file(path, crate::limits::MAX_FILE_BYTES)?;
     parse(path, &bytes, format)
 }
 
@@ -157,9 +157,16 @@ pub fn parse(path: &Path, bytes: &[u8], format: Option<TreeFormat>) -> Result<Tr
 /// the file's number). Returns the cells no f32 can route that way, one entry per feature, for
 /// the caller to report ([`grid::Unresolved::message`]).
 pub fn load_data(model: &TreeModel, path: &Path) -> Result<(crate::table::Table, Vec<grid::Unresolved>)> {
-    let mut data = crate::table::Table::read(path)?;
+    let mut data = open_data(model, path)?.into_table()?;
     let unresolved = prepare_data(model, &mut data)?;
     Ok((data, unresolved))
+}
+
+/// Opens the CSV table at `path` as input of `model`: its header must have one column per
+/// feature, checked before any row is read (a table of a million columns costs its header
+/// line). Its chunks are put on the model's grid by [`DataReader`].
+pub fn open_data(model: &TreeModel, path: &Path) -> Result<crate::table::TableReader<std::fs::File>> {
+    crate::table::TableReader::open_width(path, model.features, &model_what(model))
 }
 
 /// Checks a table's width against `model` and puts its values on the model's input grid, as
@@ -170,7 +177,12 @@ pub fn prepare_data(model: &TreeModel, data: &mut crate::table::Table) -> Result
 }
 
 fn check_width(model: &TreeModel, data: &crate::table::Table) -> Result<()> {
-    data.expect_width(model.features, &format!("the model ({})", model.path.display()))
+    data.expect_width(model.features, &model_what(model))
+}
+
+/// The model as width messages name it: `the model (<path>)`.
+fn model_what(model: &TreeModel) -> String {
+    format!("the model ({})", model.path.display())
 }
 
 /// [`load_data`] in chunks: a CSV table for `model` read chunk by chunk
@@ -225,8 +237,10 @@ impl<R: std::io::Read> DataReader<R> {
     /// The next chunk on the model's grid (`None` after the last); fails as
     /// [`crate::table::TableReader::next_chunk`] does, or when the width is not the model's.
     pub fn next_chunk(&mut self) -> Result<Option<crate::table::Table>> {
+        let what = format!("the model ({})", self.model_path.display());
+        // The header first: a table of the wrong width fails before any row is read.
+        self.table.expect_width(self.features, &what)?;
         let Some(mut chunk) = self.table.next_chunk()? else { return Ok(None) };
-        chunk.expect_width(self.features, &format!("the model ({})", self.model_path.display()))?;
         grid::Unresolved::merge(&mut self.unresolved, self.grid.apply(&mut chunk));
         Ok(Some(chunk))
     }
