@@ -10,8 +10,15 @@
 //!
 //! Shared references (memo `GET`s) are resolved when the tree is built, so the same object may
 //! appear more than once; a cycle or nesting deeper than [`MAX_DEPTH`] is rejected, as is a tree
-//! more than [`MAX_EXPANSION`] times larger than the input. Every error names the file and the
-//! byte offset of the opcode.
+//! of more than [`MAX_VALUES`] values or more than [`MAX_EXPANSION`] times the input's bytes in
+//! strings. Every error names the file and the byte offset of the opcode.
+//!
+//! Memory is bounded whatever the input: the machine holds at most [`MAX_OBJECTS`] objects
+//! (about 64 bytes each), [`MAX_REFERENCES`] references to them on its stack and in containers
+//! (8 bytes each) and [`MAX_MEMO`] memo entries, each cap checked before the object is made, so
+//! a flood of one-byte opcodes (30 million `EMPTY_LIST`s) fails at the cap, with tens of
+//! megabytes in use, instead of 100 bytes per input byte. The pickles read here (state dicts,
+//! `VecNormalize` statistics, stable-baselines3's spaces) use thousands of objects.
 //!
 //! ```
 //! use embex_io::pickle::{self, Value};
@@ -30,10 +37,17 @@ use std::path::Path;
 
 /// Deepest nesting of containers and objects accepted.
 pub const MAX_DEPTH: usize = 200;
-/// The built tree may hold at most this many nodes (and bytes / 8) per input byte, plus 4096.
+/// The built tree may hold at most this many bytes of strings and bytes per input byte, plus
+/// 4096 (memo references can repeat one string many times).
 pub const MAX_EXPANSION: usize = 16;
 /// Most memo entries accepted.
-pub const MAX_MEMO: usize = 1 << 20;
+pub const MAX_MEMO: usize = 1 << 18;
+/// Most objects (values, containers, calls) the stack machine makes.
+pub const MAX_OBJECTS: usize = 1 << 20;
+/// Most references the stack machine pushes (objects made, memo `GET`s, `DUP`s).
+pub const MAX_REFERENCES: usize = 1 << 22;
+/// Most values in the built tree (a value reached through several references counts each time).
+pub const MAX_VALUES: usize = 1 << 20;
 
 /// A pickled value, inert.
 #[derive(Debug, Clone, PartialEq)]
@@ -419,15 +433,19 @@ enum Node {
     Tuple(Vec<usize>),
     Dict(Vec<(usize, usize)>),
     Set(Vec<usize>),
-    Object {
-        callable: usize,
-        args: usize,
-        kwargs: Option<usize>,
-        state: Option<usize>,
-        list: Vec<usize>,
-        dict: Vec<(usize, usize)>,
-    },
+    /// Boxed: the rarest node is the largest, and the others stay half its size.
+    Object(Box<ObjectNode>),
     Persistent(usize),
+}
+
+/// A call recorded by the machine (see [`Object`]), by node index.
+struct ObjectNode {
+    callable: usize,
+    args: usize,
+    kwargs: Option<usize>,
+    state: Option<usize>,
+    list: Vec<usize>,
+    dict: Vec<(usize, usize)>,
 }
 
 /// Parses a pickle into a [`Value`] (see the module doc); `path` names the file in errors.
@@ -441,10 +459,18 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Value> {
         stack: Vec::new(),
         marks: Vec::new(),
         memo: HashMap::new(),
+        references: 0,
     };
     let root = m.run()?;
-    let mut budget = bytes.len().saturating_mul(MAX_EXPANSION).saturating_add(4096);
+    let mut budget =
+        Budget { values: MAX_VALUES, bytes: bytes.len().saturating_mul(MAX_EXPANSION).saturating_add(4096) };
     m.build(root, 0, &mut budget)
+}
+
+/// What the built tree may still take: values, and bytes of strings and bytes.
+struct Budget {
+    values: usize,
+    bytes: usize,
 }
 
 struct Machine<'a> {
@@ -456,6 +482,8 @@ struct Machine<'a> {
     stack: Vec<usize>,
     marks: Vec<usize>,
     memo: HashMap<u64, usize>,
+    /// References pushed so far (at most [`MAX_REFERENCES`]).
+    references: usize,
 }
 
 impl Machine<'_> {
@@ -505,18 +533,31 @@ impl Machine<'_> {
         String::from_utf8(b.to_vec()).map_err(|_| self.err("string is not valid UTF-8"))
     }
 
-    fn node(&mut self, n: Node) -> usize {
+    fn node(&mut self, n: Node) -> Result<usize> {
+        if self.arena.len() >= MAX_OBJECTS {
+            return Err(self.err(format!("more than {MAX_OBJECTS} objects")));
+        }
         self.arena.push(n);
-        self.arena.len() - 1
+        Ok(self.arena.len() - 1)
     }
 
-    fn push(&mut self, n: Node) {
-        let i = self.node(n);
+    fn push(&mut self, n: Node) -> Result<()> {
+        let i = self.node(n)?;
+        self.push_ref(i)
+    }
+
+    /// Pushes a reference to node `i`, counted against [`MAX_REFERENCES`].
+    fn push_ref(&mut self, i: usize) -> Result<()> {
+        if self.references >= MAX_REFERENCES {
+            return Err(self.err(format!("more than {MAX_REFERENCES} references")));
+        }
+        self.references += 1;
         self.stack.push(i);
+        Ok(())
     }
 
-    fn atom(&mut self, v: Value) {
-        self.push(Node::Atom(v));
+    fn atom(&mut self, v: Value) -> Result<()> {
+        self.push(Node::Atom(v))
     }
 
     fn pop(&mut self) -> Result<usize> {
@@ -550,8 +591,7 @@ impl Machine<'_> {
 
     fn get(&mut self, key: u64) -> Result<()> {
         let i = *self.memo.get(&key).ok_or_else(|| self.err(format!("memo key {key} was never stored")))?;
-        self.stack.push(i);
-        Ok(())
+        self.push_ref(i)
     }
 
     fn global_str(&self, i: usize) -> Result<String> {
@@ -564,7 +604,7 @@ impl Machine<'_> {
     fn append(&mut self, target: usize, items: Vec<usize>) -> Result<()> {
         match &mut self.arena[target] {
             Node::List(v) | Node::Set(v) => v.extend(items),
-            Node::Object { list, .. } => list.extend(items),
+            Node::Object(o) => o.list.extend(items),
             _ => return Err(self.err("APPEND to something that is not a list")),
         }
         Ok(())
@@ -577,14 +617,15 @@ impl Machine<'_> {
         let pairs = items.chunks_exact(2).map(|c| (c[0], c[1]));
         match &mut self.arena[target] {
             Node::Dict(d) => d.extend(pairs),
-            Node::Object { dict, .. } => dict.extend(pairs),
+            Node::Object(o) => o.dict.extend(pairs),
             _ => return Err(self.err("SETITEM on something that is not a dict")),
         }
         Ok(())
     }
 
-    fn object(&mut self, callable: usize, args: usize, kwargs: Option<usize>) {
-        self.push(Node::Object { callable, args, kwargs, state: None, list: Vec::new(), dict: Vec::new() });
+    fn object(&mut self, callable: usize, args: usize, kwargs: Option<usize>) -> Result<()> {
+        let o = ObjectNode { callable, args, kwargs, state: None, list: Vec::new(), dict: Vec::new() };
+        self.push(Node::Object(Box::new(o)))
     }
 
     /// Runs to `STOP` and returns the root node.
@@ -618,23 +659,23 @@ impl Machine<'_> {
                 }
                 b'2' => {
                     let t = self.top()?;
-                    self.stack.push(t);
+                    self.push_ref(t)?;
                 }
-                b'N' => self.atom(Value::None),
-                0x88 => self.atom(Value::Bool(true)),
-                0x89 => self.atom(Value::Bool(false)),
+                b'N' => self.atom(Value::None)?,
+                0x88 => self.atom(Value::Bool(true))?,
+                0x89 => self.atom(Value::Bool(false))?,
                 b'J' => {
                     let v = self.u32()? as i32;
-                    self.atom(Value::Int(i64::from(v)));
+                    self.atom(Value::Int(i64::from(v)))?;
                 }
                 b'K' => {
                     let v = self.u8()?;
-                    self.atom(Value::Int(i64::from(v)));
+                    self.atom(Value::Int(i64::from(v)))?;
                 }
                 b'M' => {
                     let b = self.take(2)?;
                     let v = u16::from_le_bytes([b[0], b[1]]);
-                    self.atom(Value::Int(i64::from(v)));
+                    self.atom(Value::Int(i64::from(v)))?;
                 }
                 b'I' => {
                     let line = self.line()?;
@@ -645,18 +686,18 @@ impl Machine<'_> {
                             s.parse().map_err(|_| self.err(format!("INT '{s}' is not an integer")))?,
                         ),
                     };
-                    self.atom(v);
+                    self.atom(v)?;
                 }
                 0x8a | 0x8b => {
                     let n = if op == 0x8a { u64::from(self.u8()?) } else { u64::from(self.u32()?) };
                     let n = self.len_of(n)?;
                     let b = self.take(n)?.to_vec();
-                    self.atom(long_value(b));
+                    self.atom(long_value(b))?;
                 }
                 b'G' => {
                     let b = self.take(8)?;
                     let v = f64::from_be_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
-                    self.atom(Value::Float(v));
+                    self.atom(Value::Float(v))?;
                 }
                 b'X' | 0x8c | 0x8d => {
                     let n = match op {
@@ -667,13 +708,13 @@ impl Machine<'_> {
                     let n = self.len_of(n)?;
                     let b = self.take(n)?.to_vec();
                     let s = self.utf8(&b)?;
-                    self.atom(Value::Str(s));
+                    self.atom(Value::Str(s))?;
                 }
                 b'T' | b'U' => {
                     let n = if op == b'T' { u64::from(self.u32()?) } else { u64::from(self.u8()?) };
                     let n = self.len_of(n)?;
                     let s = self.take(n)?.iter().map(|&b| char::from(b)).collect();
-                    self.atom(Value::Str(s));
+                    self.atom(Value::Str(s))?;
                 }
                 b'B' | b'C' | 0x8e | 0x96 => {
                     let n = match op {
@@ -683,29 +724,29 @@ impl Machine<'_> {
                     };
                     let n = self.len_of(n)?;
                     let b = self.take(n)?.to_vec();
-                    self.atom(Value::Bytes(b));
+                    self.atom(Value::Bytes(b))?;
                 }
-                b'}' => self.push(Node::Dict(Vec::new())),
-                b']' => self.push(Node::List(Vec::new())),
-                b')' => self.push(Node::Tuple(Vec::new())),
-                0x8f => self.push(Node::Set(Vec::new())),
+                b'}' => self.push(Node::Dict(Vec::new()))?,
+                b']' => self.push(Node::List(Vec::new()))?,
+                b')' => self.push(Node::Tuple(Vec::new()))?,
+                0x8f => self.push(Node::Set(Vec::new()))?,
                 b'd' => {
                     let items = self.pop_mark()?;
-                    let d = self.node(Node::Dict(Vec::new()));
+                    let d = self.node(Node::Dict(Vec::new()))?;
                     self.set_items(d, items)?;
-                    self.stack.push(d);
+                    self.push_ref(d)?;
                 }
                 b'l' => {
                     let items = self.pop_mark()?;
-                    self.push(Node::List(items));
+                    self.push(Node::List(items))?;
                 }
                 b't' => {
                     let items = self.pop_mark()?;
-                    self.push(Node::Tuple(items));
+                    self.push(Node::Tuple(items))?;
                 }
                 0x91 => {
                     let items = self.pop_mark()?;
-                    self.push(Node::Set(items));
+                    self.push(Node::Set(items))?;
                 }
                 0x85..=0x87 => {
                     let n = usize::from(op - 0x84);
@@ -714,7 +755,7 @@ impl Machine<'_> {
                         items.push(self.pop()?);
                     }
                     items.reverse();
-                    self.push(Node::Tuple(items));
+                    self.push(Node::Tuple(items))?;
                 }
                 b'a' => {
                     let item = self.pop()?;
@@ -770,66 +811,71 @@ impl Machine<'_> {
                 b'c' => {
                     let module = self.line()?;
                     let name = self.line()?;
-                    self.atom(Value::Global { module, name });
+                    self.atom(Value::Global { module, name })?;
                 }
                 0x93 => {
                     let name = self.pop()?;
                     let module = self.pop()?;
                     let (module, name) = (self.global_str(module)?, self.global_str(name)?);
-                    self.atom(Value::Global { module, name });
+                    self.atom(Value::Global { module, name })?;
                 }
                 b'R' | 0x81 => {
                     let args = self.pop()?;
                     let callable = self.pop()?;
-                    self.object(callable, args, None);
+                    self.object(callable, args, None)?;
                 }
                 0x92 => {
                     let kwargs = self.pop()?;
                     let args = self.pop()?;
                     let callable = self.pop()?;
-                    self.object(callable, args, Some(kwargs));
+                    self.object(callable, args, Some(kwargs))?;
                 }
                 b'b' => {
                     let s = self.pop()?;
                     let target = self.top()?;
                     match &mut self.arena[target] {
-                        Node::Object { state, .. } => *state = Some(s),
+                        Node::Object(o) => o.state = Some(s),
                         _ => return Err(self.err("BUILD on something that is not an object")),
                     }
                 }
                 b'Q' => {
                     let pid = self.pop()?;
-                    self.push(Node::Persistent(pid));
+                    self.push(Node::Persistent(pid))?;
                 }
                 other => return Err(self.err(format!("unsupported opcode 0x{other:02x}"))),
             }
         }
     }
 
-    /// The value of node `i`, resolving shared references.
-    fn build(&self, i: usize, depth: usize, budget: &mut usize) -> Result<Value> {
+    /// The value of node `i`, resolving shared references, within `budget`.
+    fn build(&self, i: usize, depth: usize, budget: &mut Budget) -> Result<Value> {
         if depth > MAX_DEPTH {
             return Err(Error::file(
                 self.path,
                 format!("pickle: nested deeper than {MAX_DEPTH} levels (or cyclic)"),
             ));
         }
-        let cost = match &self.arena[i] {
-            Node::Atom(Value::Str(s)) => 1 + s.len() / 8,
-            Node::Atom(Value::Bytes(b) | Value::BigInt(b)) => 1 + b.len() / 8,
-            _ => 1,
+        let bytes = match &self.arena[i] {
+            Node::Atom(Value::Str(s)) => s.len(),
+            Node::Atom(Value::Bytes(b) | Value::BigInt(b)) => b.len(),
+            _ => 0,
         };
-        *budget = budget.checked_sub(cost).ok_or_else(|| {
+        budget.values = budget.values.checked_sub(1).ok_or_else(|| {
+            Error::file(self.path, format!("pickle: the value has more than {MAX_VALUES} parts"))
+        })?;
+        budget.bytes = budget.bytes.checked_sub(bytes).ok_or_else(|| {
             Error::file(
                 self.path,
-                format!("pickle: the value is more than {MAX_EXPANSION} times larger than the file"),
+                format!(
+                    "pickle: the value holds more than {MAX_EXPANSION} times the file's bytes in strings"
+                ),
             )
         })?;
         let d = depth + 1;
-        let seq = |v: &[usize], budget: &mut usize| {
+        let seq = |v: &[usize], budget: &mut Budget| {
             v.iter().map(|&j| self.build(j, d, budget)).collect::<Result<Vec<_>>>()
         };
-        let pairs = |v: &[(usize, usize)], budget: &mut usize| {
+        let pairs = |v: &[(usize, usize)], budget: &mut Budget| {
             v.iter()
                 .map(|&(k, x)| Ok((self.build(k, d, budget)?, self.build(x, d, budget)?)))
                 .collect::<Result<Vec<_>>>()
@@ -841,13 +887,13 @@ impl Machine<'_> {
             Node::Set(v) => Value::Set(seq(v, budget)?),
             Node::Dict(v) => Value::Dict(pairs(v, budget)?),
             Node::Persistent(p) => Value::Persistent(Box::new(self.build(*p, d, budget)?)),
-            Node::Object { callable, args, kwargs, state, list, dict } => Value::Object(Box::new(Object {
-                callable: self.build(*callable, d, budget)?,
-                args: self.build(*args, d, budget)?,
-                kwargs: kwargs.map(|k| self.build(k, d, budget)).transpose()?,
-                state: state.map(|s| self.build(s, d, budget)).transpose()?,
-                list_items: seq(list, budget)?,
-                dict_items: pairs(dict, budget)?,
+            Node::Object(o) => Value::Object(Box::new(Object {
+                callable: self.build(o.callable, d, budget)?,
+                args: self.build(o.args, d, budget)?,
+                kwargs: o.kwargs.map(|k| self.build(k, d, budget)).transpose()?,
+                state: o.state.map(|s| self.build(s, d, budget)).transpose()?,
+                list_items: seq(&o.list, budget)?,
+                dict_items: pairs(&o.dict, budget)?,
             })),
         })
     }
@@ -900,6 +946,43 @@ mod tests {
         // l = []; l.append(l)
         let e = p(b"\x80\x02]q\x00h\x00a.").unwrap_err();
         assert!(e.to_string().contains("nested deeper"), "{e}");
+    }
+
+    /// Floods of one-byte opcodes stop at the caps, before their objects are made; an object
+    /// takes at most 64 bytes (the module doc's bound).
+    #[test]
+    fn floods_stop_at_the_caps() {
+        assert!(std::mem::size_of::<Node>() <= 64, "{}", std::mem::size_of::<Node>());
+        let flood = |head: &[u8], op: &[u8], n: usize| [head, &op.repeat(n), b"."].concat();
+        let e = p(&flood(b"\x80\x04", b"]", MAX_OBJECTS + 1)).unwrap_err();
+        assert!(e.message.contains(&format!("more than {MAX_OBJECTS} objects")), "{e}");
+        let e = p(&flood(b"\x80\x04N", b"2", MAX_REFERENCES)).unwrap_err();
+        assert!(e.message.contains(&format!("more than {MAX_REFERENCES} references")), "{e}");
+        let e = p(&flood(b"\x80\x04N", b"\x94", MAX_MEMO + 1)).unwrap_err();
+        assert!(e.message.contains(&format!("more than {MAX_MEMO} memo entries")), "{e}");
+    }
+
+    /// Shared references that would build a tree of billions of values (a list of 64 copies of
+    /// a list of 64 copies of ...) fail at [`MAX_VALUES`].
+    #[test]
+    fn shared_reference_bombs_stop_at_max_values() {
+        let mut b = b"\x80\x04N\x94".to_vec(); // memo 0 = None
+        for level in 0..8u8 {
+            b.push(b'(');
+            b.extend(std::iter::repeat_n([b'h', level], 64).flatten());
+            b.extend_from_slice(b"l\x94"); // memo level + 1 = [previous] * 64
+        }
+        b.push(b'.');
+        let e = p(&b).unwrap_err();
+        assert!(e.message.contains(&format!("more than {MAX_VALUES} parts")), "{e}");
+        // One string of 64 KiB repeated 1024 times: more than 16 times the file in strings.
+        let mut b = b"\x80\x04\x8d\x00\x00\x01\x00\x00\x00\x00\x00".to_vec();
+        b.extend(std::iter::repeat_n(b'a', 1 << 16));
+        b.extend_from_slice(b"\x94(");
+        b.extend(std::iter::repeat_n(*b"h\x00", 1024).flatten());
+        b.extend_from_slice(b"l.");
+        let e = p(&b).unwrap_err();
+        assert!(e.message.contains("times the file's bytes in strings"), "{e}");
     }
 
     #[test]

@@ -48,19 +48,39 @@ use crate::pickle::{self, Value};
 use embex_core::mlp::Activation;
 use std::path::Path;
 
+/// Largest `VecNormalize` pickle read (bytes). A real `vec_normalize.pkl` is a few kilobytes
+/// (the statistics of one observation vector, and the wrapped environment's settings); a larger
+/// file is refused before it is read.
+pub const MAX_BYTES: u64 = 1 << 20;
+
 /// Reads the statistics of a `VecNormalize.save("vec_normalize.pkl")` file with the safe
 /// pickle reader ([`crate::pickle`]: nothing in the file is imported or run).
 ///
-/// Rejected with one line naming the file: anything but a pickled `VecNormalize`,
-/// `norm_obs=False` (nothing to fold: leave the option out), dict observations (several
-/// `obs_rms`), missing or non-numeric statistics.
+/// Rejected with one line naming the file: a file over [`MAX_BYTES`], anything but a pickled
+/// `VecNormalize`, `norm_obs=False` (nothing to fold: leave the option out), dict observations
+/// (several `obs_rms`), missing or non-numeric statistics.
 pub fn load(path: &Path) -> Result<ObsNormalization> {
-    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
-    parse(path, &bytes)
+    let len = std::fs::metadata(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?.len();
+    check_len(path, len)?;
+    parse(path, &crate::limits::read_file(path, MAX_BYTES)?)
+}
+
+/// Fails when `len` bytes is more than a `VecNormalize` pickle holds ([`MAX_BYTES`]).
+fn check_len(path: &Path, len: u64) -> Result<()> {
+    if len > MAX_BYTES {
+        return Err(Error::file(
+            path,
+            format!(
+                "{len} bytes is too large for a VecNormalize pickle (at most {MAX_BYTES}; a real vec_normalize.pkl is a few KB)"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Parses `VecNormalize` pickle bytes (see [`load`]); `path` is used in messages.
 pub fn parse(path: &Path, bytes: &[u8]) -> Result<ObsNormalization> {
+    check_len(path, bytes.len() as u64)?;
     let value = pickle::parse(path, bytes)?;
     let class = value.as_object().and_then(|o| o.class());
     if !matches!(class, Some((_, "VecNormalize"))) {
