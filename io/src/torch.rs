@@ -17,7 +17,9 @@ use std::collections::BTreeMap;
 use std::io::{Cursor, Read};
 use std::path::Path;
 
-/// Largest zip entry read into memory (bytes).
+/// Largest zip entry read into memory (bytes). Entries are stored, not compressed, so an entry
+/// is also never larger than its archive: a declared size beyond that is refused before
+/// anything is reserved for it.
 pub const MAX_ENTRY: u64 = 1 << 30;
 
 /// A tensor's shape and values as f32, row-major.
@@ -42,6 +44,8 @@ pub struct StateDict {
 pub struct Zip<'a> {
     path: &'a Path,
     archive: zip::ZipArchive<Cursor<&'a [u8]>>,
+    /// The archive's length in bytes.
+    len: u64,
 }
 
 impl<'a> Zip<'a> {
@@ -64,7 +68,7 @@ impl<'a> Zip<'a> {
         }
         let archive = zip::ZipArchive::new(Cursor::new(bytes))
             .map_err(|e| Error::file(path, format!("not a readable zip archive (truncated?): {e}")))?;
-        Ok(Zip { path, archive })
+        Ok(Zip { path, archive, len: bytes.len() as u64 })
     }
 
     /// The entry names, in archive order.
@@ -79,6 +83,11 @@ impl<'a> Zip<'a> {
 
     /// The bytes of entry `name`.
     pub fn read(&mut self, name: &str) -> Result<Vec<u8>> {
+        self.read_at_most(name, MAX_ENTRY)
+    }
+
+    /// The bytes of entry `name`, refused before it is read if it is larger than `limit` bytes.
+    pub fn read_at_most(&mut self, name: &str, limit: u64) -> Result<Vec<u8>> {
         let path = self.path;
         let mut f = self.archive.by_name(name).map_err(|e| match e {
             zip::result::ZipError::FileNotFound => Error::file(path, format!("zip entry '{name}' is missing")),
@@ -88,8 +97,21 @@ impl<'a> Zip<'a> {
             ),
             other => Error::file(path, format!("zip entry '{name}': {other}")),
         })?;
-        if f.size() > MAX_ENTRY {
-            return Err(Error::file(path, format!("zip entry '{name}' is larger than {MAX_ENTRY} bytes")));
+        if f.size() > limit {
+            return Err(Error::file(
+                path,
+                format!("zip entry '{name}' is {} bytes, larger than the {limit} accepted", f.size()),
+            ));
+        }
+        if f.size() > self.len {
+            return Err(Error::file(
+                path,
+                format!(
+                    "zip entry '{name}' declares {} bytes, more than the {}-byte archive holds (corrupt?)",
+                    f.size(),
+                    self.len
+                ),
+            ));
         }
         let mut out = Vec::with_capacity(usize::try_from(f.size()).unwrap_or(0));
         f.read_to_end(&mut out).map_err(|e| {
@@ -134,6 +156,9 @@ pub fn read_state_dict(path: &Path, bytes: &[u8]) -> Result<StateDict> {
     })?;
     let mut out = StateDict::default();
     let mut storages: BTreeMap<String, (String, Vec<u8>)> = BTreeMap::new();
+    // Tensors may view one storage many times; their f32 copies together may hold at most as
+    // many values as the checkpoint has bytes (4 bytes of f32 per byte of file).
+    let mut values_left = bytes.len();
     for (k, v) in entries {
         let name = k.as_str().ok_or_else(|| {
             Error::file(&pkl_label, format!("state dict key is a {}, expected str", k.kind()))
@@ -154,7 +179,7 @@ pub fn read_state_dict(path: &Path, bytes: &[u8]) -> Result<StateDict> {
                 format!("tensor {name}: storage {} is used with two types", t.key),
             ));
         }
-        let tensor = t.decode(path, name, kind, data)?;
+        let tensor = t.decode(path, name, kind, data, &mut values_left)?;
         out.tensors.insert(name.to_string(), tensor);
     }
     Ok(out)
@@ -238,8 +263,15 @@ fn tensor_ref(path: &Path, name: &str, v: &Value) -> Result<TensorRef> {
 }
 
 impl TensorRef {
-    /// The values, checked against the storage's bytes.
-    fn decode(&self, path: &Path, name: &str, kind: StoredFloat, data: &[u8]) -> Result<Tensor> {
+    /// The values, checked against the storage's bytes; they are taken from `values_left`.
+    fn decode(
+        &self,
+        path: &Path,
+        name: &str,
+        kind: StoredFloat,
+        data: &[u8],
+        values_left: &mut usize,
+    ) -> Result<Tensor> {
         let size = kind.size();
         let bad = |what: String| Error::file(path, format!("tensor {name}: {what}"));
         if self.stride.len() != self.shape.len() {
@@ -277,6 +309,9 @@ impl TensorRef {
                 self.offset, self.numel
             )));
         }
+        *values_left = values_left.checked_sub(count).ok_or_else(|| {
+            bad("the tensors hold more values than the checkpoint has bytes (one storage viewed many times?)".into())
+        })?;
         let bytes = &data[self.offset * size..(self.offset + count) * size];
         let values = kind.to_f32(bytes);
         Ok(Tensor { shape: self.shape.clone(), data: values })

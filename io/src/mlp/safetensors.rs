@@ -26,7 +26,7 @@ use std::path::Path;
 
 /// Reads a network from `path`; `activation` overrides the file's hidden activation.
 pub fn load_mlp(path: &Path, activation: Option<Activation>) -> Result<MlpModel> {
-    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let bytes = crate::limits::read_file(path, crate::limits::MAX_FILE_BYTES)?;
     parse_mlp(path, &bytes, activation)
 }
 
@@ -43,9 +43,23 @@ pub fn parse_mlp(path: &Path, bytes: &[u8], activation: Option<Activation>) -> R
     MlpModel::new(path, layout.name, layers)
 }
 
+/// Largest JSON header accepted (bytes). A dense network's header is about 100 bytes per
+/// tensor, a few kilobytes; the safetensors crate parses a header into memory of 20 times
+/// its size or more (a million empty tensor entries, 60 MB of header, took over 1 GiB), so a
+/// larger one is refused before it is parsed.
+pub const MAX_HEADER: u64 = 4 << 20;
+
 /// The tensors and the header's metadata (empty if none); a file the safetensors crate
 /// rejects is described in plain words.
 fn open<'b>(path: &Path, bytes: &'b [u8]) -> Result<(SafeTensors<'b>, HashMap<String, String>)> {
+    if let Some(n) = bytes.first_chunk::<8>().map(|b| u64::from_le_bytes(*b)).filter(|&n| n > MAX_HEADER) {
+        return Err(Error::file(
+            path,
+            format!(
+                "not a valid safetensors file: a header of {n} bytes is larger than the {MAX_HEADER} accepted"
+            ),
+        ));
+    }
     let (_, meta) = SafeTensors::read_metadata(bytes)
         .map_err(|e| Error::file(path, format!("not a valid safetensors file: {}", describe(&e))))?;
     let tensors = SafeTensors::deserialize(bytes)

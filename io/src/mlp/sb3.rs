@@ -34,6 +34,10 @@ use std::path::Path;
 /// The first bytes of a zip archive (a local file header).
 pub const ZIP_MAGIC: &[u8; 4] = b"PK\x03\x04";
 
+/// Largest `data` entry read (bytes): the JSON of the algorithm's settings and pickled spaces,
+/// tens of kilobytes in a real `model.zip`; decoded JSON takes up to about 30 times its size.
+pub const MAX_DATA: u64 = 4 << 20;
+
 /// Which algorithm saved the model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Algorithm {
@@ -83,7 +87,7 @@ pub fn parse_zip(path: &Path, bytes: &[u8], activation: Option<Activation>) -> R
     if !zip.has("data") {
         return Err(Error::file(path, "not a stable-baselines3 model.zip: it has no 'data' entry"));
     }
-    let data = zip.read("data")?;
+    let data = zip.read_at_most("data", MAX_DATA)?;
     let info = read_info(path, &data)?;
     if !zip.has("policy.pth") {
         return Err(Error::file(
