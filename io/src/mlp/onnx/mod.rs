@@ -20,7 +20,9 @@
 //!
 //! The protobuf is decoded by `prost` over a subset of `onnx.proto` (field numbers of the ONNX IR
 //! spec; see the `proto` module): no message in that subset nests inside itself, so hostile input
-//! cannot recurse deeply, and files over [`MAX_BYTES`] are refused before decoding.
+//! cannot recurse deeply, and files over [`MAX_BYTES`] are refused before decoding, as are files
+//! whose decoded messages would take more than [`MAX_EXPANSION`] times their size (counted on
+//! the wire format first: a flood of empty two-byte messages).
 //!
 //! ```
 //! use embex_io::mlp;
@@ -47,6 +49,11 @@ use std::path::Path;
 /// Largest file accepted (policies are kilobytes; protobuf itself stops at 2 GiB).
 pub const MAX_BYTES: usize = 256 << 20;
 
+/// The decoded messages may take at most this many times the file's bytes, plus 1 MiB
+/// ([`proto::decoded_size`], checked before decoding): weights take about once their bytes,
+/// while two bytes of protobuf can stand for an empty message of a hundred.
+pub const MAX_EXPANSION: usize = 4;
+
 /// The operators accepted.
 const OPS: [&str; 9] = ["Gemm", "MatMul", "Add", "Relu", "Tanh", "Sigmoid", "Identity", "Flatten", "Softmax"];
 
@@ -55,7 +62,7 @@ const SUPPORTED: &str = "Gemm, MatMul+Add, Relu, Tanh, Sigmoid, Identity, Flatte
 
 /// Reads a network from the ONNX file `path`.
 pub fn load_mlp(path: &Path, activation: Option<Activation>) -> Result<MlpModel> {
-    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let bytes = crate::limits::read_file(path, MAX_BYTES as u64)?;
     parse_mlp(path, &bytes, activation)
 }
 
@@ -72,6 +79,17 @@ pub fn parse_mlp(path: &Path, bytes: &[u8], activation: Option<Activation>) -> R
         return Err(Error::file(
             path,
             format!("{} bytes is larger than the {MAX_BYTES} accepted", bytes.len()),
+        ));
+    }
+    let need = proto::decoded_size(bytes);
+    let limit = MAX_EXPANSION.saturating_mul(bytes.len()).saturating_add(1 << 20);
+    if need > limit {
+        return Err(Error::file(
+            path,
+            format!(
+                "decoding would take {need} bytes of memory, more than {MAX_EXPANSION} times the file's {} bytes (a flood of empty messages?)",
+                bytes.len()
+            ),
         ));
     }
     let model = proto::ModelProto::decode(bytes)
@@ -669,6 +687,28 @@ mod tests {
     fn an_activation_override_is_refused() {
         let e = parse_mlp(Path::new("m.onnx"), b"", Some(Activation::Relu)).unwrap_err();
         assert!(e.to_string().contains("--activation does not apply to ONNX"), "{e}");
+    }
+
+    /// Ten million empty nodes (two bytes each, 144 in memory) are counted before decoding.
+    #[test]
+    fn a_flood_of_empty_messages_is_refused_before_decoding() {
+        let n = 10_000_000usize;
+        let nodes = b"\x0a\x00".repeat(n);
+        let mut graph = vec![0x3a];
+        let mut len = nodes.len();
+        while len >= 0x80 {
+            graph.push((len as u8) | 0x80);
+            len >>= 7;
+        }
+        graph.push(len as u8);
+        graph.extend_from_slice(&nodes);
+        assert!(proto::decoded_size(&graph) > 2 * n * std::mem::size_of::<proto::NodeProto>());
+        let e = parse_mlp(Path::new("m.onnx"), &graph, None).unwrap_err();
+        assert!(e.message.contains("times the file's"), "{e}");
+        // A real export is far below the limit.
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let real = std::fs::read(root.join("fixtures/onnx/cartpole_ppo/model.onnx")).unwrap();
+        assert!(proto::decoded_size(&real) < 2 * real.len(), "{}", proto::decoded_size(&real));
     }
 
     #[test]

@@ -224,3 +224,157 @@ pub struct Dimension {
     #[prost(string, optional, tag = "2")]
     pub dim_param: Option<String>,
 }
+
+/// The messages declared above, for [`decoded_size`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Msg {
+    Model,
+    Graph,
+    Node,
+    Attribute,
+    Tensor,
+    ValueInfo,
+    Type,
+    TensorType,
+    Shape,
+    Dimension,
+}
+
+/// How a declared field is held once decoded.
+#[derive(Debug, Clone, Copy)]
+enum Held {
+    /// An optional message, inline in its parent.
+    Message(Msg),
+    /// A repeated message: one element of its `Vec` per occurrence.
+    Messages(Msg),
+    /// An optional string or bytes: its length on the heap.
+    Text,
+    /// A repeated string or bytes: a `Vec` element and its length.
+    Texts,
+    /// A repeated varint-encoded number of this many bytes per element (packed or not).
+    Varints(usize),
+    /// A repeated fixed-width number (float, double) of this many bytes, in the file as in memory.
+    Fixed(usize),
+    /// An optional number, or a field the decoder skips: nothing beyond its parent.
+    Nothing,
+}
+
+impl Msg {
+    /// Bytes of one decoded message (what a `Vec` element of it takes).
+    fn size(self) -> usize {
+        use std::mem::size_of;
+        match self {
+            Msg::Model => size_of::<ModelProto>(),
+            Msg::Graph => size_of::<GraphProto>(),
+            Msg::Node => size_of::<NodeProto>(),
+            Msg::Attribute => size_of::<AttributeProto>(),
+            Msg::Tensor => size_of::<TensorProto>(),
+            Msg::ValueInfo => size_of::<ValueInfoProto>(),
+            Msg::Type => size_of::<TypeProto>(),
+            Msg::TensorType => size_of::<TensorTypeProto>(),
+            Msg::Shape => size_of::<TensorShapeProto>(),
+            Msg::Dimension => size_of::<Dimension>(),
+        }
+    }
+
+    /// Field `tag` of this message as the declarations above hold it.
+    fn field(self, tag: u64) -> Held {
+        use Held::*;
+        match (self, tag) {
+            (Msg::Model, 2 | 3) => Text,
+            (Msg::Model, 7) => Message(Msg::Graph),
+            (Msg::Graph, 1) => Messages(Msg::Node),
+            (Msg::Graph, 5) => Messages(Msg::Tensor),
+            (Msg::Graph, 15) => Texts,
+            (Msg::Graph, 11 | 12) => Messages(Msg::ValueInfo),
+            (Msg::Node, 1 | 2) => Texts,
+            (Msg::Node, 3 | 4 | 7) => Text,
+            (Msg::Node, 5) => Messages(Msg::Attribute),
+            (Msg::Attribute, 1 | 21) => Text,
+            (Msg::Tensor, 1) => Varints(8),
+            (Msg::Tensor, 5) => Varints(4),
+            (Msg::Tensor, 4) => Fixed(4),
+            (Msg::Tensor, 10) => Fixed(8),
+            (Msg::Tensor, 3 | 8 | 9) => Text,
+            (Msg::Tensor, 13) => Texts,
+            (Msg::ValueInfo, 1) => Text,
+            (Msg::ValueInfo, 2) => Message(Msg::Type),
+            (Msg::Type, 1) => Message(Msg::TensorType),
+            (Msg::TensorType, 2) => Message(Msg::Shape),
+            (Msg::Shape, 1) => Messages(Msg::Dimension),
+            (Msg::Dimension, 2) => Text,
+            _ => Nothing,
+        }
+    }
+}
+
+/// Bytes the decoded [`ModelProto`] of `bytes` would take, at most (each repeated field's `Vec`
+/// counted twice over, for the room it grows into), found by walking the wire format without
+/// allocating. Protobuf lets two bytes stand for a message of a hundred (an empty `NodeProto`),
+/// so a file of empty messages is found out here, before it is decoded. A malformed file
+/// counts up to where it breaks (the decoder then says what is wrong).
+pub fn decoded_size(bytes: &[u8]) -> usize {
+    let mut total = Msg::Model.size();
+    walk(bytes, Msg::Model, &mut total);
+    total
+}
+
+/// Adds what the fields of one `msg` in `bytes` take to `total`; `None` where the wire format
+/// breaks.
+fn walk(mut bytes: &[u8], msg: Msg, total: &mut usize) -> Option<()> {
+    let add = |total: &mut usize, n: usize| *total = total.saturating_add(n);
+    while !bytes.is_empty() {
+        let key = varint(&mut bytes)?;
+        let (tag, wire) = (key >> 3, key & 7);
+        let held = msg.field(tag);
+        match wire {
+            0 => {
+                varint(&mut bytes)?;
+                if let Held::Varints(n) = held {
+                    add(total, 2 * n);
+                }
+            }
+            1 | 5 => {
+                bytes = bytes.get(if wire == 1 { 8 } else { 4 }..)?;
+                if let Held::Fixed(n) = held {
+                    add(total, 2 * n);
+                }
+            }
+            2 => {
+                let len = usize::try_from(varint(&mut bytes)?).ok()?;
+                let (body, rest) = bytes.split_at_checked(len)?;
+                bytes = rest;
+                match held {
+                    Held::Message(m) => walk(body, m, total)?,
+                    Held::Messages(m) => {
+                        add(total, 2 * m.size());
+                        walk(body, m, total)?;
+                    }
+                    Held::Text => add(total, len),
+                    Held::Texts => add(total, 2 * std::mem::size_of::<Vec<u8>>() + len),
+                    // Packed: one number per varint (a byte without its high bit ends one).
+                    Held::Varints(n) => add(total, 2 * n * body.iter().filter(|&&b| b < 0x80).count()),
+                    Held::Fixed(_) => add(total, 2 * len),
+                    Held::Nothing => {}
+                }
+            }
+            // Groups (deprecated, never in ONNX): stop counting and leave them to the decoder.
+            _ => return None,
+        }
+    }
+    Some(())
+}
+
+/// Reads a base-128 varint from the front of `bytes`.
+fn varint(bytes: &mut &[u8]) -> Option<u64> {
+    let mut v = 0u64;
+    for shift in (0..64).step_by(7) {
+        let (&b, rest) = bytes.split_first()?;
+        *bytes = rest;
+        v |= u64::from(b & 0x7f) << shift;
+        if b & 0x80 == 0 {
+            return Some(v);
+        }
+    }
+    None
+}
