@@ -94,7 +94,9 @@ struct FloatFeature {
 
 #[derive(Debug, Deserialize)]
 struct Tree {
-    splits: Vec<Split>,
+    /// Kept up to one past [`MAX_DEPTH`] (the rest counted, not held): `{}` is a split of 56
+    /// bytes in three bytes of JSON, and a deeper tree is refused anyway.
+    splits: Capped<Split, { MAX_DEPTH + 1 }>,
     leaf_values: Vec<f64>,
     leaf_weights: Option<Vec<f64>>,
 }
@@ -104,6 +106,55 @@ struct Split {
     split_type: Option<String>,
     float_feature_index: Option<i64>,
     border: Option<f64>,
+}
+
+/// A JSON array of which the first `N` elements are kept and the rest only counted (read and
+/// dropped as they come), so that its length can be reported without holding it.
+#[derive(Debug)]
+struct Capped<T, const N: usize> {
+    items: Vec<T>,
+    len: usize,
+}
+
+impl<T, const N: usize> Capped<T, N> {
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    /// The elements kept (all of them when `len() <= N`).
+    fn iter(&self) -> std::slice::Iter<'_, T> {
+        self.items.iter()
+    }
+}
+
+impl<'de, T: Deserialize<'de>, const N: usize> Deserialize<'de> for Capped<T, N> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct Visit<T, const N: usize>(std::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>, const N: usize> serde::de::Visitor<'de> for Visit<T, N> {
+            type Value = Capped<T, N>;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("an array")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> std::result::Result<Self::Value, A::Error> {
+                let mut items = Vec::new();
+                while items.len() < N {
+                    match seq.next_element()? {
+                        Some(x) => items.push(x),
+                        None => return Ok(Capped { len: items.len(), items }),
+                    }
+                }
+                let mut len = items.len();
+                while seq.next_element::<IgnoredAny>()?.is_some() {
+                    len += 1;
+                }
+                Ok(Capped { items, len })
+            }
+        }
+        d.deserialize_seq(Visit(std::marker::PhantomData))
+    }
 }
 
 /// What a split needs to know about its float feature.

@@ -173,6 +173,44 @@ fn check_width(path: &Path, features: usize, groups: usize) -> Result<()> {
     Ok(())
 }
 
+/// The bitset words all category sets of a model may take, shared by its importers: 1 Mi words
+/// (4 MiB; one set reaching a category id of 33 million) plus one per byte of the file. A set
+/// costs words by its largest category id, not by the entries the file lists, and a file may
+/// give many splits one set: without a budget, one id near 2^24 listed at every split (ten
+/// bytes of JSON each) costs 2 MiB per split, and a LightGBM set of a million words shared by
+/// a thousand splits 4 GB from a 2 MB file.
+#[derive(Debug)]
+pub(crate) struct CategoryBudget {
+    left: usize,
+}
+
+impl CategoryBudget {
+    /// The budget of a model read from a file of `len` bytes.
+    pub(crate) fn for_file(len: usize) -> CategoryBudget {
+        CategoryBudget { left: (1 << 20) + len }
+    }
+
+    /// Takes `words` words for the set of tree `t`, node `node` (as the file numbers it), or
+    /// fails naming them.
+    pub(crate) fn take(
+        &mut self,
+        path: &Path,
+        t: usize,
+        node: impl std::fmt::Display,
+        words: usize,
+    ) -> Result<()> {
+        self.left = self.left.checked_sub(words).ok_or_else(|| {
+            Error::file(
+                path,
+                format!(
+                    "tree {t} node {node}: the model's category sets take more bitset words than its file size allows"
+                ),
+            )
+        })?;
+        Ok(())
+    }
+}
+
 /// Magic bytes at the start of an `embex convert` blob (then a little-endian u16 version).
 pub const BLOB_MAGIC: &[u8; 8] = b"EMBXTREE";
 /// Blob layout version (2: the file's f64 thresholds and node numbers are kept).
@@ -422,6 +460,7 @@ impl TreeModel {
         if version != BLOB_VERSION.to_le_bytes() {
             return Err(Error::file(path, format!("blob version {version:?}, expected {BLOB_VERSION}")));
         }
+        check_blob_names(path, body)?;
         let mut m: TreeModel =
             postcard::from_bytes(body).map_err(|e| Error::file(path, format!("invalid blob: {e}")))?;
         m.path = path.to_path_buf();
@@ -429,6 +468,62 @@ impl TreeModel {
         m.view()?;
         Ok(m)
     }
+}
+
+/// Refuses a blob whose feature names would take more than 16 times the blob's size plus
+/// 1 MiB once decoded, before decoding it. Every other field of the blob takes at most 4 bytes
+/// per byte (a one-byte varint becomes a `u32`), but an empty name is one byte in the blob and
+/// a 24-byte `String` (48 with the room its `Vec` grows into). The names are read off the
+/// postcard bytes (`description`, then `Option<Vec<String>>`); a blob too short for them is
+/// left to the decoder to describe.
+fn check_blob_names(path: &Path, body: &[u8]) -> Result<()> {
+    /// A postcard varint (LEB128, at most 10 bytes).
+    fn varint(b: &mut &[u8]) -> Option<u64> {
+        let mut v = 0u64;
+        for shift in (0..70).step_by(7) {
+            let (&x, rest) = b.split_first()?;
+            *b = rest;
+            v |= u64::from(x & 0x7f).checked_shl(shift).unwrap_or(0);
+            if x & 0x80 == 0 {
+                return Some(v);
+            }
+        }
+        None
+    }
+    /// Skips a length-prefixed string, returning its length.
+    fn string(b: &mut &[u8]) -> Option<usize> {
+        let n = usize::try_from(varint(b)?).ok()?;
+        *b = b.get(n..)?;
+        Some(n)
+    }
+    let mut b = body;
+    let mut names = || -> Option<(usize, usize)> {
+        string(&mut b)?; // description
+        let (&some, rest) = b.split_first()?;
+        b = rest;
+        if some != 1 {
+            return Some((0, 0));
+        }
+        let n = usize::try_from(varint(&mut b)?).ok()?;
+        let mut text = 0usize;
+        for _ in 0..n {
+            text += string(&mut b)?;
+        }
+        Some((n, text))
+    };
+    // A blob cut short among its names holds no more of them than its bytes.
+    let (n, text) = names().unwrap_or((0, 0));
+    let need = n.saturating_mul(2 * std::mem::size_of::<String>()).saturating_add(text);
+    let allowed = body.len().saturating_mul(16).saturating_add(1 << 20);
+    if need > allowed {
+        return Err(Error::file(
+            path,
+            format!(
+                "invalid blob: {n} feature names would take {need} bytes, more than 16 times the blob's size"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -17,7 +17,7 @@
 //! Categorical splits (`split_type` 1) send the listed categories right. DART boosters are
 //! rejected (their tree weights are not supported yet).
 
-use super::raw::{Numbering, RawModel, RawNode, RawSplit, RawTree};
+use super::raw::{CategoryBudget, Numbering, RawModel, RawNode, RawSplit, RawTree};
 use crate::error::{Error, Result};
 use embex_core::trees::{Link, Source};
 use serde_json::Value;
@@ -79,9 +79,10 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
     let base = base_margins(path, param, groups, &objective, margin_of)?;
     let (trees_json, info) = booster_trees(path, learner)?;
     let mut trees = Vec::with_capacity(trees_json.len());
+    let mut words = CategoryBudget::for_file(bytes.len());
     for (t, (tj, &group)) in trees_json.iter().zip(&info).enumerate() {
         check_tree_param(path, t, tj, group, groups, features)?;
-        trees.push(parse_tree(path, t, tj, group as usize)?);
+        trees.push(parse_tree(path, t, tj, group as usize, &mut words)?);
     }
     Ok(RawModel {
         features,
@@ -249,11 +250,18 @@ fn version(root: &Value) -> String {
         .unwrap_or_else(|| "?".into())
 }
 
-/// Tree `t` (of output group `group`) as a raw tree, nodes numbered as in the file.
-fn parse_tree(path: &Path, t: usize, tj: &Value, group: usize) -> Result<RawTree> {
+/// Tree `t` (of output group `group`) as a raw tree, nodes numbered as in the file; its
+/// category sets take their words from `words`.
+fn parse_tree(
+    path: &Path,
+    t: usize,
+    tj: &Value,
+    group: usize,
+    words: &mut CategoryBudget,
+) -> Result<RawTree> {
     let arrays = TreeArrays::read(path, t, tj)?;
     let mut cats =
-        if arrays.split_type.contains(&1.0) { category_sets(path, t, tj)? } else { HashMap::new() };
+        if arrays.split_type.contains(&1.0) { category_sets(path, t, tj, words)? } else { HashMap::new() };
     let nodes = (0..arrays.left.len()).map(|i| arrays.node(i, &mut cats, path, t)).collect::<Result<_>>()?;
     Ok(RawTree { group, nodes })
 }
@@ -338,8 +346,14 @@ impl TreeArrays {
 }
 
 /// The category bitset of each categorical split: `categories_nodes[i]` owns
-/// `categories[categories_segments[i]..][..categories_sizes[i]]` (a node listed twice: the last).
-fn category_sets(path: &Path, t: usize, tj: &Value) -> Result<HashMap<usize, Vec<u32>>> {
+/// `categories[categories_segments[i]..][..categories_sizes[i]]` (a node listed twice: the last);
+/// the sets' words are taken from `budget`.
+fn category_sets(
+    path: &Path,
+    t: usize,
+    tj: &Value,
+    budget: &mut CategoryBudget,
+) -> Result<HashMap<usize, Vec<u32>>> {
     let nodes = numbers(tj, "categories_nodes", path, t)?;
     let segs = numbers(tj, "categories_segments", path, t)?;
     let sizes = numbers(tj, "categories_sizes", path, t)?;
@@ -353,20 +367,24 @@ fn category_sets(path: &Path, t: usize, tj: &Value) -> Result<HashMap<usize, Vec
         let set = values.get(lo..hi).ok_or_else(|| {
             Error::file(path, format!("tree {t} node {node}: category segment {lo}..{hi} out of range"))
         })?;
-        cats.insert(node as usize, bitset(set, node, path, t)?);
+        cats.insert(node as usize, bitset(set, node, path, t, budget)?);
     }
     Ok(cats)
 }
 
 /// The categories `set` of node `node` as bitset words (bit `c % 32` of word `c / 32`, as
-/// many words as the largest needs); a category outside `0..2^24` is rejected.
-fn bitset(set: &[f64], node: f64, path: &Path, t: usize) -> Result<Vec<u32>> {
+/// many words as the largest needs, taken from `budget` before they are made); a category
+/// outside `0..2^24` is rejected, as is a set beyond the budget.
+fn bitset(set: &[f64], node: f64, path: &Path, t: usize, budget: &mut CategoryBudget) -> Result<Vec<u32>> {
     let mut words: Vec<u32> = Vec::new();
     for &c in set {
         if !(0.0..16_777_216.0).contains(&c) {
             return Err(Error::file(path, format!("tree {t} node {node}: category {c} out of range")));
         }
         let c = c as usize;
+        if let Some(more) = (c / 32 + 1).checked_sub(words.len()).filter(|&m| m > 0) {
+            budget.take(path, t, node, more)?;
+        }
         if words.len() <= c / 32 {
             words.resize(c / 32 + 1, 0);
         }
