@@ -22,6 +22,11 @@ pub struct Damaged {
     pub after: Option<u32>,
 }
 
+/// Most missing sequence numbers [`Decoded::missing`] lists (4 MiB of them); the count,
+/// [`Decoded::missing_total`], goes on. Two intact frames numbered 0 and 4,294,967,295 are a
+/// few dozen bytes, and listing the numbers between them would take 16 GiB.
+pub const MAX_MISSING_LISTED: usize = 1 << 20;
+
 /// What a stream held.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Decoded {
@@ -29,8 +34,12 @@ pub struct Decoded {
     pub records: Vec<(u32, Record)>,
     /// Frames whose framing, checksum or body was broken, in stream order.
     pub damaged: Vec<Damaged>,
-    /// Sequence numbers absent between the first and the last intact record, ascending.
+    /// Sequence numbers absent between the first and the last intact record, ascending: all of
+    /// them, or the first [`MAX_MISSING_LISTED`] when there are more.
     pub missing: Vec<u32>,
+    /// How many sequence numbers are absent between the first and the last intact record
+    /// (`missing.len()` unless that list was cut at [`MAX_MISSING_LISTED`]).
+    pub missing_total: u64,
     /// Sequence numbers seen more than once (the repeats were dropped), in stream order.
     pub duplicates: Vec<u32>,
     /// Bytes after the last frame terminator (a frame cut short).
@@ -40,7 +49,7 @@ pub struct Decoded {
 impl Decoded {
     /// True when nothing was damaged, missing or cut short.
     pub fn is_clean(&self) -> bool {
-        self.damaged.is_empty() && self.missing.is_empty() && self.trailing == 0
+        self.damaged.is_empty() && self.missing_total == 0 && self.trailing == 0
     }
 }
 
@@ -76,8 +85,11 @@ pub fn decode_stream(bytes: &[u8]) -> Decoded {
             }
         }
     }
-    if let (Some(&lo), Some(&hi)) = (seen.first(), seen.last()) {
-        out.missing = (lo..=hi).filter(|s| !seen.contains(s)).collect();
+    // The gaps between consecutive intact numbers, counted in full, listed up to the cap.
+    for (&a, &b) in seen.iter().zip(seen.iter().skip(1)) {
+        out.missing_total += u64::from(b - a - 1);
+        let room = MAX_MISSING_LISTED - out.missing.len();
+        out.missing.extend((a + 1..b).take(room));
     }
     out
 }
@@ -166,7 +178,7 @@ pub struct Column<'a> {
 /// | `prediction` | f32 | [`Record::prediction`] (the explained output) |
 /// | `phi_0` .. `phi_{f-1}`, or the feature names given | f32, nullable | [`Record::attributions`]; f is the most attributions of any record (or the number of names given), null where a record has fewer |
 /// | `top_{i}_feature`, `top_{i}_value` for i < [`TOP_K`](embex_core::explain::TOP_K) | u8 and f32, nullable | [`Record::top`]: the i-th largest attribution by magnitude, its feature index (into the `phi` columns) and value; null where a record has fewer |
-/// | `missing_before` | u32 | sequence numbers missing ([`Decoded::missing`]) between the next lower intact sequence number and this one: `seq - previous - 1`, 0 for the lowest; counted in sequence order, so a reordered stream gets the same counts, and they sum to `missing.len()` |
+/// | `missing_before` | u32 | sequence numbers missing ([`Decoded::missing`]) between the next lower intact sequence number and this one: `seq - previous - 1`, 0 for the lowest; counted in sequence order, so a reordered stream gets the same counts, and they sum to [`Decoded::missing_total`] |
 /// | `duplicate` | bool | true when further intact copies of this sequence number were dropped ([`Decoded::duplicates`]) |
 ///
 /// Missing values are nulls rather than NaN so that they cannot be mistaken for a computed

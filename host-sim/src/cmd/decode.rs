@@ -23,8 +23,7 @@ pub struct DecodeArgs {
 /// missing sequence numbers are reported on standard error, and the exit status is non-zero if
 /// any were found.
 pub fn run(args: &DecodeArgs) -> Result<()> {
-    let bytes =
-        std::fs::read(&args.file).map_err(|e| Error::file(&args.file, format!("cannot read: {e}")))?;
+    let bytes = embex_io::limits::read_file(&args.file, embex_io::limits::MAX_FILE_BYTES)?;
     let d = decode_stream(&bytes);
     match &args.out {
         Some(p) if embex_io::parquet::is_parquet(p) => {
@@ -38,7 +37,7 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
         "{} records, {} damaged frames, {} missing, {} duplicates, {} trailing bytes",
         d.records.len(),
         d.damaged.len(),
-        d.missing.len(),
+        d.missing_total,
         d.duplicates.len(),
         d.trailing
     );
@@ -48,7 +47,7 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
     }
     if !d.is_clean() {
         let shown: Vec<String> = d.missing.iter().take(20).map(u32::to_string).collect();
-        let more = if d.missing.len() > 20 { ", ..." } else { "" };
+        let more = if d.missing_total > 20 { ", ..." } else { "" };
         return Err(Error::file(
             &args.file,
             format!(
