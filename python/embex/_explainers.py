@@ -22,9 +22,10 @@ def _threads(n_threads):
     return n
 
 
-def _rows(x, width, what, dtype):
+def _rows(x, width, what, dtype, model=None):
     """A C-contiguous 2-D array of ``dtype`` from a numpy array, a torch tensor, a pandas
-    DataFrame, a list of rows, or a single row."""
+    DataFrame, a list of rows, or a single row; ``width`` columns if given, else the message
+    ``embex explain-*`` gives for a table of the wrong width (``model`` its label)."""
     if isinstance(x, (list, tuple)) and len(x) == 1 and hasattr(x[0], "shape"):
         x = x[0]  # shap accepts a one-element list of tensors for single-input models
     if hasattr(x, "detach"):  # torch.Tensor
@@ -39,7 +40,8 @@ def _rows(x, width, what, dtype):
     if a.ndim != 2:
         raise ValueError(f"{what}: expected a 2-D array (rows, features), got shape {a.shape}")
     if width is not None and a.shape[1] != width:
-        raise ValueError(f"{what}: {a.shape[1]} columns, but the model takes {width} features")
+        named = f"the model ({model})" if model is not None else "the model"
+        raise ValueError(f"{what}: {a.shape[1]} columns, but {named} takes {width} features")
     return np.ascontiguousarray(a, dtype=dtype)
 
 
@@ -56,7 +58,7 @@ class _NetworkExplainer:
     def __init__(self, model, background, n_threads=None, activation=None, obs_normalization=None):
         self.network = to_network(model, activation, obs_normalization)
         self.n_threads = _threads(n_threads)
-        self.background = _rows(background, self.network.inputs, "background", np.float32)
+        self.background = _rows(background, self.network.inputs, "background", np.float32, self.network.label)
         if self.background.shape[0] == 0:
             raise ValueError("background: no rows")
         self.feature_names = _feature_names(background)
@@ -75,14 +77,14 @@ class _NetworkExplainer:
     def shap_values(self, X, n_threads=None):
         """Attributions of every row of ``X`` to every output: ``(rows, features, outputs)``
         float64, as shap's DeepExplainer returns them for a torch model."""
-        x = _rows(X, self.network.inputs, "X", np.float32)
+        x = _rows(X, self.network.inputs, "X", np.float32, self.network.label)
         return np.array(self._explain(x, n_threads)[0], dtype=np.float64)
 
     def explain(self, X, n_threads=None):
         """``(phi, base_values, predictions)``: phi ``(rows, features, outputs)`` float32 and
         the base value and raw prediction per row and output (``base + phi.sum(1) ==
         prediction`` for the additive methods)."""
-        x = _rows(X, self.network.inputs, "X", np.float32)
+        x = _rows(X, self.network.inputs, "X", np.float32, self.network.label)
         phi, base, pred = self._explain(x, n_threads)
         return np.ascontiguousarray(phi), base, pred
 
@@ -153,7 +155,7 @@ class IntegratedGradients(_NetworkExplainer):
         if baseline is None:
             base = np.zeros((1, net.inputs), dtype=np.float32)
         else:
-            base = _rows(baseline, net.inputs, "baseline", np.float32)
+            base = _rows(baseline, net.inputs, "baseline", np.float32, net.label)
             if base.shape[0] != 1:
                 raise ValueError(f"baseline: expected one row, got {base.shape[0]}")
         self._init_network(net, base, steps, n_threads)
@@ -170,7 +172,7 @@ class IntegratedGradients(_NetworkExplainer):
     def attribute(self, X, target=None, n_threads=None):
         """captum's ``IntegratedGradients(model).attribute(X, baselines, target)``:
         ``(rows, features)`` float32 for output ``target`` (an int, or one per row)."""
-        x = _rows(X, self.network.inputs, "X", np.float32)
+        x = _rows(X, self.network.inputs, "X", np.float32, self.network.label)
         phi = self._explain(x, n_threads)[0]
         o = self.network.outputs
         if target is None:
@@ -210,7 +212,7 @@ class TreeExplainer:
         if feature_perturbation == "tree_path_dependent":
             data = None
         self.feature_perturbation = "interventional" if data is not None else "tree_path_dependent"
-        self.data = None if data is None else _rows(data, self.trees.features, "data", np.float64)
+        self.data = None if data is None else _rows(data, self.trees.features, "data", np.float64, self.trees.label)
         if self.data is not None and self.data.shape[0] == 0:
             raise ValueError("data: no rows")
         self.warnings = []
@@ -250,7 +252,7 @@ class TreeExplainer:
     def shap_values(self, X, n_threads=None):
         """``(rows, features)`` for a single-output model, ``(rows, features, outputs)``
         otherwise, float32 for XGBoost's path-dependent values and float64 else (as shap)."""
-        x = _rows(X, self.trees.features, "X", np.float64)
+        x = _rows(X, self.trees.features, "X", np.float64, self.trees.label)
         phi = self._explain(x, n_threads, _feature_names(X))[0]
         if self.trees.outputs == 1:
             phi = phi[:, :, 0]
@@ -259,7 +261,7 @@ class TreeExplainer:
     def explain(self, X, n_threads=None):
         """``(phi, base_values, predictions)``: phi ``(rows, features, outputs)`` float32,
         base value and raw prediction per row and output, as ``embex explain-trees`` writes."""
-        x = _rows(X, self.trees.features, "X", np.float64)
+        x = _rows(X, self.trees.features, "X", np.float64, self.trees.label)
         phi, base, pred = self._explain(x, n_threads, _feature_names(X))
         return np.ascontiguousarray(phi), base, pred
 

@@ -14,7 +14,7 @@ use embex_core::mlp::Activation;
 use embex_io::explain::{MlpJob, MlpMethod, TreeAlgorithm, TreeJob};
 use embex_io::frames;
 use embex_io::mlp::{self, DenseParams, MlpModel, ObsNormalization};
-use embex_io::table::{AttributionRow, Table};
+use embex_io::table::{AttributionRow, Table, width_error};
 use embex_io::torch::{StateDict, Tensor};
 use embex_io::trees::{self, TreeFormat, TreeModel};
 use numpy::{
@@ -48,8 +48,15 @@ fn names(n: usize) -> Vec<String> {
     (0..n).map(|i| format!("x{i}")).collect()
 }
 
+/// Most threads a pool may have: more is a mistake (a count meant for something else), and
+/// would start that many threads before failing.
+const MAX_THREADS: usize = 1024;
+
 /// A thread pool of `n` threads, made once per size (`n = 0`: one thread per core).
 fn pool(n: usize) -> PyResult<Arc<rayon::ThreadPool>> {
+    if n > MAX_THREADS {
+        return Err(PyValueError::new_err(format!("n_threads={n}: at most {MAX_THREADS}")));
+    }
     static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
     let mut pools = POOLS.get_or_init(Default::default).lock().unwrap_or_else(|p| p.into_inner());
     if let Some(p) = pools.get(&n) {
@@ -200,7 +207,7 @@ impl Network {
         for (name, (shape, data)) in &tensors {
             let data =
                 data.as_slice().map_err(|_| PyValueError::new_err(format!("{name}: not contiguous")))?;
-            if shape.iter().product::<usize>() != data.len() {
+            if shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)) != Some(data.len()) {
                 return Err(PyValueError::new_err(format!("{label}: tensor {name} has the wrong size")));
             }
             state.tensors.insert(name.clone(), Tensor { shape: shape.clone(), data: data.to_vec() });
@@ -278,8 +285,12 @@ impl Network {
         py: Python<'py>,
         x: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let xs = slice2(&x, "X")?.to_vec();
         let model = &self.model;
+        if x.shape()[1] != model.inputs() {
+            let what = format!("the model ({})", model.path.display());
+            return Err(value_error(width_error(Path::new("X"), x.shape()[1], model.inputs(), &what)));
+        }
+        let xs = slice2(&x, "X")?.to_vec();
         let out = py.detach(|| -> embex_io::Result<Vec<f32>> {
             let m = model.view()?;
             let (n, o) = (m.inputs(), m.outputs());
@@ -310,6 +321,16 @@ impl Network {
     ) -> PyResult<Explained<'py>> {
         let method: MlpMethod = method.parse().map_err(value_error)?;
         let f = self.model.inputs();
+        // Widths first, before anything is copied (a background of 3 million columns is refused
+        // for what it is, not converted).
+        let widths = [("background", background.shape()[1]), ("X", x.shape()[1])];
+        let baseline_width = baseline.as_ref().map(|b| ("baseline", b.len()));
+        let what = format!("the model ({})", self.model.path.display());
+        for (label, width) in widths.into_iter().chain(baseline_width) {
+            if width != f {
+                return Err(value_error(width_error(Path::new(label), width, f, &what)));
+            }
+        }
         let table = |label: &str, a: &[f32], width: usize| {
             Table::from_values(Path::new(label), names(width), a.iter().map(|&v| f64::from(v)).collect())
         };
@@ -370,8 +391,7 @@ impl Trees {
     fn load(py: Python<'_>, path: PathBuf, format: Option<&str>) -> PyResult<Trees> {
         let format = tree_format(format)?;
         py.detach(|| -> embex_io::Result<Trees> {
-            let bytes = std::fs::read(&path)
-                .map_err(|e| embex_io::Error::file(&path, format!("cannot read: {e}")))?;
+            let bytes = embex_io::limits::read_file(&path, embex_io::limits::MAX_FILE_BYTES)?;
             let format = match format {
                 Some(f) => f,
                 None => trees::detect(&path, &bytes)?,
@@ -499,11 +519,12 @@ fn decode_records<'py>(
     feature_names: Option<Vec<String>>,
 ) -> PyResult<(Vec<RecordColumn<'py>>, Bound<'py, PyDict>)> {
     use frames::ColumnValues as V;
-    let bytes = std::fs::read(&path)
-        .map_err(|e| file_error(&path, embex_io::Error::file(&path, format!("cannot read: {e}"))))?;
+    let bytes = embex_io::limits::read_file(&path, embex_io::limits::MAX_FILE_BYTES)
+        .map_err(|e| file_error(&path, e))?;
     let d = py.detach(|| frames::decode_stream(&bytes));
     let report = PyDict::new(py);
     report.set_item("missing", d.missing.clone())?;
+    report.set_item("missing_total", d.missing_total)?;
     report.set_item("duplicates", d.duplicates.clone())?;
     report.set_item(
         "damaged",

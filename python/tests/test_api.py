@@ -28,7 +28,7 @@ def _bg():
         (lambda: embex.TreeExplainer("/no/such/model.json"), FileNotFoundError, "/no/such/model.json: cannot read"),
         (lambda: embex.TreeExplainer(str(CARTPOLE / "meta.json")), ValueError, "meta.json"),
         (lambda: embex.DeepExplainer(str(CARTPOLE / "background.csv"), np.zeros((2, 4))), ValueError, "background.csv"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.zeros((2, 5))), ValueError, "background: 5 columns, but the model takes 4 features"),
+        (lambda: embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.zeros((2, 5))), ValueError, f"background: 5 columns, but the model ({CARTPOLE / 'model.safetensors'}) takes 4 features"),
         (lambda: embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.zeros((0, 4))), ValueError, "background: no rows"),
         (lambda: embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.full((2, 4), np.nan)), ValueError, "missing or NaN"),
         (lambda: embex.DeepExplainer(torch.nn.Sequential(torch.nn.Linear(3, 2), torch.nn.Softmax(dim=1)), np.zeros((2, 3))), ValueError, "module 1 (Softmax) is not supported"),
@@ -54,7 +54,7 @@ def test_bad_input_raises_one_line(make, exc, text):
 
 def test_width_of_rows_is_checked():
     e = embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), _bg())
-    with pytest.raises(ValueError, match="X: 3 columns, but the model takes 4 features"):
+    with pytest.raises(ValueError, match=r"X: 3 columns, but the model \(.*model.safetensors\) takes 4 features"):
         e.shap_values(np.zeros((2, 3)))
     with pytest.raises(ValueError, match="line 2, column 'x1': value is missing or NaN"):
         e.shap_values(np.array([[0.0, np.nan, 0.0, 0.0]]))
