@@ -67,7 +67,12 @@ pub struct Unresolved {
 /// Per-feature rules for turning f64 inputs into f32 for one model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputGrid {
+    /// The features with splits that need more than nearest rounding, in order of first use.
     features: Vec<Feature>,
+    /// Per declared feature, 1 + its index into `features`, or 0 for nearest rounding; empty when
+    /// every feature rounds to nearest (4 bytes per feature: no more than one row of
+    /// attributions, where a `Feature` each would cost ten times that for a wide model).
+    slot: Vec<u32>,
     /// The library's name for messages.
     library: &'static str,
 }
@@ -77,7 +82,7 @@ impl InputGrid {
     /// for LightGBM and HistGradientBoosting, the thresholds per feature from the file's f64
     /// values.
     pub fn new(model: &TreeModel) -> InputGrid {
-        let mut features = vec![Feature::Nearest; model.features];
+        let mut features = Vec::new();
         let library = match model.source {
             Source::SklearnHist => "HistGradientBoosting",
             Source::Lightgbm => "LightGBM",
@@ -85,17 +90,23 @@ impl InputGrid {
             Source::Sklearn => "scikit-learn",
         };
         if !model.source.compares_f64_input() {
-            return InputGrid { features, library };
+            return InputGrid { features, slot: Vec::new(), library };
         }
+        let mut slot = vec![0u32; model.features];
         let mut cat_index = 0;
         for node in 0..model.feature.len() {
             if model.right.get(node).is_none_or(|&r| r == 0) {
                 continue;
             }
             let fl = model.flags.get(node).copied().unwrap_or(0);
-            let Some(slot) = model.feature.get(node).and_then(|&f| features.get_mut(f as usize)) else {
+            let Some(s) = model.feature.get(node).and_then(|&f| slot.get_mut(f as usize)) else {
                 continue;
             };
+            if *s == 0 {
+                features.push(Feature::Nearest);
+                *s = features.len() as u32; // at most one per split node
+            }
+            let Some(entry) = features.get_mut(*s as usize - 1) else { continue };
             if fl & flags::CATEGORICAL != 0 {
                 let words = match (model.cat_bounds.get(cat_index), model.cat_bounds.get(cat_index + 1)) {
                     (Some(&lo), Some(&hi)) => u64::from(hi.saturating_sub(lo)),
@@ -103,20 +114,20 @@ impl InputGrid {
                 };
                 cat_index += 1;
                 let bits = words * 32;
-                match slot {
+                match entry {
                     Feature::LightgbmCategory { bits: b } => *b = (*b).max(bits),
-                    _ => *slot = Feature::LightgbmCategory { bits },
+                    _ => *entry = Feature::LightgbmCategory { bits },
                 }
                 continue;
             }
             let (Some(&t64), Some(&t32)) = (model.file_threshold.get(node), model.value.get(node)) else {
                 continue;
             };
-            if !matches!(slot, Feature::Float64 { .. }) {
+            if !matches!(entry, Feature::Float64 { .. }) {
                 let zero_band = model.source == Source::Lightgbm;
-                *slot = Feature::Float64 { cuts: Vec::new(), zero_band, zero_missing: false };
+                *entry = Feature::Float64 { cuts: Vec::new(), zero_band, zero_missing: false };
             }
-            if let Feature::Float64 { cuts, zero_missing, .. } = slot {
+            if let Feature::Float64 { cuts, zero_missing, .. } = entry {
                 cuts.push((t64, t32));
                 *zero_missing |= fl & flags::MISSING_ZERO != 0;
             }
@@ -127,7 +138,13 @@ impl InputGrid {
                 cuts.dedup_by(|a, b| a.0 == b.0);
             }
         }
-        InputGrid { features, library }
+        InputGrid { features, slot, library }
+    }
+
+    /// The rule of feature `feature`; `None` for nearest rounding.
+    fn rule(&self, feature: usize) -> Option<&Feature> {
+        let i = *self.slot.get(feature)?;
+        self.features.get((i as usize).checked_sub(1)?)
     }
 
     /// The f32 for value `x` of feature `feature` (NaN stays NaN).
@@ -136,7 +153,7 @@ impl InputGrid {
         if x.is_nan() {
             return nearest;
         }
-        match self.features.get(feature) {
+        match self.rule(feature) {
             None | Some(Feature::Nearest) => nearest,
             Some(Feature::Float64 { cuts, zero_band, zero_missing }) => {
                 snap_numeric(cuts, *zero_band, *zero_missing, x)
@@ -174,7 +191,7 @@ impl InputGrid {
 
     /// The thresholds around `x` of an f64-compared numeric feature (for messages).
     fn bracket(&self, feature: usize, x: f64) -> (f64, f64) {
-        match self.features.get(feature) {
+        match self.rule(feature) {
             Some(Feature::Float64 { cuts, .. }) => {
                 let k = cuts.partition_point(|c| c.0 < x);
                 let lo = k.checked_sub(1).and_then(|i| cuts.get(i)).map_or(f64::NEG_INFINITY, |c| c.0);
@@ -302,7 +319,7 @@ mod tests {
     }
 
     fn grid(f: Feature) -> InputGrid {
-        InputGrid { features: vec![f], library: "LightGBM" }
+        InputGrid { features: vec![f], slot: vec![1], library: "LightGBM" }
     }
 
     /// The case LightGBM writes: a threshold one f64 step above the training value 1.96.
@@ -340,6 +357,23 @@ mod tests {
             assert_eq!(g.snap(0, x), Snapped { value: v, exact: true }, "{x}");
         }
         assert!(g.snap(0, f64::NAN).value.is_nan());
+    }
+
+    /// A model that declares many features and splits on few: the grid holds one rule per
+    /// feature with splits and a 4-byte slot per declared feature, nothing for sources that
+    /// round to nearest.
+    #[test]
+    fn a_wide_model_costs_a_slot_per_feature() {
+        let text = "tree\nversion=v4\nnum_class=1\nnum_tree_per_iteration=1\nmax_feature_idx=1048575\nobjective=regression\n\nTree=0\nnum_leaves=2\nnum_cat=0\nsplit_feature=7\nthreshold=0.5\ndecision_type=2\nleft_child=-1\nright_child=-2\nleaf_value=-1 1\nleaf_count=1 1\ninternal_count=2\n\nend of trees\n";
+        let model = crate::trees::parse(Path::new("m.txt"), text.as_bytes(), None).unwrap();
+        let g = InputGrid::new(&model);
+        assert_eq!((g.features.len(), g.slot.len()), (1, 1 << 20));
+        assert_eq!(g.snap(7, 0.5).value, 0.5);
+        assert_eq!(g.snap(8, 1e-36).value, 1e-36, "no rule: nearest");
+        let mut xgb = model;
+        xgb.source = Source::Xgboost;
+        let g = InputGrid::new(&xgb);
+        assert!(g.features.is_empty() && g.slot.is_empty());
     }
 
     /// The zero bin's thresholds `+-kZeroThreshold`, as LightGBM writes them: a value in the
