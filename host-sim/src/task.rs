@@ -25,9 +25,6 @@ pub use embex_tasks::env::lunarlander::{
     ACTION_NAMES as LUNAR_ACTION_NAMES, OBSERVATION_NAMES as LUNAR_OBSERVATION_NAMES,
 };
 
-/// LunarLander-v3's step limit (Gymnasium's `TimeLimit`).
-pub const LUNAR_MAX_EPISODE_STEPS: usize = 1000;
-
 /// The error for an environment this build of the CLI leaves out.
 #[cfg(not(feature = "lunarlander"))]
 pub fn not_built(env: EnvId) -> Error {
@@ -132,7 +129,7 @@ impl Task {
     pub fn max_episode_steps(&self) -> usize {
         match self.env {
             EnvId::CartPoleV1 => cartpole::MAX_EPISODE_STEPS as usize,
-            EnvId::LunarLanderV3 => LUNAR_MAX_EPISODE_STEPS,
+            EnvId::LunarLanderV3 => embex_tasks::env::lunarlander::MAX_EPISODE_STEPS as usize,
         }
     }
 }

@@ -72,8 +72,8 @@ const VIEWPORT_H: f64 = 400.0;
 const GRAVITY: f64 = -10.0;
 const CHUNKS: usize = 11;
 
-/// Gymnasium's `TimeLimit` for LunarLander-v3.
-pub const MAX_EPISODE_STEPS: u32 = crate::task::LUNAR_MAX_EPISODE_STEPS as u32;
+/// Gymnasium's `TimeLimit` for LunarLander-v3 (one fact, with the task's names).
+pub use embex_tasks::env::lunarlander::MAX_EPISODE_STEPS;
 
 /// The four discrete actions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

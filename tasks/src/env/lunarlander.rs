@@ -10,6 +10,9 @@ pub const OBSERVATION_NAMES: [&str; 8] =
 /// Action names, by index.
 pub const ACTION_NAMES: [&str; 4] = ["noop", "fire left", "fire main", "fire right"];
 
+/// LunarLander-v3's step limit (Gymnasium's `TimeLimit(max_episode_steps=1000)`).
+pub const MAX_EPISODE_STEPS: u32 = 1000;
+
 /// Sentences for a feature that raised the chosen action's Q-value (towards the action taken)
 /// or lowered it, in [`OBSERVATION_NAMES`] order (positions and speeds in the observation's
 /// normalised units; `SentenceTable::write_because` adds the connectives).
