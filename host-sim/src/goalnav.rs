@@ -36,7 +36,7 @@ pub const W: usize = 100;
 /// Map height.
 pub const H: usize = 50;
 const CELLS: usize = W * H;
-const OPEN: usize = 4 * CELLS + 1;
+const OPEN: usize = embex_tasks::nav::astar::open_set_bound(CELLS);
 /// Frontier clusters a decision handles.
 const FRONTIERS: usize = 256;
 type HouseGrid = Grid<W, H, { words(W, H) }>;

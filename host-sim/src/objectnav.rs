@@ -47,7 +47,7 @@ pub const W: usize = 28;
 /// Map height: a room of 20 cells inside its walls.
 pub const H: usize = 22;
 const CELLS: usize = W * H;
-const OPEN: usize = 4 * CELLS + 1;
+const OPEN: usize = embex_tasks::nav::astar::open_set_bound(CELLS);
 const FRONTIERS: usize = 128;
 type HouseGrid = Grid<W, H, { words(W, H) }>;
 type HousePlanner = Planner<CELLS, OPEN>;

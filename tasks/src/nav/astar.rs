@@ -14,8 +14,8 @@
 //! `W * H` of the grid type, checked at compile time) and an open set of `Q` entries
 //! (`heapless::BinaryHeap`). An open set that overflows is [`NavError::OpenSetFull`]. Each
 //! cell is expanded at most once and pushed at most once per expanded neighbour, so
-//! `Q >= 4 * C + 1` can never overflow; the open set is only the band around the search front,
-//! so far smaller `Q` (about `C`) suffices on room-sized maps.
+//! `Q >=` [`open_set_bound`]`(C)` (`4 * C + 1`) can never overflow; the open set is only the
+//! band around the search front, so far smaller `Q` (about `C`) suffices on room-sized maps.
 //!
 //! ```
 //! use embex_tasks::nav::astar::{Planner, UnknownCells};
@@ -71,6 +71,12 @@ pub(super) struct Fits<const C: usize, const W: usize, const H: usize>;
 
 impl<const C: usize, const W: usize, const H: usize> Fits<C, W, H> {
     pub(super) const OK: () = assert!(C >= W * H, "Planner<C, Q>: C must be at least the grid's W * H");
+}
+
+/// The open-set capacity with which a planner over `cells` cells can never fill: each cell is
+/// expanded at most once and pushed at most once per expanded neighbour (see the module doc).
+pub const fn open_set_bound(cells: usize) -> usize {
+    4 * cells + 1
 }
 
 /// A* planner with per-cell state for `C` cells and an open set of `Q` entries.

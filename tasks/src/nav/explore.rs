@@ -42,7 +42,7 @@ use heapless::Vec;
 /// Cells of a FourRooms map.
 pub const CELLS: usize = SIZE * SIZE;
 /// Open-set capacity of the episode's planner: enough that it never fills (see [`Planner`]).
-pub const OPEN: usize = 4 * CELLS + 1;
+pub const OPEN: usize = super::astar::open_set_bound(CELLS);
 /// Frontier clusters an episode handles at once.
 pub const MAX_FRONTIERS: usize = 64;
 /// A FourRooms occupancy grid.
