@@ -117,12 +117,12 @@ pub fn insn_since(earlier: u32) -> u32 {
     between(earlier, now())
 }
 
-/// Turns of the calibration loop: 2,000,000 instructions.
-pub const CALIBRATION_TURNS: u32 = 1_000_000;
+/// Turns of the calibration loop, two instructions each:
+/// [`CALIBRATION_INSTRUCTIONS`](embex_tasks::control::CALIBRATION_INSTRUCTIONS).
+pub const CALIBRATION_TURNS: u32 = embex_tasks::control::CALIBRATION_INSTRUCTIONS / 2;
 
 /// The counter's reading of a loop of exactly `2 * CALIBRATION_TURNS` instructions (plus the
-/// few of the call): the host fails the check unless it is within 0.1% of 2,000,000, so a wrong
-/// timer frequency cannot pass unnoticed.
+/// few of the call), which the host compares with the calibration's instruction count.
 pub fn calibrate() -> u32 {
     let start = now();
     counter::spin(CALIBRATION_TURNS);

@@ -309,7 +309,7 @@ struct DeviceStats {
 }
 
 /// Instructions of the firmware's calibration loop (`board::calibrate`).
-const CALIBRATION: u64 = 2_000_000;
+const CALIBRATION: u64 = embex_tasks::control::CALIBRATION_INSTRUCTIONS as u64;
 
 fn check(args: &CheckArgs) -> Result<()> {
     let mut targets = args.targets.clone();

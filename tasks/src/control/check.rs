@@ -18,6 +18,11 @@ use embex_core::trees::Ensemble;
 /// Observed values of the CartPole plant.
 const F: usize = 4;
 
+/// Instructions of the firmware's calibration loop, run before the check episodes: the host
+/// fails the check unless the device's counter reads this within 0.1%, so a wrong timer
+/// frequency cannot pass unnoticed.
+pub const CALIBRATION_INSTRUCTIONS: u32 = 2_000_000;
+
 /// The parameters of a check run (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CheckRun {

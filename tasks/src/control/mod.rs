@@ -21,7 +21,10 @@
 mod check;
 pub mod sim;
 
-pub use check::{CARTPOLE_CHECK, CARTPOLE_CHECK_SMALL, CheckError, CheckObserver, CheckRun, LUNAR_CHECK};
+pub use check::{
+    CALIBRATION_INSTRUCTIONS, CARTPOLE_CHECK, CARTPOLE_CHECK_SMALL, CheckError, CheckObserver, CheckRun,
+    LUNAR_CHECK,
+};
 
 use core::fmt;
 use embedded_hal::delay::DelayNs;
