@@ -1,6 +1,11 @@
-//! The generated seeds of the fuzz corpora (`fuzz/seeds/<target>/`): record frames, frame
-//! streams and converted tree blobs. They are valid inputs, checked here; regenerate them with
-//! `EMBEX_WRITE_FUZZ_SEEDS=1 cargo test -p embex-tests --test fuzz_seeds`.
+//! The seeds of the fuzz corpora (`fuzz/seeds/<target>/`, which tools/fuzz-smoke adds to each
+//! target's corpus). The generated ones (record frames, frame streams, converted tree blobs) are
+//! valid inputs, checked here; regenerate them with
+//! `EMBEX_WRITE_FUZZ_SEEDS=1 cargo test -p embex-tests --test fuzz_seeds`. The `fz-*` files are
+//! the inputs of long fuzz runs that reached code the other seeds do not (chosen by
+//! `-merge=1`), and `crash-*` minimal inputs that once crashed a target or made it allocate
+//! without bound: every seed is replayed through its target's parser here, without a panic or
+//! abort.
 
 use embex_core::explain::{Method, Record, frame};
 use embex_io::frames::decode_stream;
