@@ -309,6 +309,41 @@ fn lightgbm_huge_declared_counts() {
     explain_trees(&m, &x, &m, "more than the limit of 65536 outputs");
 }
 
+/// One category set of a million words that a thousand splits name (2 MB of text): copied
+/// into every split it would take 4 GB; the copies together are held to the file's size.
+#[test]
+fn lightgbm_category_set_shared_by_a_thousand_splits() {
+    let width = std::fs::read_to_string(fixtures().join("trees/xgb_binary_missing/data.csv"))
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .count();
+    let (splits, words) = (1000usize, 1_000_000usize);
+    let list = |v: &mut dyn Iterator<Item = String>| v.collect::<Vec<_>>().join(" ");
+    let text = format!(
+        "tree\nversion=v4\nnum_class=1\nnum_tree_per_iteration=1\nmax_feature_idx={}\nobjective=binary sigmoid:1\n\nTree=0\nnum_leaves={}\nnum_cat=1\nsplit_feature={}\nthreshold={}\ndecision_type={}\nleft_child={}\nright_child={}\nleaf_value={}\nleaf_count={}\ninternal_count={}\ncat_boundaries=0 {words}\ncat_threshold={}\nis_linear=0\nshrinkage=1\n\nend of trees\n",
+        width - 1,
+        splits + 1,
+        list(&mut (0..splits).map(|_| "0".into())),
+        list(&mut (0..splits).map(|_| "0".into())),
+        list(&mut (0..splits).map(|_| "1".into())),
+        list(&mut (0..splits).map(|i| format!("{}", -(i as i64) - 1))),
+        list(&mut (0..splits).map(|i| if i + 1 < splits {
+            format!("{}", i + 1)
+        } else {
+            format!("{}", -(splits as i64) - 1)
+        })),
+        list(&mut (0..=splits).map(|_| "0.5".into())),
+        list(&mut (0..=splits).map(|_| "1".into())),
+        list(&mut (0..splits).map(|_| "2".into())),
+        list(&mut (0..words).map(|_| "1".into())),
+    );
+    let (_d, m, x) = trees_dir("m.txt", text.as_bytes());
+    explain_trees(&m, &x, &m, "category sets take more bitset words than its file size allows");
+}
+
 /// Ten million empty splits in one oblivious tree (`{}` is a split: 3 bytes of JSON, 56 in
 /// memory): counted, not held.
 #[test]

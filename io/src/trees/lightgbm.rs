@@ -10,7 +10,7 @@
 //! values go right. Trees with linear leaves are rejected. In messages, splits are `node N` and
 //! leaves `leaf N`, as in the file.
 
-use super::raw::{Numbering, RawModel, RawNode, RawSplit, RawTree};
+use super::raw::{CategoryBudget, Numbering, RawModel, RawNode, RawSplit, RawTree};
 use crate::error::{Error, Result};
 use embex_core::trees::{Link, Source, flags};
 use std::collections::HashMap;
@@ -49,9 +49,11 @@ fn list<T: std::str::FromStr>(
 pub fn parse(path: &Path, bytes: &[u8]) -> Result<RawModel> {
     let (header, blocks) = sections(path, bytes)?;
     let header = Header::parse(path, header)?;
+    // A set is copied into every split that names it: the copies together may not outgrow the file.
+    let mut words = CategoryBudget::for_file(bytes.len());
     let trees = blocks
         .enumerate()
-        .map(|(t, block)| parse_tree(path, t, block, header.per_iter))
+        .map(|(t, block)| parse_tree(path, t, block, header.per_iter, &mut words))
         .collect::<Result<Vec<_>>>()?;
     if trees.is_empty() {
         return Err(Error::file(path, "no trees"));
@@ -154,7 +156,13 @@ fn objective_link(path: &Path, objective: &str) -> Result<Link> {
 
 /// Block `t` (output group `t % per_iter`) as a raw tree: the splits `0..leaves - 1`, then the
 /// leaves, in the file's order; a linear tree is rejected.
-fn parse_tree(path: &Path, t: usize, block: &str, per_iter: usize) -> Result<RawTree> {
+fn parse_tree(
+    path: &Path,
+    t: usize,
+    block: &str,
+    per_iter: usize,
+    words: &mut CategoryBudget,
+) -> Result<RawTree> {
     let kv = key_values(block);
     let leaves: usize = kv
         .get("num_leaves")
@@ -178,7 +186,7 @@ fn parse_tree(path: &Path, t: usize, block: &str, per_iter: usize) -> Result<Raw
     let sets = CategorySets::read(&kv, path, t)?;
     let mut nodes = Vec::with_capacity(arrays.splits + leaves);
     for i in 0..arrays.splits {
-        nodes.push(arrays.split_node(&sets, i, path, t)?);
+        nodes.push(arrays.split_node(&sets, i, path, t, words)?);
     }
     for (v, c) in leaf_value.iter().zip(&arrays.leaf_count) {
         nodes.push(RawNode { split: None, value: *v, cover: *c });
@@ -223,7 +231,14 @@ impl TreeArrays {
 
     /// Split `i` (`i < splits`) as a raw node: `decision_type` bit 0 categorical, bit 1 default
     /// left, bits 2-3 the missing type; a categorical split's set must exist.
-    fn split_node(&self, sets: &CategorySets, i: usize, path: &Path, t: usize) -> Result<RawNode> {
+    fn split_node(
+        &self,
+        sets: &CategorySets,
+        i: usize,
+        path: &Path,
+        t: usize,
+        words: &mut CategoryBudget,
+    ) -> Result<RawNode> {
         let d = self.decision[i];
         let categorical = d & 1 != 0;
         let missing = match (d >> 2) & 3 {
@@ -231,7 +246,8 @@ impl TreeArrays {
             1 => flags::MISSING_ZERO,
             _ => 0,
         };
-        let categories = if categorical { Some(sets.get(self.threshold[i], path, t, i)?) } else { None };
+        let categories =
+            if categorical { Some(sets.get(self.threshold[i], path, t, i, words)?) } else { None };
         Ok(RawNode {
             split: Some(RawSplit {
                 feature: self.feature[i],
@@ -268,9 +284,17 @@ impl CategorySets {
         Ok(CategorySets { words: list(kv, "cat_threshold", n_words, path, t)?, bounds })
     }
 
-    /// The words of set `idx` (a categorical split's threshold), for split `i` of tree `t`;
-    /// an index that is not a whole set number, or bounds outside the words, is rejected.
-    fn get(&self, idx: f64, path: &Path, t: usize, i: usize) -> Result<Vec<u32>> {
+    /// The words of set `idx` (a categorical split's threshold), for split `i` of tree `t`,
+    /// taken from the model's `budget`; an index that is not a whole set number, or bounds
+    /// outside the words, is rejected.
+    fn get(
+        &self,
+        idx: f64,
+        path: &Path,
+        t: usize,
+        i: usize,
+        budget: &mut CategoryBudget,
+    ) -> Result<Vec<u32>> {
         let k = idx as usize;
         if idx.fract() != 0.0 || idx < 0.0 || k + 1 >= self.bounds.len() {
             return Err(Error::file(path, format!("tree {t} node {i}: category set {idx} out of range")));
@@ -279,6 +303,7 @@ impl CategorySets {
         let words = self.words.get(lo..hi).ok_or_else(|| {
             Error::file(path, format!("tree {t} node {i}: cat_boundaries {lo}..{hi} out of range"))
         })?;
+        budget.take(path, t, i, words.len())?;
         Ok(words.to_vec())
     }
 }
