@@ -744,7 +744,7 @@ fn cases() -> Vec<Case> {
                 b
             })],
             "m.embex",
-            "features, more than the limit of 16777216",
+            "more than the limit of 16777216",
         ),
         // Overflows and absurd counts in the LightGBM header and children (reading the parser
         // after the fuzz find): errors, not arithmetic overflow or huge allocations.
