@@ -744,7 +744,7 @@ fn cases() -> Vec<Case> {
                 b
             })],
             "m.embex",
-            "more than the limit of 16777216",
+            "1369094286720630783 features x 2 outputs is more than the limit of 16777216 attributions per row",
         ),
         // Overflows and absurd counts in the LightGBM header and children (reading the parser
         // after the fuzz find): errors, not arithmetic overflow or huge allocations.
