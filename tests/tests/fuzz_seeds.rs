@@ -135,9 +135,10 @@ fn replay(target: &str, bytes: &[u8]) {
         "sklearn" => trees(embex_io::trees::sklearn::parse(path, bytes)),
         "xgboost" => trees(embex_io::trees::xgboost::parse(path, bytes)),
         "xgboost_ubj" => {
-            if embex_io::trees::ubjson::decode(path, bytes).is_ok()
-                && embex_io::trees::ubjson::is_ubjson(bytes)
-            {
+            // As the fuzz target: only what decodes as UBJSON goes on to the model reader.
+            let ubjson = embex_io::trees::ubjson::decode(path, bytes).is_ok()
+                && embex_io::trees::ubjson::is_ubjson(bytes);
+            if ubjson {
                 trees(embex_io::trees::xgboost::parse(path, bytes));
             }
         }
