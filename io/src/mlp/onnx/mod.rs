@@ -50,7 +50,7 @@ use std::path::Path;
 pub const MAX_BYTES: usize = 256 << 20;
 
 /// The decoded messages may take at most this many times the file's bytes, plus 1 MiB
-/// ([`proto::decoded_size`], checked before decoding): weights take about once their bytes,
+/// (`proto::decoded_size`, checked before decoding): weights take about once their bytes,
 /// while two bytes of protobuf can stand for an empty message of a hundred.
 pub const MAX_EXPANSION: usize = 4;
 
