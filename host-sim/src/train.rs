@@ -104,32 +104,6 @@ pub fn model_from_flat(
     MlpModel::new(path, "nn.Sequential", layers)
 }
 
-/// The model as safetensors bytes in the `nn.Sequential` layout, with `metadata` (which should
-/// hold `activation`).
-pub fn to_safetensors(model: &MlpModel, metadata: &[(&str, String)]) -> Result<Vec<u8>> {
-    use safetensors::tensor::TensorView;
-    let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = model
-        .layers
-        .iter()
-        .enumerate()
-        .flat_map(|(i, l)| {
-            let le = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
-            [
-                (format!("{}.weight", 2 * i), vec![l.outputs, l.inputs], le(&l.weights)),
-                (format!("{}.bias", 2 * i), vec![l.outputs], le(&l.bias)),
-            ]
-        })
-        .collect();
-    let mut views = Vec::with_capacity(bytes.len());
-    for (name, shape, data) in &bytes {
-        let view = TensorView::new(safetensors::Dtype::F32, shape.clone(), data)
-            .map_err(|e| Error::usage(format!("tensor {name}: {e}")))?;
-        views.push((name.clone(), view));
-    }
-    let meta = metadata.iter().map(|(k, v)| (k.to_string(), v.clone())).collect();
-    safetensors::serialize(views, Some(meta)).map_err(|e| Error::usage(format!("safetensors: {e}")))
-}
-
 /// A standard normal draw (Box-Muller).
 fn gaussian(rng: &mut SplitMix64) -> f64 {
     let u1 = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;

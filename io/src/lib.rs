@@ -43,6 +43,7 @@
 #![deny(missing_docs)]
 
 pub mod codegen;
+mod dtype;
 pub mod error;
 pub mod explain;
 pub mod frames;

@@ -10,8 +10,8 @@
 //! Integer tensors (e.g. a batch-norm counter) are skipped by [`read_state_dict`]'s caller's
 //! choice: they are returned in [`StateDict::skipped`] by name.
 
+use crate::dtype::StoredFloat;
 use crate::error::{Error, Result};
-use crate::mlp::StoredFloat;
 use crate::pickle::{self, Value};
 use std::collections::BTreeMap;
 use std::io::{Cursor, Read};

@@ -156,7 +156,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         ("generations", trained.generations.to_string()),
         ("mean_return", format!("{test}")),
     ];
-    let bytes = train::to_safetensors(&trained.model, &metadata)?;
+    let bytes = embex_io::mlp::safetensors::to_bytes(&trained.model, &metadata)?;
     write_atomic(&args.out, &bytes)?;
     eprintln!(
         "trained {} generations in {seconds:.1} s ({} threads): validation return {:.1} (from {:.1}); wrote {}",
@@ -231,7 +231,7 @@ fn run_fourrooms(args: &TrainArgs) -> Result<()> {
         ("generations", cem.iterations.to_string()),
         ("mean_coverage", format!("{coverage}")),
     ];
-    let bytes = train::to_safetensors(&scorer.to_model()?, &metadata)?;
+    let bytes = embex_io::mlp::safetensors::to_bytes(&scorer.to_model()?, &metadata)?;
     write_atomic(&args.out, &bytes)?;
     eprintln!(
         "trained {} generations of {} in {seconds:.1} s ({} threads); wrote {}",

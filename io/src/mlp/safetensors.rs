@@ -16,8 +16,9 @@
 //! rejected. Any tensor name outside the layout is rejected, so a mistyped export cannot load
 //! half a network.
 
+use super::MlpModel;
 use super::layout::Layout;
-use super::{MlpModel, StoredFloat};
+use crate::dtype::StoredFloat;
 use crate::error::{Error, Result};
 use embex_core::mlp::Activation;
 use safetensors::{Dtype, SafeTensors};
@@ -129,4 +130,30 @@ fn read_f32(path: &Path, tensors: &SafeTensors<'_>, name: &str) -> Result<(Vec<u
         return Err(Error::file(path, format!("tensor {name}: value {i} is NaN or infinite")));
     }
     Ok((shape, values))
+}
+
+/// The model as safetensors bytes in the `nn.Sequential` layout, with `metadata` (which should
+/// hold `activation`).
+pub fn to_bytes(model: &MlpModel, metadata: &[(&str, String)]) -> Result<Vec<u8>> {
+    use safetensors::tensor::TensorView;
+    let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = model
+        .layers
+        .iter()
+        .enumerate()
+        .flat_map(|(i, l)| {
+            let le = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+            [
+                (format!("{}.weight", 2 * i), vec![l.outputs, l.inputs], le(&l.weights)),
+                (format!("{}.bias", 2 * i), vec![l.outputs], le(&l.bias)),
+            ]
+        })
+        .collect();
+    let mut views = Vec::with_capacity(bytes.len());
+    for (name, shape, data) in &bytes {
+        let view = TensorView::new(safetensors::Dtype::F32, shape.clone(), data)
+            .map_err(|e| Error::usage(format!("tensor {name}: {e}")))?;
+        views.push((name.clone(), view));
+    }
+    let meta = metadata.iter().map(|(k, v)| (k.to_string(), v.clone())).collect();
+    safetensors::serialize(views, Some(meta)).map_err(|e| Error::usage(format!("safetensors: {e}")))
 }

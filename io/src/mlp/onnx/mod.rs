@@ -38,7 +38,8 @@
 
 mod proto;
 
-use super::{DenseParams, MlpModel, StoredFloat};
+use super::{DenseParams, MlpModel};
+use crate::dtype::StoredFloat;
 use crate::error::{Error, Result};
 use embex_core::mlp::Activation;
 use prost::Message as _;
