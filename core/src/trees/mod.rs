@@ -551,12 +551,11 @@ impl<'a> Ensemble<'a> {
         let fl = self.p.flags.get(node).copied().unwrap_or(0);
         let default_left = fl & flags::DEFAULT_LEFT != 0;
         // LightGBM's input rule: its predictor keeps only inputs with `|x| > kZeroThreshold`
-        // (or NaN) and reads every other one as 0.0, before any split of any missing type.
-        let v = if self.p.source == Source::Lightgbm && (-LIGHTGBM_ZERO..=LIGHTGBM_ZERO).contains(&v) {
-            0.0
-        } else {
-            v
-        };
+        // (or NaN) and reads every other one as 0.0, before any split of any missing type. On
+        // the magnitude's bits (NaN's are above every finite value's): an integer compare, not
+        // two float compares, which a core without an FPU makes as calls in the hot walk.
+        let in_zero_band = (v.to_bits() & 0x7fff_ffff) <= LIGHTGBM_ZERO.to_bits();
+        let v = if self.p.source == Source::Lightgbm && in_zero_band { 0.0 } else { v };
         if fl & flags::CATEGORICAL != 0 {
             if v.is_nan() {
                 return default_left;
