@@ -97,6 +97,10 @@ const FRAME: Frame =
 /// Path-dependent TreeSHAP of `x` for every output group, into `out` (`groups x features`), in
 /// margin space; NaN in `x` is a missing value. Models with trees deeper than
 /// [`LEAVES_MAX_DEPTH`] are `Err(TooDeep)`.
+// Inlined into callers of other crates (the device's control loop, embex-tasks): as a call
+// across crates, fat LTO at the firmware's opt-level "s" kept its frame apart, 16-20 B more on
+// the deepest stack (M0 6,148 B, over its 6,144 B budget); inlined, the M0 needs 6,020 B.
+#[inline]
 pub fn explain_leaves(
     model: &Ensemble<'_>,
     x: &[f32],
