@@ -1,15 +1,19 @@
-//! embex on a PC: the `embex` command line, simulated environments, training, demos, plots,
-//! benchmarks and the firmware check, over embex-io (every file format) and embex-core (every
-//! computation; never a second implementation).
+//! embex on a PC: the `embex` command line over embex-io (every file format) and embex-core
+//! (every computation; never a second implementation).
+//!
+//! By purpose, each layer using only those below it:
+//! - [`cmd`]: one module per subcommand, its arguments and the hand-off to the work;
+//! - [`demos`]: the thesis's demos, each with its run and its figures;
+//! - [`plot`]: the figure kit the demos draw with;
+//! - [`sim`]: host-only simulation: the control environments by name (LunarLander-v3's Box2D
+//!   world among them) and the search-and-rescue missions;
+//! - [`train`]: training a dense policy without Python;
+//! - [`workers`]: the thread pool and the progress bars everything above shares.
 #![forbid(unsafe_code)]
 
 pub mod cmd;
-pub mod demo;
-pub mod env;
-pub mod goalnav;
-pub mod nav;
-pub mod objectnav;
+pub mod demos;
 pub mod plot;
-pub mod task;
+pub mod sim;
 pub mod train;
-pub mod triage;
+pub mod workers;

@@ -13,7 +13,7 @@
 //! stops once that reaches [`Task::stop_return`] (the solved threshold plus a margin), and the best mean seen is kept. The reported figure
 //! is a separate test set of 100 episodes, never used for selection.
 
-use crate::task::Task;
+use crate::sim::task::Task;
 use embex_core::background::SplitMix64;
 use embex_core::mlp::Activation;
 use embex_io::error::{Error, Result};

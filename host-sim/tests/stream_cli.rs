@@ -4,8 +4,8 @@
 
 use embex_host_sim::cmd::explain_mlp::{self, ExplainMlpArgs};
 use embex_host_sim::cmd::explain_trees::{self, ExplainTreesArgs};
-use embex_host_sim::cmd::write_attributions;
 use embex_io::explain::{MlpMethod, TreeAlgorithm};
+use embex_io::stream::Sink;
 use embex_io::trees;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -95,7 +95,7 @@ fn explain_trees_in_chunks_writes_the_whole_table_bytes() {
         }
         for ext in ["csv", "parquet"] {
             let expected = tmp.path().join(format!("expected.{ext}"));
-            write_attributions(&expected, &job.data.names, &rows).unwrap();
+            Sink::write_all(&expected, &job.data.names, &rows).unwrap();
             let expected = std::fs::read(&expected).unwrap();
             for n in CHUNKS {
                 let out = tmp.path().join(format!("phi{n:?}.{ext}"));
@@ -145,7 +145,7 @@ fn explain_mlp_in_chunks_writes_the_whole_table_bytes() {
         ];
         for ext in ["csv", "parquet"] {
             let expected = tmp.path().join(format!("expected.{ext}"));
-            write_attributions(&expected, &job.data.names, &rows).unwrap();
+            Sink::write_all(&expected, &job.data.names, &rows).unwrap();
             let expected = std::fs::read(&expected).unwrap();
             for n in CHUNKS {
                 let out = tmp.path().join(format!("phi{n:?}.{ext}"));

@@ -1,8 +1,8 @@
 //! `embex train`: a short seeded run improves the policy, and its file loads as an MLP.
 
 use embex_core::mlp::Activation;
-use embex_host_sim::env::EnvId;
-use embex_host_sim::task::Task;
+use embex_host_sim::sim::env::EnvId;
+use embex_host_sim::sim::task::Task;
 use embex_host_sim::train::{Config, train};
 use embex_io::mlp::load as load_mlp;
 use std::process::Command;

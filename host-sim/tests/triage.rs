@@ -6,8 +6,8 @@
 use embex_core::explain::sentence::select;
 use embex_core::explain::{Contribution, TOP_K};
 use embex_core::trees::shap::TreeShap;
-use embex_host_sim::triage::demo::{self, BINS, LABELS, Models};
-use embex_host_sim::triage::features;
+use embex_host_sim::demos::triage::{self as demo, BINS, LABELS, Models};
+use embex_host_sim::sim::triage::features;
 use embex_tasks::triage::{COLUMNS, FEATURES, MAX_SENTENCES, MIN_SHARE, SENTENCES};
 
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");

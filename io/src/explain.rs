@@ -96,6 +96,10 @@ pub struct MlpJob {
 }
 
 impl MlpJob {
+    /// Rows a worker explains at a time when a table is spread over a pool
+    /// ([`crate::stream`]): enough to amortise the hand-off, few enough to balance the load.
+    pub const BLOCK: usize = 64;
+
     /// Checks that every table has the model's width and finite values, that `steps` is in
     /// `1..=`[`embex_core::quadrature::MAX_POINTS`] and that exact Shapley values are feasible.
     /// `baseline` is a table whose first row is the baseline (default: the background mean).

@@ -14,6 +14,7 @@
 //! | [`trees`] | XGBoost JSON and UBJSON, LightGBM text, CatBoost JSON (oblivious trees), scikit-learn (`tools/export_sklearn.py`), embex's blob; the input grid |
 //! | [`table`] | CSV tables in, attribution tables out (atomic writes) |
 //! | [`explain`] | a model and a table to attribution rows (DeepSHAP, IG, gradients, exact Shapley, TreeSHAP) |
+//! | [`stream`] | long tables: chunks read, explained in parallel and written in order to CSV or Parquet |
 //! | [`frames`] | the firmware's record frames, with missing sequence numbers reported |
 //! | [`codegen`] | Rust source of a model for the firmware's flash |
 //! | [`limits`] | what each reader may take: file sizes, caps checked before allocating (`docs/limits.md`) |
@@ -52,6 +53,7 @@ pub mod mlp;
 #[cfg(feature = "parquet")]
 pub mod parquet;
 pub mod pickle;
+pub mod stream;
 pub mod table;
 pub mod torch;
 pub mod trees;

@@ -14,6 +14,7 @@ use embex_core::mlp::Activation;
 use embex_io::explain::{MlpJob, MlpMethod, TreeAlgorithm, TreeJob};
 use embex_io::frames;
 use embex_io::mlp::{self, DenseParams, MlpModel, ObsNormalization};
+use embex_io::stream;
 use embex_io::table::{AttributionRow, Table, width_error};
 use embex_io::torch::{StateDict, Tensor};
 use embex_io::trees::{self, TreeFormat, TreeModel};
@@ -23,7 +24,6 @@ use numpy::{
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
-use rayon::prelude::*;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -359,13 +359,7 @@ impl Network {
             if n_threads == 1 {
                 return job.explain_rows(&mlp, &refs, 0..n);
             }
-            let per_row: Vec<_> =
-                pool.install(|| (0..n).into_par_iter().map(|r| job.explain_row(&mlp, &refs, r)).collect());
-            let mut out = Vec::with_capacity(n * o);
-            for r in per_row {
-                out.extend(r?);
-            }
-            Ok(out)
+            pool.install(|| stream::explain_all(n, 1, |rows| job.explain_rows(&mlp, &refs, rows)))
         });
         Ok(to_numpy(py, flatten(&rows.map_err(value_error)?, o, f)))
     }
@@ -488,15 +482,7 @@ impl Trees {
             }
             let m = job.model.view()?;
             let n = job.data.rows();
-            let starts: Vec<usize> = (0..n).step_by(TreeJob::BLOCK).collect();
-            let blocks: Vec<_> = pool.install(|| {
-                starts.par_iter().map(|&s| job.explain_rows(&m, s..(s + TreeJob::BLOCK).min(n))).collect()
-            });
-            let mut out = Vec::with_capacity(n * job.model.groups);
-            for b in blocks {
-                out.extend(b?);
-            }
-            Ok(out)
+            pool.install(|| stream::explain_all(n, TreeJob::BLOCK, |rows| job.explain_rows(&m, rows)))
         });
         let (phi, base, pred) = to_numpy(py, flatten(&rows.map_err(value_error)?, self.model.groups, f));
         Ok((phi, base, pred, warnings))

@@ -2,7 +2,7 @@
 //! `tools/gym_traces.py`).
 
 use embex_host_sim::cmd::replay::{self, ReplayArgs, TrigChoice};
-use embex_host_sim::env::LibcTrig;
+use embex_host_sim::sim::env::LibcTrig;
 use embex_tasks::env::cartpole::{CartPole, Push};
 use embex_tasks::env::np_random::{Generator, Pcg64, SeedSequence};
 use embex_tasks::env::{Environment, LibmTrig, Trig};

@@ -24,7 +24,7 @@
 //! bound (rounded up in the last digit) elsewhere.
 
 use embex_host_sim::cmd::replay::{self, ReplayArgs, TrigChoice};
-use embex_host_sim::env::lunarlander::{LunarLander, Thrust};
+use embex_host_sim::sim::lunarlander::{LunarLander, Thrust};
 use embex_tasks::env::Environment;
 use embex_tests::fixtures;
 use serde_json::Value;

@@ -12,9 +12,9 @@
 
 use crate::cmd::explain_mlp::{self, ExplainMlpArgs};
 use crate::cmd::explain_trees::{self, ExplainTreesArgs};
-use crate::cmd::write_attributions;
 use clap::{Args, Subcommand};
 use embex_io::error::Result;
+use embex_io::stream::Sink;
 use std::time::Instant;
 
 /// What to benchmark.
@@ -73,7 +73,7 @@ fn timed<T: Send>(
     (warmup, seconds): (f64, f64),
     f: impl Fn(bool) -> Result<T> + Sync,
 ) -> Result<(T, Passes, usize)> {
-    let pool = crate::cmd::thread_pool(threads)?;
+    let pool = crate::workers::thread_pool(threads)?;
     let workers = pool.current_num_threads();
     let parallel = workers > 1;
     pool.install(|| -> Result<_> {
@@ -129,7 +129,7 @@ fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
     let (rows, passes, workers) = timed(args.explain.threads, (args.warmup, args.seconds), |parallel| {
         if parallel { explain_trees::run_parallel(&job) } else { job.run() }
     })?;
-    write_attributions(&args.explain.out, &job.data.names, &rows)?;
+    Sink::write_all(&args.explain.out, &job.data.names, &rows)?;
     let m = job.model.view()?;
     let n = job.data.rows();
     println!(
@@ -160,7 +160,7 @@ fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
             job.explain_rows(&mlp, &refs, 0..job.data.rows())
         }
     })?;
-    write_attributions(&args.explain.out, &job.data.names, &rows)?;
+    Sink::write_all(&args.explain.out, &job.data.names, &rows)?;
     let n = job.data.rows();
     println!(
         "method={:?} rows={} outputs={} background={} threads={} passes={} mean_us_per_row={:.3}",

@@ -1,4 +1,4 @@
-//! `embex demo`: Algorithm 1 of the thesis (chapter 3) end to end (see [`crate::demo`]): fill the bounded
+//! `embex demo`: Algorithm 1 of the thesis (chapter 3) end to end (see [`crate::demos::control`]): fill the bounded
 //! reference buffer from policy rollouts, explain every step of a new episode with DeepSHAP and
 //! exact Shapley values, compare references, and write the logs and plots to `--out`.
 //!
@@ -7,38 +7,12 @@
 //! postcard frames, as the firmware writes them), `baselines.json`, `run.json`, and SVG + PNG
 //! plots (`summary`, `force_stepNNN`, `trajectory_<feature>`, `baselines`).
 
-use crate::demo::{self, BASELINES, Config, Demo};
-use crate::env::EnvId;
-use crate::plot::{self, Decision, Names};
-use crate::task::Task;
+use crate::demos;
+use crate::sim::env::EnvId;
 use clap::{Args, ValueEnum};
 use embex_core::background::Admission;
-use embex_core::explain::frame;
-use embex_io::error::{Error, Result};
-use embex_io::frames::record_json;
-use embex_io::mlp::MlpModel;
-use embex_io::mlp::parse as parse_mlp;
-use embex_io::table::write_atomic;
-use indicatif::{ProgressBar, ProgressStyle};
-use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
-
-/// The shipped CartPole policy (stable-baselines3 PPO, 4-64-64-2 tanh), so the demo runs
-/// anywhere without training first.
-static CARTPOLE_PPO: &[u8] = include_bytes!("../../../fixtures/mlp/cartpole_ppo/model.safetensors");
-const CARTPOLE_PPO_LABEL: &str = "fixtures/mlp/cartpole_ppo/model.safetensors (built in)";
-
-/// The shipped LunarLander policy: the Q-network of a stable-baselines3 DQN (8-128-64-32-4
-/// relu) trained to a mean return of 254.6 over 100 Gymnasium episodes
-/// (`tools/mlp_fixtures.py`), acting greedily on its Q-values; the LunarLander firmware
-/// application compiles in the same network.
-static LUNAR_DQN: &[u8] = include_bytes!("../../../fixtures/mlp/lunarlander_dqn_trained/model.safetensors");
-const LUNAR_DQN_LABEL: &str = "fixtures/mlp/lunarlander_dqn_trained/model.safetensors (built in)";
-
-/// Default `--exact-every` for LunarLander: exact Shapley costs 256 coalitions x the buffer's
-/// states forward passes per step, too slow for every step of a 1000-step episode.
-pub const LUNAR_EXACT_EVERY: usize = 10;
+use embex_io::error::Result;
+use std::path::PathBuf;
 
 /// Environments the demo knows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -115,217 +89,36 @@ pub struct DemoArgs {
     pub threads: Option<usize>,
 }
 
-fn env_id(env: DemoEnv) -> Result<EnvId> {
-    match env {
-        DemoEnv::Cartpole => Ok(EnvId::CartPoleV1),
-        DemoEnv::Lunarlander => Ok(EnvId::LunarLanderV3),
-        DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal | DemoEnv::Objectnav => {
-            Err(Error::usage("not a control environment"))
-        }
-    }
-}
-
-fn load_policy(args: &DemoArgs) -> Result<MlpModel> {
-    match (&args.policy, args.env) {
-        (Some(p), _) => embex_io::mlp::load_with(p, None, args.obs_normalization.as_deref()),
-        (None, DemoEnv::Cartpole) => parse_mlp(Path::new(CARTPOLE_PPO_LABEL), CARTPOLE_PPO, None),
-        (None, DemoEnv::Lunarlander) => parse_mlp(Path::new(LUNAR_DQN_LABEL), LUNAR_DQN, None),
-        (None, DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal | DemoEnv::Objectnav) => {
-            Err(Error::usage("this demo has no policy file"))
-        }
-    }
-}
-
 /// Runs `embex demo`.
 pub fn run(args: &DemoArgs) -> Result<()> {
-    if args.env == DemoEnv::Fourrooms {
-        return crate::nav::demo(
+    let threads = args.threads;
+    match args.env {
+        DemoEnv::Fourrooms => demos::fourrooms::demo(
             &args.out,
             args.episodes.unwrap_or(100),
-            args.threads,
-            crate::nav::Cem::DEMO,
-        );
-    }
-    if args.env == DemoEnv::Objectnav {
-        return crate::objectnav::demo(&args.out, args.episodes.unwrap_or(1000), args.threads);
-    }
-    if args.env == DemoEnv::Goal {
-        return crate::goalnav::demo(&args.out, args.episodes.unwrap_or(100), args.threads);
-    }
-    if args.env == DemoEnv::Triage {
-        return crate::triage::demo::run(&crate::triage::demo::DemoArgs::defaults(args.out.clone()));
-    }
-    let task = Task::new(env_id(args.env)?)?;
-    let model = load_policy(args)?;
-    let pool = crate::cmd::thread_pool(args.threads)?;
-    std::fs::create_dir_all(&args.out).map_err(|e| Error::file(&args.out, format!("cannot create: {e}")))?;
-    let config = Config {
-        episodes: args.episodes.unwrap_or(10),
-        seed: args.seed,
-        buffer: args.buffer,
-        admission: match args.admission {
-            AdmissionArg::Reservoir => Admission::Reservoir,
-            AdmissionArg::Ring => Admission::Ring,
-        },
-        max_steps: args.steps,
-        exact_every: args.exact_every.unwrap_or(match args.env {
-            DemoEnv::Cartpole => 1,
-            DemoEnv::Lunarlander => LUNAR_EXACT_EVERY,
-            DemoEnv::Triage | DemoEnv::Fourrooms | DemoEnv::Goal | DemoEnv::Objectnav => 1,
-        }),
-    };
-    let start = Instant::now();
-    let bar = if std::io::stderr().is_terminal() {
-        let bar = ProgressBar::new(args.steps.unwrap_or(task.max_episode_steps()) as u64);
-        bar.set_style(
-            ProgressStyle::with_template("{elapsed_precise} [{bar:30}] explained {pos} steps {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        bar.set_message("(DeepSHAP, exact Shapley, 4 references)");
-        Some(bar)
-    } else {
-        None
-    };
-    let result = pool.install(|| {
-        demo::run(&task, &model, &config, |n| {
-            if let Some(b) = &bar {
-                b.inc(n);
-            }
-        })
-    })?;
-    if let Some(b) = &bar {
-        b.finish_and_clear();
-    }
-    let names =
-        Names { env: task.env.name(), features: task.observation_names(), actions: task.action_names() };
-    write_logs(&result, &task, &model, args, &config)?;
-    let plots = pool.install(|| plot::write_all(&result, names, &args.out))?;
-    eprintln!(
-        "explained {} steps of episode seed {} (return {}) against {} references in {:.1} s; wrote {} plots to {}",
-        result.steps.len(),
-        result.explained_seed,
-        result.explained_return,
-        result.reference.len() / names.features.len().max(1),
-        start.elapsed().as_secs_f64(),
-        plots.len(),
-        args.out.display()
-    );
-    println!("mean return: {:.2} over {} episodes", result.mean_return(), result.returns.len());
-    let top: Vec<String> = importance(&result, names)
-        .iter()
-        .take(3)
-        .map(|(i, v)| format!("{} (mean|phi|={v:.3})", names.features[*i]))
-        .collect();
-    println!("top features: {}", top.join(", "));
-    println!("{}", baseline_line(&result, config.admission));
-    println!("{}", exact_line(&result, config.exact_every));
-    Ok(())
-}
-
-/// Mean |phi| of the plotted decision quantity per feature (DeepSHAP), largest first.
-fn importance(demo: &Demo, names: Names<'_>) -> Vec<(usize, f64)> {
-    let f = names.features.len();
-    let decision = Decision::for_outputs(names.actions.len());
-    let mut imp = vec![0.0; f];
-    for s in &demo.steps {
-        let (_, phi, _) = decision.of(&s.deep, s.action, f);
-        for (m, p) in imp.iter_mut().zip(phi) {
-            *m += p.abs();
+            threads,
+            demos::fourrooms::Cem::DEMO,
+        ),
+        DemoEnv::Objectnav => demos::objectnav::demo(&args.out, args.episodes.unwrap_or(1000), threads),
+        DemoEnv::Goal => demos::goal::demo(&args.out, args.episodes.unwrap_or(100), threads),
+        DemoEnv::Triage => demos::triage::run(&demos::triage::Options::defaults(args.out.clone())),
+        DemoEnv::Cartpole | DemoEnv::Lunarlander => {
+            demos::control::report::run(&demos::control::report::Options {
+                env: if args.env == DemoEnv::Cartpole { EnvId::CartPoleV1 } else { EnvId::LunarLanderV3 },
+                out: args.out.clone(),
+                episodes: args.episodes,
+                seed: args.seed,
+                policy: args.policy.clone(),
+                obs_normalization: args.obs_normalization.clone(),
+                buffer: args.buffer,
+                admission: match args.admission {
+                    AdmissionArg::Reservoir => Admission::Reservoir,
+                    AdmissionArg::Ring => Admission::Ring,
+                },
+                steps: args.steps,
+                exact_every: args.exact_every,
+                threads,
+            })
         }
     }
-    let n = demo.steps.len().max(1) as f64;
-    let mut out: Vec<(usize, f64)> = imp.into_iter().map(|v| v / n).enumerate().collect();
-    out.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-    out
-}
-
-fn main_reference(admission: Admission) -> &'static str {
-    match admission {
-        Admission::Ring => BASELINES[2],
-        Admission::Reservoir => BASELINES[3],
-    }
-}
-
-fn baseline_line(demo: &Demo, admission: Admission) -> String {
-    let main = main_reference(admission);
-    let others: Vec<String> = demo
-        .agreement
-        .iter()
-        .filter_map(|g| {
-            let other = if g.a == main {
-                &g.b
-            } else if g.b == main {
-                &g.a
-            } else {
-                return None;
-            };
-            Some(format!("{other} top-1 {:.0}% tau {:.2}", 100.0 * g.top1, g.kendall_tau))
-        })
-        .collect();
-    format!("baselines vs {main}: {}", others.join(", "))
-}
-
-fn exact_line(demo: &Demo, every: usize) -> String {
-    let exact = demo.steps.iter().filter(|s| s.exact.is_some()).count();
-    let refs = demo.reference.len() / demo.steps.first().map_or(1, |s| s.state.len().max(1));
-    let what = if every == 1 { "every step".to_string() } else { format!("every {every}th step") };
-    format!(
-        "exact Shapley: {what} ({exact} of {} steps; 2^{} coalitions x {refs} references each)",
-        demo.steps.len(),
-        demo.steps.first().map_or(0, |s| s.state.len())
-    )
-}
-
-fn write_logs(demo: &Demo, task: &Task, model: &MlpModel, args: &DemoArgs, config: &Config) -> Result<()> {
-    let records = demo.records()?;
-    let mut jsonl = String::new();
-    let mut frames = Vec::new();
-    let mut buf = [0u8; frame::MAX_FRAME];
-    for (seq, r) in records.iter().enumerate() {
-        let step = &demo.steps[r.step as usize];
-        let mut j = record_json(seq as u32, r);
-        j["observation"] = serde_json::json!(step.state);
-        j["action_name"] = serde_json::json!(task.action_names().get(step.action).copied().unwrap_or("?"));
-        jsonl.push_str(&j.to_string());
-        jsonl.push('\n');
-        let bytes =
-            frame::encode(seq as u32, r, &mut buf).map_err(|e| Error::usage(format!("record {seq}: {e}")))?;
-        frames.extend_from_slice(bytes);
-    }
-    write_atomic(&args.out.join("explanations.jsonl"), jsonl.as_bytes())?;
-    write_atomic(&args.out.join("explanations.frames"), &frames)?;
-
-    let f = task.observation_names().len();
-    let baselines = serde_json::json!({
-        "method": "deepshap",
-        "explained_output": "chosen action",
-        "steps": demo.steps.len(),
-        "reference": main_reference(config.admission),
-        "references": BASELINES,
-        "mean_abs_attribution": BASELINES.iter().zip(&demo.baseline_importance).map(|(b, imp)| {
-            (b.to_string(), serde_json::json!(task.observation_names().iter().zip(imp).map(|(n, v)| (n.to_string(), serde_json::json!(*v))).collect::<serde_json::Map<String, serde_json::Value>>()))
-        }).collect::<serde_json::Map<String, serde_json::Value>>(),
-        "agreement": demo.agreement,
-    });
-    let text = serde_json::to_string_pretty(&baselines).map_err(Error::usage)? + "\n";
-    write_atomic(&args.out.join("baselines.json"), text.as_bytes())?;
-
-    let names =
-        Names { env: task.env.name(), features: task.observation_names(), actions: task.action_names() };
-    let run = serde_json::json!({
-        "env": task.env.name(),
-        "policy": model.path.display().to_string(),
-        "layout": model.layout,
-        "seed": args.seed,
-        "episodes": demo.returns.len(),
-        "returns": demo.returns,
-        "mean_return": demo.mean_return(),
-        "buffer": { "capacity": config.buffer, "admission": format!("{:?}", config.admission).to_lowercase(), "states_seen": demo.states_seen, "stored": demo.reference.len() / f.max(1) },
-        "explained_episode": { "seed": demo.explained_seed, "return": demo.explained_return, "steps_explained": demo.steps.len(), "exact_every": config.exact_every, "steps_exact": demo.steps.iter().filter(|s| s.exact.is_some()).count() },
-        "top_features": importance(demo, names).iter().map(|(i, v)| serde_json::json!({"feature": names.features[*i], "mean_abs_phi": v})).collect::<Vec<_>>(),
-        "explained_quantity": Decision::for_outputs(names.actions.len()).label(names.actions),
-    });
-    let text = serde_json::to_string_pretty(&run).map_err(Error::usage)? + "\n";
-    write_atomic(&args.out.join("run.json"), text.as_bytes())
 }

@@ -1,18 +1,18 @@
 //! `embex explain-mlp`: attributions of a dense network for every row of a CSV.
 //!
-//! The work is [`embex_io::explain::MlpJob`]'s; this command reads the files (`--data` in
-//! chunks, [`crate::cmd::stream`]), spreads each chunk's rows over the rayon pool and writes the
-//! table (CSV, or Parquet for an `--out` ending in `.parquet`).
+//! The work is [`embex_io::explain::MlpJob`]'s, streamed by [`embex_io::stream`] (`--data` in
+//! chunks, each chunk's rows over the rayon pool, the table written as CSV, or Parquet for an
+//! `--out` ending in `.parquet`); this command reads the arguments and supplies the pool.
 
-use crate::cmd::stream::{self, AttributionOut, chunk_rows_arg, for_each_chunk, par_blocks};
-use crate::cmd::{method_arg, parse_activation};
+use crate::cmd::{chunk_rows_arg, method_arg, parse_activation};
+use crate::workers::{ByteProgress, thread_pool};
 use clap::Args;
 use embex_core::mlp::{Activation, Mlp};
 use embex_core::shap::{self, deep::References};
 use embex_io::explain::{MlpJob, MlpMethod, open_mlp_table, read_mlp_table};
-use embex_io::table::{AttributionRow, Table};
+use embex_io::stream::{self, Sink};
+use embex_io::table::AttributionRow;
 use embex_io::{Result, mlp};
-use rayon::prelude::*;
 use std::path::PathBuf;
 
 /// Arguments of `embex explain-mlp`.
@@ -67,9 +67,6 @@ pub struct ExplainMlpArgs {
     pub threads: Option<usize>,
 }
 
-/// Rows a worker explains and renders at a time.
-const BLOCK: usize = 64;
-
 /// Loads and checks the files named by `args`.
 pub fn load(args: &ExplainMlpArgs) -> Result<MlpJob> {
     let model = mlp::load_with(&args.model, args.activation, args.obs_normalization.as_deref())?;
@@ -79,22 +76,15 @@ pub fn load(args: &ExplainMlpArgs) -> Result<MlpJob> {
     MlpJob::new(model, background, data, baseline, args.method, args.steps)
 }
 
-/// Every row of `job` against built references, rows spread over the rayon pool, in row order.
+/// Every row of `job` against built references, row by row over the rayon pool, in row order.
 pub fn run_parallel(job: &MlpJob, mlp: &Mlp<'_>, refs: &References<'_>) -> Result<Vec<AttributionRow>> {
-    let rows: Vec<usize> = (0..job.data.rows()).collect();
-    let per_row: Vec<Result<Vec<AttributionRow>>> =
-        rows.par_iter().map(|&row| job.explain_row(mlp, refs, row)).collect();
-    let mut out = Vec::with_capacity(rows.len() * mlp.outputs());
-    for r in per_row {
-        out.extend(r?);
-    }
-    Ok(out)
+    stream::explain_all(job.data.rows(), 1, |rows| job.explain_rows(mlp, refs, rows))
 }
 
-/// Runs `embex explain-mlp`: `--data` chunk by chunk (see [`crate::cmd::stream`]), on
+/// Runs `embex explain-mlp`: `--data` chunk by chunk (see [`embex_io::stream`]), on
 /// `--threads` workers.
 pub fn run(args: &ExplainMlpArgs) -> Result<()> {
-    crate::cmd::thread_pool(args.threads)?.install(|| run_here(args))
+    thread_pool(args.threads)?.install(|| run_here(args))
 }
 
 fn run_here(args: &ExplainMlpArgs) -> Result<()> {
@@ -109,15 +99,17 @@ fn run_here(args: &ExplainMlpArgs) -> Result<()> {
     let mlp = job.model.view()?;
     let mut traces = vec![0.0; job.background.rows() * mlp.trace_len()];
     let refs = job.references(&mlp, &mut traces)?;
-    let mut out = AttributionOut::create(&args.out, &job.data.names)?;
-    let csv = out.is_csv();
-    let work = |chunk: &Table| {
-        job.check_data(chunk)?;
-        par_blocks(chunk.rows(), BLOCK, |rows| {
-            job.explain_rows_in(&mlp, &refs, chunk, rows).map(|r| AttributionOut::block(csv, r))
-        })
-    };
-    let rows = for_each_chunk(first, &mut data, work, |blocks| out.write(blocks))?;
+    let mut out = Sink::create(&args.out, &job.data.names)?;
+    let mut progress = ByteProgress::default();
+    let rows = out.explain_chunks(
+        first,
+        &mut data,
+        MlpJob::BLOCK,
+        |chunk| job.check_data(chunk),
+        |chunk, rows| job.explain_rows_in(&mlp, &refs, chunk, rows),
+        |read, len| progress.show(read, len),
+    )?;
+    drop(progress);
     out.finish()?;
     eprintln!(
         "explained {} rows x {} outputs of {} ({}, {} parameters) with {} -> {}",

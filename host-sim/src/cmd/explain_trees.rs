@@ -5,17 +5,17 @@
 //! TreeSHAP against those rows. Output per the CLI contract: `row,output,base_value,prediction,
 //! <features>` in margin space, `base_value + sum(features) == prediction`, as CSV or (for an
 //! `--out` ending in `.parquet`) Parquet. The work is [`embex_io::explain::TreeJob`]'s; this
-//! command reads `--data` in chunks ([`crate::cmd::stream`]) and spreads each chunk's blocks of
-//! rows over the rayon pool.
+//! command reads the arguments and supplies the pool; [`embex_io::stream`] reads `--data` in
+//! chunks, spreads each chunk's blocks of rows over the pool and writes the table.
 
-use crate::cmd::stream::{self, AttributionOut, chunk_rows_arg, for_each_chunk, par_blocks};
-use crate::cmd::{algorithm_arg, format_arg};
+use crate::cmd::{algorithm_arg, chunk_rows_arg, format_arg};
+use crate::workers::{ByteProgress, thread_pool};
 use clap::Args;
 use embex_io::Result;
 use embex_io::explain::{TreeAlgorithm, TreeJob};
+use embex_io::stream::{self, Sink};
 use embex_io::table::{AttributionRow, Table};
 use embex_io::trees::{self, DataReader, TreeFormat, TreeModel};
-use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `embex explain-trees`.
@@ -75,22 +75,14 @@ pub fn load(args: &ExplainTreesArgs) -> Result<TreeJob> {
 /// Every row of `job`, blocks of rows spread over the rayon pool, in row order.
 pub fn run_parallel(job: &TreeJob) -> Result<Vec<AttributionRow>> {
     let m = job.model.view()?;
-    let rows = job.data.rows();
-    let blocks: Vec<usize> = (0..rows).step_by(TreeJob::BLOCK).collect();
-    let per_block: Vec<Result<Vec<AttributionRow>>> =
-        blocks.par_iter().map(|&s| job.explain_rows(&m, s..(s + TreeJob::BLOCK).min(rows))).collect();
-    let mut out = Vec::with_capacity(rows * job.model.groups);
-    for r in per_block {
-        out.extend(r?);
-    }
-    Ok(out)
+    stream::explain_all(job.data.rows(), TreeJob::BLOCK, |rows| job.explain_rows(&m, rows))
 }
 
-/// Runs `embex explain-trees`: `--data` chunk by chunk (see [`crate::cmd::stream`]). Warnings
+/// Runs `embex explain-trees`: `--data` chunk by chunk (see [`embex_io::stream`]). Warnings
 /// about values float32 cannot route are printed once every chunk is read (their counts are
 /// the whole file's), before the output is moved into place.
 pub fn run(args: &ExplainTreesArgs) -> Result<()> {
-    crate::cmd::thread_pool(args.threads)?.install(|| run_here(args))
+    thread_pool(args.threads)?.install(|| run_here(args))
 }
 
 fn run_here(args: &ExplainTreesArgs) -> Result<()> {
@@ -103,15 +95,17 @@ fn run_here(args: &ExplainTreesArgs) -> Result<()> {
     let mut job = TreeJob::new(model, first, background, args.algorithm)?;
     let first = stream::take_rows(&mut job.data);
     let m = job.model.view()?;
-    let mut out = AttributionOut::create(&args.out, &job.data.names)?;
-    let csv = out.is_csv();
-    let work = |chunk: &Table| {
-        job.check_data(chunk)?;
-        par_blocks(chunk.rows(), TreeJob::BLOCK, |rows| {
-            job.explain_rows_in(&m, chunk, rows).map(|r| AttributionOut::block(csv, r))
-        })
-    };
-    let rows = for_each_chunk(first, &mut data, work, |blocks| out.write(blocks))?;
+    let mut out = Sink::create(&args.out, &job.data.names)?;
+    let mut progress = ByteProgress::default();
+    let rows = out.explain_chunks(
+        first,
+        &mut data,
+        TreeJob::BLOCK,
+        |chunk| job.check_data(chunk),
+        |chunk, rows| job.explain_rows_in(&m, chunk, rows),
+        |read, len| progress.show(read, len),
+    )?;
+    drop(progress);
     for w in data.warnings() {
         eprintln!("{w}");
     }

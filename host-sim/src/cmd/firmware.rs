@@ -466,7 +466,8 @@ fn report_target(
 /// reads, runs it in QEMU, compares every record with the host's (the same core functions on
 /// the same rows) and prints its line; fails on a differing record or a budget.
 fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
-    use crate::triage::{demo, features};
+    use crate::demos::triage as demo;
+    use crate::sim::triage::features;
     let models = demo::Models::shipped()?;
     for (l, file) in [(0, "next_victim.rs"), (1, "knowledge.rs")] {
         let model = &models.primary(l).tree;
@@ -531,8 +532,8 @@ fn triage_check(args: &CheckArgs, work: &Path) -> Result<()> {
 /// record is compared. Prints `app=lunarlander target=thumbv7em-none-eabihf records=...`.
 #[cfg(feature = "lunarlander")]
 fn lunar_check(args: &CheckArgs, work: &Path) -> Result<()> {
-    use crate::env::EnvId;
-    use crate::task::Task;
+    use crate::sim::env::EnvId;
+    use crate::sim::task::Task;
     let model = load_mlp(&args.lunar_policy, None)?;
     let source = args.firmware.join("src/lunar.rs");
     check_generated(

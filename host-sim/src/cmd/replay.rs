@@ -21,9 +21,9 @@
 //! and `tools/lunar_traces.py` write Gymnasium's traces the same way, so a trace that agrees with Gymnasium is byte-identical to its file
 //! (`cmp` or `diff` compares them).
 
+use crate::sim::env::{EnvId, LibcTrig};
 #[cfg(feature = "lunarlander")]
-use crate::env::lunarlander::{LunarLander, Thrust};
-use crate::env::{EnvId, LibcTrig};
+use crate::sim::lunarlander::{LunarLander, Thrust};
 use clap::{Args, ValueEnum};
 use embex_io::error::{Error, Result};
 use embex_io::table::write_atomic;
@@ -207,7 +207,7 @@ pub fn trace(args: &ReplayArgs) -> Result<Replay> {
             Ok(replay(&mut env, &actions, Thrust::index))
         }
         #[cfg(not(feature = "lunarlander"))]
-        EnvId::LunarLanderV3 => Err(crate::task::not_built(env)),
+        EnvId::LunarLanderV3 => Err(crate::sim::task::not_built(env)),
     }
 }
 

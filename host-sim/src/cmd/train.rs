@@ -1,11 +1,11 @@
 //! `embex train`: train a dense policy for an environment without Python (cross-entropy method,
 //! see [`crate::train`]) and write it as a safetensors `nn.Sequential` state dict. With
 //! `--env fourrooms`, the frontier scorer of the FourRooms exploration (thesis chapter 7, see
-//! [`crate::nav`]) at one clutter density.
+//! [`crate::demos::fourrooms`]) at one clutter density.
 
-use crate::env::EnvId;
-use crate::nav;
-use crate::task::Task;
+use crate::demos::fourrooms as nav;
+use crate::sim::env::EnvId;
+use crate::sim::task::Task;
 use crate::train::{self, Config, EVAL_EPISODES, TEST_SEED};
 use clap::Args;
 use embex_core::mlp::Activation;
@@ -110,7 +110,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         TrainEnv::FourRooms => return run_fourrooms(args),
     };
     let task = Task::new(env)?;
-    let pool = crate::cmd::thread_pool(args.threads)?;
+    let pool = crate::workers::thread_pool(args.threads)?;
     let activation = args.activation.unwrap_or(Activation::Tanh);
     let mut config = Config::new(args.hidden.clone().unwrap_or_else(|| vec![32, 32]), activation, args.seed);
     let (generations, episodes) = match env {
@@ -195,7 +195,7 @@ fn run_fourrooms(args: &TrainArgs) -> Result<()> {
             "train --env fourrooms: --generations, --population and --episodes must be at least 1",
         ));
     }
-    let pool = crate::cmd::thread_pool(args.threads)?;
+    let pool = crate::workers::thread_pool(args.threads)?;
     let bar = progress_bar(cem.iterations, "gen");
     let start = Instant::now();
     let scorer = pool.install(|| {

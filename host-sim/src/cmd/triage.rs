@@ -1,6 +1,7 @@
 //! `embex triage simulate|demo`: the thesis's search-and-rescue triage (chapter 4) missions.
 
-use crate::triage::{demo, features};
+use crate::demos::triage::{self as demo, EVERY, MISSIONS, Options, SEED};
+use crate::sim::triage::features;
 use clap::{Args, Subcommand};
 use embex_io::error::{Error, Result};
 use embex_io::table::write_atomic;
@@ -12,7 +13,24 @@ pub enum TriageCommand {
     /// Simulate seeded missions and write their per-second features and labels (CSV).
     Simulate(SimulateArgs),
     /// Simulate missions, predict both labels, explain them and write logs and plots.
-    Demo(demo::DemoArgs),
+    Demo(DemoArgs),
+}
+
+/// Arguments of `embex triage demo`.
+#[derive(Debug, Clone, Args)]
+pub struct DemoArgs {
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Missions to simulate.
+    #[arg(long, default_value_t = MISSIONS)]
+    pub missions: usize,
+    /// Seed of the mission set (the models were trained on seed 1).
+    #[arg(long, default_value_t = SEED)]
+    pub seed: u64,
+    /// Explain (and log) every N-th second of each mission; all seconds are predicted.
+    #[arg(long, default_value_t = EVERY)]
+    pub every: usize,
 }
 
 /// Arguments of `embex triage simulate`.
@@ -55,6 +73,8 @@ pub fn simulate(args: &SimulateArgs) -> Result<()> {
 pub fn run(c: &TriageCommand) -> Result<()> {
     match c {
         TriageCommand::Simulate(a) => simulate(a),
-        TriageCommand::Demo(a) => demo::run(a),
+        TriageCommand::Demo(a) => {
+            demo::run(&Options { out: a.out.clone(), missions: a.missions, seed: a.seed, every: a.every })
+        }
     }
 }

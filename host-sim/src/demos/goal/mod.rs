@@ -396,7 +396,7 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>) -> Result<()> {
     if episodes == 0 {
         return Err(Error::usage("demo goal: --episodes must be at least 1"));
     }
-    let pool = crate::cmd::thread_pool(threads)?;
+    let pool = crate::workers::thread_pool(threads)?;
     std::fs::create_dir_all(out).map_err(|e| Error::file(out, format!("cannot create: {e}")))?;
     let runs: Vec<Outcome> = pool.install(|| {
         (0..episodes as u64).into_par_iter().map(|s| episode(s, s == 0)).collect::<Result<_>>()

@@ -2,7 +2,7 @@
 //! greedy rollouts of a dense policy in it.
 //!
 //! Every task runs a core [`Environment`] (the code the firmware runs), with the C library's
-//! trigonometry on the host ([`crate::env`]). The policy is greedy: the action is the index of
+//! trigonometry on the host ([`crate::sim::env`]). The policy is greedy: the action is the index of
 //! the largest output (logit or Q-value), as `embex_tasks::control::argmax` picks it on the device.
 //!
 //! Rollouts are generic over any environment whose observation is a slice of f32 and whose action
@@ -11,9 +11,9 @@
 //! Environments that are not `Send` (LunarLander's Box2D world) are fine: every episode builds
 //! its own environment on the thread that runs it.
 
+use crate::sim::env::{EnvId, GymCartPole};
 #[cfg(feature = "lunarlander")]
-use crate::env::lunarlander::LunarLander;
-use crate::env::{EnvId, GymCartPole};
+use crate::sim::lunarlander::LunarLander;
 use embex_core::mlp::Mlp;
 use embex_io::error::{Error, Result};
 use embex_tasks::control::argmax;

@@ -17,10 +17,9 @@
 //! `force_<label>_<class>_m<mission>_t<second>.{svg,png}` for the examples printed (drawn by
 //! [`crate::plot`]; margin space).
 
-use super::features::{self, COLUMNS, FEATURES, Row, WIDTH};
-use super::sim::Mission;
 use crate::plot;
-use clap::Args;
+use crate::sim::triage::features::{self, COLUMNS, FEATURES, Row, WIDTH};
+use crate::sim::triage::mission::Mission;
 use embex_core::explain::Record;
 use embex_core::shap::Attribution;
 use embex_core::trees::Ensemble;
@@ -43,27 +42,23 @@ pub const SEED: u64 = 2;
 /// By default every 10th second is explained.
 pub const EVERY: usize = 10;
 
-/// Arguments of `embex triage demo`.
-#[derive(Debug, Clone, Args)]
-pub struct DemoArgs {
+/// What the demo runs (`embex triage demo`'s arguments).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Options {
     /// Output directory.
-    #[arg(long)]
     pub out: PathBuf,
     /// Missions to simulate.
-    #[arg(long, default_value_t = MISSIONS)]
     pub missions: usize,
-    /// Seed of the mission set (the models were trained on seed 1).
-    #[arg(long, default_value_t = SEED)]
+    /// Seed of the mission set.
     pub seed: u64,
     /// Explain (and log) every N-th second of each mission; all seconds are predicted.
-    #[arg(long, default_value_t = EVERY)]
     pub every: usize,
 }
 
-impl DemoArgs {
+impl Options {
     /// The defaults of `embex triage demo`, writing to `out`.
-    pub fn defaults(out: PathBuf) -> DemoArgs {
-        DemoArgs { out, missions: MISSIONS, seed: SEED, every: EVERY }
+    pub fn defaults(out: PathBuf) -> Options {
+        Options { out, missions: MISSIONS, seed: SEED, every: EVERY }
     }
 }
 
@@ -134,7 +129,7 @@ macro_rules! shipped {
             name: $name,
             variant: $variant,
             file: concat!("models/triage/", $file),
-            bytes: include_bytes!(concat!("../../../models/triage/", $file)),
+            bytes: include_bytes!(concat!("../../../../models/triage/", $file)),
         }
     };
 }
@@ -434,7 +429,7 @@ fn names(label: &Label) -> plot::Names<'static> {
 }
 
 /// Runs the demo.
-pub fn run(args: &DemoArgs) -> Result<()> {
+pub fn run(args: &Options) -> Result<()> {
     if args.missions == 0 || args.every == 0 {
         return Err(Error::usage("--missions and --every must be at least 1"));
     }

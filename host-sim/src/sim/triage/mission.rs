@@ -659,7 +659,7 @@ impl Mission {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::triage::features;
+    use crate::sim::triage::features;
 
     fn sample() -> Vec<Mission> {
         features::missions(11, 18)

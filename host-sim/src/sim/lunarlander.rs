@@ -34,7 +34,7 @@
 //!
 //! ```
 //! use embex_tasks::env::Environment;
-//! use embex_host_sim::env::lunarlander::{LunarLander, Thrust};
+//! use embex_host_sim::sim::lunarlander::{LunarLander, Thrust};
 //! let mut env = LunarLander::new(0); // gym.make("LunarLander-v3").reset(seed=0)
 //! let mut steps = 0;
 //! while !env.step(Thrust::Noop).done() {

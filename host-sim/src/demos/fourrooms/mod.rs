@@ -15,7 +15,9 @@
 //! the chosen frontier's score over its four features, against the features of the frontiers
 //! it chose on earlier training maps (a bounded buffer, as for the control policies).
 
-use crate::plot::{CoveragePlot, FrontierAttribution, MapCell, MapPlot};
+pub mod figures;
+
+use crate::plot::{MapCell, MapPlot};
 use embex_core::mlp::{Activation, Layer, Mlp};
 use embex_core::shap::Attribution;
 use embex_core::shap::deep::{References, deep_shap, scratch_len};
@@ -28,6 +30,7 @@ use embex_tasks::nav::explain::{write_learned, write_nfbe};
 use embex_tasks::nav::explore::{self, Chooser, Config, FEATURE_NAMES, FEATURES, Nearest, Scored};
 use embex_tasks::nav::grid::CellKind;
 use embex_tasks::nav::nfbe::FrontierChoice;
+use figures::{CoveragePlot, FrontierAttribution};
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -357,7 +360,7 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>, cem: Cem) -> Re
     if episodes == 0 {
         return Err(Error::usage("demo fourrooms: --episodes must be at least 1"));
     }
-    let pool = crate::cmd::thread_pool(threads)?;
+    let pool = crate::workers::thread_pool(threads)?;
     std::fs::create_dir_all(out).map_err(|e| Error::file(out, format!("cannot create: {e}")))?;
     let seeds = 0..episodes as u64;
     let mut rows = Vec::new();
@@ -467,7 +470,7 @@ mod tests {
     #[test]
     fn nfbe_coverage_does_not_depend_on_threads() {
         let one: Vec<f32> = (0..4).map(|s| run_episode(&layout(s, 0.1), &mut Nearest).unwrap()).collect();
-        let pool = crate::cmd::thread_pool(Some(2)).unwrap();
+        let pool = crate::workers::thread_pool(Some(2)).unwrap();
         let two: Vec<f32> = pool.install(|| {
             (0..4u64).into_par_iter().map(|s| run_episode(&layout(s, 0.1), &mut Nearest).unwrap()).collect()
         });

@@ -26,7 +26,7 @@
 //! DeepWalk on the relation graph (the thesis's 20 walks of 8, window 3, 25 dimensions), a
 //! text embedding (FastText trained on WordNet 3.0's glosses) and a random control.
 
-use crate::goalnav::{BUCKETS, mean};
+use crate::demos::goal::{BUCKETS, mean};
 use crate::plot::{MapCell, MapPlot};
 use embex_io::error::{Error, Result};
 use embex_io::table::write_atomic;
@@ -64,24 +64,24 @@ const REACH: u16 = 1;
 const BETA: f32 = 0.5;
 
 /// The household world's definition, as shipped.
-pub const HOUSEHOLD: &str = include_str!("../../models/objectnav/household.txt");
+pub const HOUSEHOLD: &str = include_str!("../../../../models/objectnav/household.txt");
 const HOUSEHOLD_LABEL: &str = "models/objectnav/household.txt";
 /// The shipped embedding tables: name, file, contents.
 pub const EMBEDDINGS: [(&str, &str, &str); 3] = [
     (
         "deepwalk",
         "models/objectnav/embeddings_deepwalk.tsv",
-        include_str!("../../models/objectnav/embeddings_deepwalk.tsv"),
+        include_str!("../../../../models/objectnav/embeddings_deepwalk.tsv"),
     ),
     (
         "text",
         "models/objectnav/embeddings_text.tsv",
-        include_str!("../../models/objectnav/embeddings_text.tsv"),
+        include_str!("../../../../models/objectnav/embeddings_text.tsv"),
     ),
     (
         "random",
         "models/objectnav/embeddings_random.tsv",
-        include_str!("../../models/objectnav/embeddings_random.tsv"),
+        include_str!("../../../../models/objectnav/embeddings_random.tsv"),
     ),
 ];
 
@@ -609,7 +609,7 @@ pub struct Outcome {
 impl Outcome {
     /// Success weighted by path length against `shortest`.
     pub fn spl(&self, shortest: usize) -> f64 {
-        crate::goalnav::spl(self.success, shortest, self.steps)
+        crate::demos::goal::spl(self.success, shortest, self.steps)
     }
 }
 
@@ -832,9 +832,9 @@ pub fn demo(out: &Path, episodes: usize, threads: Option<usize>) -> Result<()> {
     }
     let household = Household::shipped()?;
     let tables = Table::shipped(&household)?;
-    let pool = crate::cmd::thread_pool(threads)?;
+    let pool = crate::workers::thread_pool(threads)?;
     std::fs::create_dir_all(out).map_err(|e| Error::file(out, format!("cannot create: {e}")))?;
-    let progress = crate::cmd::train::progress_bar(episodes, "episodes");
+    let progress = crate::workers::progress_bar(episodes, "episodes");
     let drawn: Vec<Option<Episode>> = pool.install(|| {
         (0..episodes as u64)
             .into_par_iter()

@@ -23,7 +23,7 @@
 //! whether it is non-zero, for the thesis's comparison of indicator and count knowledge models.
 
 use super::building::{Kind, MapType};
-use super::sim::{Condition, Counters, Mission};
+use super::mission::{Condition, Counters, Mission};
 use embex_core::background::SplitMix64;
 pub use embex_tasks::triage::{AREA, AREAS, COLUMNS, FEATURES};
 use std::fmt::Write;

@@ -17,7 +17,11 @@
 //!
 //! Everything is determined by the arguments: parallel results are collected in step order.
 
-use crate::task::Task;
+pub mod figures;
+pub mod report;
+
+use crate::plot::Explained;
+use crate::sim::task::Task;
 use embex_core::background::Admission;
 use embex_core::explain::{Method, Record};
 use embex_core::mlp::Mlp;
@@ -42,24 +46,6 @@ pub struct Config {
     pub max_steps: Option<usize>,
     /// Exact Shapley values for steps `0, k, 2k, ...` only (1: every step).
     pub exact_every: usize,
-}
-
-/// Attributions of every output at one state.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Explained {
-    /// Base value per output.
-    pub base: Vec<f32>,
-    /// `outputs x features`, row-major.
-    pub phi: Vec<f32>,
-    /// The outputs at the state.
-    pub prediction: Vec<f32>,
-}
-
-impl Explained {
-    /// Attributions of output `j`.
-    pub fn row(&self, j: usize, features: usize) -> &[f32] {
-        &self.phi[j * features..(j + 1) * features]
-    }
 }
 
 /// One explained step.

@@ -11,9 +11,6 @@
 //! The firmware cannot call a C library; it runs `CartPole<LibmTrig>`, whose divergence from
 //! this one is measured in `tests/tests/env_cartpole.rs`.
 
-#[cfg(feature = "lunarlander")]
-pub mod lunarlander;
-
 use embex_io::error::{Error, Result};
 use embex_tasks::env::Trig;
 use embex_tasks::env::cartpole::CartPole;
