@@ -6,7 +6,7 @@ Run (from the repository root):
 
 The script has embex simulate the training set (150 missions, seed 1) and the test set (60
 missions, seed 2) into a temporary directory, so the data are exactly what the simulator writes
-(`host-sim/src/triage/features.rs` documents the 16 features of Table A.7 and the 46 columns
+(`host-sim/src/sim/triage/features.rs` documents the 16 features of Table A.7 and the 46 columns
 with `area_present_in` one-hot).
 
 Models, per label (`next_victim`: binary, 0 critical / 1 regular, seconds after a mission's

@@ -25,8 +25,10 @@
 //! # std::fs::write(&data_path, "x\n0.25\n0.75\n0.5\n").unwrap();
 //! let model = trees::load(&model_path, None)?;
 //! let mut data = trees::DataReader::new(&model, trees::open_data(&model, &data_path)?.chunk_rows(2));
-//! let mut first = stream::first_chunk(&mut data, &data_path)?;
-//! let job = TreeJob::new(model, stream::take_rows(&mut first), None, TreeAlgorithm::Fast)?;
+//! let first = stream::first_chunk(&mut data, &data_path)?;
+//! // The job keeps the first chunk's header; its rows are streamed like every other chunk's.
+//! let mut job = TreeJob::new(model, first, None, TreeAlgorithm::Fast)?;
+//! let first = stream::take_rows(&mut job.data);
 //! let m = job.model.view()?;
 //! let out = dir.join("phi.csv");
 //! let mut sink = Sink::create(&out, &job.data.names)?;
@@ -34,7 +36,9 @@
 //!     |c, rows| job.explain_rows_in(&m, c, rows), |_, _| ())?;
 //! sink.finish()?;
 //! assert_eq!(rows, 3);
-//! assert!(std::fs::read_to_string(&out)?.starts_with("row,output,base_value,prediction,x\n0,0,0,0,-1\n"));
+//! // The stump's leaves are -1 (x <= 0.5) and +1, with 3 training samples each: base value 0.
+//! let csv = std::fs::read_to_string(&out).unwrap();
+//! assert_eq!(csv, "row,output,base_value,prediction,x\n0,0,0,-1,-1\n1,0,0,1,1\n2,0,0,-1,-1\n");
 //! # Ok::<(), embex_io::Error>(())
 //! ```
 
