@@ -3,6 +3,7 @@
 
 use embex_host_sim::cmd::replay::{self, ReplayArgs, TrigChoice};
 use embex_host_sim::sim::env::LibcTrig;
+use embex_host_sim::sim::replay::{self as sim_replay, py_repr};
 use embex_tasks::env::cartpole::{CartPole, Push};
 use embex_tasks::env::np_random::{Generator, Pcg64, SeedSequence};
 use embex_tasks::env::{Environment, LibmTrig, Trig};
@@ -32,7 +33,7 @@ fn read_trace(path: &Path) -> Vec<Row> {
 }
 
 fn read_actions(path: &Path) -> Vec<Push> {
-    replay::read_actions(path, Push::try_from).unwrap()
+    sim_replay::read_actions(path, Push::try_from).unwrap()
 }
 
 /// Largest |obs difference| between two traces, after checking everything else is identical.
@@ -304,7 +305,7 @@ fn numbers_print_as_python_repr() {
     assert!(vectors.len() > 4000);
     for v in vectors {
         let x = f64::from_bits(u64::from_str_radix(v["bits"].as_str().unwrap(), 16).unwrap());
-        assert_eq!(replay::py_repr(x), v["repr"].as_str().unwrap(), "bits {}", v["bits"]);
+        assert_eq!(py_repr(x), v["repr"].as_str().unwrap(), "bits {}", v["bits"]);
     }
 }
 
