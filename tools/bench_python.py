@@ -4,9 +4,9 @@ Run (in a venv with python/requirements-test.txt and `pip install ./python`):
 
     python tools/bench_python.py [--passes 7]
 
-Cases (the issue's): `embex.DeepExplainer` vs `shap.DeepExplainer` on the CartPole PPO policy
+Cases (the issue's): `embexplain.DeepExplainer` vs `shap.DeepExplainer` on the CartPole PPO policy
 of fixtures/sb3/ppo_cartpole (stable-baselines3, trained to a return of 500; background 100
-rollout states, 100 rows), and `embex.TreeExplainer` vs `shap.TreeExplainer` on a 500-tree
+rollout states, 100 rows), and `embexplain.TreeExplainer` vs `shap.TreeExplainer` on a 500-tree
 depth-7 XGBoost random forest (num_parallel_tree=500, as tools/bench_trees.py trains it) and
 a 200-tree depth-10 XGBoost regression, 200 rows. Both sides get the same model object and
 the same rows; torch runs on one thread and embex with n_threads=1. Passes alternate (embex,
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import embex
+import embexplain
 import shap
 
 REPO = Path(__file__).resolve().parents[1]
@@ -72,7 +72,7 @@ def deep_case(passes):
     x = (bg[rng.permutation(len(bg))[:100]] + rng.normal(scale=0.05, size=(100, bg.shape[1]))).astype(np.float32)
     bg_t, x_t = torch.from_numpy(bg), torch.from_numpy(x)
     c_shap, ref = timed(lambda: shap.DeepExplainer(seq, bg_t))
-    c_embex, mine = timed(lambda: embex.DeepExplainer(seq, bg, n_threads=1))
+    c_embex, mine = timed(lambda: embexplain.DeepExplainer(seq, bg, n_threads=1))
     te, ts, ve, vs = alternate(passes, lambda: mine.shap_values(x), lambda: ref.shap_values(x_t))
     return ("DeepExplainer, SB3 PPO CartPole (4-64-64-2 tanh), background 100, 100 rows", te, ts, c_embex, c_shap, rel_err(ve, vs), len(x))
 
@@ -95,7 +95,7 @@ def tree_cases(passes, rows):
         bst = xgb.train(params, xgb.DMatrix(X[:-rows], label=y[:-rows]), num_boost_round=rounds)
         x = X[-rows:]
         c_shap, ref = timed(lambda: shap.TreeExplainer(bst))
-        c_embex, mine = timed(lambda: embex.TreeExplainer(bst, n_threads=1))
+        c_embex, mine = timed(lambda: embexplain.TreeExplainer(bst, n_threads=1))
         te, ts, ve, vs = alternate(passes, lambda: mine.shap_values(x), lambda: ref.shap_values(x))
         out.append((f"{name}, {rows} rows", te, ts, c_embex, c_shap, rel_err(ve, vs), rows))
     return out
@@ -109,7 +109,7 @@ def main(argv=None):
     torch.set_num_threads(1)
     warnings.simplefilter("ignore")
     results = [deep_case(args.passes)] + tree_cases(args.passes, args.rows)
-    print(f"embex {embex.__version__}, shap {shap.__version__}, torch {torch.__version__}, Python {sys.version.split()[0]}; "
+    print(f"embex {embexplain.__version__}, shap {shap.__version__}, torch {torch.__version__}, Python {sys.version.split()[0]}; "
           f"{args.passes} alternating passes, medians, one thread")
     print()
     print("| case | embex shap_values (ms) | shap shap_values (ms) | shap / embex | construction embex / shap (ms) | max error vs shap |")

@@ -8,7 +8,7 @@ DeepExplainer and ExactExplainer on the CartPole PPO actor, TreeExplainer on a L
 with values at its thresholds. It also checks that a bad path raises the CLI's one line.
 
     python tools/check_abi3.py python3.9 python3.10 python3.12 python3.13
-    python tools/check_abi3.py --installed target/python-venv/lib/python3.11/site-packages/embex python3.9
+    python tools/check_abi3.py --installed target/python-venv/lib/python3.11/site-packages/embexplain python3.9
 
 The pytest suite (python/tests, run by `cargo xtask test`) needs torch, shap and the tree
 libraries, which do not all ship wheels for every CPython; this check needs numpy only.
@@ -29,31 +29,31 @@ CHECK = r"""
 import sys, platform
 sys.path.insert(0, sys.argv[1])
 import numpy as np
-import embex
+import embexplain
 from conftest import FIXTURES, assert_close_to_reference, read_expected, read_table
 
 d = FIXTURES / "mlp" / "cartpole_ppo"
 _, bg = read_table(d / "background.csv")
 _, x = read_table(d / "inputs.csv")
-e = embex.DeepExplainer(str(d / "model.safetensors"), bg)
+e = embexplain.DeepExplainer(str(d / "model.safetensors"), bg)
 want, _, _ = read_expected(d / "deepshap.csv")
 assert_close_to_reference(e.shap_values(x), want, "cartpole_ppo deepshap")
 want, _, _ = read_expected(d / "exact.csv")
-assert_close_to_reference(embex.ExactExplainer(str(d / "model.safetensors"), bg).shap_values(x), want, "exact")
+assert_close_to_reference(embexplain.ExactExplainer(str(d / "model.safetensors"), bg).shap_values(x), want, "exact")
 
 t = FIXTURES / "trees" / "boundary_lgb_cancer"
 _, xt = read_table(t / "data.csv")
 want, _, _ = read_expected(t / "expected.csv")
-got = embex.TreeExplainer(str(t / "model.txt")).shap_values(xt)
+got = embexplain.TreeExplainer(str(t / "model.txt")).shap_values(xt)
 assert_close_to_reference(got.reshape(want.shape), want, "boundary_lgb_cancer treeshap")
 
 try:
-    embex.TreeExplainer("/no/such/model.json")
+    embexplain.TreeExplainer("/no/such/model.json")
 except FileNotFoundError as err:
     assert str(err).startswith("/no/such/model.json: cannot read"), str(err)
 else:
     raise AssertionError("a missing model file did not raise")
-print(f"ok: CPython {platform.python_version()}, numpy {np.__version__}, embex {embex.__version__}")
+print(f"ok: CPython {platform.python_version()}, numpy {np.__version__}, embexplain {embexplain.__version__}")
 """
 
 
@@ -70,7 +70,7 @@ def main(argv=None):
     p.add_argument(
         "--installed",
         metavar="DIR",
-        help="instead of a wheel, an installed embex package directory (site-packages/embex), "
+        help="instead of a wheel, an installed embexplain package directory (site-packages/embexplain), "
         "put on PYTHONPATH: the very .so another interpreter already runs",
     )
     args = p.parse_args(argv)
@@ -80,12 +80,12 @@ def main(argv=None):
         wheel, env = args.wheel, None
         if args.installed:
             pkg = tmp / "pkg"
-            shutil.copytree(args.installed, pkg / "embex", ignore=shutil.ignore_patterns("__pycache__"))
+            shutil.copytree(args.installed, pkg / "embexplain", ignore=shutil.ignore_patterns("__pycache__"))
             env = dict(os.environ, PYTHONPATH=str(pkg))
             print(f"package: {args.installed}")
         elif wheel is None:
             run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", tmp / "wheels", REPO / "python"])
-            wheel = str(next((tmp / "wheels").glob("embex-*.whl")))
+            wheel = str(next((tmp / "wheels").glob("embexplain-*.whl")))
         if wheel:
             print(f"wheel: {pathlib.Path(wheel).name}")
         for i, py in enumerate(args.pythons):

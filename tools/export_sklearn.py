@@ -1,8 +1,8 @@
 """Export scikit-learn trees, forests and (Hist)GradientBoosting as the JSON `embex` reads
 (`--format sklearn`): `python tools/export_sklearn.py MODEL.pkl OUT.json`.
 
-The exporter itself is the Python package's (`python/embex/_sklearn.py`, whose docstring gives
-the schema), so the CLI's files and `embex.TreeExplainer(sklearn_model)` are made by one
+The exporter itself is the Python package's (`python/embexplain/_sklearn.py`, whose docstring gives
+the schema), so the CLI's files and `embexplain.TreeExplainer(sklearn_model)` are made by one
 implementation. It is loaded from that file here, so this script runs without the package
 being built or installed.
 """

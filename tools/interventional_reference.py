@@ -10,7 +10,7 @@ side the library's own predict sends it to (L, R, or the error it raises), found
 its margin with the margins of -1 and 1.
 
 Part 2 runs, for every model of python/tests/test_differential.py, shap.TreeExplainer with
-``feature_perturbation="interventional"`` and embex.TreeExplainer against the same
+``feature_perturbation="interventional"`` and embexplain.TreeExplainer against the same
 background, and compares both with the exact values of python/tests/tree_reference.py
 (checked there against the library: base = mean margin over the background, base + sum(phi)
 = margin): the expected value's distance from the library's mean margin, and the largest
@@ -122,7 +122,7 @@ def _in_child(*args):
 
 
 def shap_against_exact():
-    import embex
+    import embexplain
     import test_differential as td
     import tree_reference as ref
 
@@ -151,7 +151,7 @@ def shap_against_exact():
                 phi, ev = got
                 cells.append(f"{np.abs(ev - mean).max():.3g} / {np.abs(phi - want).max() / scale:.3g}")
             if tag == "issue 29":
-                e = embex.TreeExplainer(lib.model, b, n_threads=1)
+                e = embexplain.TreeExplainer(lib.model, b, n_threads=1)
                 phi, base, _ = (np.asarray(a, dtype=np.float64) for a in e.explain(x))
                 cells.append(f"{np.abs(base[0] - mean).max():.3g} / {np.abs(phi - want).max() / scale:.3g}")
         print(f"| {name} | " + " | ".join(cells) + " |")

@@ -20,8 +20,7 @@ import time
 
 import numpy as np
 
-import embex
-
+import embexplain
 FEATURES = 10
 
 
@@ -90,7 +89,7 @@ def main(argv=None):
         if not any(f.endswith(".parquet") for f in os.listdir(directory)):
             make_dataset(directory, args.rows, args.partitions)
         model = train(directory)
-        explainer = embex.TreeExplainer(model)
+        explainer = embexplain.TreeExplainer(model)
         if args.scheduler:
             client = Client(args.scheduler)
             cluster = None

@@ -1,4 +1,4 @@
-//! `embex._embex`: the native half of the Python package `embex`.
+//! `embexplain._embex`: the native half of the Python package `embexplain`.
 //!
 //! Thin bindings over embex-io and embex-core: a network or a tree ensemble is loaded (from a
 //! file, or from the tensors and model bytes the Python half takes out of live torch,
@@ -110,7 +110,7 @@ fn activation(name: Option<&str>) -> PyResult<Option<Activation>> {
 }
 
 /// A dense network, checked by embex-core (what the device runs).
-#[pyclass(frozen, module = "embex._embex")]
+#[pyclass(frozen, module = "embexplain._embex")]
 struct Network {
     model: MlpModel,
 }
@@ -366,7 +366,7 @@ impl Network {
 }
 
 /// A tree ensemble, checked by embex-core (what the device runs).
-#[pyclass(frozen, module = "embex._embex")]
+#[pyclass(frozen, module = "embexplain._embex")]
 struct Trees {
     model: TreeModel,
     format: TreeFormat,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-import embex
+import embexplain
 from conftest import FIXTURES, read_table
 
 CARTPOLE = FIXTURES / "mlp" / "cartpole_ppo"
@@ -24,21 +24,21 @@ def _bg():
 @pytest.mark.parametrize(
     "make,exc,text",
     [
-        (lambda: embex.DeepExplainer("/no/such/model.safetensors", np.zeros((2, 4))), FileNotFoundError, "/no/such/model.safetensors: cannot read"),
-        (lambda: embex.TreeExplainer("/no/such/model.json"), FileNotFoundError, "/no/such/model.json: cannot read"),
-        (lambda: embex.TreeExplainer(str(CARTPOLE / "meta.json")), ValueError, "meta.json"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE / "background.csv"), np.zeros((2, 4))), ValueError, "background.csv"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.zeros((2, 5))), ValueError, f"background: 5 columns, but the model ({CARTPOLE / 'model.safetensors'}) takes 4 features"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.zeros((0, 4))), ValueError, "background: no rows"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.full((2, 4), np.nan)), ValueError, "missing or NaN"),
-        (lambda: embex.DeepExplainer(torch.nn.Sequential(torch.nn.Linear(3, 2), torch.nn.Softmax(dim=1)), np.zeros((2, 3))), ValueError, "module 1 (Softmax) is not supported"),
-        (lambda: embex.DeepExplainer(torch.nn.Conv1d(1, 1, 1), np.zeros((2, 3))), ValueError, "not a model embex reads"),
-        (lambda: embex.TreeExplainer(object()), ValueError, "not a model embex reads"),
-        (lambda: embex.ExactExplainer(str(FIXTURES / "mlp" / "lunarlander_dqn" / "model.safetensors"), np.zeros((2, 8)), activation="relu").shap_values(np.zeros((1, 8))), None, None),
-        (lambda: embex.IntegratedGradients(str(CARTPOLE / "model.safetensors")).attribute(np.zeros((1, 4))), ValueError, "pass target=<output index>"),
-        (lambda: embex.IntegratedGradients(str(CARTPOLE / "model.safetensors")).attribute(np.zeros((1, 4)), target=5), ValueError, "target: expected an output index in 0..1"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.zeros((2, 4)), n_threads=-1), ValueError, "n_threads=-1"),
-        (lambda: embex.TreeExplainer(str(FIXTURES / "trees" / "xgb_forest" / "model.json"), feature_perturbation="interventional"), ValueError, "needs data"),
+        (lambda: embexplain.DeepExplainer("/no/such/model.safetensors", np.zeros((2, 4))), FileNotFoundError, "/no/such/model.safetensors: cannot read"),
+        (lambda: embexplain.TreeExplainer("/no/such/model.json"), FileNotFoundError, "/no/such/model.json: cannot read"),
+        (lambda: embexplain.TreeExplainer(str(CARTPOLE / "meta.json")), ValueError, "meta.json"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE / "background.csv"), np.zeros((2, 4))), ValueError, "background.csv"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.zeros((2, 5))), ValueError, f"background: 5 columns, but the model ({CARTPOLE / 'model.safetensors'}) takes 4 features"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.zeros((0, 4))), ValueError, "background: no rows"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.full((2, 4), np.nan)), ValueError, "missing or NaN"),
+        (lambda: embexplain.DeepExplainer(torch.nn.Sequential(torch.nn.Linear(3, 2), torch.nn.Softmax(dim=1)), np.zeros((2, 3))), ValueError, "module 1 (Softmax) is not supported"),
+        (lambda: embexplain.DeepExplainer(torch.nn.Conv1d(1, 1, 1), np.zeros((2, 3))), ValueError, "not a model embex reads"),
+        (lambda: embexplain.TreeExplainer(object()), ValueError, "not a model embex reads"),
+        (lambda: embexplain.ExactExplainer(str(FIXTURES / "mlp" / "lunarlander_dqn" / "model.safetensors"), np.zeros((2, 8)), activation="relu").shap_values(np.zeros((1, 8))), None, None),
+        (lambda: embexplain.IntegratedGradients(str(CARTPOLE / "model.safetensors")).attribute(np.zeros((1, 4))), ValueError, "pass target=<output index>"),
+        (lambda: embexplain.IntegratedGradients(str(CARTPOLE / "model.safetensors")).attribute(np.zeros((1, 4)), target=5), ValueError, "target: expected an output index in 0..1"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE / "model.safetensors"), np.zeros((2, 4)), n_threads=-1), ValueError, "n_threads=-1"),
+        (lambda: embexplain.TreeExplainer(str(FIXTURES / "trees" / "xgb_forest" / "model.json"), feature_perturbation="interventional"), ValueError, "needs data"),
     ],
 )
 def test_bad_input_raises_one_line(make, exc, text):
@@ -53,7 +53,7 @@ def test_bad_input_raises_one_line(make, exc, text):
 
 
 def test_width_of_rows_is_checked():
-    e = embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), _bg())
+    e = embexplain.DeepExplainer(str(CARTPOLE / "model.safetensors"), _bg())
     with pytest.raises(ValueError, match=r"X: 3 columns, but the model \(.*model.safetensors\) takes 4 features"):
         e.shap_values(np.zeros((2, 3)))
     with pytest.raises(ValueError, match="line 2, column 'x1': value is missing or NaN"):
@@ -63,7 +63,7 @@ def test_width_of_rows_is_checked():
 def test_gil_is_released_while_the_core_works():
     """A Python thread keeps running while another thread is inside shap_values."""
     _, bg = read_table(FIXTURES / "mlp" / "lunarlander_dqn" / "background.csv")
-    e = embex.DeepExplainer(str(FIXTURES / "mlp" / "lunarlander_dqn" / "model.safetensors"), bg, n_threads=1)
+    e = embexplain.DeepExplainer(str(FIXTURES / "mlp" / "lunarlander_dqn" / "model.safetensors"), bg, n_threads=1)
     x = np.repeat(bg, 20, axis=0)  # a call of a good fraction of a second
     span = {}
 
@@ -85,7 +85,7 @@ def test_gil_is_released_while_the_core_works():
 
 
 def test_concurrent_calls_from_threads_agree():
-    e = embex.DeepExplainer(str(CARTPOLE / "model.safetensors"), _bg())
+    e = embexplain.DeepExplainer(str(CARTPOLE / "model.safetensors"), _bg())
     x = np.random.default_rng(0).normal(size=(300, 4))
     want = e.shap_values(x)
     results = [None] * 4
@@ -119,7 +119,7 @@ def test_read_records_equals_embex_decode(demo_frames):
     lines = subprocess.run([exe, "decode", str(frames)], check=True, capture_output=True, text=True).stdout.splitlines()
     want = [json.loads(line) for line in lines]
     names = ["cart_position", "cart_velocity", "pole_angle", "pole_angular_velocity"]
-    table = embex.read_records(frames, feature_names=names)
+    table = embexplain.read_records(frames, feature_names=names)
     assert table.num_rows == len(want) > 0
     assert table.column_names[:4] == ["seq", "step", "method", "action"]
     assert table.column_names[-2:] == ["missing_before", "duplicate"]
@@ -146,13 +146,13 @@ def test_read_records_reports_lost_frames(demo_frames, tmp_path):
     damaged = tmp_path / "lost.frames"
     damaged.write_bytes(cut)
     with pytest.warns(UserWarning, match=r"missing sequence numbers: \[3, 4\]"):
-        table = embex.read_records(damaged)
+        table = embexplain.read_records(damaged)
     cols = table.to_pydict()
     i = cols["seq"].index(5)
     assert cols["missing_before"][i] == 2 and sum(cols["missing_before"]) == 2
     assert json.loads(table.schema.metadata[b"embex.missing"]) == [3, 4]
     with pytest.raises(ValueError, match=r"lost.frames: 0 damaged frames, 0 trailing bytes; missing sequence numbers: \[3, 4\]"):
-        embex.read_records(damaged, strict=True)
+        embexplain.read_records(damaged, strict=True)
 
 
 def test_read_records_equals_decode_parquet(demo_frames, tmp_path):
@@ -164,7 +164,7 @@ def test_read_records_equals_decode_parquet(demo_frames, tmp_path):
     out = tmp_path / "records.parquet"
     subprocess.run([exe, "decode", str(frames), "--out", str(out)], check=True, capture_output=True)
     want = pq.read_table(out)
-    got = embex.read_records(frames)
+    got = embexplain.read_records(frames)
     assert got.column_names == want.column_names
     assert got.schema.remove_metadata().equals(want.schema.remove_metadata())
     assert got.to_pydict() == want.to_pydict()

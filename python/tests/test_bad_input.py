@@ -30,7 +30,7 @@ import zipfile
 import numpy as np
 import pytest
 
-import embex
+import embexplain
 from conftest import FIXTURES
 
 ALLOWED = (ValueError, OSError)
@@ -452,9 +452,9 @@ def _python_call(kind, dir, model, vn):
         bg, x = _table(dir / "bg.csv"), _table(dir / "x.csv")
         if bg is None or x is None:
             return None
-        return lambda: embex.DeepExplainer(str(model), bg, obs_normalization=None if vn is None else str(vn)).shap_values(x)
+        return lambda: embexplain.DeepExplainer(str(model), bg, obs_normalization=None if vn is None else str(vn)).shap_values(x)
     x = _table(dir / "x.csv")
-    return lambda: embex.TreeExplainer(str(model)).shap_values(x)
+    return lambda: embexplain.TreeExplainer(str(model)).shap_values(x)
 
 
 def _as_array_message(msg, blame):
@@ -511,14 +511,14 @@ def test_hostile_model_bytes_raise_the_line_of_the_file(case, tmp_path):
     model = _write(tmp_path, kind, files)
     data = model.read_bytes()
     with pytest.raises(ALLOWED) as info:
-        embex._embex.Trees.load(str(model))
+        embexplain._embex.Trees.load(str(model))
     want = str(info.value)
     fmt = {".json": None, ".txt": "lightgbm", ".embex": "embex", ".ubj": "xgboost", ".bin": None}[model.suffix]
     if fmt is None:
         # What the file's content says it is (a JSON model names its library inside it).
         fmt = "catboost" if b'"features_info"' in data[:4096] else "sklearn" if b"embex-sklearn-trees" in data[:4096] else "xgboost"
     with pytest.raises(ALLOWED) as info:
-        embex._embex.Trees.parse("<bytes>", data, fmt)
+        embexplain._embex.Trees.parse("<bytes>", data, fmt)
     got = str(info.value)
     assert "\n" not in got
     if name != "unknown format":
@@ -538,12 +538,12 @@ def test_hostile_model_bytes_raise_the_line_of_the_file(case, tmp_path):
 def test_hostile_paths_raise(path, exc):
     cartpole = str(FIXTURES / "mlp" / "cartpole_ppo" / "model.safetensors")
     loads = [
-        lambda: embex.DeepExplainer(path, np.zeros((1, 4))),
-        lambda: embex.TreeExplainer(path),
-        lambda: embex.DeepExplainer(cartpole, np.zeros((1, 4)), obs_normalization=path),
+        lambda: embexplain.DeepExplainer(path, np.zeros((1, 4))),
+        lambda: embexplain.TreeExplainer(path),
+        lambda: embexplain.DeepExplainer(cartpole, np.zeros((1, 4)), obs_normalization=path),
     ]
     if path != "/dev/null":
-        loads.append(lambda: embex.read_records(path))
+        loads.append(lambda: embexplain.read_records(path))
     for load in loads:
         with pytest.raises(exc) as info:
             load()
@@ -559,21 +559,21 @@ XGB = FIXTURES / "trees" / "xgb_binary_missing" / "model.json"
 @pytest.mark.parametrize(
     "make,text",
     [
-        (lambda: embex.DeepExplainer(str(CARTPOLE), np.zeros((2, 5))), f"background: 5 columns, but the model ({CARTPOLE}) takes 4 features"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE), np.zeros((1, 3_000_001))), f"background: 3000001 columns, but the model ({CARTPOLE}) takes 4 features"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE), np.zeros((2, 4))).shap_values(np.zeros((1, 3_000_001))), f"X: 3000001 columns, but the model ({CARTPOLE}) takes 4 features"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE), np.zeros((2, 0))), "background: 0 columns"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE), np.zeros((2, 4, 1))), "expected a 2-D array"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE), [[1, 2], [3]]), ""),
-        (lambda: embex.DeepExplainer(str(CARTPOLE), np.array([["a", "b", "c", "d"]])), "could not convert"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE), np.array([[object()] * 4])), "array of Python objects"),
-        (lambda: embex.DeepExplainer(str(CARTPOLE), np.zeros((2, 4)), n_threads=10**6), "n_threads=1000000: at most 1024"),
-        (lambda: embex.IntegratedGradients(str(CARTPOLE), baseline=np.zeros((1, 5))), f"baseline: 5 columns, but the model ({CARTPOLE}) takes 4 features"),
-        (lambda: embex.IntegratedGradients(str(CARTPOLE), steps=10**9), "--steps 1000000000: expected 1 to"),
-        (lambda: embex.IntegratedGradients(str(CARTPOLE), steps=0), "--steps 0"),
-        (lambda: embex.TreeExplainer(str(XGB)).shap_values(np.zeros((1, 3_000_001))), f"X: 3000001 columns, but the model ({XGB}) takes 30 features"),
-        (lambda: embex.TreeExplainer(str(XGB), data=np.zeros((3, 7))), f"data: 7 columns, but the model ({XGB}) takes 30 features"),
-        (lambda: embex.TreeExplainer(str(XGB), data=np.zeros((0, 30))), "data: no rows"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE), np.zeros((2, 5))), f"background: 5 columns, but the model ({CARTPOLE}) takes 4 features"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE), np.zeros((1, 3_000_001))), f"background: 3000001 columns, but the model ({CARTPOLE}) takes 4 features"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE), np.zeros((2, 4))).shap_values(np.zeros((1, 3_000_001))), f"X: 3000001 columns, but the model ({CARTPOLE}) takes 4 features"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE), np.zeros((2, 0))), "background: 0 columns"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE), np.zeros((2, 4, 1))), "expected a 2-D array"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE), [[1, 2], [3]]), ""),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE), np.array([["a", "b", "c", "d"]])), "could not convert"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE), np.array([[object()] * 4])), "array of Python objects"),
+        (lambda: embexplain.DeepExplainer(str(CARTPOLE), np.zeros((2, 4)), n_threads=10**6), "n_threads=1000000: at most 1024"),
+        (lambda: embexplain.IntegratedGradients(str(CARTPOLE), baseline=np.zeros((1, 5))), f"baseline: 5 columns, but the model ({CARTPOLE}) takes 4 features"),
+        (lambda: embexplain.IntegratedGradients(str(CARTPOLE), steps=10**9), "--steps 1000000000: expected 1 to"),
+        (lambda: embexplain.IntegratedGradients(str(CARTPOLE), steps=0), "--steps 0"),
+        (lambda: embexplain.TreeExplainer(str(XGB)).shap_values(np.zeros((1, 3_000_001))), f"X: 3000001 columns, but the model ({XGB}) takes 30 features"),
+        (lambda: embexplain.TreeExplainer(str(XGB), data=np.zeros((3, 7))), f"data: 7 columns, but the model ({XGB}) takes 30 features"),
+        (lambda: embexplain.TreeExplainer(str(XGB), data=np.zeros((0, 30))), "data: no rows"),
     ],
 )
 def test_array_inputs_raise(make, text):
@@ -584,7 +584,7 @@ def test_array_inputs_raise(make, text):
 
 def test_low_level_calls_check_widths_before_copying():
     """The native methods check what the Python layer checks, for callers that skip it."""
-    net = embex._embex.Network.load(str(CARTPOLE))
+    net = embexplain._embex.Network.load(str(CARTPOLE))
     wide = np.zeros((1, 3_000_001), dtype=np.float32)
     ok = np.zeros((1, 4), dtype=np.float32)
     for args, label in [((wide, ok), "background"), ((ok, wide), "X")]:
@@ -593,7 +593,7 @@ def test_low_level_calls_check_widths_before_copying():
     with pytest.raises(ValueError, match="^X: 3 columns, but the model"):
         net.forward(np.zeros((2, 3), dtype=np.float32))
     with pytest.raises(ValueError, match="wrong size"):
-        embex._embex.Network.from_sb3("<p>", "PPO", 4, 2, None, None, {"w": ([1 << 33, 1 << 33, 1 << 2], np.zeros(4, dtype=np.float32))}, [], None)
+        embexplain._embex.Network.from_sb3("<p>", "PPO", 4, 2, None, None, {"w": ([1 << 33, 1 << 33, 1 << 2], np.zeros(4, dtype=np.float32))}, [], None)
 
 
 # ---- inputs built to amplify (reader_limits.rs), in a child under a memory ceiling ----
@@ -601,35 +601,35 @@ def test_low_level_calls_check_widths_before_copying():
 AMPLIFY = {
     "VecNormalize pickle of 30 million EMPTY_LISTs": (
         "vn.pkl", lambda: b"\x80\x04" + b"]" * 30_000_000 + b".", "too large for a VecNormalize pickle",
-        "embex.DeepExplainer(CARTPOLE, np.zeros((1, 4)), obs_normalization=PATH)",
+        "embexplain.DeepExplainer(CARTPOLE, np.zeros((1, 4)), obs_normalization=PATH)",
     ),
     "pickle flood in a model.zip": (
         "m.zip", lambda: sb3_serialized("observation_space", b"\x80\x04" + b"]" * 1_200_000 + b"."), "more than 1048576 objects",
-        "embex.DeepExplainer(PATH, np.zeros((1, 4)))",
+        "embexplain.DeepExplainer(PATH, np.zeros((1, 4)))",
     ),
     "ONNX of ten million empty nodes": (
         "m.onnx", lambda: b"\x08\x08\x3a" + varint(20_000_000) + b"\x0a\x00" * 10_000_000, "times the file's",
-        "embex.DeepExplainer(PATH, np.zeros((1, 4)))",
+        "embexplain.DeepExplainer(PATH, np.zeros((1, 4)))",
     ),
     "safetensors header of a million tensors": (
         "m.safetensors", lambda: (lambda h: struct.pack("<Q", len(h)) + h)(("{" + ",".join(f'"t{i}":{{"dtype":"F32","shape":[0],"data_offsets":[0,0]}}' for i in range(1_000_000)) + "}").encode()),
-        "is larger than the 4194304 accepted", "embex.DeepExplainer(PATH, np.zeros((1, 4)))",
+        "is larger than the 4194304 accepted", "embexplain.DeepExplainer(PATH, np.zeros((1, 4)))",
     ),
     "XGBoost category bitset bomb": (
-        "m.json", lambda: _category_bomb(), "category sets take more bitset words than its file size allows", "embex.TreeExplainer(PATH)",
+        "m.json", lambda: _category_bomb(), "category sets take more bitset words than its file size allows", "embexplain.TreeExplainer(PATH)",
     ),
     "CatBoost of ten million empty splits": (
         "m.json", lambda: ('{"features_info":{"float_features":[{"feature_index":0,"flat_feature_index":0}]},"model_info":{"params":{"loss_function":{"type":"RMSE"}}},"oblivious_trees":[{"leaf_values":[0],"leaf_weights":[1],"splits":[' + ",".join(["{}"] * 10_000_000) + "]}]}").encode(),
-        "depth 10000000 exceeds the limit of 32", "embex.TreeExplainer(PATH)",
+        "depth 10000000 exceeds the limit of 32", "embexplain.TreeExplainer(PATH)",
     ),
     "UBJSON count bomb": (
-        "m.ubj", lambda: b"{i\x07learner[$d#L" + struct.pack(">Q", 1 << 40) + b"\x00" * 4 + b"}", "do not fit in the", "embex.TreeExplainer(PATH)",
+        "m.ubj", lambda: b"{i\x07learner[$d#L" + struct.pack(">Q", 1 << 40) + b"\x00" * 4 + b"}", "do not fit in the", "embexplain.TreeExplainer(PATH)",
     ),
     "blob of 30 million empty feature names": (
-        "m.embex", lambda: BLOB_HEAD + b"\x00\x01" + varint(30_000_000) + bytes(30_000_000) + bytes(64), "feature names would take", "embex.TreeExplainer(PATH)",
+        "m.embex", lambda: BLOB_HEAD + b"\x00\x01" + varint(30_000_000) + bytes(30_000_000) + bytes(64), "feature names would take", "embexplain.TreeExplainer(PATH)",
     ),
     "frames with a gap of four billion": (
-        "log.frames", lambda: _frames_with_a_gap(), "missing sequence numbers: [1, 2, 3,", "embex.read_records(PATH, strict=True)",
+        "log.frames", lambda: _frames_with_a_gap(), "missing sequence numbers: [1, 2, 3,", "embexplain.read_records(PATH, strict=True)",
     ),
 }
 
@@ -682,7 +682,7 @@ def test_amplifying_inputs_fail_under_a_memory_ceiling(name, tmp_path):
         import resource, sys
         resource.setrlimit(resource.RLIMIT_AS, ({CEILING}, {CEILING}))
         import numpy as np
-        import embex
+        import embexplain
         CARTPOLE, PATH = {str(CARTPOLE)!r}, {str(path)!r}
         try:
             {call}

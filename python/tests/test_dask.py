@@ -8,8 +8,7 @@ import sys
 import numpy as np
 import pandas as pd
 
-import embex
-
+import embexplain
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "examples"))
 import dask_explain  # noqa: E402
 
@@ -20,7 +19,7 @@ def test_dask_local_cluster_equals_one_process(tmp_path):
     dask_explain.make_dataset(str(tmp_path), rows=1_000_000, partitions=8)
     assert len(list(tmp_path.glob("*.parquet"))) == 8
     model = dask_explain.train(str(tmp_path), rounds=20, depth=4)
-    explainer = embex.TreeExplainer(model)
+    explainer = embexplain.TreeExplainer(model)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
         assert len(client.scheduler_info()["workers"]) == 2
         phi = dask_explain.explain_with_dask(str(tmp_path), explainer, client)

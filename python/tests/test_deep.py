@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-import embex
+import embexplain
 import shap
 from conftest import FIXTURES, assert_close_to_reference, read_expected, read_table
 
@@ -28,7 +28,7 @@ def _case(name):
 @pytest.mark.parametrize("case", MLP_CASES)
 def test_deepshap_matches_shap_fixture(case):
     d, bg, x, meta, norm = _case(case)
-    e = embex.DeepExplainer(str(d / "model.safetensors"), bg, obs_normalization=norm)
+    e = embexplain.DeepExplainer(str(d / "model.safetensors"), bg, obs_normalization=norm)
     phi = e.shap_values(x)
     want, base, _ = read_expected(d / "deepshap.csv")
     assert phi.dtype == np.float64 and phi.shape == want.shape
@@ -45,7 +45,7 @@ EXACT_ROWS = 16
 @pytest.mark.parametrize("case", [c for c in MLP_CASES if (FIXTURES / "mlp" / c / "exact.csv").exists()])
 def test_exact_matches_shap_fixture(case):
     d, bg, x, meta, norm = _case(case)
-    e = embex.ExactExplainer(str(d / "model.safetensors"), bg, obs_normalization=norm)
+    e = embexplain.ExactExplainer(str(d / "model.safetensors"), bg, obs_normalization=norm)
     want, _, _ = read_expected(d / "exact.csv")
     assert_close_to_reference(e.shap_values(x[:EXACT_ROWS]), want[:EXACT_ROWS], f"{case} exact")
 
@@ -54,7 +54,7 @@ def test_exact_matches_shap_fixture(case):
 def test_integrated_gradients_match_captum_fixture(case):
     d, bg, x, meta, norm = _case(case)
     baseline = np.asarray(meta["ig"]["baseline"], dtype=np.float32) if "ig" in meta else bg.mean(0)
-    ig = embex.IntegratedGradients(str(d / "model.safetensors"), baseline=baseline, steps=50, obs_normalization=norm)
+    ig = embexplain.IntegratedGradients(str(d / "model.safetensors"), baseline=baseline, steps=50, obs_normalization=norm)
     want, _, _ = read_expected(d / "ig.csv")
     assert_close_to_reference(ig.shap_values(x), want, f"{case} ig")
     # captum's shape: one output per call
@@ -90,7 +90,7 @@ def test_deepshap_on_torch_sequential_equals_shap_live(sizes, act, seed):
     x = torch.randn(12, sizes[0], generator=g)
     ref = shap.DeepExplainer(net, bg)
     want = ref.shap_values(x)
-    mine = embex.DeepExplainer(net, bg)
+    mine = embexplain.DeepExplainer(net, bg)
     got = mine.shap_values(x)
     assert type(got) is type(want) and got.shape == want.shape and got.dtype == want.dtype
     assert_close_to_reference(got, want, f"{sizes} {act.__name__}")
@@ -98,7 +98,7 @@ def test_deepshap_on_torch_sequential_equals_shap_live(sizes, act, seed):
     assert mine.expected_value.shape == ev_ref.shape and mine.expected_value.dtype == ev_ref.dtype
     np.testing.assert_allclose(mine.expected_value, ev_ref, rtol=1e-5, atol=1e-6)
     # numpy input gives the same values as tensors
-    np.testing.assert_array_equal(embex.DeepExplainer(net, bg.numpy()).shap_values(x.numpy()), got)
+    np.testing.assert_array_equal(embexplain.DeepExplainer(net, bg.numpy()).shap_values(x.numpy()), got)
 
 
 def test_integrated_gradients_default_baseline_is_zeros_like_captum():
@@ -107,7 +107,7 @@ def test_integrated_gradients_default_baseline_is_zeros_like_captum():
     net = _sequential([4, 32, 3], torch.nn.Tanh, 7)
     x = torch.randn(6, 4, generator=torch.Generator().manual_seed(5))
     want = CaptumIG(net).attribute(x, target=2, n_steps=50, method="gausslegendre").detach().numpy()
-    got = embex.IntegratedGradients(net).attribute(x, target=2)
+    got = embexplain.IntegratedGradients(net).attribute(x, target=2)
     assert got.shape == want.shape and got.dtype == want.dtype
     assert_close_to_reference(got, want, "ig zero baseline")
 
@@ -132,9 +132,9 @@ def test_stable_baselines3_objects(case):
     _, bg = read_table(d / "background.csv")
     _, x = read_table(d / "inputs.csv")
     model = getattr(sb3, SB3[case]).load(str(d / "model.zip"), device="cpu")
-    from_path = embex.DeepExplainer(str(d / "model.zip"), bg).shap_values(x)
-    from_model = embex.DeepExplainer(model, bg).shap_values(x)
-    from_policy = embex.DeepExplainer(model.policy, bg).shap_values(x)
+    from_path = embexplain.DeepExplainer(str(d / "model.zip"), bg).shap_values(x)
+    from_model = embexplain.DeepExplainer(model, bg).shap_values(x)
+    from_policy = embexplain.DeepExplainer(model.policy, bg).shap_values(x)
     np.testing.assert_array_equal(from_model, from_path)
     if SB3[case] != "A2C":  # a bare A2C policy is read as PPO's: the same class and layout
         np.testing.assert_array_equal(from_policy, from_path)
@@ -153,8 +153,8 @@ def test_vec_normalize_object_equals_its_pickle():
     _, x = read_table(d / "inputs.csv")
     venv = VecNormalize.load(str(d / "vec_normalize.pkl"), DummyVecEnv([lambda: gym.make("CartPole-v1")]))
     model = PPO.load(str(d / "model.zip"), device="cpu")
-    a = embex.DeepExplainer(model, bg, obs_normalization=venv).shap_values(x)
-    b = embex.DeepExplainer(str(d / "model.zip"), bg, obs_normalization=str(d / "vec_normalize.pkl")).shap_values(x)
+    a = embexplain.DeepExplainer(model, bg, obs_normalization=venv).shap_values(x)
+    b = embexplain.DeepExplainer(str(d / "model.zip"), bg, obs_normalization=str(d / "vec_normalize.pkl")).shap_values(x)
     np.testing.assert_array_equal(a, b)
     want, _, _ = read_expected(d / "deepshap.csv")
     assert_close_to_reference(a, want, "vecnorm deepshap")
@@ -163,15 +163,15 @@ def test_vec_normalize_object_equals_its_pickle():
 def test_threads_give_the_same_values():
     d, bg, x, _, _ = _case("lunarlander_dqn")
     xs = np.repeat(x, 8, axis=0)
-    one = embex.DeepExplainer(str(d / "model.safetensors"), bg, n_threads=1).shap_values(xs)
-    two = embex.DeepExplainer(str(d / "model.safetensors"), bg, n_threads=2).shap_values(xs)
-    every = embex.DeepExplainer(str(d / "model.safetensors"), bg).shap_values(xs, n_threads=0)
+    one = embexplain.DeepExplainer(str(d / "model.safetensors"), bg, n_threads=1).shap_values(xs)
+    two = embexplain.DeepExplainer(str(d / "model.safetensors"), bg, n_threads=2).shap_values(xs)
+    every = embexplain.DeepExplainer(str(d / "model.safetensors"), bg).shap_values(xs, n_threads=0)
     np.testing.assert_array_equal(one, two)
     np.testing.assert_array_equal(one, every)
 
 
 def test_explainers_pickle():
     d, bg, x, _, _ = _case("cartpole_ppo")
-    e = embex.DeepExplainer(str(d / "model.safetensors"), bg)
+    e = embexplain.DeepExplainer(str(d / "model.safetensors"), bg)
     e2 = pickle.loads(pickle.dumps(e))
     np.testing.assert_array_equal(e.shap_values(x), e2.shap_values(x))

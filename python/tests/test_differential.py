@@ -35,7 +35,7 @@ import warnings
 import numpy as np
 import pytest
 
-import embex
+import embexplain
 import tree_reference as ref
 
 Z = ref.LGB_ZERO  # 1.0000000180025095e-35
@@ -318,7 +318,7 @@ def _case(name):
 def _explainer(lib, data=None):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # every value here has an f32 that routes as the library
-        return embex.TreeExplainer(lib.model, data, n_threads=1)
+        return embexplain.TreeExplainer(lib.model, data, n_threads=1)
 
 
 def _explain(e, x):
@@ -575,7 +575,7 @@ def _saved_files(lib, d):
     if isinstance(lib, CatBoost):
         m.save_model(str(d / "m.json"), format="json")
         return [d / "m.json"]
-    from embex import _sklearn
+    from embexplain import _sklearn
 
     _sklearn.save(m, str(d / "m.json"))
     return [d / "m.json"]
@@ -591,7 +591,7 @@ def test_saved_files_give_the_same_values(name, tmp_path):
     for path in _saved_files(lib, tmp_path):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            e = embex.TreeExplainer(str(path), n_threads=1)
+            e = embexplain.TreeExplainer(str(path), n_threads=1)
         for got, w, what in zip(_explain(e, x), want, ("phi", "base", "prediction")):
             np.testing.assert_array_equal(got, w, err_msg=f"{name}: {path.name} {what}")
 

@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 import pytest
 
-import embex
+import embexplain
 import shap
 from conftest import FIXTURES, assert_close_to_reference, read_expected, read_table
 
@@ -38,7 +38,7 @@ def test_fixture_from_its_file(case):
     fmt = meta.get("format") if meta.get("format") in FORMATS else None
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no input of these cases is unroutable
-        t = embex.TreeExplainer(str(_model_file(d)), bg, format=fmt)
+        t = embexplain.TreeExplainer(str(_model_file(d)), bg, format=fmt)
         phi, base, pred = t.explain(x)
     want_phi, want_base, want_pred = read_expected(d / "expected.csv")
     assert_close_to_reference(phi, want_phi, f"{case} phi")
@@ -51,7 +51,7 @@ def test_unroutable_values_are_reported():
     naming the feature, the line the CLI prints."""
     d = FIXTURES / "trees" / "boundary_lgb_timestamps"
     _, x = read_table(d / "data.csv")
-    t = embex.TreeExplainer(str(d / "model.txt"))
+    t = embexplain.TreeExplainer(str(d / "model.txt"))
     with pytest.warns(UserWarning, match="timestamp"):
         t.shap_values(x)
     assert any("timestamp" in w for w in t.warnings)
@@ -125,7 +125,7 @@ def test_path_dependent_equals_shap_live(name, model, x):
         rows = np.nan_to_num(rows, nan=0.0)
     ref = shap.TreeExplainer(model)
     want = ref.shap_values(rows)
-    mine = embex.TreeExplainer(model)
+    mine = embexplain.TreeExplainer(model)
     got = mine.shap_values(rows)
     assert type(got) is np.ndarray and got.shape == np.shape(want) and got.dtype == np.asarray(want).dtype, (
         f"{name}: embex {got.shape} {got.dtype}, shap {np.shape(want)} {np.asarray(want).dtype}"
@@ -189,7 +189,7 @@ def test_interventional_equals_shap_live(name, model, x):
     rows = _rows_to_explain(x)[:30]
     ref = shap.TreeExplainer(model, bg, feature_perturbation="interventional")
     want = ref.shap_values(rows)
-    mine = embex.TreeExplainer(model, bg)
+    mine = embexplain.TreeExplainer(model, bg)
     assert mine.feature_perturbation == "interventional"
     got = mine.shap_values(rows)
     assert got.shape == np.shape(want) and got.dtype == np.asarray(want).dtype, name
@@ -206,7 +206,7 @@ def test_interventional_equals_the_definition(name, model, x):
     x = x[~np.isnan(x).any(axis=1)]
     bg, rows = x[200:230], x[:6]
     want = _exact_interventional(model, rows, bg)
-    e = embex.TreeExplainer(model, bg)
+    e = embexplain.TreeExplainer(model, bg)
     assert_close_to_reference(e.shap_values(rows), want, name + " interventional (definition)")
     mean = np.asarray(_raw(model, bg), dtype=np.float64).reshape(len(bg), -1).mean(0)
     np.testing.assert_allclose(np.asarray(e.expected_value, dtype=np.float64).reshape(-1), mean, rtol=1e-5, atol=1e-6)
@@ -219,7 +219,7 @@ def test_interventional_expected_value_with_nan_is_the_library_mean():
     bg = x[200:260]
     assert np.isnan(bg).any()
     want = model.get_booster().predict(xgb.DMatrix(bg), output_margin=True).mean(0)
-    e = embex.TreeExplainer(model, bg)
+    e = embexplain.TreeExplainer(model, bg)
     np.testing.assert_allclose(e.expected_value, want, rtol=1e-5, atol=1e-6)
     phi, base, pred = e.explain(x[:40])
     np.testing.assert_allclose(pred, model.get_booster().predict(xgb.DMatrix(x[:40]), output_margin=True), rtol=1e-5, atol=1e-5)
@@ -232,8 +232,8 @@ def test_object_and_saved_file_agree(tmp_path):
     x, yr, _, _ = _data(1)
     m = lgb.LGBMRegressor(n_estimators=25, verbose=-1).fit(x, yr)
     m.booster_.save_model(str(tmp_path / "m.txt"))
-    a = embex.TreeExplainer(m).shap_values(x[:50])
-    b = embex.TreeExplainer(str(tmp_path / "m.txt")).shap_values(x[:50])
+    a = embexplain.TreeExplainer(m).shap_values(x[:50])
+    b = embexplain.TreeExplainer(str(tmp_path / "m.txt")).shap_values(x[:50])
     np.testing.assert_array_equal(a, b)
 
 
@@ -244,8 +244,8 @@ def test_pandas_input_and_threads():
     x, yr, _, _ = _data(2, n=2000)
     m = xgb.XGBRegressor(n_estimators=40, max_depth=6).fit(x, yr)
     df = pd.DataFrame(x, columns=[f"c{i}" for i in range(x.shape[1])])
-    one = embex.TreeExplainer(m, n_threads=1).shap_values(df)
-    two = embex.TreeExplainer(m, n_threads=2).shap_values(x)
+    one = embexplain.TreeExplainer(m, n_threads=1).shap_values(df)
+    two = embexplain.TreeExplainer(m, n_threads=2).shap_values(x)
     np.testing.assert_array_equal(one, two)
 
 
@@ -255,7 +255,7 @@ def test_tree_explainer_pickles_as_the_blob():
     x, yr, _, _ = _data(3)
     m = xgb.XGBRegressor(n_estimators=20, max_depth=4).fit(x, yr)
     for data in (None, x[:20]):
-        e = embex.TreeExplainer(m, data)
+        e = embexplain.TreeExplainer(m, data)
         e2 = pickle.loads(pickle.dumps(e))
         assert e2.model is None and e2.library == "xgboost"
         np.testing.assert_array_equal(e.shap_values(x[:40]), e2.shap_values(x[:40]))

@@ -220,7 +220,7 @@ fn python_package_tests(python: &std::path::Path) -> Result<(), String> {
     run(
         "Python package tests (pytest)",
         // The pytest script, not `python -m pytest`, which would put the working directory
-        // first on sys.path and import ./python/embex (no native module) instead of the
+        // first on sys.path and import ./python/embexplain (no native module) instead of the
         // installed package.
         Command::new(python.with_file_name("pytest"))
             .args(["-q", "-p", "no:cacheprovider", "python/tests"])

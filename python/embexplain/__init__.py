@@ -1,17 +1,17 @@
-"""embex: explanations of neural policies and tree ensembles by the code that runs on the
+"""embexplain: explanations of neural policies and tree ensembles by the code that runs on the
 microcontroller.
 
 shap's interface (0.51) over embex's Rust core, the same code the firmware runs::
 
-    import embex
-    e = embex.DeepExplainer(model, background)   # path, torch nn.Sequential, SB3 model/policy
+    import embexplain
+    e = embexplain.DeepExplainer(model, background)   # path, torch nn.Sequential, SB3 model/policy
     phi = e.shap_values(X)                        # shape/dtype/order of shap's for the same call
     e.expected_value
-    t = embex.TreeExplainer(model, data=None)     # xgboost/lightgbm/sklearn/catboost or a path
+    t = embexplain.TreeExplainer(model, data=None)     # xgboost/lightgbm/sklearn/catboost or a path
     t.shap_values(X); t.expected_value            # as shap's TreeExplainer, model_output="raw"
-    embex.ExactExplainer(model, background)
-    embex.IntegratedGradients(model, baseline=None, steps=50)
-    embex.read_records(path)                      # -> pyarrow.Table
+    embexplain.ExactExplainer(model, background)
+    embexplain.IntegratedGradients(model, baseline=None, steps=50)
+    embexplain.read_records(path)                      # -> pyarrow.Table
 
 Every explainer takes ``n_threads=`` (0 or None: every core); the GIL is released while the
 core works. Bad input raises ``ValueError`` (``FileNotFoundError`` for a missing file) with

@@ -2,7 +2,7 @@
 
 The classes take the arguments shap 0.51's take and return what shap returns for the same
 call: the same shape, dtype and output order, so that changing ``import shap`` to ``import
-embex`` (and ``shap.DeepExplainer`` to ``embex.DeepExplainer``) is the whole change. The
+embex`` (and ``shap.DeepExplainer`` to ``embexplain.DeepExplainer``) is the whole change. The
 numbers are computed by embex-core, the code the firmware runs, in float32."""
 
 import numpy as np
@@ -102,7 +102,7 @@ class _NetworkExplainer:
 
     def __repr__(self):
         return (
-            f"embex.{type(self).__name__}({self.network.label}: {self.network.layout}, "
+            f"embexplain.{type(self).__name__}({self.network.label}: {self.network.layout}, "
             f"{self.network.inputs} inputs, {self.network.outputs} outputs, background {self.background.shape[0]})"
         )
 
@@ -125,7 +125,7 @@ class DeepExplainer(_NetworkExplainer):
 
 class ExactExplainer(_NetworkExplainer):
     """Exact interventional Shapley values of a dense network against a background (every
-    coalition of features; for few features, at most ``embex.MAX_EXACT_FEATURES``): the
+    coalition of features; for few features, at most ``embexplain.MAX_EXACT_FEATURES``): the
     values shap's ``Exact`` explainer converges to with an independent masker."""
 
     _method = "exact"
@@ -281,5 +281,5 @@ class TreeExplainer:
 
     def __repr__(self):
         return (
-            f"embex.TreeExplainer({self.trees.label}: {self.trees.description}, {self.feature_perturbation})"
+            f"embexplain.TreeExplainer({self.trees.label}: {self.trees.description}, {self.feature_perturbation})"
         )
