@@ -27,8 +27,12 @@ fn main() -> ExitCode {
         Some("test") => test(),
         // Only the Python package's part of `test` (after a change to python/).
         Some("test-python") => python_tests(),
+        // The Python package's wheel and sdist, in target/wheels.
+        Some("wheel") => {
+            python_env().and_then(|python| wheel(&python)).map(|w| eprintln!("xtask: wrote {}", w.display()))
+        }
         _ => {
-            eprintln!("usage: cargo xtask test | cargo xtask test-python");
+            eprintln!("usage: cargo xtask test | cargo xtask test-python | cargo xtask wheel");
             return ExitCode::from(2);
         }
     };
@@ -144,8 +148,9 @@ fn target_dir() -> std::path::PathBuf {
 
 /// The Python package's tests: a virtual environment in the target directory with the
 /// reference tools (`python/requirements-test.txt`, installed again only when that file
-/// changes), the package installed as the README says (`pip install ./python`), and pytest
-/// with the CLI the workspace tests build (`EMBEX_BIN`) for the tests that compare with it.
+/// changes), the package's wheel ([`wheel`]) installed as a user installs it into a fresh
+/// environment that sees those tools, and pytest there with the CLI the workspace tests build
+/// (`EMBEX_BIN`) for the tests that compare with it.
 fn python_tests() -> Result<(), String> {
     let python = python_env()?;
     python_requirements(&python)?;
@@ -209,20 +214,101 @@ fn pip_install(python: &std::path::Path) -> Command {
     cmd
 }
 
-/// The package installed as the README says (`pip install ./python`) into the environment of
-/// `python`, and its pytest suite.
-fn python_package_tests(python: &std::path::Path) -> Result<(), String> {
+/// maturin, the package's build backend (`python/pyproject.toml`), at the version the wheels
+/// are made with.
+const MATURIN: &str = "maturin==1.16.0";
+
+/// Builds the Python package's abi3 wheel (one file for CPython 3.9 and later; maturin checks
+/// the manylinux policy its tag claims) and its sdist into `target/wheels`, with maturin from
+/// the environment of `python`; returns the wheel's path.
+fn wheel(python: &std::path::Path) -> Result<std::path::PathBuf, String> {
+    run(&format!("pip install {MATURIN}"), pip_install(python).arg(MATURIN))?;
+    let out = target_dir().join("wheels");
+    let version = cargo_version("python/Cargo.toml")?;
+    // Only this version's files, so the wheel found below is the one just built.
+    for old in list(&out)? {
+        if old.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("embexplain-")) {
+            std::fs::remove_file(&old).map_err(|e| format!("{}: cannot remove: {e}", old.display()))?;
+        }
+    }
     run(
-        "pip install ./python (the package, built by maturin)",
-        pip_install(python).args(["--force-reinstall", "--no-deps", "./python"]),
+        "the Python package's wheel and sdist (maturin build --release --sdist)",
+        Command::new(python.with_file_name("maturin"))
+            .args(["build", "--release", "--sdist", "--manifest-path", "python/Cargo.toml", "--out"])
+            .arg(&out),
     )?;
+    list(&out)?
+        .into_iter()
+        .find(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(&format!("embexplain-{version}-")) && n.ends_with(".whl"))
+        })
+        .ok_or_else(|| format!("{}: maturin wrote no embexplain-{version} wheel", out.display()))
+}
+
+/// The files in `dir` (none if it does not exist).
+fn list(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, String> {
+    match std::fs::read_dir(dir) {
+        Ok(entries) => Ok(entries.filter_map(|e| e.ok().map(|e| e.path())).collect()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+        Err(e) => Err(format!("{}: cannot list: {e}", dir.display())),
+    }
+}
+
+/// The `version` of the package in `manifest`.
+fn cargo_version(manifest: &str) -> Result<String, String> {
+    let text = std::fs::read_to_string(manifest).map_err(|e| format!("{manifest}: cannot read: {e}"))?;
+    text.lines()
+        .find_map(|l| l.strip_prefix("version = \"").and_then(|v| v.strip_suffix('"')))
+        .map(str::to_string)
+        .ok_or_else(|| format!("{manifest}: no version line"))
+}
+
+/// The wheel ([`wheel`]) installed into a fresh virtual environment, as a user installs it,
+/// that also sees the reference tools of the environment of `python` (a `.pth` file, so they
+/// are not installed twice), and the pytest suite run there against that wheel.
+fn python_package_tests(python: &std::path::Path) -> Result<(), String> {
+    let wheel = wheel(python)?;
+    let venv = target_dir().join("python-wheel-venv");
+    let _ = std::fs::remove_dir_all(&venv);
+    run("a fresh virtual environment for the wheel", Command::new(python).args(["-m", "venv"]).arg(&venv))?;
+    let venv = std::fs::canonicalize(&venv).map_err(|e| format!("{}: {e}", venv.display()))?;
+    let fresh = venv.join("bin").join("python");
+    let site = |py: &std::path::Path| -> Result<String, String> {
+        let out = Command::new(py)
+            .args(["-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"])
+            .output()
+            .map_err(|e| format!("{}: cannot start: {e}", py.display()))?;
+        Ok(String::from_utf8_lossy(&out.stdout).trim().to_string())
+    };
+    let (tools, own) = (site(python)?, site(&fresh)?);
+    let pth = std::path::Path::new(&own).join("embex-reference-tools.pth");
+    std::fs::write(&pth, format!("{tools}\n"))
+        .map_err(|e| format!("{}: cannot write: {e}", pth.display()))?;
+    run(
+        &format!("pip install {} (the wheel, into the fresh environment)", wheel.display()),
+        pip_install(&fresh).args(["--no-deps"]).arg(&wheel),
+    )?;
+    // The package the tests import is the wheel's, not a source tree or an older install.
+    let imported = Command::new(&fresh)
+        .args(["-c", "import embexplain; print(embexplain.__file__)"])
+        .current_dir(&venv)
+        .output()
+        .map_err(|e| format!("{}: cannot start: {e}", fresh.display()))?;
+    let imported = String::from_utf8_lossy(&imported.stdout).trim().to_string();
+    if !imported.starts_with(&own) {
+        return Err(format!(
+            "the fresh environment imports embexplain from '{imported}', not from the wheel in {own}"
+        ));
+    }
     let embex = test_cli()?;
     run(
-        "Python package tests (pytest)",
-        // The pytest script, not `python -m pytest`, which would put the working directory
-        // first on sys.path and import ./python/embexplain (no native module) instead of the
-        // installed package.
-        Command::new(python.with_file_name("pytest"))
+        "Python package tests (pytest, against the installed wheel)",
+        // The pytest script run by the fresh environment's interpreter, not `python -m pytest`,
+        // which would put the working directory first on sys.path.
+        Command::new(&fresh)
+            .arg(python.with_file_name("pytest"))
             .args(["-q", "-p", "no:cacheprovider", "python/tests"])
             .env("EMBEX_BIN", embex),
     )
