@@ -231,10 +231,17 @@ fn wheel(python: &std::path::Path) -> Result<std::path::PathBuf, String> {
             std::fs::remove_file(&old).map_err(|e| format!("{}: cannot remove: {e}", old.display()))?;
         }
     }
+    // Two steps, so the wheel's build reuses python/target (`build --sdist` would build the
+    // wheel from the unpacked sdist, from scratch, every time).
+    let maturin = python.with_file_name("maturin");
     run(
-        "the Python package's wheel and sdist (maturin build --release --sdist)",
-        Command::new(python.with_file_name("maturin"))
-            .args(["build", "--release", "--sdist", "--manifest-path", "python/Cargo.toml", "--out"])
+        "the Python package's sdist (maturin sdist)",
+        Command::new(&maturin).args(["sdist", "--manifest-path", "python/Cargo.toml", "--out"]).arg(&out),
+    )?;
+    run(
+        "the Python package's wheel (maturin build --release)",
+        Command::new(&maturin)
+            .args(["build", "--release", "--manifest-path", "python/Cargo.toml", "--out"])
             .arg(&out),
     )?;
     list(&out)?
@@ -282,14 +289,15 @@ fn python_package_tests(python: &std::path::Path) -> Result<(), String> {
             .map_err(|e| format!("{}: cannot start: {e}", py.display()))?;
         Ok(String::from_utf8_lossy(&out.stdout).trim().to_string())
     };
-    let (tools, own) = (site(python)?, site(&fresh)?);
-    let pth = std::path::Path::new(&own).join("embex-reference-tools.pth");
-    std::fs::write(&pth, format!("{tools}\n"))
-        .map_err(|e| format!("{}: cannot write: {e}", pth.display()))?;
+    // The wheel first, then the tools' path: pip must not see another install as the package.
     run(
         &format!("pip install {} (the wheel, into the fresh environment)", wheel.display()),
         pip_install(&fresh).args(["--no-deps"]).arg(&wheel),
     )?;
+    let (tools, own) = (site(python)?, site(&fresh)?);
+    let pth = std::path::Path::new(&own).join("embex-reference-tools.pth");
+    std::fs::write(&pth, format!("{tools}\n"))
+        .map_err(|e| format!("{}: cannot write: {e}", pth.display()))?;
     // The package the tests import is the wheel's, not a source tree or an older install.
     let imported = Command::new(&fresh)
         .args(["-c", "import embexplain; print(embexplain.__file__)"])
