@@ -111,6 +111,20 @@ fn test() -> Result<(), String> {
             }
         }
     }
+    // The README's embex_core example builds for the Cortex-M4F as it is shown.
+    run(
+        "the README's example (core/examples/readme.rs) for thumbv7em-none-eabihf (build)",
+        cargo().args([
+            "build",
+            "-p",
+            "embex-core",
+            "--example",
+            "readme",
+            "--no-default-features",
+            "--target",
+            "thumbv7em-none-eabihf",
+        ]),
+    )?;
     // The board examples build for their parts (there is no hardware here to run them).
     for board in BOARDS {
         run(
