@@ -17,7 +17,7 @@ Then it evaluates the shipped XGBoost knowledge model (models/triage/knowledge/x
 six further test sets of 60 missions (seeds 3-8) and prints each bin's accuracy as mean
 (min-max) over the sets: how far a bin's figure moves with the missions drawn.
 
-Nothing is written; the printed tables are what README's triage section quotes.
+Nothing is written; the printed tables are what docs/demos.md's triage section quotes.
 """
 
 import os

@@ -170,8 +170,8 @@ pub const BUDGET: Budget = Budget {
 /// The Cortex-M0 image's budgets: the microbit's nRF51 (256 KiB of flash, 16 KiB of RAM), its
 /// RAM split into 10 KiB of static data and a 6 KiB stack (cortex-m-rt puts the stack at the
 /// top of RAM, growing towards the static data, so the two must add up to 16 KiB at most). No
-/// instruction budget: soft-float explanation does not fit a 50 Hz loop on an M0 (the README
-/// says how far it is).
+/// instruction budget: soft-float explanation does not fit a 50 Hz loop on an M0
+/// (`docs/firmware.md` says how far it is).
 pub const M0_BUDGET: Budget = Budget {
     flash: 256 * 1024,
     ram: 10 * 1024,
