@@ -6,6 +6,7 @@
 pub mod cmd;
 pub mod demo;
 pub mod env;
+pub mod firmware;
 pub mod goalnav;
 pub mod nav;
 pub mod objectnav;

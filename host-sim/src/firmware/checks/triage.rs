@@ -1,0 +1,70 @@
+//! The triage application (`--features triage`): the chapter-4 XGBoost models
+//! (`next_victim.rs`, `knowledge.rs`) explaining a recorded mission, every
+//! record compared with the host's.
+
+use crate::firmware::{App, Check, Target, budget, check_generated, compare_records, generated, runner};
+use embex_io::error::{Error, Result};
+use std::path::Path;
+
+/// The triage application (`--features triage`): builds it, writes the recorded mission it
+/// reads, runs it in QEMU, compares every record with the host's (the same core functions on
+/// the same rows) and prints its line; fails on a differing record or a budget.
+pub fn check(args: &Check, work: &Path) -> Result<()> {
+    use crate::triage::{demo, features};
+    let models = demo::Models::shipped()?;
+    let budget = budget(App::Triage, Target::M4f)?;
+    for (l, file) in [(0, "next_victim.rs"), (1, "knowledge.rs")] {
+        let model = &models.primary(l).tree;
+        let source = generated(args, file);
+        check_generated(&source, &embex_io::codegen::trees_to_rust(model), &model.path)?;
+    }
+    eprintln!("building the triage application (--features triage)");
+    let elf = runner::build(&args.firmware, Target::M4f, App::Triage, &[])?;
+    let (flash, ram) = runner::elf_sizes(&elf)?;
+    let dir = work.join("triage");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
+    // The recorded mission: the demo's first test mission (seed 2, mission 0), every second.
+    let mission = &features::missions(demo::SEED, 1)[0];
+    let rows = features::rows(0, mission);
+    let input: Vec<u8> = rows.iter().flat_map(|r| r.x.iter().flat_map(|v| v.to_le_bytes())).collect();
+    let input_path = dir.join("embex-triage-input.bin");
+    std::fs::write(&input_path, &input).map_err(|e| Error::file(&input_path, e))?;
+    let log = runner::run_qemu(Target::M4f, &elf, &dir, args.timeout)?;
+    runner::keep_log(&elf, &dir, &log)?;
+    let (stats, frames_path, device) = runner::AppOutput::read(&dir, "triage", "the triage application")?;
+    let field = |key: &str| stats.field(key);
+    // The host: the same rows through the same core functions (`triage::predict`, TreeSHAP,
+    // `triage::record`), in the device's order (per second: next victim, then knowledge).
+    let shap = embex_core::trees::shap::TreeShap::new();
+    let views = [models.primary(0).tree.view()?, models.primary(1).tree.view()?];
+    let mut host = Vec::with_capacity(rows.len() * 2);
+    for (second, row) in rows.iter().enumerate() {
+        for (l, view) in views.iter().enumerate() {
+            host.push(demo::explain(&shap, models.primary(l), view, second as u32, &row.x)?.record);
+        }
+    }
+    let (identical, first_difference) = compare_records(&host, &device);
+    let stack = field("stack")?;
+    let (per_step, step_max, per_prediction) =
+        (field("insn_per_step")?, field("insn_step_max")?, field("insn_per_prediction")?);
+    println!(
+        "app=triage target=thumbv7em-none-eabihf records={} identical={identical} flash={flash} ram={ram} stack={stack} insn_per_step={per_step}",
+        host.len()
+    );
+    println!("budget app=triage {}", budget.line());
+    eprintln!(
+        "triage: {} mission seconds, 2 predictions each; instructions per prediction (predict + TreeSHAP + sentence + frame) {per_prediction}, worst second {step_max}",
+        rows.len()
+    );
+    if let Some(first) = first_difference {
+        return Err(Error::file(
+            &frames_path,
+            format!("triage record {first} differs between the device and the host"),
+        ));
+    }
+    let over = budget.over(flash, ram, stack, step_max, (per_step, step_max));
+    if !over.is_empty() {
+        return Err(Error::file(&elf, over.join("; ")));
+    }
+    Ok(())
+}
