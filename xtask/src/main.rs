@@ -14,7 +14,13 @@
 
 use std::process::{Command, ExitCode};
 
-const TARGETS: [&str; 3] = ["thumbv7em-none-eabihf", "thumbv6m-none-eabi", "riscv32imac-unknown-none-elf"];
+// The firmware's target triples, written once beside the firmware check (which builds for
+// each); xtask has no dependencies, so it reads that file rather than the crate.
+#[path = "../../host-sim/src/firmware/triples.rs"]
+mod triples;
+
+/// The bare-metal targets: the core's and the tasks' cross builds, and the firmware's.
+const TARGETS: [&str; 3] = triples::ALL;
 /// Feature sets the core must build with on the device (none, each, all).
 const CORE_FEATURES: [&str; 6] =
     ["", "micromath", "defmt", "serde", "small-trees", "micromath,defmt,serde,small-trees"];
