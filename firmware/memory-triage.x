@@ -1,4 +1,4 @@
-/* QEMU mps2-an386 (Cortex-M4F), the triage application (`--features triage`): FLASH is its
+/* QEMU mps2-an386 (Cortex-M4F), the triage application (`src/bin/triage.rs`): FLASH is its
    flash budget, 256 KiB (a part such as an STM32F401RC): two XGBoost models, the core and the
    sentence tables. RAM as for the CartPole application; `embex firmware check` measures static
    RAM and the stack against the triage budget. */

@@ -23,7 +23,6 @@ impl HostFile {
     }
 
     /// Opens `name` (ending with a NUL byte) for reading.
-    #[cfg(any(feature = "triage", feature = "lunar"))]
     pub fn open(name: &'static [u8]) -> Option<HostFile> {
         let len = name.len().checked_sub(1)?;
         if name.last() != Some(&0) {
@@ -35,7 +34,6 @@ impl HostFile {
     }
 
     /// Fills `buf` from the file; false at its end (or a short read) or if the host refused.
-    #[cfg(any(feature = "triage", feature = "lunar"))]
     pub fn read_exact(&mut self, buf: &mut [u8]) -> bool {
         // SAFETY: SYS_READ writes at most `buf.len()` bytes into the live, exclusively borrowed
         // `buf` and returns how many it did not write.

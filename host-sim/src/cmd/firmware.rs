@@ -22,13 +22,13 @@ pub struct CheckArgs {
     /// The firmware workspace.
     #[arg(long, default_value_os_t = repo().join("firmware"))]
     pub firmware: PathBuf,
-    /// The policy the firmware's `src/model.rs` was generated from.
+    /// The policy the firmware's `src/generated/model.rs` was generated from.
     #[arg(long, default_value_os_t = repo().join("fixtures/mlp/cartpole_ppo_small/model.safetensors"))]
     pub policy: PathBuf,
-    /// The tree model the firmware's `src/danger.rs` was generated from.
+    /// The tree model the firmware's `src/generated/danger.rs` was generated from.
     #[arg(long, default_value_os_t = repo().join("fixtures/trees/cartpole_xgb/model.json"))]
     pub tree: PathBuf,
-    /// The policy the firmware's `src/lunar.rs` (the LunarLander application) was
+    /// The policy the firmware's `src/generated/lunar.rs` (the LunarLander application) was
     /// generated from.
     #[arg(long, default_value_os_t = repo().join("fixtures/mlp/lunarlander_dqn_trained/model.safetensors"))]
     pub lunar_policy: PathBuf,

@@ -5,7 +5,7 @@
 //! The host runs the very loop the firmware runs (`embex_tasks::control::run_episode` over the
 //! simulated devices, libm trigonometry, the same reservoir seed), with the policy loaded from
 //! the safetensors file the firmware's compiled-in model was generated from; the generated
-//! source is regenerated and compared first, so a stale `model.rs` is caught.
+//! source is regenerated and compared first, so a stale `generated/model.rs` is caught.
 //!
 //! Targets ([`Target`], all by default): the Cortex-M4F (`mps2-an386`), the Cortex-M0
 //! (`microbit`, soft float, 8 references to fit its 16 KiB of RAM) and RISC-V (`riscv32imac`,
@@ -49,11 +49,11 @@ use std::path::{Path, PathBuf};
 pub struct Check {
     /// The firmware workspace (`firmware/`).
     pub firmware: PathBuf,
-    /// The CartPole policy `src/model.rs` was generated from.
+    /// The CartPole policy `src/generated/model.rs` was generated from.
     pub policy: PathBuf,
-    /// The tree model `src/danger.rs` was generated from.
+    /// The tree model `src/generated/danger.rs` was generated from.
     pub tree: PathBuf,
-    /// The LunarLander policy `src/lunar.rs` was generated from.
+    /// The LunarLander policy `src/generated/lunar.rs` was generated from.
     pub lunar_policy: PathBuf,
     /// Seconds before QEMU is given up on.
     pub timeout: u64,
@@ -120,7 +120,7 @@ impl Target {
     }
 }
 
-/// A firmware application: one image of the firmware workspace, chosen by a feature.
+/// A firmware application: one binary of the firmware workspace (`firmware/src/bin/`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum App {
     /// The CartPole control loop, on every target.
@@ -134,7 +134,7 @@ pub enum App {
 }
 
 impl App {
-    /// The application's name, the `app=` of the printed lines.
+    /// The binary's name, also the `app=` of the printed lines.
     pub fn bin(self) -> &'static str {
         match self {
             App::Cartpole => "cartpole",
@@ -144,13 +144,13 @@ impl App {
         }
     }
 
-    /// The firmware features that make the image this application (none: CartPole).
+    /// The firmware features the binary needs (`required-features` in `firmware/Cargo.toml`,
+    /// beside the default `qemu`): the ReLU DQN takes DeepSHAP's shared-pattern path, as the
+    /// host does.
     pub fn features(self) -> &'static [&'static str] {
         match self {
-            App::Cartpole => &[],
-            App::Triage => &["triage"],
-            App::Lunarlander => &["lunar"],
-            App::Explore => &["explore"],
+            App::Lunarlander => &["shared-pattern"],
+            App::Cartpole | App::Triage | App::Explore => &[],
         }
     }
 }
@@ -217,9 +217,9 @@ fn check_generated(generated: &Path, expected: &str, source: &Path) -> Result<()
     ))
 }
 
-/// A generated model's source in the firmware workspace (`src/<file>`).
+/// A generated model's source in the firmware workspace (`src/generated/<file>`).
 fn generated(check: &Check, file: &str) -> PathBuf {
-    check.firmware.join("src").join(file)
+    check.firmware.join("src/generated").join(file)
 }
 
 /// How many of the host's records the device wrote identically (numbered as the host's, the

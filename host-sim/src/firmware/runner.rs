@@ -10,13 +10,13 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 use wait_timeout::ChildExt;
 
-/// `cargo build --release --target <triple>` in the firmware workspace, with the application's
-/// features and `extra` ones; returns the ELF's path. A panic path left in a
+/// `cargo build --release --target <triple> --bin <app>` in the firmware workspace, with the
+/// application's features and `extra` ones; returns the ELF's path. A panic path left in a
 /// release image fails the link (the firmware's panic handler).
 pub fn build(dir: &Path, target: Target, app: App, extra: &[&str]) -> Result<PathBuf> {
     let features: Vec<&str> = app.features().iter().chain(extra).copied().collect();
     let mut cargo = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-    cargo.args(["build", "--release", "--quiet", "--target", target.triple()]);
+    cargo.args(["build", "--release", "--quiet", "--target", target.triple(), "--bin", app.bin()]);
     if !features.is_empty() {
         cargo.args(["--features", &features.join(",")]);
     }
@@ -38,7 +38,7 @@ pub fn build(dir: &Path, target: Target, app: App, extra: &[&str]) -> Result<Pat
             ),
         ));
     }
-    Ok(dir.join("target").join(target.triple()).join("release/embex-firmware"))
+    Ok(dir.join("target").join(target.triple()).join("release").join(app.bin()))
 }
 
 /// Each target's QEMU is on PATH, or an error that says how to install it. (defmt-print, which

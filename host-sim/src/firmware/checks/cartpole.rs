@@ -1,4 +1,4 @@
-//! The CartPole application (the firmware's default image) on every target: the control
+//! The CartPole application (`firmware/src/bin/cartpole.rs`) on every target: the control
 //! loop's check run ([`control::CARTPOLE_CHECK`], 8 references on the Cortex-M0), every record
 //! of every explained step compared with [`host_run`]; then, on the Cortex-M4F, DeepSHAP's cost
 //! per buffer size ([`refs_sweep`]).

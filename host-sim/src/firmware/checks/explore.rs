@@ -1,4 +1,4 @@
-//! The exploration application (`--features explore`): nearest-frontier exploration
+//! The exploration application (`firmware/src/bin/explore.rs`): nearest-frontier exploration
 //! of FourRooms maps with clutter, every decision's record and the coverage compared with the
 //! host's.
 
@@ -6,7 +6,7 @@ use crate::firmware::{App, CALIBRATION, Check, Target, budget, runner};
 use embex_io::error::{Error, Result};
 use std::path::Path;
 
-/// The exploration application (`--features explore`): the device explores the maps of
+/// The exploration application (`firmware/src/bin/explore.rs`): the device explores the maps of
 /// [`explore::CHECK_EPISODES`] with NFBE and frames every decision; the host runs the same
 /// episodes and every record is compared, then the coverage. Prints `app=explore
 /// target=thumbv7em-none-eabihf records=...` (`insn_per_step` is per decision).
@@ -15,7 +15,7 @@ pub fn check(args: &Check, work: &Path) -> Result<()> {
     let budget = budget(App::Explore, Target::M4f)?;
     let dir = work.join("explore");
     std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
-    eprintln!("building the exploration application (--features explore)");
+    eprintln!("building the exploration application (--bin explore)");
     let elf = runner::build(&args.firmware, Target::M4f, App::Explore, &[])?;
     let (flash, ram) = runner::elf_sizes(&elf)?;
     let log = runner::run_qemu(Target::M4f, &elf, &dir, args.timeout)?;

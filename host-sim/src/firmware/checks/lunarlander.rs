@@ -1,5 +1,5 @@
-//! The LunarLander application (`--features lunar`): the trained DQN
-//! (`lunar.rs`) explaining every step of an episode the host played in Box2D, every
+//! The LunarLander application (`firmware/src/bin/lunarlander.rs`): the trained DQN
+//! (`generated/lunar.rs`) explaining every step of an episode the host played in Box2D, every
 //! record compared with the host's. Built with embex's `lunarlander` feature (a default; see [`super`]).
 
 use crate::firmware::{
@@ -13,7 +13,7 @@ use embex_io::mlp::load as load_mlp;
 use embex_tasks::control::{self, Controller};
 use std::path::Path;
 
-/// The LunarLander application (`--features lunar`): the host plays [`control::LUNAR_CHECK`]'s
+/// The LunarLander application (`firmware/src/bin/lunarlander.rs`): the host plays [`control::LUNAR_CHECK`]'s
 /// episodes in Box2D with the trained DQN and writes their observations; the device fills its
 /// reservoir from the warm-up states and explains every state of the last episode with DeepSHAP;
 /// the host makes the same calls (`Controller::act_explain_deep`) on the same states, and every
@@ -60,7 +60,7 @@ pub fn check(args: &Check, work: &Path) -> Result<()> {
     let input_path = dir.join("embex-lunar-input.bin");
     std::fs::write(&input_path, &input).map_err(|e| Error::file(&input_path, e))?;
 
-    eprintln!("building the LunarLander application (--features lunar)");
+    eprintln!("building the LunarLander application (--bin lunarlander)");
     let elf = runner::build(&args.firmware, Target::M4f, App::Lunarlander, &[])?;
     let (flash, ram) = runner::elf_sizes(&elf)?;
     let log = runner::run_qemu(Target::M4f, &elf, &dir, args.timeout)?;

@@ -1,12 +1,12 @@
-//! The triage application (`--features triage`): the chapter-4 XGBoost models
-//! (`next_victim.rs`, `knowledge.rs`) explaining a recorded mission, every
+//! The triage application (`firmware/src/bin/triage.rs`): the chapter-4 XGBoost models
+//! (`generated/next_victim.rs`, `generated/knowledge.rs`) explaining a recorded mission, every
 //! record compared with the host's.
 
 use crate::firmware::{App, Check, Target, budget, check_generated, compare_records, generated, runner};
 use embex_io::error::{Error, Result};
 use std::path::Path;
 
-/// The triage application (`--features triage`): builds it, writes the recorded mission it
+/// The triage application (`firmware/src/bin/triage.rs`): builds it, writes the recorded mission it
 /// reads, runs it in QEMU, compares every record with the host's (the same core functions on
 /// the same rows) and prints its line; fails on a differing record or a budget.
 pub fn check(args: &Check, work: &Path) -> Result<()> {
@@ -18,7 +18,7 @@ pub fn check(args: &Check, work: &Path) -> Result<()> {
         let source = generated(args, file);
         check_generated(&source, &embex_io::codegen::trees_to_rust(model), &model.path)?;
     }
-    eprintln!("building the triage application (--features triage)");
+    eprintln!("building the triage application (--bin triage)");
     let elf = runner::build(&args.firmware, Target::M4f, App::Triage, &[])?;
     let (flash, ram) = runner::elf_sizes(&elf)?;
     let dir = work.join("triage");

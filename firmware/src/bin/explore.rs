@@ -1,4 +1,4 @@
-//! The exploration application (`--features explore`): nearest-frontier exploration (NFBE, the
+//! The exploration application: nearest-frontier exploration (NFBE, the
 //! thesis's chapter 7) on Minigrid's FourRooms with clutter, every decision explained.
 //!
 //! The device builds the maps itself from their seeds (Minigrid's layout, numpy-compatible
@@ -10,12 +10,16 @@
 //! between decisions, coverage) go to `embex-explore-stats.txt`. `embex firmware check` runs the
 //! same episodes on the host and compares every record.
 
-use crate::board::{self, between};
-use crate::hostfile::HostFile;
-use crate::stack;
+#![no_std]
+#![no_main]
+#![deny(unsafe_code)]
+
 use core::cell::RefCell;
 use critical_section::Mutex;
 use embex_core::explain::frame;
+use embex_firmware::board::{self, between, debug};
+use embex_firmware::hostfile::HostFile;
+use embex_firmware::{rejected, stack};
 use embex_tasks::nav::explain::write_nfbe;
 use embex_tasks::nav::explore::{self, CHECK_EPISODES, Config, FourRoomsPlanner, Nearest};
 
@@ -37,8 +41,20 @@ struct Stats {
     between_max: u32,
 }
 
+#[cfg_attr(target_arch = "arm", cortex_m_rt::entry)]
+#[cfg_attr(target_arch = "riscv32", riscv_rt::entry)]
+fn main() -> ! {
+    board::paint_stack();
+    // One critical section for the whole run: nothing else runs on this core (no interrupts
+    // are used).
+    let ok = critical_section::with(run);
+    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+    #[allow(clippy::empty_loop)]
+    loop {}
+}
+
 /// Runs the check episodes; `true` when every one ran and every record was written.
-pub fn run(cs: critical_section::CriticalSection<'_>) -> bool {
+fn run(cs: critical_section::CriticalSection<'_>) -> bool {
     match PLANNER.borrow(cs).try_borrow_mut() {
         Ok(mut planner) => explore_all(&mut planner),
         _ => false,
@@ -97,7 +113,7 @@ fn explore_all(planner: &mut FourRoomsPlanner) -> bool {
                 stats.seen_free += u32::from(e.seen_free);
                 stats.reachable_free += u32::from(e.reachable_free);
             }
-            Err(e) => return crate::rejected("exploration episode failed", e),
+            Err(e) => return rejected("exploration episode failed", e),
         }
     }
     report(&stats);

@@ -1,17 +1,17 @@
-//! The board-independent part of the application: warm-up episodes, then explained episodes
-//! forever, over whatever embedded-hal 1.0 devices the board hands in.
+//! The board examples' application (`boards/`), board-independent: warm-up episodes, then
+//! explained episodes forever, over whatever embedded-hal 1.0 devices the board hands in.
 //!
-//! Both board crates compile this one file (`#[path = "../../app.rs"] mod app;`); only their
-//! `main.rs` (the board's peripherals) differs.
+//! Both board crates call [`run`] (they depend on this library without its `qemu` feature);
+//! only their `main.rs` (the board's peripherals) differs.
 //!
-//! The loop is the QEMU firmware's (`firmware/src/main.rs`) without the simulated plant, the
+//! The loop is the QEMU CartPole application's (`src/bin/cartpole.rs`) without the simulated plant, the
 //! frames and the host files: `embex_tasks::control::run_episode` reads the state over I2C,
 //! acts through the PWM channel and the direction pin, and every explained step's sentence is
 //! logged with defmt (RTT on a board). Nothing panics on bad sensor data: a non-finite state is
 //! a fault report (logged, the previous action held), a failed bus transfer ends the episode
 //! with an `Err`, which is logged, and the next episode starts after [`RETRY_MS`].
 
-use crate::model;
+use crate::generated::model;
 use core::cell::{Cell, RefCell};
 use core::convert::Infallible;
 use cortex_m::peripheral::DWT;
