@@ -4,8 +4,8 @@
 //! Both board crates call [`run`] (they depend on this library without its `qemu` feature);
 //! only their `main.rs` (the board's peripherals) differs.
 //!
-//! The loop is the QEMU CartPole application's (`src/bin/cartpole.rs`) without the simulated plant, the
-//! frames and the host files: `embex_tasks::control::run_episode` reads the state over I2C,
+//! The loop is the QEMU CartPole application's (`src/bin/cartpole.rs`) without the simulated
+//! plant, the frames and the host files: `embex_tasks::control::run_episode` reads the state over I2C,
 //! acts through the PWM channel and the direction pin, and every explained step's sentence is
 //! logged with defmt (RTT on a board). Nothing panics on bad sensor data: a non-finite state is
 //! a fault report (logged, the previous action held), a failed bus transfer ends the episode

@@ -1,6 +1,7 @@
 //! The LunarLander application (`firmware/src/bin/lunarlander.rs`): the trained DQN
 //! (`generated/lunar.rs`) explaining every step of an episode the host played in Box2D, every
-//! record compared with the host's. Built with embex's `lunarlander` feature (a default; see [`super`]).
+//! record compared with the host's. Built with embex's `lunarlander` feature (a default; see
+//! [`super`]).
 
 use crate::firmware::{
     App, CALIBRATION, Check, Target, budget, check_generated, compare_records, generated, runner,
@@ -13,8 +14,8 @@ use embex_io::mlp::load as load_mlp;
 use embex_tasks::control::{self, Controller};
 use std::path::Path;
 
-/// The LunarLander application (`firmware/src/bin/lunarlander.rs`): the host plays [`control::LUNAR_CHECK`]'s
-/// episodes in Box2D with the trained DQN and writes their observations; the device fills its
+/// The LunarLander application (`firmware/src/bin/lunarlander.rs`): the host plays
+/// [`control::LUNAR_CHECK`]'s episodes in Box2D with the trained DQN and writes their observations; the device fills its
 /// reservoir from the warm-up states and explains every state of the last episode with DeepSHAP;
 /// the host makes the same calls (`Controller::act_explain_deep`) on the same states, and every
 /// record is compared. Prints `app=lunarlander target=thumbv7em-none-eabihf records=...`.

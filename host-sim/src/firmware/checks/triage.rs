@@ -6,8 +6,8 @@ use crate::firmware::{App, Check, Target, budget, check_generated, compare_recor
 use embex_io::error::{Error, Result};
 use std::path::Path;
 
-/// The triage application (`firmware/src/bin/triage.rs`): builds it, writes the recorded mission it
-/// reads, runs it in QEMU, compares every record with the host's (the same core functions on
+/// The triage application (`firmware/src/bin/triage.rs`): builds it, writes the recorded mission
+/// it reads, runs it in QEMU, compares every record with the host's (the same core functions on
 /// the same rows) and prints its line; fails on a differing record or a budget.
 pub fn check(args: &Check, work: &Path) -> Result<()> {
     use crate::triage::{demo, features};
