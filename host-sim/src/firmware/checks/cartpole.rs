@@ -153,7 +153,7 @@ struct DeviceStats {
     /// Mean instructions per explained step, per part (`act`, `deepshap`, `exact`, `treeshap`,
     /// `sentence_frames`), in the order they run.
     parts: Vec<(String, u64)>,
-    /// The counter's reading of a loop of 2,000,000 instructions.
+    /// The counter's reading of the calibration loop ([`CALIBRATION`] instructions).
     calibration: u64,
 }
 
