@@ -87,7 +87,7 @@ impl AppOutput {
     }
 
     /// An error naming this file when the counter's reading of the calibration loop is not
-    /// within 0.1% of [`CALIBRATION`](super::CALIBRATION).
+    /// within 0.1% of [`CALIBRATION`].
     pub fn check_calibration(&self, calibration: u64) -> Result<()> {
         if calibration.abs_diff(CALIBRATION) > CALIBRATION / 1000 {
             return Err(Error::file(

@@ -7,8 +7,8 @@ use embex_io::error::{Error, Result};
 use std::path::Path;
 
 /// The exploration application (`firmware/src/bin/explore.rs`): the device explores the maps of
-/// [`explore::CHECK_EPISODES`] with NFBE and frames every decision; the host runs the same
-/// episodes and every record is compared, then the coverage. Prints `app=explore
+/// [`CHECK_EPISODES`](embex_tasks::nav::explore::CHECK_EPISODES) with NFBE and frames every
+/// decision; the host runs the same episodes and every record is compared, then the coverage. Prints `app=explore
 /// target=thumbv7em-none-eabihf records=...` (`insn_per_step` is per decision).
 pub fn check(args: &Check, work: &Path) -> Result<()> {
     use embex_tasks::nav::explore::{self, CHECK_EPISODES, Config, Nearest, RECORD_WORDS};
