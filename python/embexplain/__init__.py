@@ -4,6 +4,7 @@ microcontroller.
 shap's interface (0.51) over embex's Rust core, the same code the firmware runs::
 
     import embexplain
+    sv = embexplain.Explainer(model, data)(X)          # a shap.Explanation: shap.plots.beeswarm(sv)
     e = embexplain.DeepExplainer(model, background)   # path, torch nn.Sequential, SB3 model/policy
     phi = e.shap_values(X)                        # shape/dtype/order of shap's for the same call
     e.expected_value
@@ -13,18 +14,22 @@ shap's interface (0.51) over embex's Rust core, the same code the firmware runs:
     embexplain.IntegratedGradients(model, baseline=None, steps=50)
     embexplain.read_records(path)                      # -> pyarrow.Table
 
-Every explainer takes ``n_threads=`` (0 or None: every core); the GIL is released while the
-core works. Bad input raises ``ValueError`` (``FileNotFoundError`` for a missing file) with
+Every explainer and call takes the keyword ``n_threads=`` (0 or None: every core); the GIL is
+released while the core works. Bad input raises ``ValueError`` (``FileNotFoundError`` for a missing file) with
 the one-line message the ``embex`` CLI prints.
 """
 
 from ._embex import MAX_EXACT_FEATURES, __version__
-from ._explainers import DeepExplainer, ExactExplainer, IntegratedGradients, TreeExplainer
+from ._explainers import DeepExplainer, ExactExplainer, Explainer, ExplainerError, IntegratedGradients, TreeExplainer
+from ._explanation import Explanation
 from ._records import read_records
 
 __all__ = [
     "DeepExplainer",
     "ExactExplainer",
+    "Explainer",
+    "ExplainerError",
+    "Explanation",
     "IntegratedGradients",
     "MAX_EXACT_FEATURES",
     "TreeExplainer",
