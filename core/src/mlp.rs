@@ -23,6 +23,10 @@
 
 use core::fmt;
 
+mod panel;
+
+use panel::{LEAN, Scale, Tiling, UNIT_CHUNK};
+
 /// Most layers a network may have (4 hidden layers and the output layer).
 pub const MAX_LAYERS: usize = 5;
 
@@ -372,242 +376,7 @@ impl<'a> Layer<'a> {
             *o = acc;
         }
     }
-
-    /// `out = W^T (m * g)` for a panel of [`PANEL_ROWS`] gradient rows, each a run of `width`
-    /// values (row `r`'s value of unit `u` at `r * width + u`): `g` holds the layer's
-    /// `outputs` units in each row and is scaled in place by each row's multipliers
-    /// (`scale`); `out` receives the layer's `inputs` the same way.
-    ///
-    /// A register-tiled product: after a ReLU or HardTanh layer, whose multipliers are often
-    /// zero, the units where some row is non-zero are listed first; other layers sum over every
-    /// unit without a list. A tile is [`TILE_ROWS`] rows by [`TILE_COLS`] (or fewer) inputs:
-    /// for each unit the tile loads that unit's weights of its inputs (contiguous, a vector
-    /// load on the host) once and multiplies them by each row's value of the unit, so its sums
-    /// stay in registers and each weight serves every row. Every output value is the sum over
-    /// the units in ascending order from 0.0, whatever the tile, so every target and tile size
-    /// computes the same bits. Skipping zero products never changes a sum's bits (weights are
-    /// finite; sums start at +0.0 and never become -0.0).
-    fn backward_panel(&self, g: &mut [f32], scale: &Scale<'_>, width: usize, out: &mut [f32]) {
-        let n_out = self.outputs;
-        // Row by row against its multipliers (contiguous runs); a row past the block has none
-        // and is multiplied by 0.
-        for (r, m) in scale.rows.iter().enumerate() {
-            let Some(row) = g.get_mut(r * width..).and_then(|g| g.get_mut(..n_out)) else { continue };
-            if m.len() >= row.len() {
-                for (v, mu) in row.iter_mut().zip(*m) {
-                    *v *= mu;
-                }
-            } else {
-                for (u, v) in row.iter_mut().enumerate() {
-                    *v *= m.get(u).copied().unwrap_or(0.0);
-                }
-            }
-        }
-        if matches!(self.activation, Activation::Relu | Activation::HardTanh) {
-            self.backward_listed(g, width, out);
-        } else {
-            self.backward_every(g, width, 0, n_out, out);
-        }
-    }
-
-    /// [`Layer::backward_panel`]'s product over every unit of `u0..u1`, in order, without a
-    /// list: the rows' runs side by side with the weight rows (added to the partial sums in
-    /// `out` after the first chunk of units).
-    fn backward_every(&self, g: &[f32], width: usize, u0: usize, u1: usize, out: &mut [f32]) {
-        let n_in = self.inputs;
-        self.tiles(out, width, u0 > 0, |r0| {
-            let weights = self.weights.get(u0 * n_in..).unwrap_or(&[]).chunks_exact(n_in.max(1));
-            rows_of(g, width, r0, u0, u1 - u0).zip(weights)
-        });
-    }
-
-    /// [`Layer::backward_panel`]'s product over the units where some row is non-zero, listed
-    /// in chunks of [`UNIT_CHUNK`] (one chunk for every layer of a policy); later chunks carry
-    /// on from the partial sums the earlier ones stored. Each row's listed values are moved to
-    /// the front of the chunk's run (in place: a listed unit never moves back), so the tiles
-    /// read them as contiguous runs.
-    fn backward_listed(&self, g: &mut [f32], width: usize, out: &mut [f32]) {
-        let (n_in, n_out) = (self.inputs, self.outputs);
-        let mut units = [0u32; UNIT_CHUNK];
-        let mut active = [0u8; UNIT_CHUNK];
-        let mut u0 = 0;
-        while u0 < n_out {
-            let u1 = (u0 + UNIT_CHUNK).min(n_out);
-            // Which units some row needs, row by row along the contiguous runs.
-            let active = active.get_mut(..u1 - u0).unwrap_or(&mut []);
-            active.fill(0);
-            for r in 0..PANEL_ROWS {
-                let run = g.get(r * width + u0..r * width + u1).unwrap_or(&[]);
-                for (a, v) in active.iter_mut().zip(run) {
-                    *a |= u8::from(*v != 0.0);
-                }
-            }
-            let mut n = 0;
-            for (&a, slot) in active.iter().zip(u0 as u32..) {
-                // Branch-free compaction: always write, advance only when active.
-                if let Some(s) = units.get_mut(n) {
-                    *s = slot;
-                }
-                n += usize::from(a);
-            }
-            let listed = units.get(..n).unwrap_or(&[]);
-            if !cfg!(target_arch = "arm") && (n_in < LIST_MIN_INPUTS || 4 * n >= 3 * (u1 - u0)) {
-                // On the host (the Cortex-M4F keeps the one path in its flash), most units
-                // listed or a layer so narrow that moving a unit's values costs about what its
-                // products do: every unit of the chunk without the list costs less, and sums
-                // the same bits (a zero product never changes a sum).
-                self.backward_every(g, width, u0, u1, out);
-                u0 = u1;
-                continue;
-            }
-            for r in 0..PANEL_ROWS {
-                if let Some(run) = g.get_mut(r * width + u0..r * width + u1) {
-                    for (k, &u) in listed.iter().enumerate() {
-                        if let Some(v) = run.get(u as usize - u0).copied()
-                            && let Some(dst) = run.get_mut(k)
-                        {
-                            *dst = v;
-                        }
-                    }
-                }
-            }
-            let g = &*g;
-            self.tiles(out, width, u0 > 0, |r0| {
-                let weights = listed
-                    .iter()
-                    .map_while(move |&u| self.weights.get(u as usize * n_in..(u as usize + 1) * n_in));
-                rows_of(g, width, r0, u0, n).zip(weights)
-            });
-            u0 = u1;
-        }
-    }
-
-    /// The tiles of every row and input, widest first (every width sums in the same order);
-    /// `units(r0)` yields, for each summed unit in ascending order, rows `r0..r0 + 4`'s values
-    /// of it and its row of weights.
-    #[inline(always)]
-    fn tiles<'g, I>(&self, out: &mut [f32], width: usize, resume: bool, units: impl Fn(usize) -> I)
-    where
-        I: Iterator<Item = ([f32; TILE_ROWS], &'g [f32])>,
-    {
-        let n_in = self.inputs;
-        for r0 in (0..PANEL_ROWS).step_by(TILE_ROWS) {
-            let mut i0 = 0;
-            while i0 < n_in {
-                let left = n_in - i0;
-                let at = Tile { r0, i0, width, resume };
-                // (The conditions on TILE_COLS are constants: narrower targets drop the
-                // widths they never take.) Fewer than four inputs left: a tile of four over
-                // weights padded with zeros, of which only those inputs are stored.
-                i0 += if left >= TILE_COLS {
-                    at.sum::<TILE_COLS, false>(units(r0), TILE_COLS, out)
-                } else if TILE_COLS > 16 && left >= 16 {
-                    at.sum::<16, false>(units(r0), 16, out)
-                } else if TILE_COLS > 8 && left >= 8 {
-                    at.sum::<8, false>(units(r0), 8, out)
-                } else if left >= 4 {
-                    at.sum::<4, false>(units(r0), 4, out)
-                } else if cfg!(target_arch = "arm") {
-                    // (One input at a time: less code in the device's flash.)
-                    at.sum::<1, false>(units(r0), 1, out)
-                } else {
-                    at.sum::<4, true>(units(r0), left, out)
-                };
-            }
-        }
-    }
 }
-
-/// Rows `r0..r0 + TILE_ROWS` of a panel side by side: each one's values of units
-/// `u0..u0 + n`, in order (none where a row is short).
-#[inline(always)]
-fn rows_of(
-    g: &[f32],
-    width: usize,
-    r0: usize,
-    u0: usize,
-    n: usize,
-) -> impl Iterator<Item = [f32; TILE_ROWS]> + '_ {
-    let row = move |r: usize| g.get((r0 + r) * width + u0..).and_then(|g| g.get(..n)).unwrap_or(&[]);
-    row(0).iter().zip(row(1)).zip(row(2)).zip(row(3)).map(|(((&a, &b), &c), &d)| [a, b, c, d])
-}
-
-/// Where a tile of the backward product sits in its panels: rows `r0..r0 + TILE_ROWS`,
-/// inputs from `i0`, rows `width` apart; `resume` adds to the sums already in the output.
-#[derive(Clone, Copy)]
-struct Tile {
-    r0: usize,
-    i0: usize,
-    width: usize,
-    resume: bool,
-}
-
-impl Tile {
-    /// The tile's `C` inputs by [`TILE_ROWS`] rows, summed over the units `units` yields
-    /// (each one's values in the tile's rows and its row of weights, in ascending order); the
-    /// first `valid` inputs are written to `out`; returns `valid`. `PAD`: the rows hold fewer
-    /// than `C` weights from the tile's first input on, read into a copy padded with zeros.
-    #[inline(always)]
-    fn sum<'g, const C: usize, const PAD: bool>(
-        self,
-        units: impl Iterator<Item = ([f32; TILE_ROWS], &'g [f32])>,
-        valid: usize,
-        out: &mut [f32],
-    ) -> usize {
-        let Tile { r0, i0, width, resume } = self;
-        let run = |r: usize| (r0 + r) * width + i0..(r0 + r) * width + i0 + valid;
-        // One accumulator local per row, so the compiler keeps each in vector registers (an
-        // array of them gets vectorised across rows, through shuffles).
-        let load = |r: usize| -> [f32; C] {
-            let mut a = [0.0; C];
-            if let (true, Some(src)) = (resume, out.get(run(r))) {
-                a.iter_mut().zip(src).for_each(|(a, s)| *a = *s);
-            }
-            a
-        };
-        let (mut a0, mut a1, mut a2, mut a3) = (load(0), load(1), load(2), load(3));
-        for (g, row) in units {
-            let padded;
-            let w = if PAD {
-                let mut p = [0.0; C];
-                for (k, p) in p.iter_mut().enumerate() {
-                    *p = row.get(i0 + k).copied().unwrap_or(0.0);
-                }
-                padded = p;
-                &padded
-            } else {
-                let Some(Ok(w)) = row.get(i0..i0 + C).map(<&[f32; C]>::try_from) else { continue };
-                w
-            };
-            axpy(&mut a0, g[0], w);
-            axpy(&mut a1, g[1], w);
-            axpy(&mut a2, g[2], w);
-            axpy(&mut a3, g[3], w);
-        }
-        for (r, a) in [a0, a1, a2, a3].iter().enumerate() {
-            if let Some(dst) = out.get_mut(run(r)) {
-                dst.iter_mut().zip(a).for_each(|(d, a)| *d = *a);
-            }
-        }
-        valid
-    }
-}
-
-/// The multipliers [`Layer::backward_panel`] scales a panel's rows by: row `r` by
-/// `rows[r]`, one per unit of the layer (an empty slice for rows past the block: 0).
-struct Scale<'a> {
-    rows: [&'a [f32]; PANEL_ROWS],
-}
-
-/// On the host, layers with fewer inputs than this sum over every unit rather than list the
-/// active ones.
-const LIST_MIN_INPUTS: usize = 16;
-/// Units listed at a time by [`Layer::backward_panel`] (the list lives on the stack).
-#[cfg(target_arch = "arm")]
-const UNIT_CHUNK: usize = 128;
-/// Units listed at a time by [`Layer::backward_panel`] (the list lives on the stack).
-#[cfg(not(target_arch = "arm"))]
-const UNIT_CHUNK: usize = 512;
 
 /// `a += g * w`, lane by lane.
 #[inline(always)]
@@ -634,7 +403,6 @@ pub const PANEL_ROWS: usize = 16;
 pub const PANEL_ROWS: usize = 8;
 /// Rows per tile of the backward product: each of a unit's weight loads serves four rows.
 pub const TILE_ROWS: usize = 4;
-const _: () = assert!(PANEL_ROWS.is_multiple_of(TILE_ROWS), "a panel is whole tiles of rows");
 /// Inputs per tile of the backward product (one accumulator of them per row of the tile): on
 /// the Cortex-M4F, 4 x 4 sums, four weights and four row values take 24 of its 32
 /// single-precision registers.
@@ -911,17 +679,41 @@ impl<'a> Mlp<'a> {
         panel: &mut [f32],
         tmp: &mut [f32],
         m: &mut [f32],
+        fill: impl FnMut(&Layer<'a>, usize, usize, &mut [f32]),
+    ) {
+        self.backprop_tiled::<PANEL_ROWS, TILE_COLS, UNIT_CHUNK, LEAN>(
+            first, rows, only, panel, tmp, m, fill,
+        );
+    }
+
+    /// [`Mlp::backprop`] with the backward product cut as [`Tiling`]`<PANEL, COLS, CHUNK,
+    /// LEAN>` (every tiling gives the same bits): up to `PANEL` rows, and `panel`, `tmp` and
+    /// `m` each hold `max_width * PANEL` values.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn backprop_tiled<
+        const PANEL: usize,
+        const COLS: usize,
+        const CHUNK: usize,
+        const LEAN: bool,
+    >(
+        &self,
+        first: usize,
+        rows: usize,
+        only: Option<usize>,
+        panel: &mut [f32],
+        tmp: &mut [f32],
+        m: &mut [f32],
         mut fill: impl FnMut(&Layer<'a>, usize, usize, &mut [f32]),
     ) {
         // One output per point: rows are points, each seeded at that output.
         let outputs = if only.is_some() { 1 } else { self.outputs().max(1) };
-        let rows = rows.min(PANEL_ROWS);
+        let rows = rows.min(PANEL);
         let width = self.max_width();
         let output = |r: usize| only.unwrap_or((first + r) % outputs);
         // The block's points, and which of them each row belongs to (past the block: none).
         let p0 = first / outputs;
         let points = (first + rows).div_ceil(outputs) - p0;
-        let point: [Option<usize>; PANEL_ROWS] =
+        let point: [Option<usize>; PANEL] =
             core::array::from_fn(|r| (r < rows).then(|| (first + r) / outputs - p0));
         let (mut cur, mut next) = (panel, tmp);
         let mut in_panel = true;
@@ -933,7 +725,7 @@ impl<'a> Mlp<'a> {
             // is 0.0 + w (every other product is +-0.0), the bits of the product without it.
             end = end.saturating_sub(2 * last.outputs);
             let n_in = last.inputs;
-            for r in 0..PANEL_ROWS {
+            for r in 0..PANEL {
                 let Some(dst) = next.get_mut(r * width..).and_then(|d| d.get_mut(..n_in)) else { continue };
                 let src =
                     (r < rows).then(|| output(r)).and_then(|o| last.weights.get(o * n_in..(o + 1) * n_in));
@@ -962,97 +754,13 @@ impl<'a> Mlp<'a> {
             }
             let m = &*m;
             let rows = point.map(|p| p.and_then(|p| m.get(p * n_out..(p + 1) * n_out)).unwrap_or(&[]));
-            layer.backward_panel(cur, &Scale { rows }, width, next);
+            Tiling::<PANEL, COLS, CHUNK, LEAN>::backward_panel(layer, cur, &Scale { rows }, width, next);
             core::mem::swap(&mut cur, &mut next);
             in_panel = !in_panel;
         }
         if !in_panel {
             // An odd number of layers left the result in `tmp`.
             crate::slices::copy(next, cur);
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::background::SplitMix64;
-    use std::vec;
-    use std::vec::Vec;
-
-    /// The tiled backward product gives the same bits as the plain ascending-order sum for
-    /// every row, whatever the zero pattern, the tile widths a layer's inputs split into, the
-    /// chunks its units split into (the device and the host tile differently), the width of
-    /// the panels' rows, and whether rows read their own multipliers or share a point's.
-    #[test]
-    fn backward_panel_is_the_ascending_sum() {
-        let mut rng = SplitMix64::new(7);
-        let shapes = [
-            (1, 1),
-            (3, 5),
-            (4, 64),
-            (8, 128),
-            (33, 17),
-            (64, 64),
-            (128, 8),
-            (53, 61),
-            (24, 64),
-            (24, 65),
-            (5, 2 * UNIT_CHUNK + 3),
-            (17, 2 * UNIT_CHUNK + 3),
-        ];
-        // Under Miri (about 1000 times slower) the smaller shapes and the chunked one.
-        let shapes: &[(usize, usize)] =
-            if cfg!(miri) { &[(1, 1), (3, 5), (33, 17), (17, 2 * UNIT_CHUNK + 3)] } else { &shapes };
-        for &(n_in, n_out) in shapes {
-            for activation in [Activation::Relu, Activation::Tanh] {
-                let w: Vec<f32> = (0..n_in * n_out).map(|_| rng.symmetric_f32()).collect();
-                let b = vec![0.0; n_out];
-                let layer = Layer::new(n_in, n_out, &w, &b, activation).unwrap();
-                // Rows longer than either side, and past the layer's units values that must
-                // not be read.
-                let width = n_in.max(n_out) + 3;
-                // Every third value zero, and unit 1 zero in every row (skipped); or, for the
-                // listed path's compaction, all but every fifth unit zero in every row.
-                let sparse = n_out % 2 == 1;
-                let g: Vec<f32> = (0..width * PANEL_ROWS)
-                    .map(|k| match (k / width, k % width) {
-                        (_, u) if u >= n_out => f32::NAN,
-                        (_, 1) => 0.0,
-                        (_, u) if sparse && u % 5 != 0 => 0.0,
-                        _ if k % 3 == 0 => 0.0,
-                        _ => rng.symmetric_f32(),
-                    })
-                    .collect();
-                // Multipliers per row, rows in pairs sharing a point's, and the last row past
-                // the block (none: 0).
-                let m: Vec<Vec<f32>> =
-                    (0..PANEL_ROWS).map(|_| (0..n_out).map(|_| rng.symmetric_f32()).collect()).collect();
-                for shared in [false, true] {
-                    let rows: [&[f32]; PANEL_ROWS] = core::array::from_fn(|r| match r {
-                        r if r == PANEL_ROWS - 1 => &[][..],
-                        r if shared => &m[r / 2 * 2][..],
-                        r => &m[r][..],
-                    });
-                    let mut out = vec![f32::NAN; width * PANEL_ROWS];
-                    let mut scaled = g.clone();
-                    layer.backward_panel(&mut scaled, &Scale { rows }, width, &mut out);
-                    for r in 0..PANEL_ROWS {
-                        for i in 0..n_in {
-                            let mut naive = 0f32;
-                            for u in 0..n_out {
-                                let mu = rows[r].get(u).copied().unwrap_or(0.0);
-                                naive += (g[r * width + u] * mu) * w[u * n_in + i];
-                            }
-                            assert_eq!(
-                                out[r * width + i].to_bits(),
-                                naive.to_bits(),
-                                "{n_in}x{n_out} {activation:?} shared {shared} row {r} input {i}"
-                            );
-                        }
-                    }
-                }
-            }
         }
     }
 }
