@@ -21,6 +21,7 @@
 //! # Ok::<(), embex_core::mlp::MlpError>(())
 //! ```
 
+use crate::slices::{proven, proven_mut};
 use core::fmt;
 
 mod panel;
@@ -337,8 +338,8 @@ impl<'a> Layer<'a> {
     /// to the sums in registers, the activation's constants would push the sums out of them).
     pub(crate) fn forward_block(&self, inputs: &[[f32; BLOCK]], outputs: &mut [[f32; BLOCK]]) {
         self.affine_block(inputs, outputs);
-        self.activation
-            .apply_all(outputs.as_flattened_mut().get_mut(..self.outputs * BLOCK).unwrap_or(&mut []));
+        // The callers' blocks hold `max_width * BLOCK` values.
+        self.activation.apply_all(proven_mut(outputs.as_flattened_mut(), ..self.outputs * BLOCK));
     }
 
     /// `z = W a + b` for [`BLOCK`] points at once, unit-major (`inputs[k][p]`, `outputs[u][p]`);
@@ -349,8 +350,9 @@ impl<'a> Layer<'a> {
     /// Cortex-M4F's 32 single-precision registers.
     pub(crate) fn affine_block(&self, inputs: &[[f32; BLOCK]], outputs: &mut [[f32; BLOCK]]) {
         let n = self.inputs;
-        let inputs = inputs.get(..n).unwrap_or(inputs);
-        let outputs = outputs.get_mut(..self.outputs).unwrap_or(&mut []);
+        // The callers' blocks hold the network's widest layer.
+        let inputs = proven(inputs, ..n);
+        let outputs = proven_mut(outputs, ..self.outputs);
         let (bias2, bias1) = self.bias.as_chunks::<2>();
         let pairs = self.weights.chunks_exact((2 * n).max(1)).zip(bias2);
         let (o2, o1) = outputs.as_chunks_mut::<2>();
@@ -535,7 +537,8 @@ impl<'a> Mlp<'a> {
 
     /// The layers, input side first.
     pub fn layers(&self) -> &[Layer<'a>] {
-        self.layers.get(..self.len).unwrap_or(&[])
+        // `Mlp::new` keeps `len <= MAX_LAYERS`.
+        proven(&self.layers, ..self.len)
     }
 
     /// Number of layers.
@@ -628,7 +631,7 @@ impl<'a> Mlp<'a> {
         b: &'s mut [f32],
     ) -> &'s [f32] {
         let (mut cur, mut next) = (a, b);
-        for layer in self.layers().get(range).unwrap_or(&[]) {
+        for layer in proven(self.layers(), range) {
             let (inputs, _) = cur.as_chunks::<BLOCK>();
             let (outputs, _) = next.as_chunks_mut::<BLOCK>();
             layer.forward_block(inputs, outputs);
@@ -640,19 +643,23 @@ impl<'a> Mlp<'a> {
     /// Row `r` of a panel [`Mlp::backprop`] returned: its multipliers of every input.
     pub(crate) fn panel_row<'p>(&self, panel: &'p [f32], r: usize) -> &'p [f32] {
         let width = self.max_width();
-        panel.get(r * width..).and_then(|row| row.get(..self.inputs())).unwrap_or(&[])
+        // A panel holds `max_width * PANEL_ROWS` values, `r` is one of its rows.
+        proven(panel, r * width..r * width + self.inputs())
     }
 
     /// The output activations inside a trace.
     pub(crate) fn trace_output<'t>(&self, trace: &'t [f32]) -> &'t [f32] {
         let n = self.outputs();
-        trace.get(trace.len().saturating_sub(n)..).unwrap_or(&[])
+        // A trace of `trace_len` values ends with the outputs.
+        debug_assert!(trace.len() >= n, "a trace of {} values holds {n} outputs", trace.len());
+        proven(trace, trace.len().saturating_sub(n)..)
     }
 
     /// `(z, a)` of the layer whose `z` starts at `offset` in a trace, `n` units wide.
     pub(crate) fn trace_at(trace: &[f32], offset: usize, n: usize) -> (&[f32], &[f32]) {
-        let z = trace.get(offset..offset + n).unwrap_or(&[]);
-        let a = trace.get(offset + n..offset + 2 * n).unwrap_or(&[]);
+        // Callers take `offset` and `n` from the network the trace was made by.
+        let z = proven(trace, offset..offset + n);
+        let a = proven(trace, offset + n..offset + 2 * n);
         (z, a)
     }
 
@@ -725,10 +732,10 @@ impl<'a> Mlp<'a> {
             // is 0.0 + w (every other product is +-0.0), the bits of the product without it.
             end = end.saturating_sub(2 * last.outputs);
             let n_in = last.inputs;
+            // `tmp` holds `PANEL` rows of `width`; `output(r)` is one of the layer's units.
             for r in 0..PANEL {
-                let Some(dst) = next.get_mut(r * width..).and_then(|d| d.get_mut(..n_in)) else { continue };
-                let src =
-                    (r < rows).then(|| output(r)).and_then(|o| last.weights.get(o * n_in..(o + 1) * n_in));
+                let dst = proven_mut(next, r * width..r * width + n_in);
+                let src = (r < rows).then(|| proven(last.weights, output(r) * n_in..(output(r) + 1) * n_in));
                 match src {
                     Some(src) => dst.iter_mut().zip(src).for_each(|(d, w)| *d = 0.0 + w),
                     // Past the block: a zero row.
@@ -741,7 +748,7 @@ impl<'a> Mlp<'a> {
             // Seed: row r is the unit vector of its output.
             cur.fill(0.0);
             for r in 0..rows {
-                if let Some(v) = cur.get_mut(r * width + output(r)) {
+                if let [v, ..] = proven_mut(cur, r * width + output(r)..) {
                     *v = 1.0;
                 }
             }
@@ -753,7 +760,8 @@ impl<'a> Mlp<'a> {
                 fill(layer, end, p0 + p, mp);
             }
             let m = &*m;
-            let rows = point.map(|p| p.and_then(|p| m.get(p * n_out..(p + 1) * n_out)).unwrap_or(&[]));
+            // `m` holds a panel's points; a row past the block has no multipliers (0).
+            let rows = point.map(|p| p.map_or(&[][..], |p| proven(m, p * n_out..(p + 1) * n_out)));
             Tiling::<PANEL, COLS, CHUNK, LEAN>::backward_panel(layer, cur, &Scale { rows }, width, next);
             core::mem::swap(&mut cur, &mut next);
             in_panel = !in_panel;

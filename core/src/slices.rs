@@ -4,8 +4,60 @@
 //! those checks only when it can prove them, which it often cannot for sizes stored in a
 //! validated model. These helpers state the impossible case instead: a zero row length gives no
 //! rows, a copy takes the shorter length. Callers have already checked the sizes.
+//!
+//! Where a caller's validation proves a range in bounds, [`proven`] and [`proven_mut`] take it:
+//! a broken invariant stops a debug build (every test runs with debug assertions) instead of
+//! turning into a silently short slice, and a release build keeps no panic path (it gets an
+//! empty slice, as the code without the check did).
 
-use core::slice::{ChunksExact, ChunksExactMut};
+use core::fmt::Debug;
+use core::slice::{ChunksExact, ChunksExactMut, SliceIndex};
+
+/// `s[range]`, for a range the caller's validation has proved in bounds (say how in one line
+/// at the call). Out of bounds: a debug build stops, a release build gets an empty slice.
+#[inline(always)]
+#[track_caller]
+pub(crate) fn proven<T, R>(s: &[T], range: R) -> &[T]
+where
+    R: SliceIndex<[T], Output = [T]> + Clone + Debug,
+{
+    let got = s.get(range.clone());
+    debug_assert!(got.is_some(), "validated range {range:?} outside a slice of {}", s.len());
+    got.unwrap_or_default()
+}
+
+/// [`proven`] for a mutable slice.
+#[inline(always)]
+#[track_caller]
+pub(crate) fn proven_mut<T, R>(s: &mut [T], range: R) -> &mut [T]
+where
+    R: SliceIndex<[T], Output = [T]> + Clone + Debug,
+{
+    let len = s.len();
+    let got = s.get_mut(range.clone());
+    debug_assert!(got.is_some(), "validated range {range:?} outside a slice of {len}");
+    got.unwrap_or_default()
+}
+
+/// `s.get(i)`, for an index the caller's validation has proved in bounds: a debug build stops
+/// where it is not (a release build gets `None`).
+#[inline(always)]
+#[track_caller]
+pub(crate) fn proven_get<T>(s: &[T], i: usize) -> Option<&T> {
+    let got = s.get(i);
+    debug_assert!(got.is_some(), "validated index {i} outside a slice of {}", s.len());
+    got
+}
+
+/// `s[i]`, for an index the caller's validation has proved in bounds. Out of bounds: a debug
+/// build stops, a release build gets `T::default()`.
+#[inline(always)]
+#[track_caller]
+pub(crate) fn proven_at<T: Copy + Default>(s: &[T], i: usize) -> T {
+    let got = s.get(i).copied();
+    debug_assert!(got.is_some(), "validated index {i} outside a slice of {}", s.len());
+    got.unwrap_or_default()
+}
 
 /// Rows of `n` values (none when `n == 0`).
 #[inline(always)]

@@ -11,6 +11,7 @@
 use super::{Activation, Layer, TILE_ROWS, axpy};
 #[cfg(doc)]
 use super::{PANEL_ROWS, TILE_COLS};
+use crate::slices::{proven, proven_mut};
 
 /// How [`Tiling::backward_panel`] cuts its work: `PANEL` gradient rows (whole tiles of
 /// [`TILE_ROWS`]), tiles of `COLS` inputs (fewer at a layer's last inputs), units listed
@@ -75,7 +76,8 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
         // Row by row against its multipliers (contiguous runs); a row past the block has none
         // and is multiplied by 0.
         for (r, m) in scale.rows.iter().enumerate() {
-            let Some(row) = g.get_mut(r * width..).and_then(|g| g.get_mut(..n_out)) else { continue };
+            // A panel holds `PANEL` rows of `width >= n_out` values.
+            let row = proven_mut(g, r * width..r * width + n_out);
             if m.len() >= row.len() {
                 for (v, mu) in row.iter_mut().zip(*m) {
                     *v *= mu;
@@ -99,7 +101,7 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
     fn backward_every(layer: &Layer<'_>, g: &[f32], width: usize, u0: usize, u1: usize, out: &mut [f32]) {
         let n_in = layer.inputs;
         Self::tiles(layer, out, width, u0 > 0, |r0| {
-            let weights = layer.weights.get(u0 * n_in..).unwrap_or(&[]).chunks_exact(n_in.max(1));
+            let weights = proven(layer.weights, u0 * n_in..).chunks_exact(n_in.max(1));
             rows_of(g, width, r0, u0, u1 - u0).zip(weights)
         });
     }
@@ -117,10 +119,11 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
         while u0 < n_out {
             let u1 = (u0 + CHUNK).min(n_out);
             // Which units some row needs, row by row along the contiguous runs.
-            let active = active.get_mut(..u1 - u0).unwrap_or(&mut []);
+            // `u1 - u0 <= CHUNK`; a panel holds `PANEL` rows of `width >= n_out` values.
+            let active = proven_mut(&mut active, ..u1 - u0);
             active.fill(0);
             for r in 0..PANEL {
-                let run = g.get(r * width + u0..r * width + u1).unwrap_or(&[]);
+                let run = proven(g, r * width + u0..r * width + u1);
                 for (a, v) in active.iter_mut().zip(run) {
                     *a |= u8::from(*v != 0.0);
                 }
@@ -133,7 +136,7 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
                 }
                 n += usize::from(a);
             }
-            let listed = units.get(..n).unwrap_or(&[]);
+            let listed = proven(&units, ..n);
             if !LEAN && (n_in < LIST_MIN_INPUTS || 4 * n >= 3 * (u1 - u0)) {
                 // On the host (the lean code keeps the one path in the device's flash), most
                 // units listed or a layer so narrow that moving a unit's values costs about
@@ -144,13 +147,13 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
                 continue;
             }
             for r in 0..PANEL {
-                if let Some(run) = g.get_mut(r * width + u0..r * width + u1) {
-                    for (k, &u) in listed.iter().enumerate() {
-                        if let Some(v) = run.get(u as usize - u0).copied()
-                            && let Some(dst) = run.get_mut(k)
-                        {
-                            *dst = v;
-                        }
+                let run = proven_mut(g, r * width + u0..r * width + u1);
+                for (k, &u) in listed.iter().enumerate() {
+                    // `k <= u - u0 < u1 - u0`: the list is ascending units of this chunk.
+                    if let Some(v) = run.get(u as usize - u0).copied()
+                        && let Some(dst) = run.get_mut(k)
+                    {
+                        *dst = v;
                     }
                 }
             }
@@ -207,7 +210,7 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
 }
 
 /// Rows `r0..r0 + TILE_ROWS` of a panel side by side: each one's values of units
-/// `u0..u0 + n`, in order (none where a row is short).
+/// `u0..u0 + n`, in order (the panel holds those rows and units).
 #[inline(always)]
 fn rows_of(
     g: &[f32],
@@ -216,7 +219,7 @@ fn rows_of(
     u0: usize,
     n: usize,
 ) -> impl Iterator<Item = [f32; TILE_ROWS]> + '_ {
-    let row = move |r: usize| g.get((r0 + r) * width + u0..).and_then(|g| g.get(..n)).unwrap_or(&[]);
+    let row = move |r: usize| proven(g, (r0 + r) * width + u0..(r0 + r) * width + u0 + n);
     row(0).iter().zip(row(1)).zip(row(2)).zip(row(3)).map(|(((&a, &b), &c), &d)| [a, b, c, d])
 }
 

@@ -49,7 +49,7 @@ use super::rescale::rescale;
 use super::{Attribution, Scratch, ShapError, check_background, shared};
 use crate::background::{Admission, Admitter};
 use crate::mlp::{Activation, Mlp, PANEL_ROWS};
-use crate::slices::{copy, rows, rows_mut};
+use crate::slices::{copy, proven, proven_mut, rows, rows_mut};
 
 /// A reference set with the cached forward passes of each reference.
 #[derive(Debug, Clone, Copy)]
@@ -101,9 +101,10 @@ impl<'a> References<'a> {
     /// explanation grows with the buffer.
     pub fn first(&self, n: usize) -> References<'a> {
         let n = n.clamp(1, self.count.max(1));
+        // `build` checked `count` references and their traces.
         References {
-            inputs: self.inputs.get(..n * self.features).unwrap_or(self.inputs),
-            traces: self.traces.get(..n * self.trace_len).unwrap_or(self.traces),
+            inputs: proven(self.inputs, ..n * self.features),
+            traces: proven(self.traces, ..n * self.trace_len),
             count: n.min(self.count),
             ..*self
         }
@@ -211,7 +212,7 @@ fn explain(
     let x_trace = scratch.take(mlp.trace_len());
     mlp.trace(x, x_trace);
     let (phi, base, prediction) = out.parts();
-    let rest = scratch.take(usize::MAX);
+    let rest = scratch.rest();
     // ReLU networks by the input's shared pattern, others panel by panel: the same values
     // (up to rounding), the first much faster where most units agree with the input.
     if shared::applies(mlp) {
@@ -269,14 +270,15 @@ fn panels(
                 return;
             }
             let n = layer.outputs();
-            let r_trace = traces.get(b * t..(b + 1) * t).unwrap_or(&[]);
+            // `b` is one of the `count` references.
+            let r_trace = proven(traces, b * t..(b + 1) * t);
             let (z, a) = Mlp::trace_at(x_trace, offset, n);
             let (zr, ar) = Mlp::trace_at(r_trace, offset, n);
             rescale(act, m, z, a, zr, ar);
         });
         for (r, k) in (first..first + rows).enumerate() {
             let (b, j) = (k / per_ref, only.unwrap_or(k % per_ref));
-            let r_in = inputs.get(b * features..(b + 1) * features).unwrap_or(&[]);
+            let r_in = proven(inputs, b * features..(b + 1) * features);
             let Some(phi_j) = phi.get_mut(j * features..(j + 1) * features) else { continue };
             for (p, ((xi, ri), g)) in phi_j.iter_mut().zip(x.iter().zip(r_in).zip(mlp.panel_row(panel, r))) {
                 *p += (xi - ri) * g;
@@ -367,12 +369,11 @@ impl<'s> DeepBackground<'s> {
         mlp.check_input(state)?;
         let Some(slot) = self.admit.admit() else { return Ok(None) };
         let (f, t) = (self.features, self.trace_len);
-        if let (Some(input), Some(trace)) =
-            (self.inputs.get_mut(slot * f..(slot + 1) * f), self.traces.get_mut(slot * t..(slot + 1) * t))
-        {
-            crate::slices::copy(input, state);
-            mlp.trace(input, trace);
-        }
+        // The admitter's slots are below the capacity `new` checked both buffers for.
+        let input = proven_mut(self.inputs, slot * f..(slot + 1) * f);
+        let trace = proven_mut(self.traces, slot * t..(slot + 1) * t);
+        crate::slices::copy(input, state);
+        mlp.trace(input, trace);
         Ok(Some(slot))
     }
 
@@ -397,8 +398,9 @@ impl<'s> DeepBackground<'s> {
         if n == 0 {
             return Err(ShapError::EmptyBackground);
         }
-        let inputs = self.inputs.get(..n * self.features).unwrap_or(&[]);
-        let traces = self.traces.get(..n * self.trace_len).unwrap_or(&[]);
+        // The store admits at most its capacity.
+        let inputs = proven(self.inputs, ..n * self.features);
+        let traces = proven(self.traces, ..n * self.trace_len);
         Ok(References { inputs, traces, features: self.features, trace_len: self.trace_len, count: n })
     }
 }

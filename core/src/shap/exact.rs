@@ -20,7 +20,7 @@
 use super::deep::References;
 use super::{Attribution, Scratch, ShapError, check_background};
 use crate::mlp::{BLOCK, Mlp};
-use crate::slices::{copy, rows_mut};
+use crate::slices::{copy, proven, proven_at, proven_mut, rows_mut};
 
 /// Most features exact enumeration accepts (4096 coalitions).
 pub const MAX_FEATURES: usize = 12;
@@ -116,7 +116,8 @@ fn exact(
             n_players += 1;
         }
     }
-    let players = players.get(..n_players).unwrap_or(&[]);
+    // One player at most per feature, `features <= MAX_FEATURES`.
+    let players = proven(&players, ..n_players);
     // The features of a coalition of players.
     let spread = |mask: usize| {
         players
@@ -137,7 +138,8 @@ fn exact(
     }
     let first = match refs {
         Some(r) => {
-            r.expected_value(mlp, values.get_mut(..outputs).unwrap_or(&mut []))?;
+            // `values` holds every coalition's outputs.
+            r.expected_value(mlp, proven_mut(values, ..outputs))?;
             1
         }
         None => 0,
@@ -164,7 +166,8 @@ fn exact(
             }
             let (traces, trace_len) = r.traces();
             let (zr, _) = zr.as_chunks_mut::<BLOCK>();
-            let cached = traces.get(lo * trace_len..).unwrap_or(&[]);
+            // Block `lo..` of the references whose traces these are.
+            let cached = proven(traces, lo * trace_len..);
             for (p, t) in cached.chunks(trace_len.max(1)).take(n).enumerate() {
                 for (zu, tu) in zr.iter_mut().zip(t).take(hidden) {
                     if let Some(z) = zu.get_mut(p) {
@@ -208,7 +211,7 @@ fn exact(
                 }
             }
             // (The cached path's sums are in memory already: a pass of its own.)
-            first_layer.activation().apply_all(a.get_mut(..hidden * BLOCK).unwrap_or(&mut []));
+            first_layer.activation().apply_all(proven_mut(a, ..hidden * BLOCK));
             // Lanes past the last reference hold stale values that are never read back.
             let y = mlp.forward_block(1..stop, a, b);
             let (y, _) = y.as_chunks::<BLOCK>();
@@ -227,7 +230,7 @@ fn exact(
         }
     }
     for (mask, v) in rows_mut(values, outputs).enumerate().take(all).skip(first) {
-        let sum = sums.get_mut(mask * summed..(mask + 1) * summed).unwrap_or(&mut []);
+        let sum = proven_mut(sums, mask * summed..(mask + 1) * summed);
         sum.iter_mut().for_each(|sj| *sj /= n_refs as f32);
         if linear_last {
             last_layer.affine(sum, v);
@@ -253,16 +256,17 @@ fn exact(
             let Some(p) = phi_j.get_mut(k) else { continue };
             // Paired differences v(S + i) - v(S) over the coalitions of the other players.
             let bit = 1usize << i;
-            let value = |mask: usize| f64::from(values.get(mask * outputs + j).copied().unwrap_or(0.0));
+            let value = |mask: usize| f64::from(proven_at(values, mask * outputs + j));
             let mut acc = 0f64;
             for mask in (0..coalitions).filter(|m| m & bit == 0) {
-                let w = weights.get(mask.count_ones() as usize).copied().unwrap_or(0.0);
+                // A coalition of the others has fewer than `n_players` members.
+                let w = proven_at(&weights, mask.count_ones() as usize);
                 acc += w * (value(mask | bit) - value(mask));
             }
             *p = acc as f32;
         }
     }
-    copy(base, values.get(..outputs).unwrap_or(&[]));
+    copy(base, proven(values, ..outputs));
     copy(prediction, mlp.trace_output(trace));
     Ok(())
 }

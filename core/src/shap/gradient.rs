@@ -16,7 +16,7 @@
 use super::{Attribution, Scratch, ShapError};
 use crate::mlp::{Layer, Mlp, PANEL_ROWS};
 use crate::quadrature::{MAX_POINTS, gauss_legendre_unit};
-use crate::slices::{copy, rows_mut};
+use crate::slices::{copy, proven, proven_at, rows_mut};
 
 /// Quadrature points used when no other count is asked for (captum's default).
 pub const DEFAULT_STEPS: usize = 50;
@@ -70,12 +70,13 @@ pub fn integrated_gradients(
         }
         let traces = &*traces;
         mlp.backprop(first, rows, None, grad, tmp, m, |layer, offset, step, m| {
-            let trace = traces.get((step - p0) * t..(step - p0 + 1) * t).unwrap_or(&[]);
+            // The block's points are the panel's, their traces filled above.
+            let trace = proven(traces, (step - p0) * t..(step - p0 + 1) * t);
             derivatives(layer, trace, offset, m);
         });
         for (r, k) in (first..first + rows).enumerate() {
             let (step, j) = (k / outputs_1, k % outputs_1);
-            let weight = weights.get(step - p0).copied().unwrap_or(0.0);
+            let weight = proven_at(&weights, step - p0);
             let Some(phi_j) = phi.get_mut(j * features..(j + 1) * features) else { continue };
             for (p, g) in phi_j.iter_mut().zip(mlp.panel_row(grad, r)) {
                 *p += weight * g;

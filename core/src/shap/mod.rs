@@ -208,9 +208,19 @@ impl<'s> Scratch<'s> {
     /// The next `n` values (callers asked for their total in `new`).
     pub(crate) fn take(&mut self, n: usize) -> &'s mut [f32] {
         let buf = core::mem::take(&mut self.rest);
+        debug_assert!(
+            n <= buf.len(),
+            "taking {n} of the {} values left: `new` was asked for less",
+            buf.len()
+        );
         let (head, tail) = buf.split_at_mut(n.min(buf.len()));
         self.rest = tail;
         head
+    }
+
+    /// Every value not taken yet.
+    pub(crate) fn rest(self) -> &'s mut [f32] {
+        self.rest
     }
 }
 

@@ -25,7 +25,7 @@
 
 use super::rescale::rescale;
 use crate::mlp::{Activation, MAX_LAYERS, Mlp, axpy};
-use crate::slices::copy;
+use crate::slices::{copy, proven, proven_at, proven_get, proven_mut};
 
 /// Most units (hidden and output) a network may have for this path (its index list lives on
 /// the stack); wider networks use the panel path.
@@ -68,7 +68,8 @@ fn offsets(n: &[usize; MAX_LAYERS + 1], depth: usize) -> ([[usize; MAX_LAYERS + 
             if let Some(slot) = at.get_mut(j).and_then(|row| row.get_mut(i)) {
                 *slot = len;
             }
-            len += n.get(i).copied().unwrap_or(0) * n.get(j).copied().unwrap_or(0);
+            // `j < i <= depth <= MAX_LAYERS`.
+            len += proven_at(n, i) * proven_at(n, j);
         }
     }
     (at, len)
@@ -107,7 +108,7 @@ const fn padded(outputs: usize) -> usize {
 /// [`scratch_len`] for this network.
 pub(crate) fn scratch_len_of(mlp: &Mlp<'_>) -> usize {
     let (n, depth) = sizes(mlp);
-    scratch_len(n[0], n.get(1..=depth).unwrap_or(&[]))
+    scratch_len(n[0], proven(&n, 1..=depth))
 }
 
 /// Sizes and offsets of one network, worked out once per explanation.
@@ -148,8 +149,9 @@ impl Layout {
         let mut trace_at = [0usize; MAX_LAYERS + 1];
         let mut offset = 0;
         for l in 1..=depth {
-            let width = n.get(l).copied().unwrap_or(0);
-            let start = first.get(l).copied().unwrap_or(0);
+            // `l <= depth <= MAX_LAYERS`.
+            let width = proven_at(&n, l);
+            let start = proven_at(&first, l);
             if let Some(f) = first.get_mut(l + 1) {
                 *f = start + width;
             }
@@ -163,29 +165,30 @@ impl Layout {
         Layout { n, depth, first, trace_at, at, shared_len, units, outputs, op: padded(outputs) }
     }
 
-    /// Units of layer `l` (0 past the last).
+    /// Units of layer `l` (0 past the last, up to [`MAX_LAYERS`]).
     #[inline(always)]
     fn width(&self, l: usize) -> usize {
-        self.n.get(l).copied().unwrap_or(0)
+        proven_at(&self.n, l)
     }
 
     /// First unit of layer `l` in the unit-indexed buffers.
     #[inline(always)]
     fn first(&self, l: usize) -> usize {
-        self.first.get(l).copied().unwrap_or(0)
+        proven_at(&self.first, l)
     }
 
     /// Where `R_{j,i}` (`i >= j + 2`) starts in the back-projection buffer.
     #[inline(always)]
     fn at(&self, j: usize, i: usize) -> usize {
-        self.at.get(j).and_then(|r| r.get(i)).copied().unwrap_or(0)
+        proven_get(&self.at, j).map_or(0, |r| proven_at(r, i))
     }
 
     /// Layer `l`'s part of a unit-indexed buffer holding `per` values a unit.
     #[inline(always)]
     fn of_layer<'b>(&self, buf: &'b [f32], l: usize, per: usize) -> &'b [f32] {
         let start = self.first(l) * per;
-        buf.get(start..start + per * self.width(l)).unwrap_or(&[])
+        // Unit-indexed buffers hold every unit (`per` values each).
+        proven(buf, start..start + per * self.width(l))
     }
 }
 
@@ -239,6 +242,7 @@ pub(crate) fn explain(
     scratch: &mut [f32],
 ) {
     let layout = Layout::of(mlp);
+    debug_assert!(scratch.len() >= scratch_len_of(mlp), "the caller sized the scratch");
     let features = layout.width(0);
     let Parts { pattern, shared, sums, sigma, sum_dx, m } = Parts::split(scratch, &layout);
 
@@ -280,10 +284,10 @@ pub(crate) fn explain(
 /// for identity layers; 0 elsewhere.
 #[inline(always)]
 fn input_pattern(mlp: &Mlp<'_>, layout: &Layout, x_trace: &[f32], pattern: &mut [f32]) {
-    for l in 1..=layout.depth {
+    for (l, layer) in (1..=layout.depth).zip(mlp.layers()) {
         let width = layout.width(l);
-        let act = mlp.layers().get(l - 1).map(|la| la.activation()).unwrap_or(Activation::Identity);
-        let offset = layout.trace_at.get(l).copied().unwrap_or(0);
+        let act = layer.activation();
+        let offset = proven_at(&layout.trace_at, l);
         let (z, _) = Mlp::trace_at(x_trace, offset, width);
         for (s, &z) in pattern.iter_mut().skip(layout.first(l)).take(width).zip(z) {
             *s = if act == Activation::Identity || z > 0.0 { 1.0 } else { 0.0 };
@@ -321,9 +325,9 @@ impl Active {
     /// Layer `l`'s active units.
     #[inline(always)]
     fn of_layer(&self, l: usize) -> &[u16] {
-        let (lo, hi) =
-            (self.end.get(l.saturating_sub(1)).copied().unwrap_or(0), self.end.get(l).copied().unwrap_or(0));
-        self.units.get(lo.min(hi)..hi).unwrap_or(&[])
+        // `l <= depth`; the ends ascend.
+        let (lo, hi) = (proven_at(&self.end, l.saturating_sub(1)), proven_at(&self.end, l));
+        proven(&self.units, lo..hi)
     }
 }
 
@@ -340,11 +344,13 @@ impl<'p> Projections<'p, '_> {
     #[inline(always)]
     fn rows(&self, j: usize, i: usize) -> &'p [f32] {
         if i == j + 1 {
-            return self.mlp.layers().get(j).map(|l| l.weights()).unwrap_or(&[]);
+            // None above the top layer (`propagate` asks, and reads none of it).
+            return self.mlp.layers().get(j).map_or(&[], |l| l.weights());
         }
         let start = self.layout.at(j, i);
         let len = self.layout.width(i) * self.layout.width(j);
-        self.stored.get(start..start + len).unwrap_or(&[])
+        // `offsets` made room for every `R_{j,i}`.
+        proven(self.stored, start..start + len)
     }
 }
 
@@ -359,7 +365,7 @@ fn shared_terms(projections: &Projections<'_, '_>, pattern: &[f32], sigma: &mut 
     for i in 1..=depth {
         let n_i = layout.width(i);
         let start = layout.first(i) * op;
-        let Some(dst) = sigma.get_mut(start..start + op * n_i) else { continue };
+        let dst = proven_mut(sigma, start..start + op * n_i);
         if i == depth {
             for (o, d) in dst.chunks_exact_mut(op).enumerate() {
                 if let Some(d) = d.get_mut(o) {
@@ -409,16 +415,16 @@ impl Corrections {
         m: &mut [f32],
     ) {
         let mut q = 0usize;
-        for l in 1..=layout.depth {
+        for (l, layer) in (1..=layout.depth).zip(mlp.layers()) {
             let width = layout.width(l);
-            let layer = mlp.layers().get(l - 1);
-            if layer.is_some_and(|la| la.activation() == Activation::Relu) {
-                let off = layout.trace_at.get(l).copied().unwrap_or(0);
+            if layer.activation() == Activation::Relu {
+                let off = proven_at(&layout.trace_at, l);
                 let (z, a) = Mlp::trace_at(x_trace, off, width);
                 let (zr, ar) = Mlp::trace_at(r_trace, off, width);
                 // e = m - s for every unit (vector code), then 64 units at a time: a mask of
                 // the non-zero corrections and a visit of its bits.
-                let e = m.get_mut(..width).unwrap_or(&mut []);
+                // `m` holds the widest layer.
+                let e = proven_mut(m, ..width);
                 rescale(Activation::Relu, e, z, a, zr, ar);
                 for (e, &s) in e.iter_mut().zip(layout.of_layer(pattern, l, 1)) {
                     *e -= s;
@@ -434,8 +440,9 @@ impl Corrections {
                         let k = bits.trailing_zeros() as usize;
                         bits &= bits - 1;
                         let e = match window {
-                            Some(w) => w.get(k & 63).copied().unwrap_or(0.0),
-                            None => ec.get(k).copied().unwrap_or(0.0),
+                            Some(w) => proven_at(w, k & 63),
+                            // Bits are set below the chunk's length only.
+                            None => proven_at(ec, k),
                         };
                         // q never reaches MAX_UNITS (a power of two): the mask only spares
                         // the bounds checks.
@@ -459,7 +466,7 @@ impl Corrections {
     /// Where layer `l`'s corrections are listed: `end[l - 1]..end[l]`.
     #[inline(always)]
     fn span(&self, l: usize) -> (usize, usize) {
-        let end = |l: usize| self.end.get(l).copied().unwrap_or(0);
+        let end = |l: usize| proven_at(&self.end, l);
         (end(l.saturating_sub(1)), end(l))
     }
 
@@ -467,7 +474,7 @@ impl Corrections {
     #[inline(always)]
     fn units_of(&self, l: usize) -> &[u16] {
         let (lo, hi) = self.span(l);
-        self.units.get(lo..hi).unwrap_or(&[])
+        proven(&self.units, lo..hi)
     }
 }
 
@@ -484,28 +491,28 @@ fn propagate(
 ) {
     let layout = projections.layout;
     let (depth, op) = (layout.depth, layout.op());
-    let total = corrections.end.get(depth).copied().unwrap_or(0);
+    let total = proven_at(&corrections.end, depth);
     for i in (1..=depth).rev() {
         let (lo, hi) = corrections.span(i);
         if lo == hi {
             continue;
         }
         let n_i = layout.width(i);
-        let mid =
-            if i < depth { corrections.end.get(i + 1).copied().unwrap_or(hi).max(hi).min(total) } else { hi };
+        let mid = if i < depth { proven_at(&corrections.end, i + 1).max(hi).min(total) } else { hi };
         row_starts(layout, corrections, i, row_at);
         let base = layout.of_layer(sigma, i, op);
         let (head, above) = sums.split_at_mut((hi * op).min(sums.len()));
         let above = &*above;
-        let ids = corrections.units.get(lo..hi).unwrap_or(&[]);
-        let es = corrections.values.get(lo..hi).unwrap_or(&[]);
-        let head = head.get_mut(lo * op..).unwrap_or(&mut []);
+        // `lo <= hi <= MAX_UNITS`, and `sums` holds `op` values a unit.
+        let ids = proven(&corrections.units, lo..hi);
+        let es = proven(&corrections.values, lo..hi);
+        let head = proven_mut(head, lo * op..);
         let rows = Rows {
             narrow: n_i <= 256,
             next: projections.rows(i, i + 1),
-            next_at: row_at.get(hi..mid).unwrap_or(&[]),
+            next_at: proven(row_at, hi..mid),
             far: projections.stored,
-            far_at: row_at.get(mid..total).unwrap_or(&[]),
+            far_at: proven(row_at, mid..total),
         };
         match op {
             4 => cross::<4>(head, ids, es, base, above, &rows),
@@ -550,7 +557,7 @@ fn accumulate(
                 let r_0i = projections.rows(0, i);
                 let (lo, hi) = corrections.span(i);
                 let ids = corrections.units_of(i);
-                let cs = sums.get(lo * op..hi * op).unwrap_or(&[]);
+                let cs = proven(sums, lo * op..hi * op);
                 for (&v, c) in ids.iter().zip(cs.chunks_exact(op)) {
                     let row = load::<8>(r_0i, usize::from(v) * features + f0, features - f0);
                     let [c0, c1, c2, c3] = load::<4>(c, o0, op - o0);
@@ -560,6 +567,7 @@ fn accumulate(
                     axpy(&mut a3, c3, &row);
                 }
             }
+            // Past the last feature 0 (a block of eight may overhang).
             let dx: [f32; 8] = core::array::from_fn(|j| {
                 let i = f0 + j;
                 x.get(i).copied().unwrap_or(0.0) - r_in.get(i).copied().unwrap_or(0.0)
@@ -567,7 +575,7 @@ fn accumulate(
             for (k, a) in [a0, a1, a2, a3].iter().enumerate().take(outputs - o0) {
                 let start = (o0 + k) * features + f0;
                 let end = (start + 8).min((o0 + k + 1) * features);
-                for ((p, a), d) in phi.get_mut(start..end).unwrap_or(&mut []).iter_mut().zip(a).zip(dx) {
+                for ((p, a), d) in proven_mut(phi, start..end).iter_mut().zip(a).zip(dx) {
                     *p += d * a;
                 }
             }
@@ -584,8 +592,8 @@ fn add_shared_term(projections: &Projections<'_, '_>, pattern: &[f32], sum_dx: &
     let s_out = layout.of_layer(pattern, depth, 1);
     let top = projections.rows(0, depth);
     for (o, p) in phi.chunks_exact_mut(features.max(1)).enumerate() {
-        let s = s_out.get(o).copied().unwrap_or(0.0);
-        let row = top.get(o * features..(o + 1) * features).unwrap_or(&[]);
+        let s = proven_at(s_out, o);
+        let row = proven(top, o * features..(o + 1) * features);
         for ((p, &r), &dx) in p.iter_mut().zip(row).zip(sum_dx.iter()) {
             *p += dx * (s * r);
         }
@@ -601,7 +609,8 @@ fn load<const N: usize>(s: &[f32], start: usize, len: usize) -> [f32; N] {
         return v;
     }
     let mut v = [0f32; N];
-    copy(&mut v, s.get(start..start + len.min(N)).unwrap_or(&[]));
+    // The callers' `len` values from `start` lie in `s`.
+    copy(&mut v, proven(s, start..start + len.min(N)));
     v
 }
 
@@ -661,9 +670,10 @@ fn cross<const B: usize>(
                         }
                     }
                     _ => {
-                        let r = src.get(at..).unwrap_or(&[]);
+                        // A row of `src` starts at `at` and holds every unit of the layer.
+                        let r = proven(src, at..);
                         for (a, &u) in acc.iter_mut().zip(&us) {
-                            axpy(a, r.get(u).copied().unwrap_or(0.0), c);
+                            axpy(a, proven_at(r, u), c);
                         }
                     }
                 }
@@ -705,11 +715,11 @@ fn cross_any(
 ) {
     for ((h, &u), &e) in head.chunks_exact_mut(op).zip(ids).zip(es) {
         let u = usize::from(u);
-        copy(h, base.get(u * op..(u + 1) * op).unwrap_or(&[]));
+        copy(h, proven(base, u * op..(u + 1) * op));
         let at = rows.next_at.iter().map(|&at| (rows.next, at));
         let at = at.chain(rows.far_at.iter().map(|&at| (rows.far, at)));
         for ((src, at), c) in at.zip(above.chunks_exact(op)) {
-            let r = src.get(at + u).copied().unwrap_or(0.0);
+            let r = proven_at(src, at + u);
             for (h, &c) in h.iter_mut().zip(c) {
                 *h += r * c;
             }
@@ -761,7 +771,8 @@ impl Down<'_, '_> {
     /// W_{j+1}[w]`.
     fn fill(&self, shared: &mut [f32], i: usize, v: usize) {
         let size = |l: usize| self.layout.width(l);
-        let weights = |l: usize| self.mlp.layers().get(l).map(|la| la.weights()).unwrap_or(&[]);
+        // `l < i <= depth`.
+        let weights = |l: usize| proven_get(self.mlp.layers(), l).map_or(&[][..], |la| la.weights());
         let start = |j: usize| self.layout.at(j, i);
         for j in (0..i.saturating_sub(1)).rev() {
             let (n_j, n_up) = (size(j), size(j + 1));
@@ -769,14 +780,14 @@ impl Down<'_, '_> {
             let below = weights(j);
             // R_{j+1,i}[v]: W_i's row for the first step, else the row just written.
             let (dst, prev): (&mut [f32], &[f32]) = if j + 2 == i {
-                let dst = shared.get_mut(start(j) + v * n_j..).unwrap_or(&mut []);
-                (dst, weights(i - 1).get(v * n_up..(v + 1) * n_up).unwrap_or(&[]))
+                let dst = proven_mut(shared, start(j) + v * n_j..);
+                (dst, proven(weights(i - 1), v * n_up..(v + 1) * n_up))
             } else {
                 let (lower, upper) = shared.split_at_mut(start(j + 1).min(shared.len()));
-                let dst = lower.get_mut(start(j) + v * n_j..).unwrap_or(&mut []);
-                (dst, upper.get(v * n_up..(v + 1) * n_up).unwrap_or(&[]))
+                let dst = proven_mut(lower, start(j) + v * n_j..);
+                (dst, proven(upper, v * n_up..(v + 1) * n_up))
             };
-            let Some(dst) = dst.get_mut(..n_j) else { continue };
+            let dst = proven_mut(dst, ..n_j);
             let mut c0 = 0;
             while c0 < n_j {
                 let left = n_j - c0;
