@@ -161,7 +161,8 @@ impl<const N: usize, const F: usize> Background<N, F> {
 
     /// The stored states (slot order).
     pub fn states(&self) -> &[[f32; F]] {
-        self.states.get(..self.admit.len()).unwrap_or(&[])
+        // The admitter never counts more than the `N` slots.
+        crate::slices::proven(&self.states, ..self.admit.len())
     }
 
     /// The stored states as one row-major slice (`len * F` values).

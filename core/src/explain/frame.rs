@@ -65,7 +65,8 @@ impl core::error::Error for FrameError {}
 /// included.
 pub fn encode<'b>(seq: u32, record: &Record, buf: &'b mut [u8]) -> Result<&'b [u8], FrameError> {
     let mut body = [0u8; MAX_BODY];
-    let used = postcard::to_slice(&(seq, record), body.get_mut(..MAX_BODY - 4).unwrap_or(&mut []))
+    // Four bytes of the body stay for the checksum.
+    let used = postcard::to_slice(&(seq, record), crate::slices::proven_mut(&mut body, ..MAX_BODY - 4))
         .map_err(|_| FrameError::BufferTooSmall)?
         .len();
     seal(body, used, buf)
@@ -122,7 +123,7 @@ pub fn decode_words<const N: usize>(
 
 /// Appends the checksum of `body[..used]`, COBS-encodes it into `buf` and terminates it.
 fn seal(mut body: [u8; MAX_BODY], used: usize, buf: &mut [u8]) -> Result<&[u8], FrameError> {
-    let crc = CRC32.checksum(body.get(..used).unwrap_or(&[]));
+    let crc = CRC32.checksum(crate::slices::proven(&body, ..used));
     crate::slices::copy(body.get_mut(used..used + 4).ok_or(FrameError::BufferTooSmall)?, &crc.to_le_bytes());
     let body = body.get(..used + 4).ok_or(FrameError::BufferTooSmall)?;
     let n = cobs::try_encode(body, buf).map_err(|_| FrameError::BufferTooSmall)?;
@@ -153,13 +154,8 @@ fn open<'s>(encoded: &[u8], scratch: &'s mut [u8]) -> Result<&'s [u8], FrameErro
     if body.len() < 5 {
         return Err(FrameError::TooShort);
     }
-    let (payload, crc) = body.split_at_checked(body.len() - 4).ok_or(FrameError::TooShort)?;
-    let stored = u32::from_le_bytes([
-        crc.first().copied().unwrap_or(0),
-        crc.get(1).copied().unwrap_or(0),
-        crc.get(2).copied().unwrap_or(0),
-        crc.get(3).copied().unwrap_or(0),
-    ]);
+    let (payload, crc) = body.split_last_chunk::<4>().ok_or(FrameError::TooShort)?;
+    let stored = u32::from_le_bytes(*crc);
     if CRC32.checksum(payload) != stored {
         return Err(FrameError::Checksum);
     }

@@ -160,7 +160,8 @@ impl Record {
             .map_err(|_| ExplainError::TooManyFeatures { found: attributions.len() })?;
         let mut top = [Contribution { feature: 0, value: 0.0 }; TOP_K];
         let n = top_k(attributions, &mut top);
-        let top = Vec::from_slice(top.get(..n).unwrap_or(&[])).unwrap_or_default();
+        // `top_k` writes at most `TOP_K`, which `top` holds.
+        let top = Vec::from_slice(crate::slices::proven(&top, ..n)).unwrap_or_default();
         Ok(Record { step, method, action, outputs, base_value, attributions: attributions_vec, top })
     }
 

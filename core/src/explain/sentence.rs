@@ -123,7 +123,7 @@ impl<'a> SentenceTable<'a> {
     ) -> Result<usize, fmt::Error> {
         let mut top = [Contribution { feature: 0, value: 0.0 }; TOP_K];
         let k = k.min(TOP_K);
-        let n = top_k(attributions, top.get_mut(..k).unwrap_or(&mut []));
+        let n = top_k(attributions, crate::slices::proven_mut(&mut top, ..k));
         let mut written = 0;
         for c in top.iter().take(n) {
             let feature = usize::from(c.feature);
@@ -175,7 +175,7 @@ impl<'a> SentenceTable<'a> {
 pub fn select(attributions: &[f32], max: usize, min_share: f32, out: &mut [Contribution; TOP_K]) -> usize {
     let mut top = [Contribution { feature: 0, value: 0.0 }; TOP_K];
     let max = max.min(TOP_K);
-    let n = top_k(attributions, top.get_mut(..max).unwrap_or(&mut []));
+    let n = top_k(attributions, crate::slices::proven_mut(&mut top, ..max));
     let strongest = top.first().map_or(0.0, |c| crate::math::abs(c.value));
     let mut picked = 0;
     for c in top.iter().take(n) {

@@ -522,13 +522,14 @@ impl<'a> Ensemble<'a> {
     /// Threshold or leaf value of `node`.
     #[inline]
     pub(crate) fn value(&self, node: usize) -> f32 {
-        self.p.value.get(node).copied().unwrap_or(0.0)
+        // Callers walk the checked trees' nodes only.
+        crate::slices::proven_at(self.p.value, node)
     }
 
     /// Cover of `node`.
     #[inline]
     pub(crate) fn cover(&self, node: usize) -> f32 {
-        self.p.cover.get(node).copied().unwrap_or(0.0)
+        crate::slices::proven_at(self.p.cover, node)
     }
 
     /// Split feature of `node`.
@@ -593,7 +594,8 @@ impl<'a> Ensemble<'a> {
         let (Some(&lo), Some(&hi)) = (self.p.cat_bounds.get(i), self.p.cat_bounds.get(i + 1)) else {
             return false;
         };
-        let words = self.p.cat_words.get(lo as usize..hi as usize).unwrap_or(&[]);
+        // The model's check bounded every node's words by `cat_words`.
+        let words = crate::slices::proven(self.p.cat_words, lo as usize..hi as usize);
         words.get((c / 32) as usize).is_some_and(|w| w & (1 << (c % 32)) != 0)
     }
 
@@ -648,7 +650,8 @@ impl<'a> Ensemble<'a> {
                     acc += f64::from(self.value(self.leaf(start, x)));
                 }
             }
-            let base = f64::from(self.p.base.get(g).copied().unwrap_or(0.0));
+            // The check gave every group a base value.
+            let base = f64::from(crate::slices::proven_at(self.p.base, g));
             *o = (base + f64::from(self.p.tree_scale) * acc) as f32;
         }
         Ok(())

@@ -65,7 +65,7 @@ pub use leaves::{LEAVES_MAX_DEPTH, explain_leaves};
 use super::{Ensemble, MAX_DEPTH, TreeError};
 use crate::quadrature::gauss_legendre_unit;
 use crate::shap::{Attribution, ShapError};
-use crate::slices::{blocks, blocks_mut, rows, rows_mut};
+use crate::slices::{blocks, blocks_mut, proven, rows, rows_mut};
 use core::fmt;
 
 /// Most quadrature points a tree needs (`MAX_DEPTH / 2`).
@@ -832,7 +832,8 @@ fn interventional_tree(m: &Ensemble<'_>, start: usize, x: &[f32], z: &[f32], sca
         }
         let node = p.node;
         let Some(r) = m.right(node) else {
-            let assigned = path.get(..path_len).unwrap_or(&[]);
+            // `path_len` grows only when the path had room.
+            let assigned = proven(&path, ..path_len);
             let nx = assigned.iter().filter(|a| a.1).count();
             let nz = path_len - nx;
             if path_len == 0 {
@@ -862,7 +863,7 @@ fn interventional_tree(m: &Ensemble<'_>, start: usize, x: &[f32], z: &[f32], sca
             push(Pending { node: child(x_left), path_len, assign: None });
             continue;
         }
-        match path.get(..path_len).unwrap_or(&[]).iter().find(|a| a.0 == feature) {
+        match proven(&path, ..path_len).iter().find(|a| a.0 == feature) {
             Some(&(_, true)) => push(Pending { node: child(x_left), path_len, assign: None }),
             Some(&(_, false)) => push(Pending { node: child(z_left), path_len, assign: None }),
             None => {

@@ -9,6 +9,7 @@
 //! [`MAX_DEPTH`] = 32, 561 elements (**17 952 bytes**) and 33 frames (**2112 bytes**).
 
 use super::{Attribution, TreeShapError};
+use crate::slices::{proven, proven_mut};
 use crate::trees::{Ensemble, MAX_DEPTH};
 
 /// One element of a unique path: a feature, its cover (zero) and indicator (one) fractions, and
@@ -146,7 +147,7 @@ fn tree<const P: usize, const L: usize>(
     let mut levels = [LEVEL; L];
     let mut mean = 0.0;
     // Enter the root: path of one dummy element.
-    extend(paths.get_mut(..1).unwrap_or(&mut []), 0, 1.0, 1.0, u32::MAX);
+    extend(proven_mut(&mut paths, ..1), 0, 1.0, 1.0, u32::MAX);
     if let Some(root) = levels.first_mut() {
         root.node = start;
     }
@@ -156,7 +157,8 @@ fn tree<const P: usize, const L: usize>(
         let Some(right) = m.right(node) else {
             let v = f64::from(m.value(node));
             mean += v * lv.cover;
-            credit_leaf(paths.get(offset(l)..offset(l + 1)).unwrap_or(&[]), lv.depth, v, scale, phi);
+            // `paths` holds a path for each of the `L` levels, `l` is one.
+            credit_leaf(proven(&paths, offset(l)..offset(l + 1)), lv.depth, v, scale, phi);
             if l == 0 {
                 break;
             }
@@ -164,7 +166,7 @@ fn tree<const P: usize, const L: usize>(
             continue;
         };
         let lv = if lv.state == 0 {
-            let path = paths.get_mut(offset(l)..offset(l + 1)).unwrap_or(&mut []);
+            let path = proven_mut(&mut paths, offset(l)..offset(l + 1));
             let entered = enter_split(m, x, lv, right, path);
             if let Some(cur) = levels.get_mut(l) {
                 *cur = entered;
@@ -237,8 +239,9 @@ fn enter_split(m: &Ensemble<'_>, x: &[f32], lv: Level, right: usize, path: &mut 
 #[inline(always)]
 fn push_edge(paths: &mut [Element], l: usize, depth: usize, zero: f64, one: f64, feature: u32) -> bool {
     let Some((head, tail)) = paths.split_at_mut_checked(offset(l + 1)) else { return false };
-    let src = head.get(offset(l)..offset(l) + depth + 1).unwrap_or(&[]);
-    let dst = tail.get_mut(..offset(l + 2) - offset(l + 1)).unwrap_or(&mut []);
+    // Level `l`'s path holds its `depth + 1` elements.
+    let src = proven(head, offset(l)..offset(l) + depth + 1);
+    let Some(dst) = tail.get_mut(..offset(l + 2) - offset(l + 1)) else { return false };
     for (d, s) in dst.iter_mut().zip(src) {
         *d = *s;
     }

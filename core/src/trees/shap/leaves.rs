@@ -42,7 +42,7 @@
 //! ```
 
 use super::{Attribution, TreeShapError};
-use crate::slices::rows_mut;
+use crate::slices::{proven, rows_mut};
 use crate::trees::Ensemble;
 
 /// Deepest trees [`explain_leaves`] accepts.
@@ -176,7 +176,8 @@ fn tree(m: &Ensemble<'_>, start: usize, x: &[f32], scale: f32, phi: &mut [f32]) 
 
 /// Credits a leaf (value times scale: `sv`) to the features of its path.
 fn credit(fr: &Frame, sv: f32, phi: &mut [f32]) {
-    let path = fr.path.get(..usize::from(fr.len)).unwrap_or(&[]);
+    // A frame's `len` counts the elements of its path.
+    let path = proven(&fr.path, ..usize::from(fr.len));
     for (i, ei) in path.iter().enumerate() {
         let d = ei.o - ei.p;
         if d == 0.0 {
