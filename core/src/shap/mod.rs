@@ -154,7 +154,7 @@ impl<'a> Attribution<'a> {
         Ok(Attribution { phi, base, prediction, features })
     }
 
-    /// Attributions of output `j` (one per feature).
+    /// Attributions of output `output` (one per feature; empty past the last output).
     pub fn phi(&self, output: usize) -> &[f32] {
         crate::slices::rows(self.phi, self.features).nth(output).unwrap_or(&[])
     }
