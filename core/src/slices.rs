@@ -94,3 +94,36 @@ pub(crate) fn blocks_mut<T>(s: &mut [T], n: usize) -> core::slice::ChunksMut<'_,
     let s = if n == 0 { &mut [] } else { s };
     s.chunks_mut(n.max(1))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// In bounds, the proven helpers are the plain slice operations.
+    #[test]
+    fn proven_ranges_are_the_plain_ones() {
+        let mut s = [1, 2, 3, 4];
+        assert_eq!(proven(&s, 1..3), &[2, 3]);
+        assert_eq!(proven(&s, ..0), &[] as &[i32]);
+        proven_mut(&mut s, 2..).fill(0);
+        assert_eq!(s, [1, 2, 0, 0]);
+        assert_eq!(proven_at(&s, 1), 2);
+        assert_eq!(proven_get(&s, 3), Some(&0));
+    }
+
+    /// Out of bounds, a debug build (every test run) stops instead of a short slice.
+    #[test]
+    #[cfg(debug_assertions)]
+    #[should_panic(expected = "validated range 2..5 outside a slice of 4")]
+    fn a_broken_range_stops_a_debug_build() {
+        let _ = proven(&[1, 2, 3, 4], 2..5);
+    }
+
+    /// The same for an index.
+    #[test]
+    #[cfg(debug_assertions)]
+    #[should_panic(expected = "validated index 4 outside a slice of 4")]
+    fn a_broken_index_stops_a_debug_build() {
+        let _ = proven_at(&[1, 2, 3, 4], 4);
+    }
+}
