@@ -351,7 +351,8 @@ impl<'a> Layer<'a> {
     pub(crate) fn affine_block(&self, inputs: &[[f32; BLOCK]], outputs: &mut [[f32; BLOCK]]) {
         let n = self.inputs;
         // The callers' blocks hold the network's widest layer.
-        let inputs = proven(inputs, ..n);
+        debug_assert!(inputs.len() >= n, "a block of {} inputs for {n}", inputs.len());
+        let inputs = inputs.get(..n).unwrap_or(inputs);
         let outputs = proven_mut(outputs, ..self.outputs);
         let (bias2, bias1) = self.bias.as_chunks::<2>();
         let pairs = self.weights.chunks_exact((2 * n).max(1)).zip(bias2);

@@ -62,21 +62,21 @@ pub(crate) fn proven_at<T: Copy + Default>(s: &[T], i: usize) -> T {
 /// Rows of `n` values (none when `n == 0`).
 #[inline(always)]
 pub(crate) fn rows<T>(s: &[T], n: usize) -> ChunksExact<'_, T> {
-    let s = if n == 0 { &[] } else { s };
+    let s = if n == 0 { s.get(..0).unwrap_or(&[]) } else { s };
     s.chunks_exact(n.max(1))
 }
 
 /// Mutable rows of `n` values (none when `n == 0`).
 #[inline(always)]
 pub(crate) fn rows_mut<T>(s: &mut [T], n: usize) -> ChunksExactMut<'_, T> {
-    let s = if n == 0 { &mut [] } else { s };
+    let s = if n == 0 { s.get_mut(..0).unwrap_or(&mut []) } else { s };
     s.chunks_exact_mut(n.max(1))
 }
 
 /// Blocks of at most `n` rows of `width` values (the last may be shorter).
 #[inline(always)]
 pub(crate) fn blocks<T>(s: &[T], n: usize) -> core::slice::Chunks<'_, T> {
-    let s = if n == 0 { &[] } else { s };
+    let s = if n == 0 { s.get(..0).unwrap_or(&[]) } else { s };
     s.chunks(n.max(1))
 }
 
@@ -91,7 +91,7 @@ pub(crate) fn copy<T: Copy>(dst: &mut [T], src: &[T]) {
 /// Mutable blocks of at most `n` values (the last may be shorter; none when `n == 0`).
 #[inline(always)]
 pub(crate) fn blocks_mut<T>(s: &mut [T], n: usize) -> core::slice::ChunksMut<'_, T> {
-    let s = if n == 0 { &mut [] } else { s };
+    let s = if n == 0 { s.get_mut(..0).unwrap_or(&mut []) } else { s };
     s.chunks_mut(n.max(1))
 }
 
