@@ -284,9 +284,9 @@ pub(crate) fn explain(
 /// for identity layers; 0 elsewhere.
 #[inline(always)]
 fn input_pattern(mlp: &Mlp<'_>, layout: &Layout, x_trace: &[f32], pattern: &mut [f32]) {
-    for (l, layer) in (1..=layout.depth).zip(mlp.layers()) {
+    for l in 1..=layout.depth {
         let width = layout.width(l);
-        let act = layer.activation();
+        let act = mlp.layers().get(l - 1).map(|la| la.activation()).unwrap_or(Activation::Identity);
         let offset = proven_at(&layout.trace_at, l);
         let (z, _) = Mlp::trace_at(x_trace, offset, width);
         for (s, &z) in pattern.iter_mut().skip(layout.first(l)).take(width).zip(z) {
@@ -327,7 +327,7 @@ impl Active {
     fn of_layer(&self, l: usize) -> &[u16] {
         // `l <= depth`; the ends ascend.
         let (lo, hi) = (proven_at(&self.end, l.saturating_sub(1)), proven_at(&self.end, l));
-        proven(&self.units, lo..hi)
+        proven(&self.units, lo.min(hi)..hi)
     }
 }
 
@@ -415,9 +415,10 @@ impl Corrections {
         m: &mut [f32],
     ) {
         let mut q = 0usize;
-        for (l, layer) in (1..=layout.depth).zip(mlp.layers()) {
+        for l in 1..=layout.depth {
             let width = layout.width(l);
-            if layer.activation() == Activation::Relu {
+            let layer = mlp.layers().get(l - 1);
+            if layer.is_some_and(|la| la.activation() == Activation::Relu) {
                 let off = proven_at(&layout.trace_at, l);
                 let (z, a) = Mlp::trace_at(x_trace, off, width);
                 let (zr, ar) = Mlp::trace_at(r_trace, off, width);
