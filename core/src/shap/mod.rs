@@ -154,7 +154,7 @@ impl<'a> Attribution<'a> {
         Ok(Attribution { phi, base, prediction, features })
     }
 
-    /// Attributions of output `j` (one per feature).
+    /// Attributions of output `output` (one per feature; empty past the last output).
     pub fn phi(&self, output: usize) -> &[f32] {
         crate::slices::rows(self.phi, self.features).nth(output).unwrap_or(&[])
     }
@@ -208,9 +208,19 @@ impl<'s> Scratch<'s> {
     /// The next `n` values (callers asked for their total in `new`).
     pub(crate) fn take(&mut self, n: usize) -> &'s mut [f32] {
         let buf = core::mem::take(&mut self.rest);
+        debug_assert!(
+            n <= buf.len(),
+            "taking {n} of the {} values left: `new` was asked for less",
+            buf.len()
+        );
         let (head, tail) = buf.split_at_mut(n.min(buf.len()));
         self.rest = tail;
         head
+    }
+
+    /// Every value not taken yet.
+    pub(crate) fn rest(self) -> &'s mut [f32] {
+        self.rest
     }
 }
 
