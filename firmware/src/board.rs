@@ -129,6 +129,19 @@ pub fn calibrate() -> u32 {
     insn_since(start)
 }
 
+/// Runs an application once, as every image does under QEMU: paints the stack (for its
+/// high-water mark), runs `app` in one critical section (nothing else runs on this core: no
+/// interrupts are used) and exits to the host, with success when `app` returns `true`.
+/// Inlined into the application's entry point, so the stack is painted below its frame.
+#[inline(always)]
+pub fn run_once(app: impl FnOnce(critical_section::CriticalSection<'_>) -> bool) -> ! {
+    paint_stack();
+    let ok = critical_section::with(app);
+    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+    #[allow(clippy::empty_loop)]
+    loop {}
+}
+
 /// Paints the stack below the current frame (RISC-V: riscv-rt has no `paint-stack`; on
 /// Cortex-M, cortex-m-rt paints it at reset), leaving 256 bytes under the caller's frame.
 #[cfg(target_arch = "riscv32")]

@@ -21,7 +21,7 @@ use embex_core::background::Admission;
 use embex_core::explain::frame;
 use embex_core::explain::sentence::SentenceTable;
 use embex_core::shap::deep::{DeepBackground, ReferenceStore};
-use embex_firmware::board::{self, debug, insn_since};
+use embex_firmware::board::{self, insn_since};
 use embex_firmware::generated::{danger, model};
 use embex_firmware::{hostfile, rejected, stack};
 use embex_tasks::control::sim::{CartPolePlant, Rig};
@@ -47,18 +47,11 @@ static SCRATCH_BUF: Mutex<RefCell<[f32; SCRATCH]>> = Mutex::new(RefCell::new([0.
 #[cfg_attr(target_arch = "arm", cortex_m_rt::entry)]
 #[cfg_attr(target_arch = "riscv32", riscv_rt::entry)]
 fn main() -> ! {
-    board::paint_stack();
-    // One critical section for the whole run: nothing else runs on this core (no interrupts
-    // are used); on a board with interrupts, hand the buffers to the task that owns the loop.
-    let ok = critical_section::with(|cs| {
-        match (STORE.borrow(cs).try_borrow_mut(), SCRATCH_BUF.borrow(cs).try_borrow_mut()) {
-            (Ok(mut store), Ok(mut scratch)) => run(&mut store, &mut scratch[..]),
-            _ => false,
-        }
-    });
-    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
-    #[allow(clippy::empty_loop)]
-    loop {}
+    // On a board with interrupts, hand the buffers to the task that owns the loop.
+    board::run_once(|cs| match (STORE.borrow(cs).try_borrow_mut(), SCRATCH_BUF.borrow(cs).try_borrow_mut()) {
+        (Ok(mut store), Ok(mut scratch)) => run(&mut store, &mut scratch[..]),
+        _ => false,
+    })
 }
 
 /// Per-run figures the host reads from the log.

@@ -17,7 +17,7 @@
 use core::cell::RefCell;
 use critical_section::Mutex;
 use embex_core::explain::frame;
-use embex_firmware::board::{self, between, debug};
+use embex_firmware::board::{self, between};
 use embex_firmware::hostfile::HostFile;
 use embex_firmware::{rejected, stack};
 use embex_tasks::nav::explain::write_nfbe;
@@ -44,13 +44,7 @@ struct Stats {
 #[cfg_attr(target_arch = "arm", cortex_m_rt::entry)]
 #[cfg_attr(target_arch = "riscv32", riscv_rt::entry)]
 fn main() -> ! {
-    board::paint_stack();
-    // One critical section for the whole run: nothing else runs on this core (no interrupts
-    // are used).
-    let ok = critical_section::with(run);
-    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
-    #[allow(clippy::empty_loop)]
-    loop {}
+    board::run_once(run)
 }
 
 /// Runs the check episodes; `true` when every one ran and every record was written.

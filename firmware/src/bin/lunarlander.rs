@@ -23,7 +23,7 @@ use embex_core::background::Admission;
 use embex_core::explain::frame;
 use embex_core::explain::sentence::SentenceTable;
 use embex_core::shap::deep::{DeepBackground, ReferenceStore};
-use embex_firmware::board::{self, between, debug};
+use embex_firmware::board::{self, between};
 use embex_firmware::generated::lunar;
 use embex_firmware::hostfile::HostFile;
 use embex_firmware::{rejected, stack};
@@ -57,13 +57,7 @@ struct Stats {
 #[cfg_attr(target_arch = "arm", cortex_m_rt::entry)]
 #[cfg_attr(target_arch = "riscv32", riscv_rt::entry)]
 fn main() -> ! {
-    board::paint_stack();
-    // One critical section for the whole run: nothing else runs on this core (no interrupts
-    // are used).
-    let ok = critical_section::with(run);
-    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
-    #[allow(clippy::empty_loop)]
-    loop {}
+    board::run_once(run)
 }
 
 /// Runs the recorded episode; `true` when every explained step's record was written.

@@ -21,7 +21,7 @@ use embex_core::explain::frame;
 use embex_core::shap::Attribution;
 use embex_core::trees::Ensemble;
 use embex_core::trees::shap::TreeShap;
-use embex_firmware::board::{self, debug, insn_since};
+use embex_firmware::board::{self, insn_since};
 use embex_firmware::generated::{knowledge, next_victim};
 use embex_firmware::hostfile::HostFile;
 use embex_firmware::stack;
@@ -39,19 +39,13 @@ static TREE_SHAP: Mutex<RefCell<TreeShap>> = Mutex::new(RefCell::new(TreeShap::e
 #[cfg_attr(target_arch = "arm", cortex_m_rt::entry)]
 #[cfg_attr(target_arch = "riscv32", riscv_rt::entry)]
 fn main() -> ! {
-    board::paint_stack();
-    // One critical section for the whole run: nothing else runs on this core (no interrupts
-    // are used).
-    let ok = critical_section::with(|cs| match TREE_SHAP.borrow(cs).try_borrow_mut() {
+    board::run_once(|cs| match TREE_SHAP.borrow(cs).try_borrow_mut() {
         Ok(mut tree_shap) => {
             tree_shap.compute();
             run(&tree_shap)
         }
         _ => false,
-    });
-    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
-    #[allow(clippy::empty_loop)]
-    loop {}
+    })
 }
 
 /// Per-run figures.
