@@ -46,10 +46,7 @@ use std::sync::Arc;
 /// Most rows in one row group (parquet-rs's default).
 pub const ROW_GROUP_ROWS: usize = 1 << 20;
 
-/// True when `path` names a Parquet file: it ends in `.parquet` (any case).
-pub fn is_parquet(path: &Path) -> bool {
-    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("parquet"))
-}
+pub use crate::stream::is_parquet;
 
 /// Writes attribution rows (see the module doc) to `path`. Fails, writing nothing, when a
 /// row's attributions are not one per feature or a feature is named like another column.

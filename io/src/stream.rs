@@ -196,8 +196,8 @@ impl BlockSink for ParquetAttributionWriter {
     }
 }
 
-/// True when `path` names a Parquet output: it ends in `.parquet` (any case).
-fn names_parquet(path: &Path) -> bool {
+/// True when `path` names a Parquet file: it ends in `.parquet` (any case).
+pub fn is_parquet(path: &Path) -> bool {
     path.extension().is_some_and(|e| e.eq_ignore_ascii_case("parquet"))
 }
 
@@ -216,7 +216,7 @@ pub enum Sink {
 impl Sink {
     /// Starts the table at `out` with the columns of `features`, in the format its path names.
     pub fn create(out: &Path, features: &[String]) -> Result<Sink> {
-        if names_parquet(out) {
+        if is_parquet(out) {
             #[cfg(feature = "parquet")]
             return Ok(Sink::Parquet(Box::new(ParquetAttributionWriter::create(out, features)?)));
             #[cfg(not(feature = "parquet"))]
@@ -228,7 +228,7 @@ impl Sink {
     /// Writes all of `rows` to `out` at once: the bytes a [`Sink`] writes for them chunk by
     /// chunk.
     pub fn write_all(out: &Path, features: &[String], rows: &[AttributionRow]) -> Result<()> {
-        if names_parquet(out) {
+        if is_parquet(out) {
             #[cfg(feature = "parquet")]
             return crate::parquet::write_attributions(out, features, rows);
         }
