@@ -11,6 +11,7 @@
 //! - [`trees`]: tree ensembles (XGBoost, LightGBM, scikit-learn) and TreeSHAP.
 //! - [`explain`]: explanation records and sentence selection.
 //! - [`math`], [`quadrature`]: the numeric backend.
+//! - [`isa`]: which CPU level the hot kernels run on (the host chooses at run time).
 //!
 //! The thesis's tasks (CartPole, FourRooms, navigation, the control loop, the triage features)
 //! are the `embex-tasks` crate over this one. The host (`embex-host-sim`) runs exactly this
@@ -24,6 +25,7 @@ extern crate std;
 
 pub mod background;
 pub mod explain;
+pub mod isa;
 pub mod math;
 pub mod mlp;
 pub mod quadrature;

@@ -21,6 +21,7 @@
 //! # Ok::<(), embex_core::mlp::MlpError>(())
 //! ```
 
+use crate::isa::Isa;
 use crate::slices::{proven, proven_mut};
 use core::fmt;
 
@@ -71,6 +72,7 @@ impl Activation {
     }
 
     /// Applies the activation to every value of `v` in place (one dispatch for the slice).
+    #[cfg_attr(feature = "levels", inline(always))]
     pub fn apply_all(self, v: &mut [f32]) {
         match self {
             Activation::Identity => {}
@@ -301,10 +303,12 @@ impl<'a> Layer<'a> {
     }
 
     /// Number of inputs.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub fn inputs(&self) -> usize {
         self.inputs
     }
     /// Number of outputs (units).
+    #[cfg_attr(feature = "levels", inline(always))]
     pub fn outputs(&self) -> usize {
         self.outputs
     }
@@ -326,7 +330,8 @@ impl<'a> Layer<'a> {
     /// Each dot product runs in [`LANES`] interleaved partial sums, added pairwise at the end:
     /// a fixed order (so every target computes the same bits) that the compiler can keep in
     /// SIMD registers on the host and in FPU registers on a Cortex-M4F.
-    #[inline]
+    #[cfg_attr(not(feature = "levels"), inline)]
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn affine(&self, x: &[f32], z: &mut [f32]) {
         for ((zu, row), b) in z.iter_mut().zip(crate::slices::rows(self.weights, self.inputs)).zip(self.bias)
         {
@@ -336,6 +341,7 @@ impl<'a> Layer<'a> {
 
     /// [`Layer::affine_block`] followed by the layer's activation, in a pass of its own (applied
     /// to the sums in registers, the activation's constants would push the sums out of them).
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn forward_block(&self, inputs: &[[f32; BLOCK]], outputs: &mut [[f32; BLOCK]]) {
         self.affine_block(inputs, outputs);
         // The callers' blocks hold `max_width * BLOCK` values.
@@ -348,6 +354,7 @@ impl<'a> Layer<'a> {
     /// does not depend on the target; it differs from [`Layer::affine`]'s lane-split dot products
     /// in the last bits only. Two units at a time: 16 sums, 8 inputs and 2 weights fill 26 of the
     /// Cortex-M4F's 32 single-precision registers.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn affine_block(&self, inputs: &[[f32; BLOCK]], outputs: &mut [[f32; BLOCK]]) {
         let n = self.inputs;
         // The callers' blocks hold the network's widest layer.
@@ -389,40 +396,60 @@ pub(crate) fn axpy<const C: usize>(a: &mut [f32; C], g: f32, w: &[f32; C]) {
     }
 }
 
-/// Gradient rows back-propagated together (a panel, each row a run of the network's widest
-/// layer's values): four on the Cortex-M4F (one tile of [`TILE_ROWS`]), more on the host,
-/// where each tile's weight loads then serve more rows.
+/// The most gradient rows a panel holds on this target (what scratch buffers are sized for):
+/// four on the Cortex-M4F (one tile of [`TILE_ROWS`]); on an x86-64 host, the 16 of a level
+/// with 512-bit vectors ([`crate::isa::Isa::WIDE`]); elsewhere 8. More rows per panel let each
+/// tile's weight loads serve more rows.
 #[cfg(target_arch = "arm")]
 pub const PANEL_ROWS: usize = 4;
-/// Gradient rows back-propagated together (a panel, each row a run of the network's widest
-/// layer's values): four on the Cortex-M4F (one tile of [`TILE_ROWS`]), more on the host
-/// (16 with AVX-512, 8 otherwise), where each tile's weight loads then serve more rows.
-#[cfg(all(not(target_arch = "arm"), target_feature = "avx512f"))]
-pub const PANEL_ROWS: usize = 16;
-/// Gradient rows back-propagated together (a panel, each row a run of the network's widest
-/// layer's values): four on the Cortex-M4F (one tile of [`TILE_ROWS`]), more on the host
-/// (16 with AVX-512, 8 otherwise), where each tile's weight loads then serve more rows.
-#[cfg(all(not(target_arch = "arm"), not(target_feature = "avx512f")))]
-pub const PANEL_ROWS: usize = 8;
+/// The most gradient rows a panel holds on this target (what scratch buffers are sized for):
+/// four on the Cortex-M4F (one tile of [`TILE_ROWS`]); on an x86-64 host, the 16 of a level
+/// with 512-bit vectors ([`crate::isa::Isa::WIDE`]); elsewhere 8. More rows per panel let each
+/// tile's weight loads serve more rows.
+#[cfg(target_arch = "x86_64")]
+pub const PANEL_ROWS: usize = WIDE_PANEL;
+/// The most gradient rows a panel holds on this target (what scratch buffers are sized for):
+/// four on the Cortex-M4F (one tile of [`TILE_ROWS`]); on an x86-64 host, the 16 of a level
+/// with 512-bit vectors ([`crate::isa::Isa::WIDE`]); elsewhere 8. More rows per panel let each
+/// tile's weight loads serve more rows.
+#[cfg(not(any(target_arch = "arm", target_arch = "x86_64")))]
+pub const PANEL_ROWS: usize = NARROW_PANEL;
 /// Rows per tile of the backward product: each of a unit's weight loads serves four rows.
 pub const TILE_ROWS: usize = 4;
-/// Inputs per tile of the backward product (one accumulator of them per row of the tile): on
-/// the Cortex-M4F, 4 x 4 sums, four weights and four row values take 24 of its 32
-/// single-precision registers.
+
+/// Rows per panel on a level without 512-bit vectors: one tile on the Cortex-M4F, two
+/// elsewhere.
 #[cfg(target_arch = "arm")]
-pub const TILE_COLS: usize = 4;
-/// Inputs per tile of the backward product (one accumulator of them per row of the tile):
-/// with AVX-512, two 16-lane vectors per row (eight independent sums hide the adds'
-/// latency) and the two weight vectors fit in its 32 registers; with AVX2 the same in 8-lane
-/// vectors, eight sums, two weights, one broadcast row value and one product in 12 of its 16.
-#[cfg(all(not(target_arch = "arm"), target_feature = "avx512f"))]
-pub const TILE_COLS: usize = 32;
-/// Inputs per tile of the backward product (one accumulator of them per row of the tile):
-/// with AVX-512, two 16-lane vectors per row (eight independent sums hide the adds'
-/// latency) and the two weight vectors fit in its 32 registers; with AVX2 the same in 8-lane
-/// vectors, eight sums, two weights, one broadcast row value and one product in 12 of its 16.
-#[cfg(all(not(target_arch = "arm"), not(target_feature = "avx512f")))]
-pub const TILE_COLS: usize = 16;
+pub(crate) const NARROW_PANEL: usize = 4;
+/// Rows per panel on a level without 512-bit vectors: one tile on the Cortex-M4F, two
+/// elsewhere.
+#[cfg(not(target_arch = "arm"))]
+pub(crate) const NARROW_PANEL: usize = 8;
+/// Inputs per tile of the backward product on a level without 512-bit vectors (one
+/// accumulator of them per row of the tile): on the Cortex-M4F, 4 x 4 sums, four weights and
+/// four row values take 24 of its 32 single-precision registers; with AVX2, two 8-lane vectors
+/// per row (eight independent sums hide the adds' latency), two weights, one broadcast row
+/// value and one product in 12 of its 16.
+#[cfg(target_arch = "arm")]
+pub(crate) const NARROW_COLS: usize = 4;
+/// Inputs per tile of the backward product on a level without 512-bit vectors (one
+/// accumulator of them per row of the tile): on the Cortex-M4F, 4 x 4 sums, four weights and
+/// four row values take 24 of its 32 single-precision registers; with AVX2, two 8-lane vectors
+/// per row (eight independent sums hide the adds' latency), two weights, one broadcast row
+/// value and one product in 12 of its 16.
+#[cfg(not(target_arch = "arm"))]
+pub(crate) const NARROW_COLS: usize = 16;
+/// Rows per panel on a level with 512-bit vectors.
+pub(crate) const WIDE_PANEL: usize = 16;
+/// Inputs per tile on a level with 512-bit vectors: two 16-lane vectors per row, the eight
+/// sums and two weight vectors in its 32 registers.
+pub(crate) const WIDE_COLS: usize = 32;
+
+/// Rows per panel on the level `I` (at most [`PANEL_ROWS`]).
+#[inline(always)]
+pub(crate) const fn panel_rows<I: Isa>() -> usize {
+    if I::WIDE { WIDE_PANEL } else { NARROW_PANEL }
+}
 
 /// Points the exact Shapley values' passes run at once ([`crate::shap::exact`]: independent
 /// lanes; two units' sixteen sums and one input's eight values stay in the Cortex-M4F's
@@ -433,7 +460,8 @@ pub const BLOCK: usize = 8;
 pub const LANES: usize = 8;
 
 /// `sum_i a_i b_i` in [`LANES`] interleaved partial sums (fixed order, see `Layer::affine`).
-#[inline]
+#[cfg_attr(not(feature = "levels"), inline)]
+#[cfg_attr(feature = "levels", inline(always))]
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0f32; LANES];
     let (a8, b8) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
@@ -537,6 +565,7 @@ impl<'a> Mlp<'a> {
     }
 
     /// The layers, input side first.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub fn layers(&self) -> &[Layer<'a>] {
         // `Mlp::new` keeps `len <= MAX_LAYERS`.
         proven(&self.layers, ..self.len)
@@ -548,16 +577,19 @@ impl<'a> Mlp<'a> {
     }
 
     /// Number of inputs.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub fn inputs(&self) -> usize {
         self.layers().iter().next().map_or(0, Layer::inputs)
     }
 
     /// Number of outputs.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub fn outputs(&self) -> usize {
         self.layers().iter().next_back().map_or(0, Layer::outputs)
     }
 
     /// The widest vector the network handles, inputs included.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub fn max_width(&self) -> usize {
         self.layers().iter().fold(self.inputs(), |w, l| w.max(l.outputs))
     }
@@ -568,11 +600,13 @@ impl<'a> Mlp<'a> {
     }
 
     /// Scratch values a forward pass needs: pre- and post-activations of every layer.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub fn trace_len(&self) -> usize {
         self.layers().iter().map(|l| 2 * l.outputs).sum()
     }
 
     /// Checks that `x` has the network's width and finite values.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub fn check_input(&self, x: &[f32]) -> Result<(), MlpError> {
         if x.len() != self.inputs() {
             return Err(MlpError::InputLength { expected: self.inputs(), found: x.len() });
@@ -605,6 +639,7 @@ impl<'a> Mlp<'a> {
 
     /// Forward pass recording `[z_0, a_0, z_1, a_1, ...]` in `trace` (of [`Mlp::trace_len`]).
     /// `x` must have been checked.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn trace(&self, x: &[f32], trace: &mut [f32]) {
         let mut rest = trace;
         let mut prev: Option<&[f32]> = None;
@@ -625,6 +660,7 @@ impl<'a> Mlp<'a> {
     /// input `k` of point `p`); `a` and `b` each hold `max_width * BLOCK` values and take turns
     /// as a layer's input and output. Returns the buffer that holds the last layer's
     /// activations, in the same layout (`a` itself when no layer runs).
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn forward_block<'s>(
         &self,
         range: core::ops::Range<usize>,
@@ -642,6 +678,7 @@ impl<'a> Mlp<'a> {
     }
 
     /// Row `r` of a panel [`Mlp::backprop`] returned: its multipliers of every input.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn panel_row<'p>(&self, panel: &'p [f32], r: usize) -> &'p [f32] {
         let width = self.max_width();
         // A panel holds `max_width * PANEL_ROWS` values, `r` is one of its rows.
@@ -649,6 +686,7 @@ impl<'a> Mlp<'a> {
     }
 
     /// The output activations inside a trace.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn trace_output<'t>(&self, trace: &'t [f32]) -> &'t [f32] {
         let n = self.outputs();
         // A trace of `trace_len` values ends with the outputs.
@@ -657,6 +695,7 @@ impl<'a> Mlp<'a> {
     }
 
     /// `(z, a)` of the layer whose `z` starts at `offset` in a trace, `n` units wide.
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn trace_at(trace: &[f32], offset: usize, n: usize) -> (&[f32], &[f32]) {
         // Callers take `offset` and `n` from the network the trace was made by.
         let z = proven(trace, offset..offset + n);
@@ -669,7 +708,7 @@ impl<'a> Mlp<'a> {
     /// The rows are numbered over (point, output) pairs, point-major: row `k` is output
     /// `k % outputs` of point `k / outputs`; with `only = Some(o)`, one row per point, the
     /// point's output `o` (row `k` is point `k`; each row's values are the bits the
-    /// all-outputs numbering gives that row). This call takes `rows` (1 to [`PANEL_ROWS`]) rows
+    /// all-outputs numbering gives that row). This call takes `rows` (1 to the level's panel rows, [`panel_rows`]) rows
     /// from row `first` on. On return row `r` of `panel` ([`Mlp::panel_row`]) holds the
     /// multipliers of every input for the `r`-th of those rows. Going
     /// down the layers, `fill(layer, offset, point, m)` writes into `m` (one value per unit of
@@ -679,7 +718,8 @@ impl<'a> Mlp<'a> {
     /// layer's `z` starts in a trace (its `a` follows). `panel`, `tmp` and `m` each hold
     /// `max_width * PANEL_ROWS` values.
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn backprop(
+    #[cfg_attr(feature = "levels", inline(always))]
+    pub(crate) fn backprop<I: Isa>(
         &self,
         first: usize,
         rows: usize,
@@ -689,15 +729,22 @@ impl<'a> Mlp<'a> {
         m: &mut [f32],
         fill: impl FnMut(&Layer<'a>, usize, usize, &mut [f32]),
     ) {
-        self.backprop_tiled::<PANEL_ROWS, TILE_COLS, UNIT_CHUNK, LEAN>(
-            first, rows, only, panel, tmp, m, fill,
-        );
+        if I::WIDE {
+            self.backprop_tiled::<WIDE_PANEL, WIDE_COLS, UNIT_CHUNK, LEAN>(
+                first, rows, only, panel, tmp, m, fill,
+            );
+        } else {
+            self.backprop_tiled::<NARROW_PANEL, NARROW_COLS, UNIT_CHUNK, LEAN>(
+                first, rows, only, panel, tmp, m, fill,
+            );
+        }
     }
 
     /// [`Mlp::backprop`] with the backward product cut as [`Tiling`]`<PANEL, COLS, CHUNK,
     /// LEAN>` (every tiling gives the same bits): up to `PANEL` rows, and `panel`, `tmp` and
     /// `m` each hold `max_width * PANEL` values.
     #[allow(clippy::too_many_arguments)]
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn backprop_tiled<
         const PANEL: usize,
         const COLS: usize,
@@ -762,7 +809,12 @@ impl<'a> Mlp<'a> {
             }
             let m = &*m;
             // `m` holds a panel's points; a row past the block has no multipliers (0).
-            let rows = point.map(|p| p.map_or(&[][..], |p| proven(m, p * n_out..(p + 1) * n_out)));
+            let mut rows = [&[][..]; PANEL];
+            for (row, p) in rows.iter_mut().zip(point) {
+                if let Some(p) = p {
+                    *row = proven(m, p * n_out..(p + 1) * n_out);
+                }
+            }
             Tiling::<PANEL, COLS, CHUNK, LEAN>::backward_panel(layer, cur, &Scale { rows }, width, next);
             core::mem::swap(&mut cur, &mut next);
             in_panel = !in_panel;

@@ -43,6 +43,11 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // The kernels' CPU level, checked before any work: a bad `EMBEX_LEVEL` is the one error.
+    if let Err(e) = embex_levels::choice() {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     let result = match &cli.command {
         Command::ExplainMlp(args) => cmd::explain_mlp::run(args),
         Command::ExplainTrees(args) => cmd::explain_trees::run(args),

@@ -22,6 +22,7 @@ use embex_core::mlp::Mlp;
 use embex_core::shap::{self, Attribution, deep::References};
 use embex_core::trees::Ensemble;
 use embex_core::trees::shap::{BATCH, TreeShap, explain_classic, explain_leaves, interventional};
+use embex_levels::dispatch;
 use std::fmt;
 use std::fs::File;
 use std::ops::Range;
@@ -208,21 +209,26 @@ impl MlpJob {
         let row = data.first_row + row;
         let (mut phi, mut base, mut pred) = (vec![0.0; f * o], vec![0.0; o], vec![0.0; o]);
         let mut out = Attribution::new(o, f, &mut phi, &mut base, &mut pred).map_err(Error::usage)?;
+        let level = embex_levels::choice().map_err(Error::usage)?;
         let result = match self.method {
             MlpMethod::Deepshap => {
                 let mut scratch = vec![0.0; shap::deep::scratch_len(mlp)];
-                shap::deep::deep_shap(mlp, refs, x, &mut out, &mut scratch)
+                dispatch!(level, |isa| shap::deep::deep_shap_on(isa, mlp, refs, x, &mut out, &mut scratch))
             }
             MlpMethod::Ig => {
                 let mut scratch = vec![0.0; shap::gradient::scratch_len(mlp)];
-                shap::gradient::integrated_gradients(
-                    mlp,
-                    x,
-                    &self.baseline,
-                    self.steps,
-                    &mut out,
-                    &mut scratch,
-                )
+                let (baseline, steps) = (&self.baseline, self.steps);
+                dispatch!(level, |isa| {
+                    shap::gradient::integrated_gradients_on(
+                        isa,
+                        mlp,
+                        x,
+                        baseline,
+                        steps,
+                        &mut out,
+                        &mut scratch,
+                    )
+                })
             }
             MlpMethod::Grad | MlpMethod::Gradxinput => {
                 let mut scratch = vec![0.0; shap::gradient::scratch_len(mlp)];
@@ -231,7 +237,9 @@ impl MlpJob {
             }
             MlpMethod::Exact => {
                 let mut scratch = vec![0.0; shap::exact::scratch_len(mlp)];
-                shap::exact::exact_shapley(mlp, refs.inputs(), x, &mut out, &mut scratch)
+                dispatch!(level, |isa| {
+                    shap::exact::exact_shapley_on(isa, mlp, refs.inputs(), x, &mut out, &mut scratch)
+                })
             }
         };
         result.map_err(|e| Error::file(&data.path, format!("row {row}: {e}")))?;
@@ -392,8 +400,8 @@ impl TreeJob {
         let (first, end) = (data.first_row + rows.start, data.first_row + rows.end);
         let xs = xs.ok_or_else(|| Error::file(&data.path, format!("rows {first}..{end} out of range")))?;
         let (mut phi, mut base, mut pred) = (vec![0.0; n * g * f], vec![0.0; g], vec![0.0; n * g]);
-        self.shap
-            .explain_rows(m, xs, &mut phi, &mut base, &mut pred)
+        let level = embex_levels::choice().map_err(Error::usage)?;
+        dispatch!(level, |isa| self.shap.explain_rows_on(isa, m, xs, &mut phi, &mut base, &mut pred))
             .map_err(|e| Error::file(&data.path, format!("rows {first}..{end}: {e}")))?;
         let mut out = Vec::with_capacity(n * g);
         for (i, row) in (first..end).enumerate() {

@@ -3,14 +3,16 @@
 //!
 //! A [`Tiling`] names the cut: rows per panel, inputs per tile, units listed at a time, and
 //! whether the code is the device's lean one. Every tiling sums every output value over the
-//! units in ascending order from 0.0, so every tiling gives the same bits. This target is
-//! built with [`PANEL_ROWS`] by [`TILE_COLS`], [`UNIT_CHUNK`] and [`LEAN`]; the tests hold
+//! units in ascending order from 0.0, so every tiling gives the same bits. A level without
+//! 512-bit vectors takes [`NARROW_PANEL`] rows by [`NARROW_COLS`], one with them
+//! [`WIDE_PANEL`] by [`WIDE_COLS`] (at most [`PANEL_ROWS`]), with [`UNIT_CHUNK`] and [`LEAN`]
+//! ([`crate::isa`]); the tests hold
 //! every tiling a target uses (the Cortex-M's, AVX2's and AVX-512's) to the plain sum on
 //! whatever machine runs them.
 
 use super::{Activation, Layer, TILE_ROWS, axpy};
 #[cfg(doc)]
-use super::{PANEL_ROWS, TILE_COLS};
+use super::{NARROW_COLS, NARROW_PANEL, PANEL_ROWS, WIDE_COLS, WIDE_PANEL};
 use crate::slices::{proven, proven_mut};
 
 /// How [`Tiling::backward_panel`] cuts its work: `PANEL` gradient rows (whole tiles of
@@ -64,6 +66,7 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
     /// the units in ascending order from 0.0, whatever the tiling, so every target and tiling
     /// computes the same bits. Skipping zero products never changes a sum's bits (weights are
     /// finite; sums start at +0.0 and never become -0.0).
+    #[cfg_attr(feature = "levels", inline(always))]
     pub(crate) fn backward_panel(
         layer: &Layer<'_>,
         g: &mut [f32],
@@ -98,6 +101,7 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
     /// [`Tiling::backward_panel`]'s product over every unit of `u0..u1`, in order, without a
     /// list: the rows' runs side by side with the weight rows (added to the partial sums in
     /// `out` after the first chunk of units).
+    #[cfg_attr(feature = "levels", inline(always))]
     fn backward_every(layer: &Layer<'_>, g: &[f32], width: usize, u0: usize, u1: usize, out: &mut [f32]) {
         let n_in = layer.inputs;
         Self::tiles(layer, out, width, u0 > 0, |r0| {
@@ -111,6 +115,7 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
     /// on from the partial sums the earlier ones stored. Each row's listed values are moved to
     /// the front of the chunk's run (in place: a listed unit never moves back), so the tiles
     /// read them as contiguous runs.
+    #[cfg_attr(feature = "levels", inline(always))]
     fn backward_listed(layer: &Layer<'_>, g: &mut [f32], width: usize, out: &mut [f32]) {
         let (n_in, n_out) = (layer.inputs, layer.outputs);
         let mut units = [0u32; CHUNK];
@@ -286,7 +291,7 @@ impl Tile {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Mlp, PANEL_ROWS, TILE_COLS};
+    use super::super::{Mlp, NARROW_COLS, NARROW_PANEL};
     use super::*;
     use crate::background::SplitMix64;
     use std::vec;
@@ -602,7 +607,7 @@ mod tests {
         cortex_m: 4, 4, 128, true, 7;
         avx2: 8, 16, 512, false, 8;
         avx512: 16, 32, 512, false, 9;
-        this_build: PANEL_ROWS, TILE_COLS, UNIT_CHUNK, LEAN, 10;
+        this_build: NARROW_PANEL, NARROW_COLS, UNIT_CHUNK, LEAN, 10;
         narrow_host: 4, 4, 512, false, 11;
         wide_lean: 8, 16, 128, true, 12;
         odd_chunks: 12, 8, 7, false, 13;

@@ -48,7 +48,8 @@ pub use super::rescale::RESCALE_EPSILON;
 use super::rescale::rescale;
 use super::{Attribution, Scratch, ShapError, check_background, shared};
 use crate::background::{Admission, Admitter};
-use crate::mlp::{Activation, Mlp, PANEL_ROWS};
+use crate::isa::{Isa, Kernel, Portable};
+use crate::mlp::{Activation, Mlp, PANEL_ROWS, panel_rows};
 use crate::slices::{copy, proven, proven_mut, rows, rows_mut};
 
 /// A reference set with the cached forward passes of each reference.
@@ -124,6 +125,7 @@ impl<'a> References<'a> {
     }
 }
 
+#[cfg_attr(feature = "levels", inline(always))]
 fn expected_value(mlp: &Mlp<'_>, traces: &[f32], trace_len: usize, out: &mut [f32]) -> Result<(), ShapError> {
     if out.len() != mlp.outputs() {
         return Err(ShapError::OutputLength { expected: mlp.outputs(), found: out.len() });
@@ -171,8 +173,20 @@ pub fn deep_shap(
     out: &mut Attribution<'_>,
     scratch: &mut [f32],
 ) -> Result<(), ShapError> {
+    deep_shap_on(Portable, mlp, refs, x, out, scratch)
+}
+
+/// [`deep_shap`] run on the CPU level `isa` ([`crate::isa`]): the same bits on every level.
+pub fn deep_shap_on<I: Isa>(
+    isa: I,
+    mlp: &Mlp<'_>,
+    refs: &References<'_>,
+    x: &[f32],
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
     refs.check(mlp)?;
-    explain(mlp, refs, x, None, out, scratch)
+    isa.run(Explain { isa, mlp, refs, x, only: None, out, scratch })
 }
 
 /// DeepSHAP attributions of `x` against `refs` for output `output` alone (what a controller
@@ -189,14 +203,51 @@ pub fn deep_shap_output(
     out: &mut Attribution<'_>,
     scratch: &mut [f32],
 ) -> Result<(), ShapError> {
+    deep_shap_output_on(Portable, mlp, refs, x, output, out, scratch)
+}
+
+/// [`deep_shap_output`] run on the CPU level `isa` ([`crate::isa`]): the same bits on every
+/// level.
+pub fn deep_shap_output_on<I: Isa>(
+    isa: I,
+    mlp: &Mlp<'_>,
+    refs: &References<'_>,
+    x: &[f32],
+    output: usize,
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
     refs.check(mlp)?;
     if output >= mlp.outputs() {
         return Err(ShapError::NoSuchOutput { output, outputs: mlp.outputs() });
     }
-    explain(mlp, refs, x, Some(output), out, scratch)
+    isa.run(Explain { isa, mlp, refs, x, only: Some(output), out, scratch })
 }
 
-fn explain(
+/// One DeepSHAP explanation as a [`Kernel`]: its arguments.
+struct Explain<'k, 'o, I> {
+    isa: I,
+    mlp: &'k Mlp<'k>,
+    refs: &'k References<'k>,
+    x: &'k [f32],
+    only: Option<usize>,
+    out: &'k mut Attribution<'o>,
+    scratch: &'k mut [f32],
+}
+
+impl<I: Isa> Kernel for Explain<'_, '_, I> {
+    type Output = Result<(), ShapError>;
+
+    #[inline(always)]
+    fn call(self) -> Self::Output {
+        let Explain { isa, mlp, refs, x, only, out, scratch } = self;
+        explain(isa, mlp, refs, x, only, out, scratch)
+    }
+}
+
+#[cfg_attr(feature = "levels", inline(always))]
+fn explain<I: Isa>(
+    _: I,
     mlp: &Mlp<'_>,
     refs: &References<'_>,
     x: &[f32],
@@ -218,7 +269,7 @@ fn explain(
     if shared::applies(mlp) {
         shared::explain(mlp, inputs, traces, trace_len, x, x_trace, phi, rest);
     } else {
-        panels(mlp, inputs, traces, trace_len, x, x_trace, only, phi, rest);
+        panels::<I>(mlp, inputs, traces, trace_len, x, x_trace, only, phi, rest);
     }
     if let Some(o) = only {
         for (j, row) in phi.chunks_exact_mut(features.max(1)).enumerate() {
@@ -236,7 +287,8 @@ fn explain(
 /// `only = Some(o)`, (reference) rows of output `o`: its row of `phi` alone is written).
 /// `scratch` holds `3 * PANEL_ROWS * max_width` values.
 #[allow(clippy::too_many_arguments)]
-fn panels(
+#[cfg_attr(feature = "levels", inline(always))]
+fn panels<I: Isa>(
     mlp: &Mlp<'_>,
     inputs: &[f32],
     traces: &[f32],
@@ -249,9 +301,10 @@ fn panels(
 ) {
     let (features, outputs, width) = (mlp.inputs(), mlp.outputs(), mlp.max_width());
     let mut scratch = Scratch { rest: scratch };
-    let panel = scratch.take(PANEL_ROWS * width);
-    let tmp = scratch.take(PANEL_ROWS * width);
-    let m = scratch.take(PANEL_ROWS * width);
+    let panel_rows = panel_rows::<I>();
+    let panel = scratch.take(panel_rows * width);
+    let tmp = scratch.take(panel_rows * width);
+    let m = scratch.take(panel_rows * width);
     phi.fill(0.0);
     let t = trace_len.max(1);
     let count = (traces.len() / t).min(inputs.len() / features.max(1));
@@ -262,8 +315,8 @@ fn panels(
     let total = count * per_ref;
     let mut first = 0;
     while first < total {
-        let rows = (total - first).min(PANEL_ROWS);
-        mlp.backprop(first, rows, only, panel, tmp, m, |layer, offset, b, m| {
+        let rows = (total - first).min(panel_rows);
+        mlp.backprop::<I>(first, rows, only, panel, tmp, m, |layer, offset, b, m| {
             let act = layer.activation();
             if act == Activation::Identity {
                 m.fill(1.0);
@@ -459,7 +512,7 @@ mod tests {
                     mlp.trace(&x, &mut x_trace);
                     type Path = fn(&Mlp<'_>, &[f32], &[f32], usize, &[f32], &[f32], &mut [f32], &mut [f32]);
                     let all_panels: Path =
-                        |m, i, t, tl, x, xt, phi, s| panels(m, i, t, tl, x, xt, None, phi, s);
+                        |m, i, t, tl, x, xt, phi, s| panels::<Portable>(m, i, t, tl, x, xt, None, phi, s);
                     let [via_shared, via_panels] = [shared::explain as Path, all_panels].map(|path| {
                         let mut phi = vec![f32::NAN; outputs * features];
                         let mut scratch = vec![0.0; scratch_len(&mlp)];

@@ -19,6 +19,7 @@
 
 use super::deep::References;
 use super::{Attribution, Scratch, ShapError, check_background};
+use crate::isa::{Isa, Kernel, Portable};
 use crate::mlp::{BLOCK, Mlp};
 use crate::slices::{copy, proven, proven_at, proven_mut, rows_mut};
 
@@ -62,7 +63,19 @@ pub fn exact_shapley(
     out: &mut Attribution<'_>,
     scratch: &mut [f32],
 ) -> Result<(), ShapError> {
-    exact(mlp, background, None, x, out, scratch)
+    exact_shapley_on(Portable, mlp, background, x, out, scratch)
+}
+
+/// [`exact_shapley`] run on the CPU level `isa` ([`crate::isa`]): the same bits on every level.
+pub fn exact_shapley_on<I: Isa>(
+    isa: I,
+    mlp: &Mlp<'_>,
+    background: &[f32],
+    x: &[f32],
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
+    isa.run(Exact { mlp, background, refs: None, x, out, scratch })
 }
 
 /// [`exact_shapley`] against a reference set whose forward passes are cached (DeepSHAP's
@@ -75,9 +88,43 @@ pub fn exact_shapley_refs(
     out: &mut Attribution<'_>,
     scratch: &mut [f32],
 ) -> Result<(), ShapError> {
-    exact(mlp, refs.inputs(), Some(refs), x, out, scratch)
+    exact_shapley_refs_on(Portable, mlp, refs, x, out, scratch)
 }
 
+/// [`exact_shapley_refs`] run on the CPU level `isa` ([`crate::isa`]): the same bits on every
+/// level.
+pub fn exact_shapley_refs_on<I: Isa>(
+    isa: I,
+    mlp: &Mlp<'_>,
+    refs: &References<'_>,
+    x: &[f32],
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
+    isa.run(Exact { mlp, background: refs.inputs(), refs: Some(refs), x, out, scratch })
+}
+
+/// One exact Shapley computation as a [`Kernel`]: its arguments.
+struct Exact<'k, 'o> {
+    mlp: &'k Mlp<'k>,
+    background: &'k [f32],
+    refs: Option<&'k References<'k>>,
+    x: &'k [f32],
+    out: &'k mut Attribution<'o>,
+    scratch: &'k mut [f32],
+}
+
+impl Kernel for Exact<'_, '_> {
+    type Output = Result<(), ShapError>;
+
+    #[inline(always)]
+    fn call(self) -> Self::Output {
+        let Exact { mlp, background, refs, x, out, scratch } = self;
+        exact(mlp, background, refs, x, out, scratch)
+    }
+}
+
+#[cfg_attr(feature = "levels", inline(always))]
 fn exact(
     mlp: &Mlp<'_>,
     background: &[f32],

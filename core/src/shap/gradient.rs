@@ -14,7 +14,8 @@
 //! The baseline is the caller's; the CLI uses the background mean unless told otherwise.
 
 use super::{Attribution, Scratch, ShapError};
-use crate::mlp::{Layer, Mlp, PANEL_ROWS};
+use crate::isa::{Isa, Kernel, Portable};
+use crate::mlp::{Layer, Mlp, PANEL_ROWS, panel_rows};
 use crate::quadrature::{MAX_POINTS, gauss_legendre_unit};
 use crate::slices::{copy, proven, proven_at, rows_mut};
 
@@ -28,6 +29,54 @@ pub fn scratch_len(mlp: &Mlp<'_>) -> usize {
 
 /// Integrated gradients of `x` from `baseline` with `steps` Gauss-Legendre points.
 pub fn integrated_gradients(
+    mlp: &Mlp<'_>,
+    x: &[f32],
+    baseline: &[f32],
+    steps: usize,
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
+    integrated_gradients_on(Portable, mlp, x, baseline, steps, out, scratch)
+}
+
+/// [`integrated_gradients`] run on the CPU level `isa` ([`crate::isa`]): the same bits on
+/// every level.
+pub fn integrated_gradients_on<I: Isa>(
+    isa: I,
+    mlp: &Mlp<'_>,
+    x: &[f32],
+    baseline: &[f32],
+    steps: usize,
+    out: &mut Attribution<'_>,
+    scratch: &mut [f32],
+) -> Result<(), ShapError> {
+    isa.run(Integrated { isa, mlp, x, baseline, steps, out, scratch })
+}
+
+/// One integrated-gradients computation as a [`Kernel`]: its arguments.
+struct Integrated<'k, 'o, I> {
+    isa: I,
+    mlp: &'k Mlp<'k>,
+    x: &'k [f32],
+    baseline: &'k [f32],
+    steps: usize,
+    out: &'k mut Attribution<'o>,
+    scratch: &'k mut [f32],
+}
+
+impl<I: Isa> Kernel for Integrated<'_, '_, I> {
+    type Output = Result<(), ShapError>;
+
+    #[inline(always)]
+    fn call(self) -> Self::Output {
+        let Integrated { isa, mlp, x, baseline, steps, out, scratch } = self;
+        integrated(isa, mlp, x, baseline, steps, out, scratch)
+    }
+}
+
+#[cfg_attr(feature = "levels", inline(always))]
+fn integrated<I: Isa>(
+    _: I,
     mlp: &Mlp<'_>,
     x: &[f32],
     baseline: &[f32],
@@ -55,7 +104,7 @@ pub fn integrated_gradients(
     let total = steps * outputs;
     let mut first = 0;
     while first < total {
-        let rows = (total - first).min(PANEL_ROWS);
+        let rows = (total - first).min(panel_rows::<I>());
         let p0 = first / outputs_1;
         let p1 = (first + rows).div_ceil(outputs_1);
         let mut weights = [0f32; PANEL_ROWS];
@@ -69,7 +118,7 @@ pub fn integrated_gradients(
             mlp.trace(point, trace);
         }
         let traces = &*traces;
-        mlp.backprop(first, rows, None, grad, tmp, m, |layer, offset, step, m| {
+        mlp.backprop::<I>(first, rows, None, grad, tmp, m, |layer, offset, step, m| {
             // The block's points are the panel's, their traces filled above.
             let trace = proven(traces, (step - p0) * t..(step - p0 + 1) * t);
             derivatives(layer, trace, offset, m);
@@ -115,7 +164,7 @@ pub fn gradients(
     let (grad, tmp, m) = (s.take(PANEL_ROWS * width), s.take(PANEL_ROWS * width), s.take(PANEL_ROWS * width));
 
     let (phi, base, prediction) = out.parts();
-    gradient_at(mlp, x, trace, grad, tmp, m, |j, i, g| {
+    gradient_at::<Portable>(mlp, x, trace, grad, tmp, m, |j, i, g| {
         if let (Some(p), Some(xi)) = (phi.get_mut(j * features + i), x.get(i)) {
             *p = if times_input { g * xi } else { g };
         }
@@ -127,8 +176,8 @@ pub fn gradients(
 }
 
 /// Forward at `point` into `trace`, then the gradient of every output: `each(j, i, g)` gets
-/// `g = df_j/dx_i` (outputs a panel of [`PANEL_ROWS`] at a time, in `grad`).
-fn gradient_at(
+/// `g = df_j/dx_i` (outputs a panel of the level's rows at a time, in `grad`).
+fn gradient_at<I: Isa>(
     mlp: &Mlp<'_>,
     point: &[f32],
     trace: &mut [f32],
@@ -142,8 +191,8 @@ fn gradient_at(
     let outputs = mlp.outputs();
     let mut first = 0;
     while first < outputs {
-        let rows = (outputs - first).min(PANEL_ROWS);
-        mlp.backprop(first, rows, None, grad, tmp, m, |layer, offset, _, m| {
+        let rows = (outputs - first).min(panel_rows::<I>());
+        mlp.backprop::<I>(first, rows, None, grad, tmp, m, |layer, offset, _, m| {
             derivatives(layer, trace, offset, m)
         });
         for (j, r) in (first..).zip(0..rows) {
@@ -157,6 +206,7 @@ fn gradient_at(
 
 /// The derivatives of `layer`'s activation at the point whose forward pass is `trace` (the
 /// layer's `z` at `offset`), into `m`.
+#[cfg_attr(feature = "levels", inline(always))]
 fn derivatives(layer: &Layer<'_>, trace: &[f32], offset: usize, m: &mut [f32]) {
     let act = layer.activation();
     let (z, a) = Mlp::trace_at(trace, offset, layer.outputs());

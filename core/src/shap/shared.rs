@@ -49,6 +49,7 @@ pub(crate) fn applies(mlp: &Mlp<'_>) -> bool {
 }
 
 /// Sizes of layer `0` (the inputs) to `L`.
+#[cfg_attr(feature = "levels", inline(always))]
 fn sizes(mlp: &Mlp<'_>) -> ([usize; MAX_LAYERS + 1], usize) {
     let mut n = [0usize; MAX_LAYERS + 1];
     n[0] = mlp.inputs();
@@ -60,6 +61,7 @@ fn sizes(mlp: &Mlp<'_>) -> ([usize; MAX_LAYERS + 1], usize) {
 
 /// Where each stored `R_{j,i}` (for `i >= j + 2`; `R_{i-1,i}` is `W_i` itself) starts in the
 /// shared buffer, and the buffer's length.
+#[cfg_attr(feature = "levels", inline(always))]
 fn offsets(n: &[usize; MAX_LAYERS + 1], depth: usize) -> ([[usize; MAX_LAYERS + 1]; MAX_LAYERS + 1], usize) {
     let mut at = [[0usize; MAX_LAYERS + 1]; MAX_LAYERS + 1];
     let mut len = 0;
@@ -137,11 +139,13 @@ impl Layout {
     /// Values per unit in the (unit, output) buffers: `op`, which [`padded`] never makes less
     /// than 4; the `max` says so to the optimizer, so chunking by it has no panic path (the
     /// firmware's release image links only without one).
+    #[cfg_attr(feature = "levels", inline(always))]
     fn op(&self) -> usize {
         self.op.max(4)
     }
 
     /// The layout of `mlp`.
+    #[cfg_attr(feature = "levels", inline(always))]
     fn of(mlp: &Mlp<'_>) -> Self {
         let (n, depth) = sizes(mlp);
         let (at, shared_len) = offsets(&n, depth);
@@ -210,6 +214,7 @@ struct Parts<'s> {
 
 impl<'s> Parts<'s> {
     /// Splits `scratch` (of [`scratch_len`] values) for a network of this layout.
+    #[cfg_attr(feature = "levels", inline(always))]
     fn split(scratch: &'s mut [f32], layout: &Layout) -> Self {
         let (units, op) = (layout.units, layout.op());
         let (pattern, rest) = scratch.split_at_mut(units.min(scratch.len()));
@@ -231,6 +236,7 @@ impl<'s> Parts<'s> {
 /// (`t_i` at the corrected units) and [`accumulate`] (their part of `phi`). Last,
 /// [`add_shared_term`] and the mean over references.
 #[allow(clippy::too_many_arguments)]
+#[cfg_attr(feature = "levels", inline(always))]
 pub(crate) fn explain(
     mlp: &Mlp<'_>,
     inputs: &[f32],
@@ -305,6 +311,7 @@ struct Active {
 
 impl Active {
     /// Lists the units where `pattern` is 1.
+    #[cfg_attr(feature = "levels", inline(always))]
     fn of(layout: &Layout, pattern: &[f32]) -> Self {
         let mut active = Active { units: [0; MAX_UNITS], end: [0; MAX_LAYERS + 1] };
         let mut count = 0;
@@ -398,6 +405,7 @@ struct Corrections {
 
 impl Corrections {
     /// An empty list.
+    #[cfg_attr(feature = "levels", inline(always))]
     fn new() -> Self {
         Corrections { units: [0; MAX_UNITS], values: [0.0; MAX_UNITS], end: [0; MAX_LAYERS + 1] }
     }
@@ -770,6 +778,7 @@ impl Down<'_, '_> {
     /// Row `v` of `R_{j,i}` for every `j <= i - 2`, into `shared`: from `R_{i-1,i}[v] = W_i[v]`
     /// down, `R_{j,i}[v] = sum over the active units w of layer j + 1 of R_{j+1,i}[v][w]
     /// W_{j+1}[w]`.
+    #[cfg_attr(feature = "levels", inline(always))]
     fn fill(&self, shared: &mut [f32], i: usize, v: usize) {
         let size = |l: usize| self.layout.width(l);
         // `l < i <= depth`.

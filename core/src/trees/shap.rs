@@ -63,6 +63,7 @@ pub use classic::explain_classic;
 pub use leaves::{LEAVES_MAX_DEPTH, explain_leaves};
 
 use super::{Ensemble, MAX_DEPTH, TreeError};
+use crate::isa::{Isa, Kernel, Portable};
 use crate::quadrature::gauss_legendre_unit;
 use crate::shap::{Attribution, ShapError};
 use crate::slices::{blocks, blocks_mut, proven, rows, rows_mut};
@@ -264,7 +265,7 @@ impl TreeShap {
         out.check(g, f)?;
         let (phi, base, prediction) = out.parts();
         model.predict_margin(x, prediction)?;
-        self.rows::<1>(model, x, phi, base);
+        self.rows::<Portable, 1>(Portable, model, x, phi, base);
         Ok(())
     }
 
@@ -276,6 +277,20 @@ impl TreeShap {
     /// [`TreeShap::explain`] for each row, bit for bit.
     pub fn explain_rows(
         &self,
+        model: &Ensemble<'_>,
+        xs: &[f32],
+        phi: &mut [f32],
+        base: &mut [f32],
+        prediction: &mut [f32],
+    ) -> Result<(), TreeShapError> {
+        self.explain_rows_on(Portable, model, xs, phi, base, prediction)
+    }
+
+    /// [`TreeShap::explain_rows`] with the walk run on the CPU level `isa` ([`crate::isa`]):
+    /// the same bits on every level.
+    pub fn explain_rows_on<I: Isa>(
+        &self,
+        isa: I,
         model: &Ensemble<'_>,
         xs: &[f32],
         phi: &mut [f32],
@@ -297,16 +312,17 @@ impl TreeShap {
             model.predict_margin(x, p)?;
         }
         // Whole batches, then the rest by a quarter batch, then one by one.
-        let (xs, phi) = self.batches::<BATCH>(model, xs, phi, base);
-        let (xs, phi) = self.batches::<QUARTER_BATCH>(model, xs, phi, base);
-        self.batches::<1>(model, xs, phi, base);
+        let (xs, phi) = self.batches::<I, BATCH>(isa, model, xs, phi, base);
+        let (xs, phi) = self.batches::<I, QUARTER_BATCH>(isa, model, xs, phi, base);
+        self.batches::<I, 1>(isa, model, xs, phi, base);
         Ok(())
     }
 
     /// Attributions of the whole blocks of `R` rows at the start of `xs` (see `rows`); returns
     /// the rows left and their part of `phi`.
-    fn batches<'x, 'p, const R: usize>(
+    fn batches<'x, 'p, I: Isa, const R: usize>(
         &self,
+        isa: I,
         model: &Ensemble<'_>,
         xs: &'x [f32],
         phi: &'p mut [f32],
@@ -320,14 +336,21 @@ impl TreeShap {
             return (&[], &mut []); // the callers checked the lengths
         };
         for (x, ph) in blocks(done, f * R).zip(blocks_mut(phi_done, g * f * R)) {
-            self.rows::<R>(model, x, ph, base);
+            self.rows::<I, R>(isa, model, x, ph, base);
         }
         (xs_rest, phi_rest)
     }
 
     /// Attributions of `R` rows (`xs`: `R x features`) into `phi` (`R x groups x features`),
     /// base values into `base`. Buffer sizes were checked by the callers.
-    fn rows<const R: usize>(&self, model: &Ensemble<'_>, xs: &[f32], phi: &mut [f32], base: &mut [f32]) {
+    fn rows<I: Isa, const R: usize>(
+        &self,
+        isa: I,
+        model: &Ensemble<'_>,
+        xs: &[f32],
+        phi: &mut [f32],
+        base: &mut [f32],
+    ) {
         phi.fill(0.0);
         for (b, mb) in base.iter_mut().zip(model.parts().base) {
             *b = *mb;
@@ -335,7 +358,7 @@ impl TreeShap {
         let scale = f64::from(model.parts().tree_scale);
         for t in 0..model.trees() {
             let Some((start, _, group, depth)) = model.tree(t) else { continue };
-            let mean = self.tree::<R>(model, start, depth, xs, scale, group, phi);
+            let mean = self.tree::<I, R>(isa, model, start, depth, xs, scale, group, phi);
             if let Some(b) = base.get_mut(group) {
                 *b += (scale * mean) as f32;
             }
@@ -344,8 +367,9 @@ impl TreeShap {
 
     /// Adds one tree's attributions (scaled) for `R` rows; returns its cover-weighted mean.
     #[allow(clippy::too_many_arguments)]
-    fn tree<const R: usize>(
+    fn tree<I: Isa, const R: usize>(
         &self,
+        isa: I,
         m: &Ensemble<'_>,
         start: usize,
         depth: usize,
@@ -360,7 +384,7 @@ impl TreeShap {
                     0 => f64::from(m.value(start)),
                     // The constant guard lets the optimizer drop the walks a `small-trees`
                     // build never runs (`explain` rejected deeper models up front).
-                    $($q if 2 * $q <= SUPPORTED_DEPTH + 1 => self.walk::<$q, $l, R>(m, start, xs, scale, group, phi),)*
+                    $($q if 2 * $q <= SUPPORTED_DEPTH + 1 => self.walk::<I, $q, $l, R>(isa, m, start, xs, scale, group, phi),)*
                     _ => 0.0, // deeper than SUPPORTED_DEPTH: rejected before the walk
                 }
             };
@@ -374,7 +398,46 @@ impl TreeShap {
     /// steps are `#[inline(always)]` so that this stays one function).
     #[inline(never)]
     #[allow(clippy::too_many_arguments)]
-    fn walk<const Q: usize, const L: usize, const R: usize>(
+    fn walk<I: Isa, const Q: usize, const L: usize, const R: usize>(
+        &self,
+        isa: I,
+        m: &Ensemble<'_>,
+        start: usize,
+        xs: &[f32],
+        scale: f64,
+        group: usize,
+        phi: &mut [f32],
+    ) -> f64 {
+        isa.run(Walk::<Q, L, R> { shap: self, m, start, xs, scale, group, phi })
+    }
+}
+
+/// One tree's walk as a [`Kernel`]: its arguments.
+struct Walk<'k, const Q: usize, const L: usize, const R: usize> {
+    shap: &'k TreeShap,
+    m: &'k Ensemble<'k>,
+    start: usize,
+    xs: &'k [f32],
+    scale: f64,
+    group: usize,
+    phi: &'k mut [f32],
+}
+
+impl<const Q: usize, const L: usize, const R: usize> Kernel for Walk<'_, Q, L, R> {
+    type Output = f64;
+
+    #[inline(always)]
+    fn call(self) -> f64 {
+        let Walk { shap, m, start, xs, scale, group, phi } = self;
+        shap.walk_body::<Q, L, R>(m, start, xs, scale, group, phi)
+    }
+}
+
+impl TreeShap {
+    /// The body of [`TreeShap::walk`], inlined into each level's function.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn walk_body<const Q: usize, const L: usize, const R: usize>(
         &self,
         m: &Ensemble<'_>,
         start: usize,

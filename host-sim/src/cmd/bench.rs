@@ -13,7 +13,7 @@
 use crate::cmd::explain_mlp::{self, ExplainMlpArgs};
 use crate::cmd::explain_trees::{self, ExplainTreesArgs};
 use clap::{Args, Subcommand};
-use embex_io::error::Result;
+use embex_io::error::{Error, Result};
 use embex_io::stream::Sink;
 use std::time::Instant;
 
@@ -62,6 +62,11 @@ pub fn run(cmd: &BenchCommand) -> Result<()> {
         BenchCommand::ExplainMlp(args) => bench_mlp(args),
         BenchCommand::ExplainTrees(args) => bench_trees(args),
     }
+}
+
+/// The CPU level the kernels ran on (`embex_levels`: `EMBEX_LEVEL` or the best this CPU has).
+fn level() -> Result<embex_levels::Level> {
+    embex_levels::choice().map(embex_levels::Choice::level).map_err(Error::usage)
 }
 
 /// Runs `f` (one pass over all rows) untimed for at least `warmup` seconds (one pass at
@@ -133,13 +138,14 @@ fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
     let m = job.model.view()?;
     let n = job.data.rows();
     println!(
-        "method={} rows={} outputs={} trees={} max_depth={} threads={} passes={} mean_us_per_row={:.3}",
+        "method={} rows={} outputs={} trees={} max_depth={} threads={} level={} passes={} mean_us_per_row={:.3}",
         if job.background.is_some() { "interventional" } else { "path-dependent" },
         n,
         m.groups(),
         m.trees(),
         m.max_depth(),
         workers,
+        level()?,
         passes.count(),
         passes.mean_us_per_row(n),
     );
@@ -163,12 +169,13 @@ fn bench_mlp(args: &BenchMlpArgs) -> Result<()> {
     Sink::write_all(&args.explain.out, &job.data.names, &rows)?;
     let n = job.data.rows();
     println!(
-        "method={:?} rows={} outputs={} background={} threads={} passes={} mean_us_per_row={:.3}",
+        "method={:?} rows={} outputs={} background={} threads={} level={} passes={} mean_us_per_row={:.3}",
         args.explain.method,
         n,
         job.model.outputs(),
         job.background.rows(),
         workers,
+        level()?,
         passes.count(),
         passes.mean_us_per_row(n),
     );
