@@ -1,8 +1,9 @@
 //! `cargo xtask test`: every test of the project, with the set-up it needs.
 //!
 //! First installs what the tests need and says so for each: the rustup targets, and QEMU's
-//! `qemu-system-arm` and `qemu-system-riscv32` (Debian's qemu-system-arm and qemu-system-misc)
-//! and a C++ compiler through `apt-get` when running as root on
+//! `qemu-system-arm` and `qemu-system-riscv32` (Debian's qemu-system-arm and qemu-system-misc),
+//! `qemu-x86_64` (qemu-user, to run the CLI and the wheel as an older x86-64 CPU) and a C++
+//! compiler through `apt-get` when running as root on
 //! Debian/Ubuntu (elsewhere it prints the command to run and exits non-zero). Then runs
 //! the workspace tests (the reference tools for the Python tests download meanwhile); the
 //! Python package's (a virtual environment in the target directory with those tools from PyPI,
@@ -172,6 +173,7 @@ fn target_dir() -> std::path::PathBuf {
 /// environment that sees those tools, and pytest there with the CLI the workspace tests build
 /// (`EMBEX_BIN`) for the tests that compare with it.
 fn python_tests() -> Result<(), String> {
+    firmware_tools()?;
     let python = python_env()?;
     python_requirements(&python)?;
     python_package_tests(&python)
@@ -338,19 +340,30 @@ fn python_package_tests(python: &std::path::Path) -> Result<(), String> {
         Command::new(&fresh)
             .arg(python.with_file_name("pytest"))
             .args(["-q", "-p", "no:cacheprovider", "python/tests"])
-            .env("EMBEX_BIN", embex),
-    )
+            .env("EMBEX_BIN", &embex),
+    )?;
+    // What is handed to users runs on any x86-64: the wheel and the CLI as a CPU without AVX
+    // (the baseline kernels), with the bits this CPU's best level computes.
+    if std::env::consts::ARCH == "x86_64" {
+        run(
+            "the wheel and the CLI as an older CPU (qemu-x86_64 -cpu Nehalem), the same bits",
+            Command::new(&fresh).arg("tools/older_cpu.py").arg("--embex").arg(&embex),
+        )?;
+    }
+    Ok(())
 }
 
 /// System programs the tests need, with the Debian package that provides each.
-const SYSTEM_TOOLS: [(&str, &str, &str); 3] = [
+const SYSTEM_TOOLS: [(&str, &str, &str); 4] = [
     ("qemu-system-arm", "qemu-system-arm", "runs the firmware (Cortex-M4F, mps2-an386; Cortex-M0, microbit)"),
     ("qemu-system-riscv32", "qemu-system-misc", "runs the firmware (RISC-V, virt)"),
+    ("qemu-x86_64", "qemu-user", "runs the CLI and the wheel as an older x86-64 CPU (Nehalem: no AVX)"),
     ("c++", "g++", "compiles Box2D for LunarLander-v3"),
 ];
 
-/// Installs what the firmware check and the build need: the system programs through apt-get
-/// (as root on Debian/Ubuntu; otherwise one line with the command to run). defmt-print is not
+/// Installs what the firmware check, the older-CPU check and the build need: the system
+/// programs through apt-get (as root on Debian/Ubuntu; otherwise one line with the command to
+/// run). defmt-print is not
 /// needed: the check reads the firmware's stats from a file it writes, and decodes its defmt
 /// log only where defmt-print is installed.
 fn firmware_tools() -> Result<(), String> {
