@@ -32,7 +32,7 @@
 
 use crate::error::{Error, Result};
 use crate::frames::{Column, ColumnValues, RecordColumns};
-use crate::table::{AtomicFile, AttributionRow, write_atomic};
+use crate::table::{AtomicFile, AttributionRow, Attributions, write_atomic};
 use ::parquet::basic::{LogicalType, Repetition, Type as PhysicalType};
 use ::parquet::data_type::{BoolType, ByteArray, ByteArrayType, FloatType, Int32Type, Int64Type};
 use ::parquet::errors::ParquetError;
@@ -224,6 +224,83 @@ impl ParquetAttributionWriter {
         let file = self.writer.into_inner().map_err(|e| cannot_write(&self.path, &e))?;
         file.commit()
     }
+}
+
+/// Reads an attribution table written by [`write_attributions`] (or any Parquet file of the
+/// same columns: whole numbers or floats, nullable or not, a null read as NaN), checked as
+/// [`Attributions`] says; messages name a line as `record <n>`, counting from 1. Files over
+/// [`crate::limits::MAX_FILE_BYTES`] are refused before they are read.
+///
+/// ```
+/// use embex_io::table::AttributionRow;
+/// # let dir = std::env::temp_dir().join(format!("embex-io-parquet-read-doc-{}", std::process::id()));
+/// # std::fs::create_dir_all(&dir).unwrap();
+/// let path = dir.join("phi.parquet");
+/// let rows = [AttributionRow { row: 0, output: 1, base_value: 0.5, prediction: 1.0, phi: vec![0.25, 0.25] }];
+/// embex_io::parquet::write_attributions(&path, &["x".into(), "y".into()], &rows)?;
+/// let t = embex_io::parquet::read_attributions(&path)?;
+/// assert_eq!((t.features, t.rows), (vec!["x".to_string(), "y".to_string()], rows.to_vec()));
+/// # Ok::<(), embex_io::Error>(())
+/// ```
+pub fn read_attributions(path: &Path) -> Result<Attributions> {
+    use ::parquet::file::reader::{FileReader, SerializedFileReader};
+    use ::parquet::record::Field;
+    let cannot = |e: std::io::Error| Error::file(path, format!("cannot read: {e}"));
+    let file = std::fs::File::open(path).map_err(cannot)?;
+    let len = file.metadata().map_err(cannot)?.len();
+    let max = crate::limits::MAX_FILE_BYTES;
+    if len > max {
+        return Err(Error::file(path, format!("{len} bytes is larger than the {max} accepted")));
+    }
+    let not_parquet = |e: ParquetError| Error::file(path, format!("not a readable Parquet file: {e}"));
+    let reader = SerializedFileReader::new(file).map_err(not_parquet)?;
+    let names: Vec<String> = reader
+        .metadata()
+        .file_metadata()
+        .schema_descr()
+        .columns()
+        .iter()
+        .map(|c| c.name().to_string())
+        .collect();
+    let width = names.len();
+    // The header is checked before any row is decoded.
+    crate::table::attribution_features(path, names.clone())?;
+    let rows = reader.metadata().file_metadata().num_rows();
+    let mut cells = Vec::with_capacity(usize::try_from(rows).unwrap_or(0).min(1 << 20).saturating_mul(width));
+    for (i, row) in reader.get_row_iter(None).map_err(not_parquet)?.enumerate() {
+        let row = row.map_err(not_parquet)?;
+        let columns = row.get_column_iter();
+        let before = cells.len();
+        for ((_, field), name) in columns.zip(&names) {
+            let v = match field {
+                Field::Null => f64::NAN,
+                Field::Float(v) => f64::from(*v),
+                Field::Double(v) => *v,
+                Field::Long(v) => *v as f64,
+                Field::Int(v) => f64::from(*v),
+                Field::UInt(v) => f64::from(*v),
+                Field::ULong(v) => *v as f64,
+                Field::Short(v) => f64::from(*v),
+                Field::UShort(v) => f64::from(*v),
+                Field::Byte(v) => f64::from(*v),
+                Field::UByte(v) => f64::from(*v),
+                other => {
+                    return Err(Error::file(
+                        path,
+                        format!("record {}, column '{name}': {other} is not a number", i + 1),
+                    ));
+                }
+            };
+            cells.push(v);
+        }
+        if cells.len() - before != width {
+            return Err(Error::file(path, format!("record {}: not one value per column", i + 1)));
+        }
+    }
+    if cells.is_empty() {
+        return Err(Error::file(path, "no rows"));
+    }
+    Attributions::from_cells(path, names, &cells, |i| format!("record {}", i + 1))
 }
 
 /// The columns before the features' in an attribution table.

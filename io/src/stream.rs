@@ -46,7 +46,8 @@ use crate::error::{Error, Result};
 #[cfg(feature = "parquet")]
 use crate::parquet::ParquetAttributionWriter;
 use crate::table::{
-    AttributionRow, CsvAttributionWriter, CsvLines, Table, TableReader, render_attributions, write_atomic,
+    AttributionRow, Attributions, CsvAttributionWriter, CsvLines, Table, TableReader, render_attributions,
+    write_atomic,
 };
 use crate::trees::DataReader;
 use rayon::prelude::*;
@@ -199,6 +200,19 @@ impl BlockSink for ParquetAttributionWriter {
 /// True when `path` names a Parquet file: it ends in `.parquet` (any case).
 pub fn is_parquet(path: &Path) -> bool {
     path.extension().is_some_and(|e| e.eq_ignore_ascii_case("parquet"))
+}
+
+/// Reads back an attribution table (the `--out` of `explain-*`): Parquet when the path ends in
+/// `.parquet` ([`crate::parquet::read_attributions`]), CSV otherwise
+/// ([`crate::table::Attributions::read_csv`]); the same checks either way.
+pub fn read_attributions(path: &Path) -> Result<Attributions> {
+    if is_parquet(path) {
+        #[cfg(feature = "parquet")]
+        return crate::parquet::read_attributions(path);
+        #[cfg(not(feature = "parquet"))]
+        return Err(Error::file(path, "Parquet input is not built in (embex-io's `parquet` feature)"));
+    }
+    Attributions::read_csv(path)
 }
 
 /// An attribution table being written (the `--out` of `explain-*`): CSV, or Parquet when the

@@ -414,6 +414,127 @@ pub struct AttributionRow {
     pub phi: Vec<f32>,
 }
 
+/// The columns an attribution table starts with, before one column per feature.
+pub const ATTRIBUTION_COLUMNS: [&str; 4] = ["row", "output", "base_value", "prediction"];
+
+/// An attribution table read back (what `embex explain-*` writes, for `embex plot`): the
+/// feature names and every (row, output) line, in file order.
+///
+/// Checked once when read: the header is `row,output,base_value,prediction,<features>`
+/// (at least one feature), `row` and `output` are whole numbers from 0 to 2^24, and no (row,
+/// output) pair appears twice. Attributions, base values and predictions may be NaN (a
+/// missing cell): whoever draws them decides what NaN means.
+///
+/// ```
+/// use embex_io::table::Attributions;
+/// # let dir = std::env::temp_dir().join(format!("embex-io-attr-doc-{}", std::process::id()));
+/// # std::fs::create_dir_all(&dir).unwrap();
+/// let path = dir.join("phi.csv");
+/// std::fs::write(&path, "row,output,base_value,prediction,a,b\n0,0,0.5,1,0.25,0.25\n1,0,0.5,0,-0.5,0\n")?;
+/// let t = Attributions::read_csv(&path)?;
+/// assert_eq!((t.rows.len(), t.outputs()), (2, 1));
+/// assert_eq!(t.features, ["a", "b"]);
+/// assert_eq!(t.rows[1].phi, [-0.5, 0.0]);
+/// std::fs::write(&path, "row,output,base_value,prediction,a\n0,0,0,0,0\n0,0,0,0,0\n")?;
+/// let err = Attributions::read_csv(&path).unwrap_err();
+/// assert_eq!(err.message, "line 3: row 0, output 0 appears twice (first on line 2)");
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct Attributions {
+    /// The file it was read from (for messages).
+    pub path: PathBuf,
+    /// Feature names, the columns after `prediction`.
+    pub features: Vec<String>,
+    /// Every line, in file order; each has one attribution per feature.
+    pub rows: Vec<AttributionRow>,
+}
+
+/// Largest `row` or `output` index an attribution table may hold: 2^24, the largest whole
+/// number every f32 reader of the table holds exactly.
+pub const MAX_ATTRIBUTION_INDEX: usize = 1 << 24;
+
+impl Attributions {
+    /// Reads a CSV attribution table whole (see the type's doc).
+    pub fn read_csv(path: &Path) -> Result<Attributions> {
+        let t = Table::read(path)?;
+        Attributions::from_cells(path, t.names, &t.exact, |i| format!("line {}", i + 2))
+    }
+
+    /// Checks a table of `names` and row-major f64 `cells` (NaN where missing) read from
+    /// `path`; `place(i)` names the table's row `i` in messages (`line 3`, `record 2`).
+    pub fn from_cells(
+        path: &Path,
+        names: Vec<String>,
+        cells: &[f64],
+        place: impl Fn(usize) -> String,
+    ) -> Result<Attributions> {
+        let features = attribution_features(path, names)?;
+        let width = ATTRIBUTION_COLUMNS.len() + features.len();
+        let mut first_seen = std::collections::HashMap::new();
+        let mut rows = Vec::with_capacity(cells.len() / width);
+        for (i, line) in cells.chunks_exact(width).enumerate() {
+            // chunks_exact of `width`, which is at least 5: the four leading cells exist.
+            let (index, values) = line.split_at(2);
+            let whole = |v: f64, column: &str| -> Result<usize> {
+                if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= MAX_ATTRIBUTION_INDEX as f64 {
+                    Ok(v as usize)
+                } else {
+                    Err(Error::file(
+                        path,
+                        format!("{}, column '{column}': {v} is not a whole number from 0 to 2^24", place(i)),
+                    ))
+                }
+            };
+            let (row, output) = (whole(index[0], "row")?, whole(index[1], "output")?);
+            if let Some(first) = first_seen.insert((row, output), i) {
+                return Err(Error::file(
+                    path,
+                    format!(
+                        "{}: row {row}, output {output} appears twice (first on {})",
+                        place(i),
+                        place(first)
+                    ),
+                ));
+            }
+            let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+            let (head, phi) = values.split_at(2);
+            let head = f32s(head);
+            rows.push(AttributionRow {
+                row,
+                output,
+                base_value: head[0],
+                prediction: head[1],
+                phi: f32s(phi),
+            });
+        }
+        Ok(Attributions { path: path.to_path_buf(), features, rows })
+    }
+
+    /// Number of outputs: one more than the largest `output` (0 for a table without rows).
+    pub fn outputs(&self) -> usize {
+        self.rows.iter().map(|r| r.output + 1).max().unwrap_or(0)
+    }
+}
+
+/// The features of an attribution table's header `names`, or an error saying what it should be.
+pub fn attribution_features(path: &Path, mut names: Vec<String>) -> Result<Vec<String>> {
+    let leading = ATTRIBUTION_COLUMNS.len();
+    if names.len() <= leading || names[..leading] != ATTRIBUTION_COLUMNS {
+        let shown: Vec<&str> = names.iter().take(leading + 1).map(String::as_str).collect();
+        let more = if names.len() > leading + 1 { ",..." } else { "" };
+        return Err(Error::file(
+            path,
+            format!(
+                "not an attribution table: the columns are '{}{more}', expected \
+                 'row,output,base_value,prediction,<features>' (what embex explain-* writes)",
+                shown.join(",")
+            ),
+        ));
+    }
+    Ok(names.split_off(leading))
+}
+
 /// Renders attribution rows in the CLI's output format.
 pub fn render_attributions(features: &[String], rows: &[AttributionRow]) -> String {
     let mut s = String::with_capacity(64 + rows.len() * (features.len() + 4) * 12);
