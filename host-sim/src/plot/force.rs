@@ -34,18 +34,35 @@ impl Force<'_> {
         save(self, dir, stem)
     }
 
+    /// Draws the plot as SVG and PNG in memory (see [`render`]) under `title`, with `footnote`
+    /// below it in place of the policy's step, action and colour legend.
+    pub fn render_titled(
+        &self,
+        dir: &Path,
+        stem: &str,
+        title: &str,
+        footnote: &str,
+    ) -> Result<Vec<Rendered>> {
+        render(&Titled { force: self, title, footnote }, dir, stem)
+    }
+
+    /// The policy's title: the step, the action chosen and the method.
+    fn title(&self) -> String {
+        let action = self.names.actions.get(self.action).copied().unwrap_or("?");
+        format!(
+            "{} step {}: the policy chose {action} ({} attributions)",
+            self.names.env, self.step, self.method
+        )
+    }
+
     /// Clears the canvas, draws the title; returns the plot area and the footnote strip below it.
     fn layout<DB: DrawingBackend>(
         &self,
         root: &Area<DB>,
+        title: &str,
     ) -> std::result::Result<(Area<DB>, Area<DB>), String> {
         root.fill(&WHITE).map_err(err)?;
-        let action = self.names.actions.get(self.action).copied().unwrap_or("?");
-        let title = format!(
-            "{} step {}: the policy chose {action} ({} attributions)",
-            self.names.env, self.step, self.method
-        );
-        let root_t = root.titled(&title, font(24)).map_err(err)?;
+        let root_t = root.titled(title, font(24)).map_err(err)?;
         Ok(root_t.split_vertically(root_t.dim_in_pixel().1 - 50))
     }
 
@@ -150,13 +167,50 @@ impl Force<'_> {
     }
 
     /// The line below the plot that says which colour pushes which way.
-    fn footnote<DB: DrawingBackend>(&self, foot: &Area<DB>) -> DrawResult {
-        let legend = match self.names.actions {
+    fn legend(&self) -> String {
+        match self.names.actions {
             [a, b] => format!("red: pushes towards {b}; blue: pushes towards {a}"),
             _ => "red: raises the chosen action's output; blue: lowers it".to_string(),
-        };
-        foot.draw(&Text::new(legend, (300, 10), font(16))).map_err(err)?;
+        }
+    }
+
+    /// Draws the whole figure under `title`, with `footnote` below the plot.
+    fn draw_titled<DB: DrawingBackend>(&self, root: &Area<DB>, title: &str, footnote: &str) -> DrawResult {
+        let (plot, foot) = self.layout(root, title)?;
+        let bars = self.waterfall();
+        let x = self.x_range(&bars);
+        let mut chart = self.axes(&plot, x.clone(), bars.len())?;
+        self.reference_lines(root, &mut chart, bars.len())?;
+        self.bars(root, &mut chart, &bars)?;
+        let labels: Vec<String> = bars
+            .iter()
+            .map(|(i, _, _)| format!("{} = {}", self.names.features[*i], value_label(self.state[*i])))
+            .collect();
+        row_labels(root, &chart, x.start, &labels)?;
+        foot.draw(&Text::new(footnote.to_string(), (300, 10), font(16))).map_err(err)?;
         Ok(())
+    }
+}
+
+/// A feature value as a label: three decimals, or `missing` for NaN (an empty cell).
+pub(crate) fn value_label(v: f64) -> String {
+    if v.is_nan() { "missing".to_string() } else { fixed(v, 3) }
+}
+
+/// A [`Force`] under a title and footnote of the caller's.
+struct Titled<'f, 'a> {
+    force: &'f Force<'a>,
+    title: &'f str,
+    footnote: &'f str,
+}
+
+impl Figure for Titled<'_, '_> {
+    fn size(&self) -> (u32, u32) {
+        self.force.size()
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult {
+        self.force.draw_titled(root, self.title, self.footnote)
     }
 }
 
@@ -166,17 +220,6 @@ impl Figure for Force<'_> {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult {
-        let (plot, foot) = self.layout(root)?;
-        let bars = self.waterfall();
-        let x = self.x_range(&bars);
-        let mut chart = self.axes(&plot, x.clone(), bars.len())?;
-        self.reference_lines(root, &mut chart, bars.len())?;
-        self.bars(root, &mut chart, &bars)?;
-        let labels: Vec<String> = bars
-            .iter()
-            .map(|(i, _, _)| format!("{} = {}", self.names.features[*i], fixed(self.state[*i], 3)))
-            .collect();
-        row_labels(root, &chart, x.start, &labels)?;
-        self.footnote(&foot)
+        self.draw_titled(root, &self.title(), &self.legend())
     }
 }

@@ -1,8 +1,11 @@
 //! The figure kit: plots of explanations for people, and what every figure shares. The
 //! figures of explanations are here: a summary (mean |attribution| per feature and a beeswarm
 //! coloured by feature value, [`summary`]), force plots of single decisions ([`force`]),
-//! trajectories of every feature over an episode ([`trajectory`]), and a grid world's belief map
-//! ([`map`]). A demo's own figures live with the demo ([`crate::demos`]) and draw with this kit.
+//! trajectories of every feature over an episode ([`trajectory`]), shap's waterfall of one row
+//! ([`waterfall`]), a feature's value against its attribution ([`dependence`]), and a grid
+//! world's belief map ([`map`]). [`explanations`] draws these from any table `embex explain-*`
+//! writes (`embex plot`). A demo's own figures live with the demo ([`crate::demos`]) and draw
+//! with this kit.
 //!
 //! Every figure is drawn once, generically over the plotters backend, and saved as SVG and as
 //! PNG. The PNG text uses the DejaVu Sans font shipped in `host-sim/assets` (compiled in), so no
@@ -21,15 +24,20 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
+pub mod dependence;
+pub mod explanations;
 pub mod force;
 pub mod map;
 pub mod summary;
 pub mod trajectory;
+pub mod waterfall;
 
+pub use dependence::Dependence;
 pub use force::Force;
 pub use map::{MapCell, MapPlot};
 pub use summary::Summary;
 pub use trajectory::Trajectory;
+pub use waterfall::Waterfall;
 
 pub(crate) static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 pub(crate) const FAMILY: &str = "sans-serif";
@@ -147,6 +155,32 @@ pub(crate) trait Figure {
 
 /// Saves `fig` as `<dir>/<stem>.svg` and `<dir>/<stem>.png`; returns the two paths.
 pub(crate) fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<std::path::PathBuf>> {
+    let files = render(fig, dir, stem)?;
+    for f in &files {
+        f.write()?;
+    }
+    Ok(files.into_iter().map(|f| f.path).collect())
+}
+
+/// A figure file drawn in memory and not yet written.
+#[derive(Debug, Clone)]
+pub struct Rendered {
+    /// Where it goes.
+    pub path: std::path::PathBuf,
+    /// Its bytes (SVG text or PNG).
+    pub bytes: Vec<u8>,
+}
+
+impl Rendered {
+    /// Writes the file (a temporary file beside it, then a rename).
+    pub fn write(&self) -> Result<()> {
+        embex_io::table::write_atomic(&self.path, &self.bytes)
+    }
+}
+
+/// Draws `fig` as `<dir>/<stem>.svg` and `<dir>/<stem>.png` in memory, writing nothing: a
+/// figure that cannot be drawn fails here, before any file of a set of figures is written.
+pub(crate) fn render(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<Rendered>> {
     register_font();
     let (w, h) = fig.size();
     let svg_path = dir.join(format!("{stem}.svg"));
@@ -156,7 +190,6 @@ pub(crate) fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<std:
         fig.draw(&root).map_err(|e| Error::file(&svg_path, e))?;
         root.present().map_err(|e| Error::file(&svg_path, e))?;
     }
-    embex_io::table::write_atomic(&svg_path, svg.as_bytes())?;
 
     let png_path = dir.join(format!("{stem}.png"));
     let mut rgb = vec![0u8; (w * h * 3) as usize];
@@ -173,8 +206,7 @@ pub(crate) fn save(fig: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<std:
         let mut writer = enc.write_header().map_err(|e| Error::file(&png_path, e))?;
         writer.write_image_data(&rgb).map_err(|e| Error::file(&png_path, e))?;
     }
-    embex_io::table::write_atomic(&png_path, &bytes)?;
-    Ok(vec![svg_path, png_path])
+    Ok(vec![Rendered { path: svg_path, bytes: svg.into_bytes() }, Rendered { path: png_path, bytes }])
 }
 
 pub(crate) fn font(size: u32) -> TextStyle<'static> {

@@ -54,18 +54,18 @@ impl Summary<'_> {
         area: &Area<DB>,
         order: &[(usize, f64)],
         labels: &[String],
+        caption: Option<&str>,
     ) -> DrawResult {
         let n = order.len() as f64;
         let max = order.iter().map(|o| o.1).fold(0.0, f64::max).max(1e-9);
         let x = 0.0..max * 1.15;
         let x_ticks = tick_labels(&x);
-        let mut chart = ChartBuilder::on(area)
-            .margin(20)
-            .margin_left(210)
-            .x_label_area_size(55)
-            .caption("mean |attribution| per feature", font(18))
-            .build_cartesian_2d(x, (n - 0.5)..-0.5)
-            .map_err(err)?;
+        let mut builder = ChartBuilder::on(area);
+        builder.margin(20).margin_left(210).x_label_area_size(55);
+        if let Some(caption) = caption {
+            builder.caption(caption, font(18));
+        }
+        let mut chart = builder.build_cartesian_2d(x, (n - 0.5)..-0.5).map_err(err)?;
         light_grid(&mut chart.configure_mesh())
             .x_label_formatter(&x_ticks)
             .disable_y_mesh()
@@ -105,17 +105,17 @@ impl Summary<'_> {
         area: &Area<DB>,
         order: &[(usize, f64)],
         labels: &[String],
+        caption: Option<&str>,
     ) -> DrawResult {
         let n = order.len() as f64;
         let (lo, hi) = self.phi_range();
         let x_ticks = tick_labels(&padded(lo, hi));
-        let mut chart = ChartBuilder::on(area)
-            .margin(20)
-            .margin_left(210)
-            .x_label_area_size(55)
-            .caption("attribution of every step, coloured by feature value", font(18))
-            .build_cartesian_2d(padded(lo, hi), (n - 0.5)..-0.5)
-            .map_err(err)?;
+        let mut builder = ChartBuilder::on(area);
+        builder.margin(20).margin_left(210).x_label_area_size(55);
+        if let Some(caption) = caption {
+            builder.caption(caption, font(18));
+        }
+        let mut chart = builder.build_cartesian_2d(padded(lo, hi), (n - 0.5)..-0.5).map_err(err)?;
         light_grid(&mut chart.configure_mesh())
             .x_label_formatter(&x_ticks)
             .disable_y_mesh()
@@ -138,7 +138,8 @@ impl Summary<'_> {
         row_labels(root, &chart, padded(lo, hi).start, labels)
     }
 
-    /// Beeswarm row `row`: feature `i`'s phi per step, blue (its lowest value) to red (highest).
+    /// Beeswarm row `row`: feature `i`'s phi per step, blue (its lowest value) to red (highest),
+    /// grey where the value is missing (NaN or infinite), as shap draws it.
     fn swarm_row<DB: DrawingBackend>(
         &self,
         chart: &mut Chart<'_, DB>,
@@ -148,13 +149,21 @@ impl Summary<'_> {
         span: f64,
     ) -> DrawResult {
         let vals: Vec<f64> = self.values.iter().map(|v| v[i]).collect();
-        let (vmin, vmax) =
-            vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        let (vmin, vmax) = vals
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
         let offsets = swarm(&self.phi.iter().map(|p| p[i]).collect::<Vec<_>>(), lo, span);
         chart
             .draw_series(self.phi.iter().zip(&vals).zip(offsets).map(|((p, v), dy)| {
-                let t = if vmax > vmin { (v - vmin) / (vmax - vmin) } else { 0.5 };
-                Circle::new((p[i], row as f64 + dy), 3, value_colour(t).mix(0.85).filled())
+                let colour = if !v.is_finite() {
+                    GREY
+                } else if vmax > vmin {
+                    value_colour((v - vmin) / (vmax - vmin))
+                } else {
+                    value_colour(0.5)
+                };
+                Circle::new((p[i], row as f64 + dy), 3, colour.mix(0.85).filled())
             }))
             .map_err(err)?;
         Ok(())
@@ -170,8 +179,62 @@ impl Figure for Summary<'_> {
         let [bars, swarm, legend] = self.layout(root)?;
         let order = self.order();
         let labels: Vec<String> = order.iter().map(|(i, _)| self.names.features[*i].to_string()).collect();
-        self.bars(root, &bars, &order, &labels)?;
-        self.beeswarm(root, &swarm, &order, &labels)?;
+        self.bars(root, &bars, &order, &labels, Some("mean |attribution| per feature"))?;
+        let caption = "attribution of every step, coloured by feature value";
+        self.beeswarm(root, &swarm, &order, &labels, Some(caption))?;
         colour_bar(&legend)
+    }
+}
+
+/// Which half of a [`Summary`] a [`Panel`] draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Half {
+    /// Mean |phi| per feature as bars (shap's bar plot).
+    Bars,
+    /// Every row's phi as a beeswarm coloured by feature value, with the colour bar.
+    Beeswarm,
+}
+
+/// One half of a [`Summary`] as a figure of its own, under a title of the caller's.
+pub struct Panel<'s, 'a> {
+    /// The summary whose half is drawn.
+    pub summary: &'s Summary<'a>,
+    /// Which half.
+    pub half: Half,
+    /// The figure's title.
+    pub title: String,
+}
+
+impl Panel<'_, '_> {
+    /// Draws the panel as SVG and PNG in memory (see [`render`]).
+    pub fn render(&self, dir: &Path, stem: &str) -> Result<Vec<Rendered>> {
+        render(self, dir, stem)
+    }
+}
+
+impl Figure for Panel<'_, '_> {
+    fn size(&self) -> (u32, u32) {
+        let width = match self.half {
+            Half::Bars => 900,
+            Half::Beeswarm => 1100,
+        };
+        (width, 160 + 70 * self.summary.names.features.len() as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult {
+        root.fill(&WHITE).map_err(err)?;
+        let area = root.titled(&self.title, font(24)).map_err(err)?;
+        let s = self.summary;
+        let order = s.order();
+        let labels: Vec<String> = order.iter().map(|(i, _)| s.names.features[*i].to_string()).collect();
+        match self.half {
+            Half::Bars => s.bars(root, &area, &order, &labels, None),
+            Half::Beeswarm => {
+                let width = area.dim_in_pixel().0;
+                let (swarm, legend) = area.split_horizontally(width.saturating_sub(100));
+                s.beeswarm(root, &swarm, &order, &labels, None)?;
+                colour_bar(&legend)
+            }
+        }
     }
 }

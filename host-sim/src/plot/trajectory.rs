@@ -18,17 +18,35 @@ pub struct Trajectory<'a> {
     pub actions: Vec<usize>,
 }
 
+/// The words of a [`Trajectory`]: its title and what its x axis counts.
+struct Words<'w> {
+    title: &'w str,
+    x: &'w str,
+}
+
 impl Trajectory<'_> {
+    /// Draws the plot as SVG and PNG in memory (see [`render`]) under `title`, its x axis
+    /// counting `x` (`step` for an episode; `row` for the rows of a table).
+    pub fn render_titled(&self, dir: &Path, stem: &str, title: &str, x: &str) -> Result<Vec<Rendered>> {
+        render(&Titled { trajectory: self, words: Words { title, x } }, dir, stem)
+    }
+
     /// Clears the canvas, draws the title; returns the attribution panel and the value panel.
     fn layout<DB: DrawingBackend>(
         &self,
         root: &Area<DB>,
+        title: &str,
     ) -> std::result::Result<(Area<DB>, Area<DB>), String> {
         root.fill(&WHITE).map_err(err)?;
-        let name = self.names.features[self.feature];
-        let title = format!("{}: {name} over the explained episode", self.names.env);
-        let root_t = root.titled(&title, font(24)).map_err(err)?;
+        let root_t = root.titled(title, font(24)).map_err(err)?;
         Ok(root_t.split_vertically(400))
+    }
+
+    /// Draws the whole figure in `words`.
+    fn draw_in<DB: DrawingBackend>(&self, root: &Area<DB>, words: &Words<'_>) -> DrawResult {
+        let (top, bottom) = self.layout(root, words.title)?;
+        self.attribution_panel(&top, words.x)?;
+        self.value_panel(&bottom, words.x)
     }
 
     /// A panel's caption over `area`; returns the area below it, for [`Trajectory::panel`].
@@ -41,7 +59,7 @@ impl Trajectory<'_> {
         &self,
         below: &'p Area<DB>,
         y: std::ops::Range<f64>,
-        y_desc: &str,
+        (x_desc, y_desc): (&str, &str),
     ) -> std::result::Result<Chart<'p, DB>, String> {
         let steps = self.values.len().max(1) as f64;
         let y_ticks = tick_labels(&y);
@@ -53,7 +71,7 @@ impl Trajectory<'_> {
             .build_cartesian_2d(0.0..steps, y)
             .map_err(err)?;
         light_grid(&mut chart.configure_mesh())
-            .x_desc("step")
+            .x_desc(x_desc)
             .x_label_formatter(&|x| format!("{x:.0}"))
             .y_label_formatter(&y_ticks)
             .y_desc(y_desc)
@@ -65,14 +83,14 @@ impl Trajectory<'_> {
     }
 
     /// Top panel: the feature's phi per step, one line per method (the first thick and red).
-    fn attribution_panel<DB: DrawingBackend>(&self, area: &Area<DB>) -> DrawResult {
+    fn attribution_panel<DB: DrawingBackend>(&self, area: &Area<DB>, x: &str) -> DrawResult {
         let name = self.names.features[self.feature];
         let steps = self.values.len().max(1) as f64;
         let all = self.phi.iter().flat_map(|p| p.1.iter().map(|v| v.1));
         let lo = all.clone().fold(0.0, f64::min);
         let hi = all.fold(0.0, f64::max);
         let below = Self::caption(area, &format!("attribution of {name} to {}", self.quantity))?;
-        let mut chart = self.panel(&below, padded(lo, hi), "phi")?;
+        let mut chart = self.panel(&below, padded(lo, hi), (x, "phi"))?;
         chart
             .draw_series(std::iter::once(PathElement::new(
                 vec![(0.0, 0.0), (steps, 0.0)],
@@ -116,19 +134,23 @@ impl Trajectory<'_> {
         Ok((label, Mark::Line { colour, width, dot: sparse }))
     }
 
-    /// Bottom panel: the feature's value per step, with a dot per step coloured by the action.
-    fn value_panel<DB: DrawingBackend>(&self, area: &Area<DB>) -> DrawResult {
+    /// Bottom panel: the feature's value per step, with a dot per step coloured by the action
+    /// (when there are actions); the line breaks where a value is missing (NaN or infinite).
+    fn value_panel<DB: DrawingBackend>(&self, area: &Area<DB>, x: &str) -> DrawResult {
         let name = self.names.features[self.feature];
-        let lo = self.values.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = self.values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let below = Self::caption(area, &format!("value of {name} (dots: action taken)"))?;
-        let mut chart = self.panel(&below, padded(lo, hi), name)?;
-        chart
-            .draw_series(LineSeries::new(
-                self.values.iter().enumerate().map(|(s, v)| (s as f64, *v)),
-                BLACK.stroke_width(2),
-            ))
-            .map_err(err)?;
+        let finite = || self.values.iter().copied().filter(|v| v.is_finite());
+        let lo = finite().fold(f64::INFINITY, f64::min);
+        let hi = finite().fold(f64::NEG_INFINITY, f64::max);
+        let caption = match self.names.actions {
+            [] => format!("value of {name}"),
+            _ => format!("value of {name} (dots: action taken)"),
+        };
+        let below = Self::caption(area, &caption)?;
+        let mut chart = self.panel(&below, padded(lo, hi), (x, name))?;
+        let points: Vec<(f64, f64)> = self.values.iter().enumerate().map(|(s, v)| (s as f64, *v)).collect();
+        for run in points.split(|p| !p.1.is_finite()).filter(|run| !run.is_empty()) {
+            chart.draw_series(LineSeries::new(run.iter().copied(), BLACK.stroke_width(2))).map_err(err)?;
+        }
         for a in 0..self.names.actions.len() {
             let colour = action_colour(a, self.names.actions.len());
             chart
@@ -155,8 +177,24 @@ impl Figure for Trajectory<'_> {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult {
-        let (top, bottom) = self.layout(root)?;
-        self.attribution_panel(&top)?;
-        self.value_panel(&bottom)
+        let name = self.names.features[self.feature];
+        let title = format!("{}: {name} over the explained episode", self.names.env);
+        self.draw_in(root, &Words { title: &title, x: "step" })
+    }
+}
+
+/// A [`Trajectory`] in words of the caller's.
+struct Titled<'t, 'a> {
+    trajectory: &'t Trajectory<'a>,
+    words: Words<'t>,
+}
+
+impl Figure for Titled<'_, '_> {
+    fn size(&self) -> (u32, u32) {
+        self.trajectory.size()
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &Area<DB>) -> DrawResult {
+        self.trajectory.draw_in(root, &self.words)
     }
 }
