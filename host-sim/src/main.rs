@@ -22,6 +22,8 @@ enum Command {
     Predict(cmd::predict::PredictArgs),
     /// Write a validated model as Rust source for the firmware (and trees as a postcard blob).
     Convert(cmd::convert::ConvertArgs),
+    /// Figures of an explain-mlp / explain-trees table: summary, beeswarm, waterfall, force, dependence, trajectory (SVG and PNG).
+    Plot(cmd::plot::PlotArgs),
     /// Time an explanation command (last line: `us_per_row=<float>`).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
@@ -48,6 +50,7 @@ fn main() -> ExitCode {
         Command::ExplainTrees(args) => cmd::explain_trees::run(args),
         Command::Predict(args) => cmd::predict::run(args),
         Command::Convert(args) => cmd::convert::run(args),
+        Command::Plot(args) => cmd::plot::run(args),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Replay(args) => cmd::replay::run(args),
         Command::Decode(args) => cmd::decode::run(args),
