@@ -28,8 +28,9 @@ pub struct PlotArgs {
     /// force (one row), dependence (one feature, --feature), trajectory (over the rows).
     #[arg(value_parser = plot_kind_arg())]
     pub kind: Kind,
-    /// The attribution table `embex explain-*` wrote: `row,output,base_value,prediction,
-    /// <features>`, one line per (row, output); Parquet when the path ends in `.parquet`.
+    /// The attribution table `embex explain-*` wrote, one line per (row, output) with the
+    /// columns `row,output,base_value,prediction,<features>`; Parquet when the path ends in
+    /// `.parquet`.
     #[arg(long, value_name = "PHI.csv|PHI.parquet")]
     pub explanations: PathBuf,
     /// The feature values the table explains (CSV: the same header of features, the same
