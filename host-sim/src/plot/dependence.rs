@@ -48,7 +48,7 @@ impl Figure for Dependence<'_> {
             .margin_right(40)
             .x_label_area_size(60)
             .y_label_area_size(120)
-            .build_cartesian_2d(x.clone(), y)
+            .build_cartesian_2d(x.clone(), y.clone())
             .map_err(err)?;
         light_grid(&mut chart.configure_mesh())
             .x_label_formatter(&x_ticks)
@@ -59,12 +59,11 @@ impl Figure for Dependence<'_> {
             .axis_desc_style(font(15))
             .draw()
             .map_err(err)?;
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                vec![(x.start, 0.0), (x.end, 0.0)],
-                GREY.stroke_width(1),
-            )))
-            .map_err(err)?;
+        // The zero line, where it is inside the plot (plotters would draw it on the frame).
+        if y.contains(&0.0) {
+            let zero = PathElement::new(vec![(x.start, 0.0), (x.end, 0.0)], GREY.stroke_width(1));
+            chart.draw_series(std::iter::once(zero)).map_err(err)?;
+        }
         let present = self.points.iter().filter(|p| p.0.is_finite());
         chart.draw_series(present.map(|p| Circle::new(*p, 4, BLUE.mix(0.75).filled()))).map_err(err)?;
         let missing: Vec<f64> = self.points.iter().filter(|p| !p.0.is_finite()).map(|p| p.1).collect();
