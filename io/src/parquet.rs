@@ -243,15 +243,25 @@ impl ParquetAttributionWriter {
 /// # Ok::<(), embex_io::Error>(())
 /// ```
 pub fn read_attributions(path: &Path) -> Result<Attributions> {
+    parse_attributions(path, crate::limits::read_file(path, crate::limits::MAX_FILE_BYTES)?)
+}
+
+/// [`read_attributions`] of a file's bytes; `path` names it in messages. A file the parquet
+/// crate cannot decode is an error, never a panic (the crate panics on some malformed files;
+/// those panics are caught and reported as the error).
+pub fn parse_attributions(path: &Path, bytes: Vec<u8>) -> Result<Attributions> {
+    let bytes = bytes::Bytes::from(bytes);
+    let decoded = without_panics(|| decode_attributions(path, bytes));
+    let (names, cells) = decoded.map_err(|message| {
+        Error::file(path, format!("not a readable Parquet file: the reader failed ({message})"))
+    })??;
+    Attributions::from_cells(path, names, &cells, |i| format!("record {}", i + 1))
+}
+
+/// The column names and row-major cells of the Parquet attribution table in `file`.
+fn decode_attributions(path: &Path, file: bytes::Bytes) -> Result<(Vec<String>, Vec<f64>)> {
     use ::parquet::file::reader::{FileReader, SerializedFileReader};
     use ::parquet::record::Field;
-    let cannot = |e: std::io::Error| Error::file(path, format!("cannot read: {e}"));
-    let file = std::fs::File::open(path).map_err(cannot)?;
-    let len = file.metadata().map_err(cannot)?.len();
-    let max = crate::limits::MAX_FILE_BYTES;
-    if len > max {
-        return Err(Error::file(path, format!("{len} bytes is larger than the {max} accepted")));
-    }
     let not_parquet = |e: ParquetError| Error::file(path, format!("not a readable Parquet file: {e}"));
     let reader = SerializedFileReader::new(file).map_err(not_parquet)?;
     let names: Vec<String> = reader
@@ -300,7 +310,34 @@ pub fn read_attributions(path: &Path) -> Result<Attributions> {
     if cells.is_empty() {
         return Err(Error::file(path, "no rows"));
     }
-    Attributions::from_cells(path, names, &cells, |i| format!("record {}", i + 1))
+    Ok((names, cells))
+}
+
+/// Runs `f`, returning the message of a panic in it instead of unwinding, and without the
+/// panic's report on stderr: the parquet crate panics on some malformed files where it should
+/// return an error (a negative column offset, a dictionary page that is missing), and a reader
+/// of outside data answers with one line. Panics on other threads are reported as before.
+fn without_panics<T>(f: impl FnOnce() -> T) -> std::result::Result<T, String> {
+    use std::cell::Cell;
+    thread_local! {
+        static QUIET: Cell<bool> = const { Cell::new(false) };
+    }
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(Cell::get) {
+                previous(info);
+            }
+        }));
+    });
+    QUIET.with(|q| q.set(true));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    QUIET.with(|q| q.set(false));
+    result.map_err(|payload| {
+        let text = payload.downcast_ref::<&str>().map(|s| s.to_string());
+        text.or_else(|| payload.downcast_ref::<String>().cloned()).unwrap_or_else(|| "a panic".to_string())
+    })
 }
 
 /// The columns before the features' in an attribution table.

@@ -461,6 +461,12 @@ impl Attributions {
         Attributions::from_cells(path, t.names, &t.exact, |i| format!("line {}", i + 2))
     }
 
+    /// Parses CSV bytes as [`Attributions::read_csv`] reads a file; `path` is used in messages.
+    pub fn parse_csv(path: &Path, bytes: &[u8]) -> Result<Attributions> {
+        let t = Table::parse(path, bytes)?;
+        Attributions::from_cells(path, t.names, &t.exact, |i| format!("line {}", i + 2))
+    }
+
     /// Checks a table of `names` and row-major f64 `cells` (NaN where missing) read from
     /// `path`; `place(i)` names the table's row `i` in messages (`line 3`, `record 2`).
     pub fn from_cells(

@@ -130,6 +130,10 @@ fn replay(target: &str, bytes: &[u8]) {
                 let _ = (t.expect_finite(), t.column_means());
             }
         }
+        "attribution_table" => {
+            let _ = embex_io::table::Attributions::parse_csv(path, bytes);
+            let _ = embex_io::parquet::parse_attributions(path, bytes.to_vec());
+        }
         "catboost" => trees(embex_io::trees::catboost::parse(path, bytes)),
         "lightgbm" => trees(embex_io::trees::lightgbm::parse(path, bytes)),
         "sklearn" => trees(embex_io::trees::sklearn::parse(path, bytes)),
@@ -193,6 +197,27 @@ fn fuzz_findings_are_clean_errors() {
     assert!(e.contains(wide), "{e}");
     let e = TreeModel::from_blob(p, &read("tree_blob/crash-wide-blob")).unwrap_err().to_string();
     assert!(e.contains(wide), "{e}");
+}
+
+/// Parquet attribution tables the parquet crate panics on (found by mutating bytes of one
+/// `explain-trees` wrote, not minimised) are one-line errors quoting the panic; the table they
+/// were made from reads.
+#[test]
+fn parquet_tables_the_parquet_crate_panics_on_are_clean_errors() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds");
+    let read = |p: &str| std::fs::read(root.join(p)).unwrap();
+    let p = Path::new("seed");
+    for (seed, panic) in [
+        ("crash-negative-column-offset.parquet", "column start and length should not be negative"),
+        ("crash-missing-dictionary.parquet", "Decoder for dict should have been set"),
+    ] {
+        let bytes = read(&format!("attribution_table/{seed}"));
+        let e = embex_io::parquet::parse_attributions(p, bytes).unwrap_err().to_string();
+        assert_eq!(e, format!("seed: not a readable Parquet file: the reader failed ({panic})"));
+    }
+    let good = read("attribution_table/lgb_multiclass.parquet");
+    let t = embex_io::parquet::parse_attributions(p, good).unwrap();
+    assert_eq!((t.rows.len(), t.features.len(), t.outputs()), (36, 13, 3));
 }
 
 /// Folding observation normalization into a network builds an `n x n` layer: statistics of
