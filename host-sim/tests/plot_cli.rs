@@ -402,6 +402,11 @@ fn bad_input_is_one_line_naming_the_file_and_writes_nothing() {
     let bytes = std::fs::read(&parquet).unwrap();
     let cut = b.file("cut.parquet", &bytes[..bytes.len() / 2]);
     b.fails("summary", &cut, data, &[], &cut, "not a readable Parquet file");
+    // A Parquet file the parquet crate panics on: the panic is the one line, not a backtrace.
+    let seed = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../fuzz/seeds/attribution_table/crash-negative-column-offset.parquet");
+    let hostile = b.file("hostile.parquet", std::fs::read(seed).unwrap());
+    b.fails("summary", &hostile, data, &[], &hostile, "the reader failed (column start and length");
     // An output path that is a file: nothing drawn is written.
     let taken = b.file("taken", "");
     let o = plot("summary", phi, data, &taken, &[]);
