@@ -407,6 +407,15 @@ fn bad_input_is_one_line_naming_the_file_and_writes_nothing() {
         .join("../fuzz/seeds/attribution_table/crash-negative-column-offset.parquet");
     let hostile = b.file("hostile.parquet", std::fs::read(seed).unwrap());
     b.fails("summary", &hostile, data, &[], &hostile, "the reader failed (column start and length");
+    // A figure that cannot be written (a directory where its PNG goes): the SVG written
+    // before it is removed again.
+    let blocked = b.dir.path().join("blocked");
+    std::fs::create_dir_all(blocked.join("summary.png")).unwrap();
+    let o = plot("summary", phi, data, &blocked, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.lines().count() == 1, "{err}");
+    assert!(err.starts_with(&format!("error: {}", blocked.join("summary.png").display())), "{err}");
+    assert_eq!(listing(&blocked), ["summary.png"], "the SVG was left behind");
     // An output path that is a file: nothing drawn is written.
     let taken = b.file("taken", "");
     let o = plot("summary", phi, data, &taken, &[]);

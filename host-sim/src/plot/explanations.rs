@@ -172,15 +172,19 @@ pub fn render(request: &Request) -> Result<Vec<Rendered>> {
 }
 
 /// Creates `out` and writes `files` into it; if one cannot be written, removes those written
-/// before it and returns the error.
+/// before it (and `out`, if this made it) and returns the error.
 pub fn write(out: &Path, files: &[Rendered]) -> Result<()> {
+    let made = !out.exists();
     std::fs::create_dir_all(out)
         .map_err(|e| Error::file(out, format!("cannot create the directory: {e}")))?;
     for (k, f) in files.iter().enumerate() {
         if let Err(e) = f.write() {
+            // Best effort: the error is the write's, whatever the clean-up meets.
             for done in &files[..k] {
-                // Best effort: the error below is the one to report.
                 let _ = std::fs::remove_file(&done.path);
+            }
+            if made {
+                let _ = std::fs::remove_dir(out);
             }
             return Err(e);
         }

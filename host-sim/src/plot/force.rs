@@ -192,11 +192,6 @@ impl Force<'_> {
     }
 }
 
-/// A feature value as a label: three decimals, or `missing` for NaN (an empty cell).
-pub(crate) fn value_label(v: f64) -> String {
-    if v.is_nan() { "missing".to_string() } else { fixed(v, 3) }
-}
-
 /// A [`Force`] under a title and footnote of the caller's.
 struct Titled<'f, 'a> {
     force: &'f Force<'a>,

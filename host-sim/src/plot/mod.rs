@@ -273,6 +273,11 @@ pub(crate) fn fixed(v: f64, decimals: usize) -> String {
     }
 }
 
+/// A feature value as a label: three decimals, or `missing` for NaN (an empty cell).
+pub(crate) fn value_label(v: f64) -> String {
+    if v.is_nan() { "missing".to_string() } else { fixed(v, 3) }
+}
+
 /// [`fixed`] with a `+` before a positive value.
 pub(crate) fn signed(v: f64, decimals: usize) -> String {
     let s = fixed(v, decimals);

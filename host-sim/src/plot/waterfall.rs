@@ -62,7 +62,7 @@ impl Waterfall<'_> {
         let mut arrows: Vec<Arrow> = shown
             .iter()
             .map(|&i| Arrow {
-                label: format!("{} = {}", self.features[i], force::value_label(self.state[i])),
+                label: format!("{} = {}", self.features[i], value_label(self.state[i])),
                 phi: self.phi[i],
                 from: 0.0,
             })
