@@ -32,7 +32,7 @@
 
 use crate::error::{Error, Result};
 use crate::frames::{Column, ColumnValues, RecordColumns};
-use crate::table::{AtomicFile, AttributionRow, write_atomic};
+use crate::table::{AtomicFile, AttributionRow, Attributions, write_atomic};
 use ::parquet::basic::{LogicalType, Repetition, Type as PhysicalType};
 use ::parquet::data_type::{BoolType, ByteArray, ByteArrayType, FloatType, Int32Type, Int64Type};
 use ::parquet::errors::ParquetError;
@@ -224,6 +224,120 @@ impl ParquetAttributionWriter {
         let file = self.writer.into_inner().map_err(|e| cannot_write(&self.path, &e))?;
         file.commit()
     }
+}
+
+/// Reads an attribution table written by [`write_attributions`] (or any Parquet file of the
+/// same columns: whole numbers or floats, nullable or not, a null read as NaN), checked as
+/// [`Attributions`] says; messages name a line as `record <n>`, counting from 1. Files over
+/// [`crate::limits::MAX_FILE_BYTES`] are refused before they are read.
+///
+/// ```
+/// use embex_io::table::AttributionRow;
+/// # let dir = std::env::temp_dir().join(format!("embex-io-parquet-read-doc-{}", std::process::id()));
+/// # std::fs::create_dir_all(&dir).unwrap();
+/// let path = dir.join("phi.parquet");
+/// let rows = [AttributionRow { row: 0, output: 1, base_value: 0.5, prediction: 1.0, phi: vec![0.25, 0.25] }];
+/// embex_io::parquet::write_attributions(&path, &["x".into(), "y".into()], &rows)?;
+/// let t = embex_io::parquet::read_attributions(&path)?;
+/// assert_eq!((t.features, t.rows), (vec!["x".to_string(), "y".to_string()], rows.to_vec()));
+/// # Ok::<(), embex_io::Error>(())
+/// ```
+pub fn read_attributions(path: &Path) -> Result<Attributions> {
+    parse_attributions(path, crate::limits::read_file(path, crate::limits::MAX_FILE_BYTES)?)
+}
+
+/// [`read_attributions`] of a file's bytes; `path` names it in messages. A file the parquet
+/// crate cannot decode is an error, never a panic (the crate panics on some malformed files;
+/// those panics are caught and reported as the error).
+pub fn parse_attributions(path: &Path, bytes: Vec<u8>) -> Result<Attributions> {
+    let bytes = bytes::Bytes::from(bytes);
+    let decoded = without_panics(|| decode_attributions(path, bytes));
+    let (names, cells) = decoded.map_err(|message| {
+        Error::file(path, format!("not a readable Parquet file: the reader failed ({message})"))
+    })??;
+    Attributions::from_cells(path, names, &cells, |i| format!("record {}", i + 1))
+}
+
+/// The column names and row-major cells of the Parquet attribution table in `file`.
+fn decode_attributions(path: &Path, file: bytes::Bytes) -> Result<(Vec<String>, Vec<f64>)> {
+    use ::parquet::file::reader::{FileReader, SerializedFileReader};
+    use ::parquet::record::Field;
+    let not_parquet = |e: ParquetError| Error::file(path, format!("not a readable Parquet file: {e}"));
+    let reader = SerializedFileReader::new(file).map_err(not_parquet)?;
+    let names: Vec<String> = reader
+        .metadata()
+        .file_metadata()
+        .schema_descr()
+        .columns()
+        .iter()
+        .map(|c| c.name().to_string())
+        .collect();
+    let width = names.len();
+    // The header is checked before any row is decoded.
+    crate::table::attribution_features(path, names.clone())?;
+    let rows = reader.metadata().file_metadata().num_rows();
+    let mut cells = Vec::with_capacity(usize::try_from(rows).unwrap_or(0).min(1 << 20).saturating_mul(width));
+    for (i, row) in reader.get_row_iter(None).map_err(not_parquet)?.enumerate() {
+        let row = row.map_err(not_parquet)?;
+        let columns = row.get_column_iter();
+        let before = cells.len();
+        for ((_, field), name) in columns.zip(&names) {
+            let v = match field {
+                Field::Null => f64::NAN,
+                Field::Float(v) => f64::from(*v),
+                Field::Double(v) => *v,
+                Field::Long(v) => *v as f64,
+                Field::Int(v) => f64::from(*v),
+                Field::UInt(v) => f64::from(*v),
+                Field::ULong(v) => *v as f64,
+                Field::Short(v) => f64::from(*v),
+                Field::UShort(v) => f64::from(*v),
+                Field::Byte(v) => f64::from(*v),
+                Field::UByte(v) => f64::from(*v),
+                other => {
+                    return Err(Error::file(
+                        path,
+                        format!("record {}, column '{name}': {other} is not a number", i + 1),
+                    ));
+                }
+            };
+            cells.push(v);
+        }
+        if cells.len() - before != width {
+            return Err(Error::file(path, format!("record {}: not one value per column", i + 1)));
+        }
+    }
+    if cells.is_empty() {
+        return Err(Error::file(path, "no rows"));
+    }
+    Ok((names, cells))
+}
+
+/// Runs `f`, returning the message of a panic in it instead of unwinding, and without the
+/// panic's report on stderr: the parquet crate panics on some malformed files where it should
+/// return an error (a negative column offset, a dictionary page that is missing), and a reader
+/// of outside data answers with one line. Panics on other threads are reported as before.
+fn without_panics<T>(f: impl FnOnce() -> T) -> std::result::Result<T, String> {
+    use std::cell::Cell;
+    thread_local! {
+        static QUIET: Cell<bool> = const { Cell::new(false) };
+    }
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(Cell::get) {
+                previous(info);
+            }
+        }));
+    });
+    QUIET.with(|q| q.set(true));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    QUIET.with(|q| q.set(false));
+    result.map_err(|payload| {
+        let text = payload.downcast_ref::<&str>().map(|s| s.to_string());
+        text.or_else(|| payload.downcast_ref::<String>().cloned()).unwrap_or_else(|| "a panic".to_string())
+    })
 }
 
 /// The columns before the features' in an attribution table.
