@@ -271,8 +271,9 @@ impl TreeShap {
 
     /// Path-dependent TreeSHAP of many rows: `xs` is `rows x features`, `phi` receives
     /// `rows x groups x features`, `prediction` `rows x groups` margins, `base` the `groups`
-    /// base values (the same for every row). Rows are walked [`BATCH`] at a time (the rest a
-    /// quarter batch at a time, then one by one), which shares the tree walk between them (the
+    /// base values (the same for every row). Rows are walked [`BATCH`] at a time (twice that
+    /// first on a level with 512-bit vectors; the rest a quarter batch at a time, then one by
+    /// one), which shares the tree walk between them (the
     /// frames take `BATCH` times the stack of [`stack_bytes`]); the values are those of
     /// [`TreeShap::explain`] for each row, bit for bit.
     pub fn explain_rows(
@@ -312,6 +313,9 @@ impl TreeShap {
             model.predict_margin(x, p)?;
         }
         // Whole batches, then the rest by a quarter batch, then one by one.
+        // A level with 512-bit vectors walks twice the rows at once first.
+        let (xs, phi) =
+            if I::WIDE { self.batches::<I, { 2 * BATCH }>(isa, model, xs, phi, base) } else { (xs, phi) };
         let (xs, phi) = self.batches::<I, BATCH>(isa, model, xs, phi, base);
         let (xs, phi) = self.batches::<I, QUARTER_BATCH>(isa, model, xs, phi, base);
         self.batches::<I, 1>(isa, model, xs, phi, base);
