@@ -19,7 +19,7 @@ released while the core works. Bad input raises ``ValueError`` (``FileNotFoundEr
 the one-line message the ``embex`` CLI prints.
 """
 
-from ._embex import MAX_EXACT_FEATURES, __version__
+from ._embex import MAX_EXACT_FEATURES, __version__, cpu_level, cpu_levels
 from ._explainers import DeepExplainer, ExactExplainer, Explainer, ExplainerError, IntegratedGradients, TreeExplainer
 from ._explanation import Explanation
 from ._records import read_records
@@ -33,6 +33,8 @@ __all__ = [
     "IntegratedGradients",
     "MAX_EXACT_FEATURES",
     "TreeExplainer",
+    "cpu_level",
+    "cpu_levels",
     "read_records",
     "__version__",
 ]

@@ -550,11 +550,26 @@ fn decode_records<'py>(
     Ok((out, report))
 }
 
+/// The CPU level the kernels run on (`EMBEX_LEVEL`, or the best this CPU has): `baseline`,
+/// `v3` (AVX2) or `v4` (AVX-512); a bad `EMBEX_LEVEL` raises `ValueError` with the CLI's line.
+#[pyfunction]
+fn cpu_level() -> PyResult<&'static str> {
+    embex_levels::choice().map(|c| c.level().name()).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// Every CPU level this CPU runs, lowest first.
+#[pyfunction]
+fn cpu_levels() -> Vec<&'static str> {
+    embex_levels::available().into_iter().map(embex_levels::Level::name).collect()
+}
+
 #[pymodule]
 fn _embex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Network>()?;
     m.add_class::<Trees>()?;
     m.add_function(wrap_pyfunction!(decode_records, m)?)?;
+    m.add_function(wrap_pyfunction!(cpu_level, m)?)?;
+    m.add_function(wrap_pyfunction!(cpu_levels, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_EXACT_FEATURES", embex_core::shap::exact::MAX_FEATURES)?;
     Ok(())
