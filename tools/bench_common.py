@@ -28,9 +28,10 @@ def timed_pass(fn: Callable[[], object], rows: int) -> float:
     return (time.perf_counter() - t0) / rows * 1e6
 
 
-def embex_pass(cmd: Sequence[str]) -> float:
-    """Microseconds per row that `embex bench ...` (`cmd`, its whole command line) reports."""
-    proc = subprocess.run(list(cmd), capture_output=True, text=True)
+def embex_pass(cmd: Sequence[str], env: dict[str, str] | None = None) -> float:
+    """Microseconds per row that `embex bench ...` (`cmd`, its whole command line) reports;
+    `env`, if given, is its whole environment (EMBEX_LEVEL to choose a CPU level)."""
+    proc = subprocess.run(list(cmd), capture_output=True, text=True, env=env)
     if proc.returncode != 0:
         raise SystemExit(
             f"embex failed ({proc.returncode}): {' '.join(cmd)}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"

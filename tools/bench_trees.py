@@ -49,22 +49,14 @@ def rel_err(a, b):
     return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-12))
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--embex", default=os.path.join(os.path.dirname(__file__), "..", "target", "release", "embex"))
-    ap.add_argument("--rows", type=int, default=200)
-    ap.add_argument("--runs", type=int, default=5, help="runs; each ratio's min, median and max over them")
-    ap.add_argument("--passes", type=int, default=3, help="passes of each tool per run (their median)")
-    args = ap.parse_args()
-    tmp = tempfile.mkdtemp(prefix="embex-bench-")
-    rows = args.rows
-
+def models():
+    """The benchmark's models: (name, X, y, XGBoost params, rounds, LightGBM params, rounds)."""
     Xc, yc = datasets.make_classification(n_samples=6000, n_features=20, n_informative=12, random_state=0)
     Xr, yr = datasets.make_friedman1(n_samples=6000, n_features=20, noise=1.0, random_state=0)
     Xc = Xc.astype(np.float32).astype(np.float64)
     Xr = Xr.astype(np.float32).astype(np.float64)
 
-    configs = [
+    return [
         ("forest 500 x depth 7", Xc, yc,
          dict(objective="binary:logistic", max_depth=7, eta=1.0, num_parallel_tree=500, subsample=0.8,
               colsample_bynode=0.8, reg_lambda=1e-5, nthread=1, seed=0), 1,
@@ -75,6 +67,19 @@ def main():
          dict(objective="regression", num_leaves=1024, max_depth=10, learning_rate=0.1, min_data_in_leaf=2,
               num_threads=1, verbose=-1, seed=0), 200),
     ]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--embex", default=os.path.join(os.path.dirname(__file__), "..", "target", "release", "embex"))
+    ap.add_argument("--rows", type=int, default=200)
+    ap.add_argument("--runs", type=int, default=5, help="runs; each ratio's min, median and max over them")
+    ap.add_argument("--passes", type=int, default=3, help="passes of each tool per run (their median)")
+    args = ap.parse_args()
+    tmp = tempfile.mkdtemp(prefix="embex-bench-")
+    rows = args.rows
+
+    configs = models()
     lines = ["| model | tool | us/row (median of runs) | tool time / embex time, median (min-max) of runs "
              "| max error vs tool |",
              "|---|---|---:|---:|---:|"]
