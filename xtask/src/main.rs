@@ -94,9 +94,20 @@ fn test() -> Result<(), String> {
     )?;
     run("doc tests", cargo().args(["test", "--workspace", "--doc"]))?;
     run(
-        "core, tasks and io docs (warnings are errors)",
+        "core, levels, tasks and io docs (warnings are errors)",
         cargo()
-            .args(["doc", "-p", "embex-core", "-p", "embex-tasks", "-p", "embex-io", "--no-deps"])
+            .args([
+                "doc",
+                "-p",
+                "embex-core",
+                "-p",
+                "embex-levels",
+                "-p",
+                "embex-tasks",
+                "-p",
+                "embex-io",
+                "--no-deps",
+            ])
             .env("RUSTDOCFLAGS", "-D warnings"),
     )?;
     run(
