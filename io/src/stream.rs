@@ -203,7 +203,7 @@ pub fn is_parquet(path: &Path) -> bool {
 }
 
 /// Reads back an attribution table (the `--out` of `explain-*`): Parquet when the path ends in
-/// `.parquet` ([`crate::parquet::read_attributions`]), CSV otherwise
+/// `.parquet` (`parquet::read_attributions`, with the `parquet` feature), CSV otherwise
 /// ([`crate::table::Attributions::read_csv`]); the same checks either way.
 pub fn read_attributions(path: &Path) -> Result<Attributions> {
     if is_parquet(path) {
