@@ -636,10 +636,15 @@ impl CsvLines {
 /// the destination's folder (`.<name>.tmp<pid>.<n>`), synced and renamed over the destination
 /// by [`AtomicFile::commit`]. Dropped without a commit (an error, a panic), it removes the
 /// temporary file, so a failed run leaves neither a partial output nor a stray file.
+///
+/// A destination that exists and is not a regular file (`/dev/null`, `/dev/stdout`, a named
+/// pipe) is written directly: a rename would replace the device or pipe itself with a regular
+/// file (for root, `/dev/null` included), and a stream has no partial file to hold back.
 #[derive(Debug)]
 pub struct AtomicFile {
     path: PathBuf,
-    tmp: PathBuf,
+    /// The temporary file; `None` when the destination is written directly.
+    tmp: Option<PathBuf>,
     /// `None` once committed.
     file: Option<BufWriter<File>>,
 }
@@ -650,10 +655,23 @@ impl AtomicFile {
         static COUNT: AtomicUsize = AtomicUsize::new(0);
         let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         let name = path.file_name().ok_or_else(|| Error::file(path, "not a file name"))?;
+        let cannot = |e: std::io::Error| Error::file(path, format!("cannot write: {e}"));
+        match std::fs::metadata(path) {
+            Ok(m) if !m.is_file() => {
+                let file = std::fs::OpenOptions::new().write(true).open(path).map_err(cannot)?;
+                let file = Some(BufWriter::with_capacity(1 << 16, file));
+                return Ok(AtomicFile { path: path.to_path_buf(), tmp: None, file });
+            }
+            _ => {}
+        }
         let n = COUNT.fetch_add(1, Ordering::Relaxed);
         let tmp = dir.join(format!(".{}.tmp{}.{n}", name.to_string_lossy(), std::process::id()));
-        let file = File::create(&tmp).map_err(|e| Error::file(path, format!("cannot write: {e}")))?;
-        Ok(AtomicFile { path: path.to_path_buf(), tmp, file: Some(BufWriter::with_capacity(1 << 16, file)) })
+        let file = File::create(&tmp).map_err(cannot)?;
+        Ok(AtomicFile {
+            path: path.to_path_buf(),
+            tmp: Some(tmp),
+            file: Some(BufWriter::with_capacity(1 << 16, file)),
+        })
     }
 
     /// The destination.
@@ -666,16 +684,25 @@ impl AtomicFile {
         self.write_all(bytes).map_err(|e| Error::file(&self.path, format!("cannot write: {e}")))
     }
 
-    /// Flushes and syncs the temporary file and renames it over the destination.
+    /// Flushes and syncs the temporary file and renames it over the destination (a destination
+    /// written directly is only flushed).
     pub fn commit(mut self) -> Result<()> {
         let file = self.file.take();
         let done = || -> std::io::Result<()> {
             let file = file.ok_or_else(|| std::io::Error::other("already committed"))?;
-            file.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-            std::fs::rename(&self.tmp, &self.path)
+            let file = file.into_inner().map_err(|e| e.into_error())?;
+            match &self.tmp {
+                Some(tmp) => {
+                    file.sync_all()?;
+                    std::fs::rename(tmp, &self.path)
+                }
+                None => Ok(()),
+            }
         };
         done().map_err(|e| {
-            let _ = std::fs::remove_file(&self.tmp);
+            if let Some(tmp) = &self.tmp {
+                let _ = std::fs::remove_file(tmp);
+            }
             Error::file(&self.path, format!("cannot write: {e}"))
         })
     }
@@ -705,7 +732,9 @@ impl Drop for AtomicFile {
     fn drop(&mut self) {
         if let Some(file) = self.file.take() {
             drop(file.into_parts()); // close without flushing what is about to be removed
-            let _ = std::fs::remove_file(&self.tmp);
+            if let Some(tmp) = &self.tmp {
+                let _ = std::fs::remove_file(tmp);
+            }
         }
     }
 }
@@ -808,5 +837,33 @@ mod tests {
         drop(w);
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_device_destination_is_written_not_replaced() {
+        use std::os::unix::fs::FileTypeExt;
+        let null = Path::new("/dev/null");
+        write_atomic(null, b"row,output\n").unwrap();
+        let mut file = AtomicFile::create(null).unwrap();
+        file.write_bytes(b"dropped without a commit").unwrap();
+        drop(file);
+        // A rename over it (which root may do) would leave a regular file here.
+        assert!(std::fs::metadata(null).unwrap().file_type().is_char_device());
+    }
+
+    #[test]
+    fn a_folder_destination_is_an_error_naming_it() {
+        let dir = std::env::temp_dir().join(format!("embex-atomic-dir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let e = AtomicFile::create(&dir).unwrap_err().to_string();
+        assert!(e.starts_with(&format!("{}: cannot write: ", dir.display())), "{e}");
+        assert!(std::fs::read_dir(dir.parent().unwrap()).unwrap().all(|f| {
+            !f.unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with(&format!(".{}.tmp", dir.file_name().unwrap().to_string_lossy()))
+        }));
+        std::fs::remove_dir(&dir).unwrap();
     }
 }
