@@ -81,12 +81,7 @@ impl Force<'_> {
 
     /// The x range: every bar end, base and output, with room either side for an outside label.
     fn x_range(&self, bars: &[Bar]) -> std::ops::Range<f64> {
-        let ends = || bars.iter().flat_map(|b| [b.1, b.2]).chain([self.base, self.value]);
-        let lo = ends().fold(f64::INFINITY, f64::min);
-        let hi = ends().fold(f64::NEG_INFINITY, f64::max);
-        let x = padded(lo, hi);
-        let room = 0.08 * (x.end - x.start);
-        x.start - room..x.end + room
+        bar_range(bars.iter().flat_map(|b| [b.1, b.2]).chain([self.base, self.value]), 0.08)
     }
 
     /// The chart over `x` with `rows` rows, its grid and its x axis.
@@ -96,25 +91,7 @@ impl Force<'_> {
         x: std::ops::Range<f64>,
         rows: usize,
     ) -> std::result::Result<Chart<'p, DB>, String> {
-        let n = rows as f64;
-        let x_ticks = tick_labels(&x);
-        let mut chart = ChartBuilder::on(plot)
-            .margin(20)
-            .margin_left(300)
-            .margin_top(60)
-            .x_label_area_size(55)
-            .build_cartesian_2d(x, (n - 0.5)..-0.5)
-            .map_err(err)?;
-        light_grid(&mut chart.configure_mesh())
-            .x_label_formatter(&x_ticks)
-            .disable_y_mesh()
-            .disable_y_axis()
-            .x_desc(self.quantity.clone())
-            .label_style(font(14))
-            .axis_desc_style(font(15))
-            .draw()
-            .map_err(err)?;
-        Ok(chart)
+        bar_axes(plot, x, rows, &self.quantity, (300, 55))
     }
 
     /// The base value and the output as vertical lines over `rows` rows, labelled above the plot.

@@ -220,6 +220,47 @@ pub(crate) fn padded(lo: f64, hi: f64) -> std::ops::Range<f64> {
     (lo - 0.06 * span)..(hi + 0.06 * span)
 }
 
+/// A bar chart's x range: the bars' `ends` [`padded`], with `room` (a fraction of the padded
+/// width) more on either side for labels drawn beyond a bar's end.
+pub(crate) fn bar_range(ends: impl Iterator<Item = f64> + Clone, room: f64) -> std::ops::Range<f64> {
+    let lo = ends.clone().fold(f64::INFINITY, f64::min);
+    let hi = ends.fold(f64::NEG_INFINITY, f64::max);
+    let x = padded(lo, hi);
+    let room = room * (x.end - x.start);
+    x.start - room..x.end + room
+}
+
+/// The axes of `rows` horizontal bars over `x`, the first at the top: the light grid, an x axis
+/// labelled `quantity` in an area `x_label_area` pixels high, no y axis, and a left margin of
+/// `margin_left` pixels for the bars' names.
+pub(crate) fn bar_axes<'p, DB: DrawingBackend>(
+    plot: &'p Area<DB>,
+    x: std::ops::Range<f64>,
+    rows: usize,
+    quantity: &str,
+    (margin_left, x_label_area): (u32, u32),
+) -> std::result::Result<Chart<'p, DB>, String> {
+    let n = rows as f64;
+    let x_ticks = tick_labels(&x);
+    let mut chart = ChartBuilder::on(plot)
+        .margin(20)
+        .margin_left(margin_left)
+        .margin_top(60)
+        .x_label_area_size(x_label_area)
+        .build_cartesian_2d(x, (n - 0.5)..-0.5)
+        .map_err(err)?;
+    light_grid(&mut chart.configure_mesh())
+        .x_label_formatter(&x_ticks)
+        .disable_y_mesh()
+        .disable_y_axis()
+        .x_desc(quantity)
+        .label_style(font(14))
+        .axis_desc_style(font(15))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 /// SHAP's colour map from blue (low feature value) to red (high), `t` in `[0, 1]`.
 pub(crate) fn value_colour(t: f64) -> RGBColor {
     let t = t.clamp(0.0, 1.0);

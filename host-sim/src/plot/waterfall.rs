@@ -81,12 +81,7 @@ impl Waterfall<'_> {
 
     /// The x range: every arrow's ends, the base and the output, with room for outside labels.
     fn x_range(&self, arrows: &[Arrow]) -> std::ops::Range<f64> {
-        let ends = || arrows.iter().flat_map(|a| [a.from, a.to()]).chain([self.base, self.value]);
-        let lo = ends().fold(f64::INFINITY, f64::min);
-        let hi = ends().fold(f64::NEG_INFINITY, f64::max);
-        let x = padded(lo, hi);
-        let room = 0.1 * (x.end - x.start);
-        x.start - room..x.end + room
+        bar_range(arrows.iter().flat_map(|a| [a.from, a.to()]).chain([self.base, self.value]), 0.1)
     }
 
     /// The chart over `x` with `rows` rows below the title, its grid and its x axis.
@@ -96,25 +91,7 @@ impl Waterfall<'_> {
         x: std::ops::Range<f64>,
         rows: usize,
     ) -> std::result::Result<Chart<'p, DB>, String> {
-        let n = rows as f64;
-        let x_ticks = tick_labels(&x);
-        let mut chart = ChartBuilder::on(plot)
-            .margin(20)
-            .margin_left(330)
-            .margin_top(60)
-            .x_label_area_size(75)
-            .build_cartesian_2d(x, (n - 0.5)..-0.5)
-            .map_err(err)?;
-        light_grid(&mut chart.configure_mesh())
-            .x_label_formatter(&x_ticks)
-            .disable_y_mesh()
-            .disable_y_axis()
-            .x_desc(self.quantity.clone())
-            .label_style(font(14))
-            .axis_desc_style(font(15))
-            .draw()
-            .map_err(err)?;
-        Ok(chart)
+        bar_axes(plot, x, rows, &self.quantity, (330, 75))
     }
 
     /// shap's reference lines: f(x) from the top arrow up, labelled above the plot, and
