@@ -374,9 +374,8 @@ const SYSTEM_TOOLS: [(&str, &str, &str); 4] = [
 
 /// Installs what the firmware check, the older-CPU check and the build need: the system
 /// programs through apt-get (as root on Debian/Ubuntu; otherwise one line with the command to
-/// run). defmt-print is not
-/// needed: the check reads the firmware's stats from a file it writes, and decodes its defmt
-/// log only where defmt-print is installed.
+/// run). defmt-print is not needed: the check reads the firmware's stats from a file it writes,
+/// and decodes its defmt log only where defmt-print is installed.
 fn firmware_tools() -> Result<(), String> {
     let missing: Vec<(&str, &str, &str)> =
         SYSTEM_TOOLS.into_iter().filter(|(cmd, _, _)| !on_path(cmd)).collect();
