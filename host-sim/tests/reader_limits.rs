@@ -309,6 +309,24 @@ fn lightgbm_huge_declared_counts() {
     explain_trees(&m, &x, &m, "more than the limit of 65536 outputs");
 }
 
+/// A categorical split naming set 1e20 (LightGBM) and a category segment of 1e30 entries at
+/// offset 1e30 (XGBoost): indices past `usize` are refused in one line, not overflowed.
+#[test]
+fn category_indices_past_usize() {
+    let seeds = fixtures().join("../fuzz/seeds");
+    let (_d, m, x) =
+        trees_dir("m.txt", &std::fs::read(seeds.join("lightgbm/crash-category-set-index-1e20.txt")).unwrap());
+    explain_trees(&m, &x, &m, "tree 0 node 0: category set 100000000000000000000 out of range");
+    let (_d, m, x) =
+        trees_dir("m.json", &std::fs::read(seeds.join("xgboost/crash-category-segment-1e30.json")).unwrap());
+    explain_trees(
+        &m,
+        &x,
+        &m,
+        "tree 0 node 0: category segment of 1000000000000000000000000000000 at 1000000000000000000000000000000 out of range",
+    );
+}
+
 /// One category set of a million words that a thousand splits name (2 MB of text): copied
 /// into every split it would take 4 GB; the copies together are held to the file's size.
 #[test]

@@ -296,7 +296,7 @@ impl CategorySets {
         budget: &mut CategoryBudget,
     ) -> Result<Vec<u32>> {
         let k = idx as usize;
-        if idx.fract() != 0.0 || idx < 0.0 || k + 1 >= self.bounds.len() {
+        if idx.fract() != 0.0 || idx < 0.0 || k >= self.bounds.len().saturating_sub(1) {
             return Err(Error::file(path, format!("tree {t} node {i}: category set {idx} out of range")));
         }
         let (lo, hi) = (self.bounds[k], self.bounds[k + 1]);

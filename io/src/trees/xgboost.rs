@@ -363,10 +363,16 @@ fn category_sets(
     }
     let mut cats = HashMap::new();
     for ((&node, &seg), &size) in nodes.iter().zip(&segs).zip(&sizes) {
-        let (lo, hi) = (seg as usize, seg as usize + size as usize);
-        let set = values.get(lo..hi).ok_or_else(|| {
-            Error::file(path, format!("tree {t} node {node}: category segment {lo}..{hi} out of range"))
-        })?;
+        let whole = |v: f64| v >= 0.0 && v.fract() == 0.0;
+        let set = (whole(seg) && whole(size))
+            .then(|| values.get(seg as usize..(seg as usize).saturating_add(size as usize)))
+            .flatten()
+            .ok_or_else(|| {
+                Error::file(
+                    path,
+                    format!("tree {t} node {node}: category segment of {size} at {seg} out of range"),
+                )
+            })?;
         cats.insert(node as usize, bitset(set, node, path, t, budget)?);
     }
     Ok(cats)
