@@ -57,6 +57,8 @@
 
 pub mod classic;
 
+pub mod interactions;
+
 pub mod leaves;
 
 pub use classic::explain_classic;
