@@ -15,6 +15,7 @@
 //! messages alike, so the rows of all chunks are the rows of the whole file.
 
 use crate::error::{Error, Result};
+use crate::interactions::InteractionRow;
 use crate::mlp::MlpModel;
 use crate::table::{AttributionRow, Table, TableReader};
 use crate::trees::TreeModel;
@@ -413,6 +414,35 @@ impl TreeJob {
                     prediction: pred[i * g + j],
                     phi: phi[(i * g + j) * f..(i * g + j + 1) * f].to_vec(),
                 });
+            }
+        }
+        Ok(out)
+    }
+
+    /// Path-dependent interaction values of rows `rows` of `data` (checked by
+    /// [`TreeJob::check_data`]): one [`InteractionRow`] per (row, output, feature), rows as in
+    /// the file. The background and the algorithm are not used (interactions are
+    /// path-dependent, by their own walk).
+    pub fn interactions_in(
+        &self,
+        m: &Ensemble<'_>,
+        data: &Table,
+        rows: Range<usize>,
+    ) -> Result<Vec<InteractionRow>> {
+        let (f, g) = (m.features(), m.groups());
+        let (mut phi, mut base, mut pred) = (vec![0.0; g * f * f], vec![0.0; g], vec![0.0; g]);
+        let mut out = Vec::with_capacity(rows.len() * g * f);
+        for r in rows {
+            let row = data.first_row + r;
+            self.shap
+                .interactions(m, data.row(r), &mut phi, &mut base, &mut pred)
+                .map_err(|e| Error::file(&data.path, format!("row {row}: {e}")))?;
+            for output in 0..g {
+                for (feature, values) in
+                    phi[output * f * f..(output + 1) * f * f].chunks_exact(f.max(1)).enumerate()
+                {
+                    out.push(InteractionRow { row, output, feature, values: values.to_vec() });
+                }
             }
         }
         Ok(out)

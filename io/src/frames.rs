@@ -126,7 +126,7 @@ pub enum ColumnValues<'a> {
     /// Nullable f32 values.
     OptF32(&'a [Option<f32>]),
     /// UTF-8 strings.
-    Str(&'a [&'static str]),
+    Str(&'a [&'a str]),
     /// Booleans.
     Bool(&'a [bool]),
 }

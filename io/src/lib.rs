@@ -48,6 +48,7 @@ mod dtype;
 pub mod error;
 pub mod explain;
 pub mod frames;
+pub mod interactions;
 pub mod limits;
 pub mod mlp;
 #[cfg(feature = "parquet")]

@@ -226,6 +226,75 @@ impl ParquetAttributionWriter {
     }
 }
 
+/// The interaction table of [`crate::interactions`] as Parquet: `row`, `output` (INT64),
+/// `feature` (UTF-8) and one FLOAT column per feature; each [`ParquetInteractionWriter::write_rows`]
+/// call is one row group (the caller's chunk), so memory holds one chunk's columns.
+pub struct ParquetInteractionWriter {
+    path: std::path::PathBuf,
+    writer: SerializedFileWriter<AtomicFile>,
+}
+
+impl std::fmt::Debug for ParquetInteractionWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ParquetInteractionWriter").field("path", &self.path).finish_non_exhaustive()
+    }
+}
+
+impl ParquetInteractionWriter {
+    /// Starts the table at `path` (a temporary file beside it). Fails, writing nothing, when a
+    /// feature is named like another column.
+    pub fn create(path: &Path, features: &[String]) -> Result<ParquetInteractionWriter> {
+        let mut names: Vec<&str> = vec!["row", "output", "feature"];
+        names.extend(features.iter().map(String::as_str));
+        check_names(path, names.iter().copied())?;
+        let mut columns = vec![
+            Column { name: "row".into(), values: ColumnValues::I64(&[]) },
+            Column { name: "output".into(), values: ColumnValues::I64(&[]) },
+            Column { name: "feature".into(), values: ColumnValues::Str(&[]) },
+        ];
+        columns.extend(features.iter().map(|n| Column { name: n.clone(), values: ColumnValues::F32(&[]) }));
+        let file = AtomicFile::create(path)?;
+        let writer = new_writer(file, &columns, ROW_GROUP_ROWS).map_err(|e| cannot_write(path, &e))?;
+        Ok(ParquetInteractionWriter { path: path.to_path_buf(), writer })
+    }
+
+    /// The destination.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Appends `rows` as one row group (nothing for no rows); `features` names the feature
+    /// column's values.
+    pub fn write_rows(
+        &mut self,
+        features: &[String],
+        rows: &[crate::interactions::InteractionRow],
+    ) -> Result<()> {
+        if rows.is_empty() {
+            return Ok(());
+        }
+        let index = |f: fn(&crate::interactions::InteractionRow) -> usize| -> Vec<i64> {
+            rows.iter().map(|r| i64::try_from(f(r)).unwrap_or(i64::MAX)).collect()
+        };
+        let (row, output) = (index(|r| r.row), index(|r| r.output));
+        let feature: Vec<&str> =
+            rows.iter().map(|r| features.get(r.feature).map_or("", String::as_str)).collect();
+        let values: Vec<Vec<f32>> = (0..features.len())
+            .map(|j| rows.iter().map(|r| r.values.get(j).copied().unwrap_or(f32::NAN)).collect())
+            .collect();
+        let mut columns =
+            vec![ColumnValues::I64(&row), ColumnValues::I64(&output), ColumnValues::Str(&feature)];
+        columns.extend(values.iter().map(|v| ColumnValues::F32(v)));
+        write_group(&mut self.writer, &columns, 0..rows.len()).map_err(|e| cannot_write(&self.path, &e))
+    }
+
+    /// Writes the footer and moves the file to its destination.
+    pub fn finish(self) -> Result<()> {
+        let file = self.writer.into_inner().map_err(|e| cannot_write(&self.path, &e))?;
+        file.commit()
+    }
+}
+
 /// Reads an attribution table written by [`write_attributions`] (or any Parquet file of the
 /// same columns: whole numbers or floats, nullable or not, a null read as NaN), checked as
 /// [`Attributions`] says; messages name a line as `record <n>`, counting from 1. Files over

@@ -571,7 +571,7 @@ fn push_rows(s: &mut String, rows: &[AttributionRow]) {
     }
 }
 
-fn csv_field(name: &str) -> String {
+pub(crate) fn csv_field(name: &str) -> String {
     if name.contains([',', '"', '\n']) {
         format!("\"{}\"", name.replace('"', "\"\""))
     } else {
