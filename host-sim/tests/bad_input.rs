@@ -882,6 +882,7 @@ fn every_bad_input_is_rejected_with_a_message_naming_file_and_problem() {
                 data: p("x.csv"),
                 background: None,
                 algorithm: Algorithm::Fast,
+                interactions: false,
                 out: out.clone(),
                 chunk_rows,
                 threads: None,

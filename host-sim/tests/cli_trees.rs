@@ -226,3 +226,57 @@ fn threads_do_not_change_the_output() {
         assert!(!zero_out.exists(), "{command}");
     }
 }
+
+/// `--interactions`: the contract's long table, the same values chunk by chunk, on any thread
+/// count and as Parquet; with `--background` a one-line error and no file.
+#[test]
+fn explain_trees_interactions() {
+    let dir = tempfile::tempdir().unwrap();
+    let (model, data) = (fixture("xgb_multiclass", "model.json"), fixture("xgb_multiclass", "data.csv"));
+    let run = |out: &Path, extra: &[&str]| {
+        let mut args =
+            vec!["explain-trees", "--model", model.to_str().unwrap(), "--data", data.to_str().unwrap()];
+        args.extend(["--interactions", "--out", out.to_str().unwrap()]);
+        args.extend(extra);
+        embex(&args)
+    };
+    let whole = dir.path().join("whole.csv");
+    let o = run(&whole, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&whole).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("row,output,feature,sepal_length,sepal_width,petal_length,petal_width"));
+    assert_eq!(text.lines().count(), 1 + 15 * 3 * 4);
+    assert!(lines.next().unwrap().starts_with("0,0,sepal_length,"));
+    let chunked = dir.path().join("chunked.csv");
+    assert!(run(&chunked, &["--chunk-rows", "4", "--threads", "2"]).status.success());
+    assert_eq!(std::fs::read_to_string(&chunked).unwrap(), text);
+    let pq = dir.path().join("phi.parquet");
+    let o = run(&pq, &["--chunk-rows", "4"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let reader = parquet::file::reader::SerializedFileReader::new(std::fs::File::open(&pq).unwrap()).unwrap();
+    use parquet::file::reader::FileReader;
+    let mut from_parquet =
+        String::from("row,output,feature,sepal_length,sepal_width,petal_length,petal_width\n");
+    for row in reader.get_row_iter(None).unwrap() {
+        let row = row.unwrap();
+        let cells: Vec<String> = row
+            .get_column_iter()
+            .map(|(_, f)| match f {
+                parquet::record::Field::Long(v) => v.to_string(),
+                parquet::record::Field::Str(s) => s.clone(),
+                parquet::record::Field::Float(v) => v.to_string(),
+                other => panic!("unexpected {other:?}"),
+            })
+            .collect();
+        from_parquet.push_str(&cells.join(","));
+        from_parquet.push('\n');
+    }
+    assert_eq!(from_parquet, text);
+    let refused = dir.path().join("refused.csv");
+    let o = run(&refused, &["--background", data.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.trim().lines().count() == 1, "{err}");
+    assert!(err.contains("--interactions with --background") && err.contains("path-dependent"), "{err}");
+    assert!(!refused.exists());
+}

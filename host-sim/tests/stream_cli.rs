@@ -59,6 +59,7 @@ fn trees_args(case: &str, model: &str, background: bool, out: PathBuf) -> Explai
         data: dir.join("data.csv"),
         background: background.then(|| dir.join("background.csv")),
         algorithm: TreeAlgorithm::Fast,
+        interactions: false,
         out,
         chunk_rows: None,
         threads: None,

@@ -14,6 +14,7 @@ use crate::cmd::explain_mlp::{self, ExplainMlpArgs};
 use crate::cmd::explain_trees::{self, ExplainTreesArgs};
 use clap::{Args, Subcommand};
 use embex_io::error::{Error, Result};
+use embex_io::interactions::InteractionSink;
 use embex_io::stream::Sink;
 use std::time::Instant;
 
@@ -130,6 +131,9 @@ impl Passes {
 }
 
 fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
+    if args.explain.interactions {
+        return bench_interactions(args);
+    }
     let job = explain_trees::load(&args.explain)?;
     let (rows, passes, workers) = timed(args.explain.threads, (args.warmup, args.seconds), |parallel| {
         if parallel { explain_trees::run_parallel(&job) } else { job.run() }
@@ -142,6 +146,38 @@ fn bench_trees(args: &BenchTreesArgs) -> Result<()> {
         if job.background.is_some() { "interventional" } else { "path-dependent" },
         n,
         m.groups(),
+        m.trees(),
+        m.max_depth(),
+        workers,
+        level()?,
+        passes.count(),
+        passes.mean_us_per_row(n),
+    );
+    println!("us_per_row={:.3}", passes.median_us_per_row(n));
+    Ok(())
+}
+
+/// `bench explain-trees --interactions`: the interaction values' passes, the table of the last.
+fn bench_interactions(args: &BenchTreesArgs) -> Result<()> {
+    explain_trees::check_interactions(&args.explain)?;
+    let job = explain_trees::load(&args.explain)?;
+    let m = job.model.view()?;
+    let n = job.data.rows();
+    let (rows, passes, workers) = timed(args.explain.threads, (args.warmup, args.seconds), |parallel| {
+        if parallel {
+            explain_trees::interactions_parallel(&job)
+        } else {
+            job.interactions_in(&m, &job.data, 0..n)
+        }
+    })?;
+    let mut out = InteractionSink::create(&args.explain.out, &job.data.names)?;
+    out.append(&job.data.names, &rows)?;
+    out.finish()?;
+    println!(
+        "method=interactions rows={} outputs={} features={} trees={} max_depth={} threads={} level={} passes={} mean_us_per_row={:.3}",
+        n,
+        m.groups(),
+        m.features(),
         m.trees(),
         m.max_depth(),
         workers,

@@ -11,11 +11,12 @@
 use crate::cmd::{algorithm_arg, chunk_rows_arg, format_arg};
 use crate::workers::{ByteProgress, thread_pool};
 use clap::Args;
-use embex_io::Result;
 use embex_io::explain::{TreeAlgorithm, TreeJob};
+use embex_io::interactions::{self, InteractionRow, InteractionSink};
 use embex_io::stream::{self, Sink};
 use embex_io::table::{AttributionRow, Table};
 use embex_io::trees::{self, DataReader, TreeFormat, TreeModel};
+use embex_io::{Error, Result};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `embex explain-trees`.
@@ -40,6 +41,11 @@ pub struct ExplainTreesArgs {
     /// at most). The same values to rounding.
     #[arg(long, value_parser = algorithm_arg(), default_value_t = TreeAlgorithm::Fast)]
     pub algorithm: TreeAlgorithm,
+    /// Write path-dependent TreeSHAP interaction values instead: `row,output,feature,<features>`,
+    /// one line per (row, output, feature), that feature's row of the interaction matrix (it sums
+    /// to the feature's SHAP value). Not with --background.
+    #[arg(long)]
+    pub interactions: bool,
     /// Output table: `row,output,base_value,prediction,<features>`; Parquet when the path ends
     /// in `.parquet` (the same columns), CSV otherwise.
     #[arg(long)]
@@ -72,6 +78,76 @@ pub fn load(args: &ExplainTreesArgs) -> Result<TreeJob> {
     TreeJob::new(model, data, background, args.algorithm)
 }
 
+/// Rows of `--data` a worker explains at a time with `--interactions` (a row is `F^2` values).
+pub const INTERACTION_BLOCK: usize = 8;
+
+/// Checks `--interactions`' arguments: interactions are path-dependent only.
+pub fn check_interactions(args: &ExplainTreesArgs) -> Result<()> {
+    match &args.background {
+        Some(b) => Err(Error::usage(format!(
+            "--interactions with --background {}: interaction values are path-dependent (as shap's \
+             and XGBoost's); leave out --background",
+            b.display()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Every interaction row of `job`'s data, blocks of rows over the rayon pool, in row order.
+pub fn interactions_parallel(job: &TreeJob) -> Result<Vec<InteractionRow>> {
+    let m = job.model.view()?;
+    let blocks = stream::par_blocks(job.data.rows(), INTERACTION_BLOCK, |rows| {
+        job.interactions_in(&m, &job.data, rows)
+    })?;
+    Ok(blocks.into_iter().flatten().collect())
+}
+
+/// `embex explain-trees --interactions`: `--data` chunk by chunk (a chunk is
+/// [`embex_io::interactions::CHUNK_CELLS`] of output unless --chunk-rows says otherwise).
+fn run_interactions(args: &ExplainTreesArgs) -> Result<()> {
+    check_interactions(args)?;
+    let model = trees::load(&args.model, args.format)?;
+    let view = model.view()?;
+    let chunk = args.chunk_rows.unwrap_or_else(|| interactions::chunk_rows(view.features(), view.groups()));
+    let mut data =
+        DataReader::new(&model, stream::chunked(trees::open_data(&model, &args.data)?, Some(chunk)));
+    let first = stream::first_chunk(&mut data, &args.data)?;
+    let mut job = TreeJob::new(model, first, None, args.algorithm)?;
+    let first = stream::take_rows(&mut job.data);
+    let m = job.model.view()?;
+    let names = job.data.names.clone();
+    let mut out = InteractionSink::create(&args.out, &names)?;
+    let mut progress = ByteProgress::default();
+    let work = |chunk: &Table| {
+        job.check_data(chunk)?;
+        stream::par_blocks(chunk.rows(), INTERACTION_BLOCK, |rows| job.interactions_in(&m, chunk, rows))
+    };
+    let rows = stream::for_each_chunk(
+        first,
+        &mut data,
+        work,
+        |blocks| blocks.iter().try_for_each(|b| out.append(&names, b)),
+        |read, len| progress.show(read, len),
+    )?;
+    drop(progress);
+    for w in data.warnings() {
+        eprintln!("{w}");
+    }
+    out.finish()?;
+    eprintln!(
+        "interactions of {} rows x {} outputs x {} features of {} ({}, {} trees, depth {}) -> {}",
+        rows,
+        m.groups(),
+        m.features(),
+        args.model.display(),
+        job.model.description,
+        m.trees(),
+        m.max_depth(),
+        args.out.display()
+    );
+    Ok(())
+}
+
 /// Every row of `job`, blocks of rows spread over the rayon pool, in row order.
 pub fn run_parallel(job: &TreeJob) -> Result<Vec<AttributionRow>> {
     let m = job.model.view()?;
@@ -86,6 +162,9 @@ pub fn run(args: &ExplainTreesArgs) -> Result<()> {
 }
 
 fn run_here(args: &ExplainTreesArgs) -> Result<()> {
+    if args.interactions {
+        return run_interactions(args);
+    }
     let model = trees::load(&args.model, args.format)?;
     let mut data =
         DataReader::new(&model, stream::chunked(trees::open_data(&model, &args.data)?, args.chunk_rows));
