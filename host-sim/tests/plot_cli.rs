@@ -407,6 +407,29 @@ fn bad_input_is_one_line_naming_the_file_and_writes_nothing() {
         .join("../fuzz/seeds/attribution_table/crash-negative-column-offset.parquet");
     let hostile = b.file("hostile.parquet", std::fs::read(seed).unwrap());
     b.fails("summary", &hostile, data, &[], &hostile, "the reader failed (column start and length");
+    // 3 KB whose dictionary page declares 1.6 billion values (13 GB decoded, found by the fuzz
+    // run): refused before anything is decoded.
+    let seed = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../fuzz/seeds/attribution_table/crash-dictionary-count.parquet");
+    let bomb = b.file("bomb.parquet", std::fs::read(seed).unwrap());
+    b.fails(
+        "summary",
+        &bomb,
+        data,
+        &[],
+        &bomb,
+        "a dictionary of 24 bytes declares 1623294820 values (at most 192)",
+    );
+    // A row count past what the file's bytes can hold: the same refusal, before the pages.
+    let rows = b.file("rows.parquet", declare_rows(&bytes, 1 << 40));
+    b.fails(
+        "summary",
+        &rows,
+        data,
+        &[],
+        &rows,
+        "declares 1099511627776 rows of 17 columns, more than 64 values per byte",
+    );
     // A figure that cannot be written (a directory where its PNG goes): the SVG written
     // before it is removed again.
     let blocked = b.dir.path().join("blocked");
@@ -445,4 +468,33 @@ fn help_describes_every_kind() {
     ] {
         assert!(help.contains(word), "--help lacks {word}");
     }
+}
+
+/// `parquet` (a file written by embex) with its row group declaring `rows` rows, the footer
+/// re-encoded by the parquet crate's own metadata writer.
+fn declare_rows(parquet: &[u8], rows: i64) -> Vec<u8> {
+    use parquet::file::metadata::{
+        ParquetMetaData, ParquetMetaDataReader, ParquetMetaDataWriter, RowGroupMetaData,
+    };
+    let bytes = bytes::Bytes::copy_from_slice(parquet);
+    let meta = ParquetMetaDataReader::new().parse_and_finish(&bytes).unwrap();
+    let groups = meta
+        .row_groups()
+        .iter()
+        .map(|g| {
+            RowGroupMetaData::builder(g.schema_descr_ptr())
+                .set_num_rows(rows)
+                .set_total_byte_size(g.total_byte_size())
+                .set_column_metadata(g.columns().to_vec())
+                .build()
+                .unwrap()
+        })
+        .collect();
+    let meta = ParquetMetaData::new(meta.file_metadata().clone(), groups);
+    let footer_len =
+        u32::from_le_bytes(parquet[parquet.len() - 8..parquet.len() - 4].try_into().unwrap()) as usize;
+    let mut out = parquet[..parquet.len() - 8 - footer_len].to_vec();
+    // The writer emits the footer with its length and magic.
+    ParquetMetaDataWriter::new(&mut out, &meta).finish().unwrap();
+    out
 }

@@ -330,6 +330,7 @@ pub fn parse_attributions(path: &Path, bytes: Vec<u8>) -> Result<Attributions> {
 /// The column names and row-major cells of the Parquet attribution table in `file`.
 fn decode_attributions(path: &Path, file: bytes::Bytes) -> Result<(Vec<String>, Vec<f64>)> {
     use ::parquet::file::reader::{FileReader, SerializedFileReader};
+    let file_len = file.len();
     use ::parquet::record::Field;
     let not_parquet = |e: ParquetError| Error::file(path, format!("not a readable Parquet file: {e}"));
     let reader = SerializedFileReader::new(file).map_err(not_parquet)?;
@@ -344,6 +345,7 @@ fn decode_attributions(path: &Path, file: bytes::Bytes) -> Result<(Vec<String>, 
     let width = names.len();
     // The header is checked before any row is decoded.
     crate::table::attribution_features(path, names.clone())?;
+    check_amplification(path, &reader, width, file_len)?;
     let rows = reader.metadata().file_metadata().num_rows();
     let mut cells = Vec::with_capacity(usize::try_from(rows).unwrap_or(0).min(1 << 20).saturating_mul(width));
     for (i, row) in reader.get_row_iter(None).map_err(not_parquet)?.enumerate() {
@@ -407,6 +409,72 @@ fn without_panics<T>(f: impl FnOnce() -> T) -> std::result::Result<T, String> {
         let text = payload.downcast_ref::<&str>().map(|s| s.to_string());
         text.or_else(|| payload.downcast_ref::<String>().cloned()).unwrap_or_else(|| "a panic".to_string())
     })
+}
+
+/// Decoded values an attribution table may hold per byte of its file (and at least
+/// [`MIN_CELLS`]): a few bytes of run-length or dictionary encoding can declare billions of
+/// values, so memory is held to the file's size before anything is decoded.
+pub const CELLS_PER_BYTE: usize = 64;
+
+/// Values any attribution table may hold, whatever its size (16 Mi: 128 MiB decoded).
+pub const MIN_CELLS: usize = 1 << 24;
+
+/// Refuses a file whose declared rows, data pages or dictionaries would decode to more than
+/// [`CELLS_PER_BYTE`] values per byte of the file: the row groups' row counts times the
+/// columns, every data page's values against its row group's rows (a flat table has one value
+/// per row and column), and every dictionary's entries against its page's bytes (a dictionary
+/// value takes at least one bit; the decoder allocates the declared count up front).
+fn check_amplification(
+    path: &Path,
+    reader: &::parquet::file::reader::SerializedFileReader<bytes::Bytes>,
+    width: usize,
+    file_len: usize,
+) -> Result<()> {
+    use ::parquet::column::page::Page;
+    use ::parquet::file::reader::FileReader;
+    let not_parquet = |e: ParquetError| Error::file(path, format!("not a readable Parquet file: {e}"));
+    let budget = file_len.saturating_mul(CELLS_PER_BYTE).max(MIN_CELLS);
+    let groups = reader.metadata().row_groups();
+    let rows = groups
+        .iter()
+        .try_fold(0usize, |acc, g| usize::try_from(g.num_rows()).ok().map(|r| acc.saturating_add(r)));
+    let Some(rows) = rows else {
+        return Err(Error::file(path, "not a readable Parquet file: a row group has a negative row count"));
+    };
+    if rows.saturating_mul(width) > budget {
+        return Err(Error::file(
+            path,
+            format!(
+                "declares {rows} rows of {width} columns, more than {CELLS_PER_BYTE} values per byte of its {file_len} bytes"
+            ),
+        ));
+    }
+    for (i, g) in groups.iter().enumerate() {
+        let group_rows = usize::try_from(g.num_rows()).unwrap_or(0);
+        let group = reader.get_row_group(i).map_err(not_parquet)?;
+        for c in 0..group.num_columns() {
+            let mut pages = group.get_column_page_reader(c).map_err(not_parquet)?;
+            while let Some(page) = pages.get_next_page().map_err(not_parquet)? {
+                let (values, bytes, limit, what) = match &page {
+                    Page::DictionaryPage { buf, num_values, .. } => {
+                        (*num_values as usize, buf.len(), buf.len().saturating_mul(8), "dictionary")
+                    }
+                    Page::DataPage { buf, num_values, .. } | Page::DataPageV2 { buf, num_values, .. } => {
+                        (*num_values as usize, buf.len(), group_rows, "data page")
+                    }
+                };
+                if values > limit {
+                    return Err(Error::file(
+                        path,
+                        format!(
+                            "row group {i}, column {c}: a {what} of {bytes} bytes declares {values} values (at most {limit})"
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The columns before the features' in an attribution table.
