@@ -550,6 +550,35 @@ class TreeExplainer(Explainer):
         phi = np.array(phi, dtype=self._dtype())
         return phi[0] if _one_row(X) else phi
 
+    def shap_interaction_values(self, X, y=None, tree_limit=None, *, n_threads=None):
+        """shap's ``TreeExplainer.shap_interaction_values``: path-dependent SHAP interaction
+        values, ``(rows, features, features)`` for a single-output model and ``(rows,
+        features, features, outputs)`` otherwise (float32 for XGBoost, float64 else, as shap);
+        ``(features, features)`` for a single row (1-D ``X``). Each matrix is symmetric, its
+        off-diagonal entries split each pair's interaction in halves and each row sums to the
+        feature's SHAP value. Refused (``ValueError``) for an explainer with ``data``, as shap
+        refuses interventional interactions, and for ``tree_limit`` other than None."""
+        if self.data is not None:
+            raise ValueError(
+                "shap_interaction_values: interaction values are path-dependent; "
+                "this explainer has data (interventional), make one without data"
+            )
+        if tree_limit is not None and tree_limit != -1:
+            raise ValueError(f"tree_limit={tree_limit!r}: embex explains every tree of the model (tree_limit=None)")
+        x = _rows(X, self.trees.features, "X", np.float64, self.trees.label)
+        n, f, o = x.shape[0], self.trees.features, self.trees.outputs
+        threads = self.n_threads if n_threads is None else _threads(n_threads)
+        flat, warnings = self.trees.interactions(x, threads, _feature_names(X))
+        self.warnings = warnings
+        for w in warnings:
+            import warnings as _w
+
+            _w.warn(w, stacklevel=2)
+        v = flat.reshape(n, o, f, f)
+        v = v[:, 0] if o == 1 else v.transpose(0, 2, 3, 1)
+        v = np.array(v, dtype=self._dtype())
+        return v[0] if _one_row(X) else v
+
     def __call__(self, X, y=None, interactions=False, check_additivity=True, approximate=False, *, n_threads=None):
         """An ``Explanation`` of ``X`` as shap's ``TreeExplainer(model)(X)``: ``values`` as
         ``shap_values``, ``base_values`` the expected value per row, ``data`` the input
@@ -557,7 +586,19 @@ class TreeExplainer(Explainer):
         the explanation of that row (shap's is of a 1-row table, its base values repeated per
         feature)."""
         if interactions:
-            raise ValueError("interactions=True: embex does not compute SHAP interaction values")
+            values = self.shap_interaction_values(X, n_threads=n_threads)
+            one = _one_row(X)
+            x = _rows(X, self.trees.features, "X", np.float64, self.trees.label)
+            bases = _tiled(self.expected_value, x.shape[0])
+            return explanation(
+                values,
+                bases[0] if one else bases,
+                _data_of(X),
+                _names_of(X, self.feature_names),
+                self.output_names,
+                one_row=one,
+                interactions=True,
+            )
         x, phi = self._checked(X, None, approximate, check_additivity, n_threads)
         if self.trees.outputs == 1:
             phi = phi[:, :, 0]

@@ -5,14 +5,16 @@ and slices the same way, for code that runs without shap (a Dask worker, the dev
 import numpy as np
 
 
-def explanation(values, base_values, data, feature_names=None, output_names=None, one_row=False):
+def explanation(values, base_values, data, feature_names=None, output_names=None, one_row=False, interactions=False):
     """A ``shap.Explanation`` if shap imports, else an ``embexplain.Explanation``. shap is
     imported here, on the first call, never when embexplain is imported. ``one_row``: the
-    values have no rows axis."""
+    values have no rows axis; ``interactions``: a second features axis (named
+    ``interactions``) follows the first."""
     try:
         from shap import Explanation as cls
     except ImportError:
-        axes = ("rows", "features", "outputs")[int(one_row) : int(one_row) + np.ndim(values)]
+        names = ("rows", "features", "interactions", "outputs") if interactions else ("rows", "features", "outputs")
+        axes = names[int(one_row) : int(one_row) + np.ndim(values)]
         return Explanation(values, base_values, data, feature_names, output_names, _axes=axes)
     return cls(values, base_values=base_values, data=data, feature_names=feature_names, output_names=output_names)
 
@@ -75,8 +77,8 @@ class Explanation:
             return sel.tolist() if isinstance(sel, np.ndarray) else sel
 
         kept = tuple(ax for ax in self._axes if np.ndim(by_axis[ax]) != 0 or isinstance(by_axis[ax], slice))
-        base_axes = tuple(ax for ax in self._axes if ax != "features")
-        data_axes = tuple(ax for ax in self._axes if ax != "outputs")
+        base_axes = tuple(ax for ax in self._axes if ax not in ("features", "interactions"))
+        data_axes = tuple(ax for ax in self._axes if ax not in ("outputs", "interactions"))
         out = Explanation(
             self.values[item],
             base_values=pick(self.base_values, base_axes),

@@ -487,6 +487,46 @@ impl Trees {
         let (phi, base, pred) = to_numpy(py, flatten(&rows.map_err(value_error)?, self.model.groups, f));
         Ok((phi, base, pred, warnings))
     }
+
+    /// Path-dependent TreeSHAP interaction values of rows `x` (as [`Self::explain`] reads
+    /// them): flat `(rows, outputs, features, features)` float32, each matrix symmetric with
+    /// rows summing to the SHAP values, and the warning lines of [`Self::explain`].
+    #[pyo3(signature = (x, n_threads=0, feature_names=None))]
+    fn interactions<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        n_threads: usize,
+        feature_names: Option<Vec<String>>,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Vec<String>)> {
+        let f = self.model.features;
+        let known = feature_names.or_else(|| self.model.feature_names.clone()).filter(|n| n.len() == f);
+        let width = x.shape()[1];
+        let cols = known.filter(|n| n.len() == width).unwrap_or_else(|| names(width));
+        let mut data =
+            Table::from_values(Path::new("X"), cols, slice2(&x, "X")?.to_vec()).map_err(value_error)?;
+        let warnings = trees::prepare_data(&self.model, &mut data)
+            .map_err(value_error)?
+            .iter()
+            .map(|u| u.message_for_rows(&data))
+            .collect();
+        let job = TreeJob::new(self.model.clone(), data, None, TreeAlgorithm::Fast).map_err(value_error)?;
+        let pool = pool(n_threads)?;
+        let values = py.detach(|| -> embex_io::Result<Vec<f32>> {
+            let m = job.model.view()?;
+            let n = job.data.rows();
+            let lines = if n_threads == 1 {
+                job.interactions_in(&m, &job.data, 0..n)?
+            } else {
+                let blocks = pool.install(|| {
+                    stream::par_blocks(n, 8, |rows| job.interactions_in(&m, &job.data, rows))
+                })?;
+                blocks.into_iter().flatten().collect()
+            };
+            Ok(lines.into_iter().flat_map(|l| l.values).collect())
+        });
+        Ok((values.map_err(value_error)?.into_pyarray(py), warnings))
+    }
 }
 
 /// A record column for Python: name, arrow type name, values, null mask.

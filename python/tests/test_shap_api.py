@@ -114,6 +114,38 @@ def test_tree_single_row_is_flat(name, model):
     assert_close_to_reference(got, want, name + " interventional")
 
 
+# shap 0.51's interaction values of a multiclass LightGBM model are one (rows, F, F) array whose
+# rows sum to no class's SHAP values (tools/interaction_fixtures.py): there the reference is
+# LightGBM's own pred_contrib, which every matrix row must sum to.
+SHAP_WRONG_INTERACTIONS = {"LGBMClassifier multi"}
+
+
+@pytest.mark.parametrize("name,model", TREES, ids=[t[0] for t in TREES])
+def test_tree_interaction_values_are_shaps(name, model):
+    mine = embexplain.TreeExplainer(model)
+    got = mine.shap_interaction_values(X[:25])
+    # Rows of every matrix sum to the SHAP values (shap_values' own shapes, with the matrix axis).
+    phi = mine.shap_values(X[:25], check_additivity=False)
+    np.testing.assert_allclose(got.sum(axis=2), phi, rtol=1e-5, atol=1e-5 * max(1.0, float(np.abs(phi).max())))
+    np.testing.assert_array_equal(got, np.swapaxes(got, 1, 2))
+    if name in SHAP_WRONG_INTERACTIONS:
+        contrib = model.booster_.predict(X[:25], pred_contrib=True).reshape(25, -1, X.shape[1] + 1)[:, :, :-1]
+        assert_close_to_reference(np.transpose(got.sum(axis=2), (0, 2, 1)), contrib, name + " rows vs LightGBM")
+        return
+    want = shap.TreeExplainer(model).shap_interaction_values(X[:25])
+    assert got.shape == np.shape(want) and got.dtype == np.asarray(want).dtype, (
+        f"{name}: {got.shape} {got.dtype}, shap {np.shape(want)} {np.asarray(want).dtype}"
+    )
+    assert_close_to_reference(got, want, name)
+    one = mine.shap_interaction_values(X[3])
+    np.testing.assert_array_equal(one, got[3])
+    e = mine(X[:5], interactions=True)
+    w = shap.TreeExplainer(model)(X[:5], interactions=True)
+    assert type(e) is shap.Explanation and e.values.shape == w.values.shape, (e.values.shape, w.values.shape)
+    np.testing.assert_allclose(np.asarray(e.base_values, dtype=np.float64), np.asarray(w.base_values, dtype=np.float64), rtol=1e-5, atol=1e-5)
+    assert_close_to_reference(e.values, w.values, name + " explanation")
+
+
 def test_tree_feature_names_as_shap():
     _, model = TREES[0]
     want = shap.TreeExplainer(model, feature_names=NAMES)(X[:5])
@@ -213,7 +245,8 @@ def test_threads_are_keyword_only_everywhere():
         (lambda m: embexplain.TreeExplainer(m)(X[:3], approximate=True), "approximate=True"),
         (lambda m: embexplain.TreeExplainer(m).shap_values(X[:3], tree_limit=5), "tree_limit=5"),
         (lambda m: embexplain.TreeExplainer(m, model_output="probability"), "model_output='probability'"),
-        (lambda m: embexplain.TreeExplainer(m)(X[:3], interactions=True), "interactions=True"),
+        (lambda m: embexplain.TreeExplainer(m, X[:20]).shap_interaction_values(X[:3]), "interaction values are path-dependent"),
+        (lambda m: embexplain.TreeExplainer(m).shap_interaction_values(X[:3], tree_limit=5), "tree_limit=5"),
         (lambda m: embexplain.TreeExplainer(m, feature_names=["a"]), "feature_names: 1 names"),
         (lambda m: embexplain.Explainer(m, algorithm="permutation"), "algorithm='permutation'"),
         (lambda m: embexplain.Explainer(m, algorithm="exact"), "algorithm='exact'"),
