@@ -19,8 +19,10 @@
 //! where the libraries run the whole SHAP walk twice per feature.
 //!
 //! The walk is depth first with an explicit stack (one pending node per level and the path's
-//! edges, about 1.6 KiB for the deepest trees allowed). Sums are in f64 per leaf and f32 in
-//! `phi`, in a fixed order, so every target computes the same bits.
+//! edges); a leaf's sums are kept for the deepest path allowed, `MAX_DEPTH^2` f64 for the pairs,
+//! so a call takes about 11 KiB of stack (8 KiB of it the pair table) whatever the model. Sums
+//! are in f64 per leaf and f32 in `phi`, in a fixed order, so every target computes the same
+//! bits.
 
 use super::{TreeShap, TreeShapError};
 use crate::shap::ShapError;
