@@ -22,7 +22,10 @@ use crate::trees::TreeModel;
 use embex_core::mlp::Mlp;
 use embex_core::shap::{self, Attribution, deep::References};
 use embex_core::trees::Ensemble;
-use embex_core::trees::shap::{BATCH, TreeShap, explain_classic, explain_leaves, interventional};
+use embex_core::trees::shap::{
+    BATCH, TreeShap, TreeShapError, explain_classic, explain_leaves, interventional,
+    interventional_probability,
+};
 use embex_levels::dispatch;
 use std::fmt;
 use std::fs::File;
@@ -323,6 +326,8 @@ pub struct TreeJob {
     pub background: Option<Table>,
     /// Path-dependent algorithm.
     pub algorithm: TreeAlgorithm,
+    /// Interventional attributions in probability space ([`TreeJob::in_probability`]).
+    probability: bool,
     shap: TreeShap,
 }
 
@@ -348,7 +353,30 @@ impl TreeJob {
             }
         }
         model.view()?;
-        Ok(TreeJob { model, data, background, algorithm, shap: TreeShap::new() })
+        Ok(TreeJob { model, data, background, algorithm, probability: false, shap: TreeShap::new() })
+    }
+
+    /// Explains in probability space (`model_output="probability"` in shap): interventional
+    /// only, for a model with one logistic output
+    /// ([`embex_core::trees::shap::interventional_probability`]); anything else is an error
+    /// saying why.
+    pub fn in_probability(mut self) -> Result<TreeJob> {
+        let m = self.model.view()?;
+        let path = &self.model.path;
+        if self.background.is_none() {
+            return Err(Error::file(
+                path,
+                "probability output needs a background (interventional TreeSHAP), as in shap",
+            ));
+        }
+        if m.groups() != 1 || m.parts().link != embex_core::trees::Link::Logistic {
+            return Err(Error::file(
+                path,
+                TreeShapError::Probability { link: m.parts().link, outputs: m.groups() }.to_string(),
+            ));
+        }
+        self.probability = true;
+        Ok(self)
     }
 
     /// Checks a further table of rows to explain (a later chunk of the input, on the model's
@@ -465,6 +493,10 @@ impl TreeJob {
             (None, TreeAlgorithm::Fast) => self.shap.explain(m, x, &mut out),
             (None, TreeAlgorithm::Classic) => explain_classic(m, x, &mut out),
             (None, TreeAlgorithm::Leaves) => explain_leaves(m, x, &mut out),
+            (Some(b), _) if self.probability => {
+                let mut scratch = vec![0.0; f];
+                interventional_probability(m, x, &b.values, &mut scratch, &mut out)
+            }
             (Some(b), _) => interventional(m, x, &b.values, &mut out),
         };
         r.map_err(|e| Error::file(&data.path, format!("row {row}: {e}")))?;

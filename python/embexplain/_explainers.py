@@ -414,6 +414,13 @@ class IntegratedGradients(_NetworkExplainer):
         return np.ascontiguousarray(phi[np.arange(x.shape[0]), :, t])
 
 
+def _probability_leaves(model):
+    """Whether ``model`` is a scikit-learn classifier whose leaves hold class probabilities
+    (trees and forests; not GradientBoosting, whose leaves are log-odds)."""
+    name = type(model).__name__
+    return name in ("RandomForestClassifier", "ExtraTreesClassifier", "DecisionTreeClassifier", "ExtraTreeClassifier")
+
+
 class TreeExplainer(Explainer):
     """TreeSHAP of a tree ensemble, as ``shap.TreeExplainer(model, data=None,
     model_output="raw", feature_perturbation="auto", feature_names=None)``: path-dependent
@@ -424,8 +431,12 @@ class TreeExplainer(Explainer):
     model, or a path to a saved model (``format`` as ``embex explain-trees --format``). Values
     are in the raw output space (margins; class probabilities for scikit-learn classifier
     forests); missing values (NaN) follow each library's rule, and inputs are compared with
-    thresholds as the training library compares them. ``model_output`` other than "raw" is
-    refused. ``feature_names``: the names ``explainer(X)`` gives a numpy ``X`` (a DataFrame's
+    thresholds as the training library compares them. ``model_output="probability"`` (with
+    ``data``) explains the probability of a model with one logistic output as shap does: per
+    background row, the margin attributions scaled by ``(sigmoid(m_x) - sigmoid(m_z)) / (m_x -
+    m_z)``, so they sum to the probability; scikit-learn classifier trees and forests are
+    probabilities already. Other ``model_output`` values, and probabilities of multiclass
+    models (shap refuses them too), raise ``ValueError``. ``feature_names``: the names ``explainer(X)`` gives a numpy ``X`` (a DataFrame's
     columns otherwise, as shap). Keyword-only: ``n_threads`` (0 or None: every core),
     ``format``.
     """
@@ -433,8 +444,8 @@ class TreeExplainer(Explainer):
     output_names = None
 
     def __init__(self, model, data=None, model_output="raw", feature_perturbation="auto", feature_names=None, *, n_threads=None, format=None):
-        if model_output != "raw":
-            raise ValueError(f"model_output={model_output!r}: embex explains the raw output only (model_output='raw')")
+        if model_output not in ("raw", "probability"):
+            raise ValueError(f"model_output={model_output!r}: embex explains model_output='raw' or 'probability'")
         self.model = model
         self.trees, self.library = to_trees(model, format)
         self.n_threads = _threads(n_threads)
@@ -454,6 +465,20 @@ class TreeExplainer(Explainer):
         self.feature_names = feature_names
         if feature_perturbation == "tree_path_dependent":
             data = None
+        # Probability space: the rescaled interventional values of a logistic output; a model
+        # whose leaves are probabilities already (scikit-learn classifier trees and forests)
+        # is explained as it is, as shap does.
+        self._probability = False
+        if model_output == "probability":
+            if data is None:
+                raise ValueError(
+                    "model_output='probability' needs data (a background): it is interventional only, as in shap"
+                )
+            if self.trees.link == "identity" and not _probability_leaves(model):
+                raise ValueError(
+                    "model_output='probability': this model's raw output is neither log-odds nor a probability"
+                )
+            self._probability = self.trees.link != "identity"
         self.feature_perturbation = "interventional" if data is not None else "tree_path_dependent"
         self.data = None if data is None else _rows(data, self.trees.features, "data", np.float64, self.trees.label)
         if self.data is not None and self.data.shape[0] == 0:
@@ -466,7 +491,7 @@ class TreeExplainer(Explainer):
     def _explain(self, x, n_threads=None, names=None):
         n, f, o = x.shape[0], self.trees.features, self.trees.outputs
         threads = self.n_threads if n_threads is None else _threads(n_threads)
-        phi, base, pred, warnings = self.trees.explain(x, self.data, "fast", threads, names)
+        phi, base, pred, warnings = self.trees.explain(x, self.data, "fast", threads, names, getattr(self, "_probability", False))
         self.warnings = warnings
         for w in warnings:
             import warnings as _w
@@ -493,6 +518,34 @@ class TreeExplainer(Explainer):
         return np.asarray(base, dtype=np.float64)
 
     def _model_output(self, x, pred):
+        if getattr(self, "_probability", False):
+            return self._probability_output(x, pred)
+        return self._raw_output(x, pred)
+
+    def _probability_output(self, x, pred):
+        """The library's own probability of the positive class for ``x`` (what shap's
+        additivity check compares probability-space values with); the core's otherwise."""
+        m = self.model
+        if m is None or isinstance(m, (str, os.PathLike, _embex.Trees)):
+            return pred
+        try:
+            if self.library == "xgboost":
+                import xgboost
+
+                booster = m.get_booster() if hasattr(m, "get_booster") else m
+                out = booster.predict(xgboost.DMatrix(x), validate_features=False)
+            elif self.library == "lightgbm":
+                booster = m.booster_ if hasattr(m, "booster_") else m
+                out = booster.predict(x)
+            elif self.library == "catboost":
+                out = np.asarray(m.predict(x, prediction_type="Probability"))[:, -1]
+            else:
+                out = np.asarray(m.predict_proba(x))[:, -1]
+        except Exception:  # the library refuses what embex reads
+            return pred
+        return np.asarray(out, dtype=np.float64).reshape(pred.shape)
+
+    def _raw_output(self, x, pred):
         """The training library's own raw output for ``x`` (margins; probabilities for
         scikit-learn classifier forests), what shap's additivity check compares with. A file,
         a pickled explainer or an input the library refuses: the core's prediction."""

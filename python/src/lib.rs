@@ -436,6 +436,14 @@ impl Trees {
         self.model.feature_names.clone()
     }
 
+    /// How the model's margins become its prediction: `identity`, `logistic`, `softmax` or
+    /// `exp`.
+    #[getter]
+    fn link(&self) -> PyResult<String> {
+        let link = self.model.view().map_err(value_error)?.parts().link;
+        Ok(format!("{link:?}").to_lowercase())
+    }
+
     #[getter]
     fn label(&self) -> String {
         self.model.path.display().to_string()
@@ -447,7 +455,8 @@ impl Trees {
     /// outputs)`, and one warning line per feature whose values no float32 routes as the
     /// training library does.
     /// Feature names (for the warnings) are `feature_names`, else the model's, else `x<i>`.
-    #[pyo3(signature = (x, background=None, algorithm="fast", n_threads=0, feature_names=None))]
+    /// `probability`: interventional values in probability space (one logistic output).
+    #[pyo3(signature = (x, background=None, algorithm="fast", n_threads=0, feature_names=None, probability=false))]
     #[allow(clippy::too_many_arguments)]
     fn explain<'py>(
         &self,
@@ -457,6 +466,7 @@ impl Trees {
         algorithm: &str,
         n_threads: usize,
         feature_names: Option<Vec<String>>,
+        probability: bool,
     ) -> PyResult<TreeExplained<'py>> {
         let algorithm: TreeAlgorithm = algorithm.parse().map_err(value_error)?;
         let f = self.model.features;
@@ -475,6 +485,7 @@ impl Trees {
         let data = table("X", &x)?;
         let bg = background.as_ref().map(|b| table("data", b)).transpose()?;
         let job = TreeJob::new(self.model.clone(), data, bg, algorithm).map_err(value_error)?;
+        let job = if probability { job.in_probability().map_err(value_error)? } else { job };
         let pool = pool(n_threads)?;
         let rows = py.detach(|| -> embex_io::Result<Vec<AttributionRow>> {
             if n_threads == 1 {
@@ -518,9 +529,8 @@ impl Trees {
             let lines = if n_threads == 1 {
                 job.interactions_in(&m, &job.data, 0..n)?
             } else {
-                let blocks = pool.install(|| {
-                    stream::par_blocks(n, 8, |rows| job.interactions_in(&m, &job.data, rows))
-                })?;
+                let blocks = pool
+                    .install(|| stream::par_blocks(n, 8, |rows| job.interactions_in(&m, &job.data, rows)))?;
                 blocks.into_iter().flatten().collect()
             };
             Ok(lines.into_iter().flat_map(|l| l.values).collect())

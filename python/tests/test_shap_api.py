@@ -146,6 +146,52 @@ def test_tree_interaction_values_are_shaps(name, model):
     assert_close_to_reference(e.values, w.values, name + " explanation")
 
 
+# Binary models with a logistic output, and a classifier forest whose leaves are probabilities:
+# shap's probability-space interventional values (LightGBM's own rule differs from shap's at
+# thresholds, tools/interventional_reference.py, so it is checked against the exact reference).
+PROBABILITY = ["XGBClassifier binary", "RandomForestClassifier"]
+
+
+@pytest.mark.parametrize("name", PROBABILITY)
+def test_tree_probability_output_is_shaps(name):
+    model = dict(TREES)[name]
+    bg = X[200:240]
+    mine = embexplain.TreeExplainer(model, bg, model_output="probability")
+    theirs = shap.TreeExplainer(model, bg, model_output="probability")
+    got, want = mine.shap_values(X[:30]), theirs.shap_values(X[:30])
+    assert got.shape == np.shape(want) and got.dtype == np.asarray(want).dtype, (got.shape, np.shape(want))
+    assert_close_to_reference(got, want, name)
+    np.testing.assert_allclose(np.asarray(mine.expected_value, dtype=np.float64), np.asarray(theirs.expected_value, dtype=np.float64), rtol=1e-5, atol=1e-6)
+    proba = model.predict_proba(X[:30])
+    total = np.asarray(mine.expected_value) + (got.sum(axis=1))
+    np.testing.assert_allclose(total if total.ndim == 1 else total, proba[:, 1] if total.ndim == 1 else proba, rtol=1e-4, atol=1e-5)
+
+
+def test_tree_probability_of_lightgbm_is_the_exact_rescaled_value():
+    import tree_reference as ref
+
+    model = dict(TREES)["LGBMClassifier binary"]
+    bg = X[200:240]
+    mine = embexplain.TreeExplainer(model, bg, model_output="probability")
+    got = mine.shap_values(X[:30])
+    ens = ref.lightgbm(model.booster_)
+    margin = lambda a: model.booster_.predict(a, raw_score=True)
+    sig = lambda m: 1 / (1 + np.exp(-m))
+    mx = margin(X[:30])
+    want = np.zeros_like(got)
+    for j in range(bg.shape[0]):
+        phi = ref.interventional(ens, X[:30], bg[j : j + 1])[:, :, 0]
+        mz = margin(bg[j : j + 1])[0]
+        scale = np.where(mx == mz, 1.0, (sig(mx) - sig(mz)) / np.where(mx == mz, 1.0, mx - mz))
+        want += phi * scale[:, None] / bg.shape[0]
+    assert_close_to_reference(got, want, "LightGBM probability")
+    np.testing.assert_allclose(mine.expected_value, sig(margin(bg)).mean(), rtol=1e-6)
+    with pytest.raises(ValueError, match="one logistic output"):
+        embexplain.TreeExplainer(dict(TREES)["LGBMClassifier multi"], bg, model_output="probability")
+    with pytest.raises(ValueError, match="neither log-odds nor a probability"):
+        embexplain.TreeExplainer(dict(TREES)["DecisionTreeRegressor"], bg, model_output="probability")
+
+
 def test_tree_feature_names_as_shap():
     _, model = TREES[0]
     want = shap.TreeExplainer(model, feature_names=NAMES)(X[:5])
@@ -244,7 +290,8 @@ def test_threads_are_keyword_only_everywhere():
         (lambda m: embexplain.TreeExplainer(m).shap_values(X[:3], approximate=True), "approximate=True"),
         (lambda m: embexplain.TreeExplainer(m)(X[:3], approximate=True), "approximate=True"),
         (lambda m: embexplain.TreeExplainer(m).shap_values(X[:3], tree_limit=5), "tree_limit=5"),
-        (lambda m: embexplain.TreeExplainer(m, model_output="probability"), "model_output='probability'"),
+        (lambda m: embexplain.TreeExplainer(m, model_output="log_loss"), "model_output='log_loss'"),
+        (lambda m: embexplain.TreeExplainer(m, model_output="probability"), "model_output='probability' needs data"),
         (lambda m: embexplain.TreeExplainer(m, X[:20]).shap_interaction_values(X[:3]), "interaction values are path-dependent"),
         (lambda m: embexplain.TreeExplainer(m).shap_interaction_values(X[:3], tree_limit=5), "tree_limit=5"),
         (lambda m: embexplain.TreeExplainer(m, feature_names=["a"]), "feature_names: 1 names"),

@@ -98,6 +98,13 @@ pub enum TreeShapError {
     /// The quadrature rules were never computed ([`TreeShap::empty`] without
     /// [`TreeShap::compute`]).
     NotReady,
+    /// Probability-space attributions are defined for one logistic output only.
+    Probability {
+        /// The model's link.
+        link: super::Link,
+        /// Its outputs.
+        outputs: usize,
+    },
     /// The background is empty or not whole rows of the model's features.
     Background {
         /// The model's features.
@@ -116,6 +123,10 @@ impl fmt::Display for TreeShapError {
             TreeShapError::TooDeep { depth, supported } => {
                 write!(f, "trees of depth {depth}; this build explains depth {supported} at most")
             }
+            TreeShapError::Probability { link, outputs } => write!(
+                f,
+                "probability output is defined for one logistic output (binary models); this model has {outputs} output(s) with link {link:?}"
+            ),
             TreeShapError::Background { features, found } => {
                 write!(f, "background has {found} values, not one or more rows of {features} features")
             }
@@ -857,6 +868,90 @@ pub fn interventional(
     }
     for (b, mb) in base.iter_mut().zip(model.parts().base) {
         *b += *mb;
+    }
+    Ok(())
+}
+
+/// Interventional TreeSHAP of `x` in probability space, as `shap.TreeExplainer(model, data,
+/// model_output="probability")` gives it for a model with one logistic output: per background
+/// row `z`, the margin attributions against `z` (as [`interventional`]) are scaled by
+/// `(sigmoid(m_x) - sigmoid(m_z)) / (m_x - m_z)` (1 where the margins are equal), so they sum
+/// to `sigmoid(m_x) - sigmoid(m_z)`, then averaged; `base` is the mean of `sigmoid(m_z)` and
+/// `prediction` is `sigmoid(m_x)`. `scratch` holds one row of attributions (`features`
+/// values). A model of another link or several outputs is `Err(Probability)`.
+///
+/// ```
+/// use embex_core::shap::Attribution;
+/// use embex_core::trees::{flags, shap::interventional_probability, Ensemble, Link, Parts, Source};
+/// // x0 < 0.5 ? -1 : 2, in log-odds.
+/// let model = Ensemble::new_checked(Parts {
+///     features: 2, groups: 1, source: Source::Xgboost, link: Link::Logistic,
+///     base: &[0.0], tree_scale: 1.0,
+///     tree_start: &[0, 3], tree_group: &[0], tree_depth: &[1],
+///     feature: &[0, 0, 0], value: &[0.5, -1.0, 2.0], cover: &[4.0, 1.0, 3.0],
+///     right: &[2, 0, 0], flags: &[flags::DEFAULT_LEFT, 0, 0],
+///     cat_nodes: &[], cat_bounds: &[0], cat_words: &[],
+/// })?;
+/// let (mut phi, mut base, mut pred, mut scratch) = ([0.0; 2], [0.0], [0.0], [0.0; 2]);
+/// let mut out = Attribution::new(1, 2, &mut phi, &mut base, &mut pred)?;
+/// interventional_probability(&model, &[0.9, 7.0], &[0.1, 3.0], &mut scratch, &mut out)?;
+/// let (p, q) = (1.0 / (1.0 + (-2.0f32).exp()), 1.0 / (1.0 + 1.0f32.exp()));
+/// assert!((out.prediction()[0] - p).abs() < 1e-6 && (out.base()[0] - q).abs() < 1e-6);
+/// assert!((out.phi(0)[0] - (p - q)).abs() < 1e-6);
+/// # Ok::<(), Box<dyn core::error::Error>>(())
+/// ```
+pub fn interventional_probability(
+    model: &Ensemble<'_>,
+    x: &[f32],
+    background: &[f32],
+    scratch: &mut [f32],
+    out: &mut Attribution<'_>,
+) -> Result<(), TreeShapError> {
+    let (f, g) = (model.features(), model.groups());
+    out.check(g, f)?;
+    if g != 1 || model.parts().link != super::Link::Logistic {
+        return Err(TreeShapError::Probability { link: model.parts().link, outputs: g });
+    }
+    if background.is_empty() || !background.len().is_multiple_of(f) {
+        return Err(TreeShapError::Background { features: f, found: background.len() });
+    }
+    if scratch.len() != f {
+        return Err(ShapError::OutputLength { expected: f, found: scratch.len() }.into());
+    }
+    let n_refs = background.len() / f;
+    let (phi, base, prediction) = out.parts();
+    model.predict_margin(x, prediction)?;
+    phi.fill(0.0);
+    let tree_scale = f64::from(model.parts().tree_scale);
+    let offset = f64::from(model.parts().base.first().copied().unwrap_or(0.0));
+    let margin = |row: &[f32]| {
+        let sum: f64 = (0..model.trees())
+            .filter_map(|t| model.tree(t))
+            .map(|(start, ..)| f64::from(model.value(model.leaf(start, row))))
+            .sum();
+        offset + tree_scale * sum
+    };
+    let sigmoid = |m: f64| 1.0 / (1.0 + crate::math::exp_f64(-m));
+    let m_x = margin(x);
+    let mut mean_base = 0.0f64;
+    for z in rows(background, f) {
+        scratch.fill(0.0);
+        for t in 0..model.trees() {
+            let Some((start, ..)) = model.tree(t) else { continue };
+            interventional_tree(model, start, x, z, tree_scale, scratch);
+        }
+        let m_z = margin(z);
+        let rescale = if m_x == m_z { 1.0 } else { (sigmoid(m_x) - sigmoid(m_z)) / (m_x - m_z) };
+        for (p, s) in phi.iter_mut().zip(scratch.iter()) {
+            *p += (f64::from(*s) * rescale / n_refs as f64) as f32;
+        }
+        mean_base += sigmoid(m_z) / n_refs as f64;
+    }
+    if let Some(b) = base.first_mut() {
+        *b = mean_base as f32;
+    }
+    if let Some(p) = prediction.first_mut() {
+        *p = sigmoid(m_x) as f32;
     }
     Ok(())
 }
