@@ -470,3 +470,36 @@ fn varint(mut v: u64, out: &mut Vec<u8>) {
     }
     out.push(v as u8);
 }
+
+/// A LightGBM model declaring 10,000 features and a row of that width: `--interactions` would
+/// need 10^8 values (400 MB) per row; refused in one line, under the memory ceiling.
+#[test]
+fn interactions_of_a_very_wide_model() {
+    let text = std::fs::read_to_string(fixtures().join("trees/lgb_binary_missing/model.txt")).unwrap();
+    let width = 10_000;
+    let names: Vec<String> = (0..width).map(|i| format!("x{i}")).collect();
+    let text: String = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("max_feature_idx=") {
+                format!("max_feature_idx={}", width - 1)
+            } else if l.starts_with("feature_names=") {
+                format!("feature_names={}", names.join(" "))
+            } else if l.starts_with("feature_infos=") {
+                format!("feature_infos={}", vec!["none"; width].join(" "))
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let (_d, m, x) = trees_dir("m.txt", text.as_bytes());
+    std::fs::write(&x, wide_csv(width)).unwrap();
+    let out = x.with_file_name("phi.csv");
+    fails_cleanly(
+        &[&"explain-trees", &"--model", &m, &"--data", &x, &"--interactions", &"--out", &out],
+        &m,
+        "interaction values of 10000 features x 1 outputs are 100000000 values per row, more than the limit of 67108864",
+    );
+    assert!(!out.exists());
+}

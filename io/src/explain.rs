@@ -458,7 +458,17 @@ impl TreeJob {
         rows: Range<usize>,
     ) -> Result<Vec<InteractionRow>> {
         let (f, g) = (m.features(), m.groups());
-        let (mut phi, mut base, mut pred) = (vec![0.0; g * f * f], vec![0.0; g], vec![0.0; g]);
+        let cells = f.saturating_mul(f).saturating_mul(g);
+        if cells > crate::interactions::MAX_ROW_CELLS {
+            return Err(Error::file(
+                &self.model.path,
+                format!(
+                    "interaction values of {f} features x {g} outputs are {cells} values per row, more than the limit of {}",
+                    crate::interactions::MAX_ROW_CELLS
+                ),
+            ));
+        }
+        let (mut phi, mut base, mut pred) = (vec![0.0; cells], vec![0.0; g], vec![0.0; g]);
         let mut out = Vec::with_capacity(rows.len() * g * f);
         for r in rows {
             let row = data.first_row + r;

@@ -46,6 +46,10 @@ pub struct InteractionRow {
 /// of `--interactions` is this many cells of output, 64 MiB of f32.
 pub const CHUNK_CELLS: usize = 1 << 24;
 
+/// Most interaction values one row may have (`features^2 * outputs`: 2^26, 256 MiB of f32,
+/// e.g. 8,192 features of one output): past it a model is refused, whatever it declares.
+pub const MAX_ROW_CELLS: usize = 1 << 26;
+
 /// Input rows per chunk for `features` and `outputs`: [`CHUNK_CELLS`] of output, at least 1.
 pub fn chunk_rows(features: usize, outputs: usize) -> usize {
     (CHUNK_CELLS / features.saturating_mul(features).saturating_mul(outputs).max(1)).max(1)
