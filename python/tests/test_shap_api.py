@@ -403,6 +403,20 @@ def test_without_shap_an_embex_explanation_slices_as_shaps(monkeypatch):
     assert one.values.shape == (X.shape[1], 3) and one[:, 1].values.shape == (X.shape[1],)
 
 
+def test_without_shap_an_interaction_explanation_slices_as_shaps(monkeypatch):
+    name, model = TREES[2]  # three outputs
+    want = embexplain.TreeExplainer(model)(DF[:10], interactions=True)
+    monkeypatch.setitem(sys.modules, "shap", None)
+    got = embexplain.TreeExplainer(model)(DF[:10], interactions=True)
+    assert type(got) is embexplain.Explanation and got.values.shape == (10, X.shape[1], X.shape[1], 3)
+    for sl in ((0,), (slice(None), 1), (slice(None), slice(None), slice(None), 2), (3, 1, slice(None), 0)):
+        g, w = got[sl], want[sl]
+        assert g.values.shape == w.values.shape, sl
+        np.testing.assert_array_equal(g.values, w.values)
+        np.testing.assert_array_equal(np.asarray(g.base_values), np.asarray(w.base_values))
+        np.testing.assert_array_equal(np.asarray(g.data), np.asarray(w.data))
+
+
 @pytest.fixture
 def figures():
     import matplotlib
