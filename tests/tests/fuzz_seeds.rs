@@ -200,20 +200,26 @@ fn fuzz_findings_are_clean_errors() {
 }
 
 /// Parquet attribution tables the parquet crate panics on (found by mutating bytes of one
-/// `explain-trees` wrote, not minimised) are one-line errors quoting the panic; the table they
-/// were made from reads.
+/// `explain-trees` wrote, not minimised) are one-line errors quoting the panic, or the page
+/// reader's own error where the check of every page header before decoding meets the damage
+/// first; the table they were made from reads.
 #[test]
 fn parquet_tables_the_parquet_crate_panics_on_are_clean_errors() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds");
     let read = |p: &str| std::fs::read(root.join(p)).unwrap();
     let p = Path::new("seed");
-    for (seed, panic) in [
-        ("crash-negative-column-offset.parquet", "column start and length should not be negative"),
-        ("crash-missing-dictionary.parquet", "Decoder for dict should have been set"),
+    for (seed, message) in [
+        (
+            "crash-negative-column-offset.parquet",
+            "the reader failed (column start and length should not be negative)",
+        ),
+        // Its decoder panicked ("Decoder for dict should have been set"); its pages are read
+        // before decoding now, and the damaged header is the error.
+        ("crash-missing-dictionary.parquet", "EOF: Invalid page header"),
     ] {
         let bytes = read(&format!("attribution_table/{seed}"));
         let e = embex_io::parquet::parse_attributions(p, bytes).unwrap_err().to_string();
-        assert_eq!(e, format!("seed: not a readable Parquet file: the reader failed ({panic})"));
+        assert_eq!(e, format!("seed: not a readable Parquet file: {message}"));
     }
     let good = read("attribution_table/lgb_multiclass.parquet");
     let t = embex_io::parquet::parse_attributions(p, good).unwrap();
