@@ -447,6 +447,19 @@ impl TreeJob {
         Ok(out)
     }
 
+    /// Rows a worker explains at a time with [`TreeJob::interactions_par`] (a row is
+    /// `features^2 * outputs` values).
+    pub const INTERACTION_BLOCK: usize = 8;
+
+    /// [`TreeJob::interactions_in`] of every row of the job's data, blocks of
+    /// [`TreeJob::INTERACTION_BLOCK`] rows over the current rayon pool, in row order.
+    pub fn interactions_par(&self, m: &Ensemble<'_>) -> Result<Vec<InteractionRow>> {
+        let blocks = crate::stream::par_blocks(self.data.rows(), Self::INTERACTION_BLOCK, |rows| {
+            self.interactions_in(m, &self.data, rows)
+        })?;
+        Ok(blocks.into_iter().flatten().collect())
+    }
+
     /// Path-dependent interaction values of rows `rows` of `data` (checked by
     /// [`TreeJob::check_data`]): one [`InteractionRow`] per (row, output, feature), rows as in
     /// the file. The background and the algorithm are not used (interactions are

@@ -529,9 +529,7 @@ impl Trees {
             let lines = if n_threads == 1 {
                 job.interactions_in(&m, &job.data, 0..n)?
             } else {
-                let blocks = pool
-                    .install(|| stream::par_blocks(n, 8, |rows| job.interactions_in(&m, &job.data, rows)))?;
-                blocks.into_iter().flatten().collect()
+                pool.install(|| job.interactions_par(&m))?
             };
             Ok(lines.into_iter().flat_map(|l| l.values).collect())
         });

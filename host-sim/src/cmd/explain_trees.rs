@@ -78,9 +78,6 @@ pub fn load(args: &ExplainTreesArgs) -> Result<TreeJob> {
     TreeJob::new(model, data, background, args.algorithm)
 }
 
-/// Rows of `--data` a worker explains at a time with `--interactions` (a row is `F^2` values).
-pub const INTERACTION_BLOCK: usize = 8;
-
 /// Checks `--interactions`' arguments: interactions are path-dependent only.
 pub fn check_interactions(args: &ExplainTreesArgs) -> Result<()> {
     match &args.background {
@@ -95,11 +92,7 @@ pub fn check_interactions(args: &ExplainTreesArgs) -> Result<()> {
 
 /// Every interaction row of `job`'s data, blocks of rows over the rayon pool, in row order.
 pub fn interactions_parallel(job: &TreeJob) -> Result<Vec<InteractionRow>> {
-    let m = job.model.view()?;
-    let blocks = stream::par_blocks(job.data.rows(), INTERACTION_BLOCK, |rows| {
-        job.interactions_in(&m, &job.data, rows)
-    })?;
-    Ok(blocks.into_iter().flatten().collect())
+    job.interactions_par(&job.model.view()?)
 }
 
 /// `embex explain-trees --interactions`: `--data` chunk by chunk (a chunk is
@@ -120,7 +113,9 @@ fn run_interactions(args: &ExplainTreesArgs) -> Result<()> {
     let mut progress = ByteProgress::default();
     let work = |chunk: &Table| {
         job.check_data(chunk)?;
-        stream::par_blocks(chunk.rows(), INTERACTION_BLOCK, |rows| job.interactions_in(&m, chunk, rows))
+        stream::par_blocks(chunk.rows(), TreeJob::INTERACTION_BLOCK, |rows| {
+            job.interactions_in(&m, chunk, rows)
+        })
     };
     let rows = stream::for_each_chunk(
         first,
