@@ -104,6 +104,24 @@ pub fn sigmoid(x: f32) -> f32 {
     }
 }
 
+/// `e^x - 1`, accurate near 0 (always libm: ELU and SELU, off the exact Shapley hot path).
+#[inline]
+pub fn expm1(x: f32) -> f32 {
+    libm::expm1f(x)
+}
+
+/// `ln(1 + x)`, accurate near 0 (always libm: softplus).
+#[inline]
+pub fn log1p(x: f32) -> f32 {
+    libm::log1pf(x)
+}
+
+/// The error function (always libm: the exact GELU).
+#[inline]
+pub fn erf(x: f32) -> f32 {
+    libm::erff(x)
+}
+
 /// Square root (always libm: it is exact there and cheap on an FPU).
 #[inline]
 pub fn sqrt(x: f32) -> f32 {

@@ -33,7 +33,12 @@ use panel::{LEAN, Scale, Tiling, UNIT_CHUNK};
 pub const MAX_LAYERS: usize = 5;
 
 /// An elementwise activation function.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+///
+/// The parameterized ones carry PyTorch's parameters (`nn.LeakyReLU(negative_slope)`,
+/// `nn.ELU(alpha)`, `nn.Softplus(beta, threshold)`); they are checked finite (and `beta`
+/// positive) when a [`Layer`] is built. Each is computed as PyTorch defines it, in f32 through
+/// [`crate::math`], so the host and the device give the same bits.
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Activation {
@@ -49,12 +54,68 @@ pub enum Activation {
     /// (-1, 1) and 0 elsewhere, as PyTorch takes it. It clips a folded-in observation
     /// normalization (stable-baselines3's `VecNormalize` with `clip_obs`).
     HardTanh,
+    /// `a = z` for `z > 0`, else `slope * z` (`nn.LeakyReLU`, default slope 0.01); the
+    /// derivative at 0 is `slope`, as PyTorch takes it.
+    LeakyRelu {
+        /// The negative slope.
+        slope: f32,
+    },
+    /// `a = z` for `z > 0`, else `alpha * (e^z - 1)` (`nn.ELU`, default alpha 1).
+    Elu {
+        /// The negative saturation value.
+        alpha: f32,
+    },
+    /// `a = SCALE * elu(z, ALPHA)` with PyTorch's constants (`nn.SELU`).
+    Selu,
+    /// `a = z * sigmoid(z)` (`nn.SiLU`, also called swish).
+    Silu,
+    /// `a = z * Phi(z) = 0.5 z (1 + erf(z / sqrt 2))` (`nn.GELU()`, the exact form).
+    Gelu,
+    /// `a = 0.5 z (1 + tanh(sqrt(2 / pi) (z + 0.044715 z^3)))` (`nn.GELU(approximate="tanh")`).
+    GeluTanh,
+    /// `a = ln(1 + e^(beta z)) / beta`, or `z` where `beta z > threshold` (`nn.Softplus`,
+    /// defaults 1 and 20).
+    Softplus {
+        /// The sharpness (positive).
+        beta: f32,
+        /// Above `beta * z` of this the function is taken as linear.
+        threshold: f32,
+    },
 }
+
+/// `nn.SELU`'s scale (PyTorch's constant, rounded to f32).
+pub const SELU_SCALE: f32 = 1.050_700_987_355_480_5;
+/// `nn.SELU`'s alpha (PyTorch's constant, rounded to f32).
+pub const SELU_ALPHA: f32 = 1.673_263_242_354_377_3;
+/// `sqrt(2 / pi)`, GELU's tanh form.
+const GELU_TANH_SCALE: f32 = 0.797_884_560_802_865_4;
+/// `1 / sqrt(2 pi)`, the standard normal density's factor.
+const INV_SQRT_2PI: f32 = 0.398_942_280_401_432_7;
+
+/// The spellings [`Activation::parse`] accepts, lower case without `_` or `-`, and what each
+/// names before its parameters (PyTorch's class names included: `LeakyReLU`, `SiLU`, ...).
+const NAMES: [(&str, Activation); 14] = [
+    ("identity", Activation::Identity),
+    ("linear", Activation::Identity),
+    ("relu", Activation::Relu),
+    ("tanh", Activation::Tanh),
+    ("sigmoid", Activation::Sigmoid),
+    ("hardtanh", Activation::HardTanh),
+    ("leakyrelu", Activation::LeakyRelu { slope: 0.01 }),
+    ("elu", Activation::Elu { alpha: 1.0 }),
+    ("selu", Activation::Selu),
+    ("silu", Activation::Silu),
+    ("swish", Activation::Silu),
+    ("gelu", Activation::Gelu),
+    ("gelutanh", Activation::GeluTanh),
+    ("softplus", Activation::Softplus { beta: 1.0, threshold: 20.0 }),
+];
 
 impl Activation {
     /// Applies the activation to a pre-activation value.
     #[inline]
     pub fn apply(self, z: f32) -> f32 {
+        use crate::math;
         match self {
             Activation::Identity => z,
             Activation::Relu => {
@@ -64,10 +125,41 @@ impl Activation {
                     0.0
                 }
             }
-            Activation::Tanh => crate::math::tanh(z),
-            Activation::Sigmoid => crate::math::sigmoid(z),
+            Activation::Tanh => math::tanh(z),
+            Activation::Sigmoid => math::sigmoid(z),
             // NaN stays NaN (a fault the control loop reports), as in PyTorch.
             Activation::HardTanh => z.clamp(-1.0, 1.0),
+            Activation::LeakyRelu { slope } => {
+                if z > 0.0 {
+                    z
+                } else {
+                    z * slope
+                }
+            }
+            Activation::Elu { alpha } => {
+                if z > 0.0 {
+                    z
+                } else {
+                    alpha * math::expm1(z)
+                }
+            }
+            Activation::Selu => {
+                if z > 0.0 {
+                    SELU_SCALE * z
+                } else {
+                    SELU_SCALE * (SELU_ALPHA * math::expm1(z))
+                }
+            }
+            Activation::Silu => z * math::sigmoid(z),
+            Activation::Gelu => 0.5 * z * (1.0 + math::erf(z * core::f32::consts::FRAC_1_SQRT_2)),
+            Activation::GeluTanh => {
+                let inner = GELU_TANH_SCALE * (z + 0.044_715 * z * z * z);
+                0.5 * z * (1.0 + math::tanh(inner))
+            }
+            Activation::Softplus { beta, threshold } => {
+                let bz = z * beta;
+                if bz > threshold { z } else { math::log1p(math::exp(bz)) / beta }
+            }
         }
     }
 
@@ -90,12 +182,14 @@ impl Activation {
             }
             Activation::Sigmoid => v.iter_mut().for_each(|x| *x = crate::math::sigmoid(*x)),
             Activation::HardTanh => v.iter_mut().for_each(|x| *x = Activation::HardTanh.apply(*x)),
+            other => v.iter_mut().for_each(|x| *x = other.apply(*x)),
         }
     }
 
     /// The derivative at `z`, given `a = apply(z)` (so tanh and sigmoid need no second call).
     #[inline]
     pub fn derivative(self, z: f32, a: f32) -> f32 {
+        use crate::math;
         match self {
             Activation::Identity => 1.0,
             Activation::Relu => {
@@ -108,10 +202,52 @@ impl Activation {
             Activation::Tanh => 1.0 - a * a,
             Activation::Sigmoid => a * (1.0 - a),
             Activation::HardTanh => hardtanh_slope(z),
+            Activation::LeakyRelu { slope } => {
+                if z > 0.0 {
+                    1.0
+                } else {
+                    slope
+                }
+            }
+            Activation::Elu { alpha } => {
+                if z > 0.0 {
+                    1.0
+                } else {
+                    alpha * math::exp(z)
+                }
+            }
+            Activation::Selu => {
+                if z > 0.0 {
+                    SELU_SCALE
+                } else {
+                    SELU_SCALE * (SELU_ALPHA * math::exp(z))
+                }
+            }
+            Activation::Silu => {
+                let s = math::sigmoid(z);
+                s * (1.0 + z * (1.0 - s))
+            }
+            Activation::Gelu => {
+                let cdf = 0.5 * (1.0 + math::erf(z * core::f32::consts::FRAC_1_SQRT_2));
+                cdf + z * (INV_SQRT_2PI * math::exp(-0.5 * z * z))
+            }
+            Activation::GeluTanh => {
+                let z2 = z * z;
+                let t = math::tanh(GELU_TANH_SCALE * (z + 0.044_715 * z2 * z));
+                0.5 * (1.0 + t) + 0.5 * z * (1.0 - t * t) * (GELU_TANH_SCALE * (1.0 + 3.0 * 0.044_715 * z2))
+            }
+            Activation::Softplus { beta, threshold } => {
+                if z * beta > threshold {
+                    1.0
+                } else {
+                    math::sigmoid(z * beta)
+                }
+            }
         }
     }
 
-    /// The name used in model metadata and on the command line (`identity`, `relu`, ...).
+    /// The family's name in model metadata and on the command line (`identity`, `relu`,
+    /// `leaky_relu`, ...), without parameters: `Display` writes the full spelling.
     pub fn name(self) -> &'static str {
         match self {
             Activation::Identity => "identity",
@@ -119,14 +255,89 @@ impl Activation {
             Activation::Tanh => "tanh",
             Activation::Sigmoid => "sigmoid",
             Activation::HardTanh => "hardtanh",
+            Activation::LeakyRelu { .. } => "leaky_relu",
+            Activation::Elu { .. } => "elu",
+            Activation::Selu => "selu",
+            Activation::Silu => "silu",
+            Activation::Gelu => "gelu",
+            Activation::GeluTanh => "gelu_tanh",
+            Activation::Softplus { .. } => "softplus",
         }
     }
 
-    /// Parses a name as printed by [`Activation::name`] (ASCII case-insensitive).
-    pub fn from_name(name: &str) -> Option<Self> {
-        [Self::Identity, Self::Relu, Self::Tanh, Self::Sigmoid, Self::HardTanh]
-            .into_iter()
-            .find(|a| a.name().eq_ignore_ascii_case(name))
+    /// Parses a spelling as `Display` writes it (`tanh`, `leaky_relu(0.2)`, `elu(0.5)`,
+    /// `softplus(2, 20)`) or as PyTorch names the module (`LeakyReLU`, `SiLU`, `GELU`):
+    /// ASCII case, `_` and `-` are ignored, a missing parameter takes PyTorch's default, and
+    /// `gelu(tanh)` is [`Activation::GeluTanh`]. Parameters must be finite (`beta` positive).
+    pub fn from_name(spec: &str) -> Option<Self> {
+        let spec = spec.trim();
+        let (head, args) = match spec.split_once('(') {
+            Some((h, rest)) => (h, Some(rest.strip_suffix(')')?)),
+            None => (spec, None),
+        };
+        // Lower case without separators, in a fixed buffer (no allocation in the core).
+        let mut key = [0u8; 16];
+        let mut n = 0;
+        for b in head.trim().bytes().filter(|b| !matches!(b, b'_' | b'-')) {
+            *key.get_mut(n)? = b.to_ascii_lowercase();
+            n += 1;
+        }
+        let key = core::str::from_utf8(key.get(..n)?).ok()?;
+        let base = NAMES.iter().find(|(k, _)| *k == key)?.1;
+        let Some(args) = args else { return Some(base) };
+        let mut it = args.split(',').map(str::trim);
+        let mut num = || -> Option<Option<f32>> {
+            match it.next() {
+                None => Some(None),
+                Some(s) => s.parse::<f32>().ok().filter(|v| v.is_finite()).map(Some),
+            }
+        };
+        let parsed = match base {
+            Activation::LeakyRelu { slope } => Activation::LeakyRelu { slope: num()?.unwrap_or(slope) },
+            Activation::Elu { alpha } => Activation::Elu { alpha: num()?.unwrap_or(alpha) },
+            Activation::Softplus { beta, threshold } => {
+                let beta = num()?.unwrap_or(beta);
+                Activation::Softplus { beta, threshold: num()?.unwrap_or(threshold) }
+            }
+            Activation::Gelu => match args.trim() {
+                a if a.eq_ignore_ascii_case("tanh") => return Some(Activation::GeluTanh),
+                a if a.eq_ignore_ascii_case("none") || a.is_empty() => return Some(Activation::Gelu),
+                _ => return None,
+            },
+            other if args.trim().is_empty() => return Some(other),
+            _ => return None,
+        };
+        (it.next().is_none() && parsed.parameters_valid()).then_some(parsed)
+    }
+
+    /// Whether the parameters are usable: finite, and `beta` positive for softplus.
+    pub fn parameters_valid(self) -> bool {
+        match self {
+            Activation::LeakyRelu { slope } => slope.is_finite(),
+            Activation::Elu { alpha } => alpha.is_finite(),
+            Activation::Softplus { beta, threshold } => {
+                beta.is_finite() && beta > 0.0 && threshold.is_finite()
+            }
+            _ => true,
+        }
+    }
+
+    /// Whether the function is piecewise linear with a slope of 0 somewhere (ReLU, HardTanh),
+    /// so that DeepSHAP's multipliers are often exactly zero.
+    pub(crate) fn has_dead_zone(self) -> bool {
+        matches!(self, Activation::Relu | Activation::HardTanh)
+    }
+}
+
+impl fmt::Display for Activation {
+    /// The spelling [`Activation::from_name`] reads back to the same value.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Activation::LeakyRelu { slope } => write!(f, "leaky_relu({slope})"),
+            Activation::Elu { alpha } => write!(f, "elu({alpha})"),
+            Activation::Softplus { beta, threshold } => write!(f, "softplus({beta}, {threshold})"),
+            other => f.write_str(other.name()),
+        }
     }
 }
 
@@ -231,7 +442,7 @@ impl fmt::Display for MlpError {
                 write!(f, "layer {layer} takes {found} inputs but the previous layer has {expected} outputs")
             }
             MlpError::NonFiniteParameter { layer } => {
-                write!(f, "layer {layer} has a NaN or infinite weight or bias")
+                write!(f, "layer {layer} has a NaN or infinite weight, bias or activation parameter")
             }
             MlpError::InputLength { expected, found } => {
                 write!(f, "input has {found} values, the network takes {expected}")
@@ -296,7 +507,7 @@ impl<'a> Layer<'a> {
         if bias.len() != outputs {
             return Err(MlpError::BiasLength { layer, expected: outputs, found: bias.len() });
         }
-        if !weights.iter().chain(bias).all(|v| v.is_finite()) {
+        if !weights.iter().chain(bias).all(|v| v.is_finite()) || !activation.parameters_valid() {
             return Err(MlpError::NonFiniteParameter { layer });
         }
         Ok(Layer { inputs, outputs, weights, bias, activation })
@@ -822,6 +1033,106 @@ impl<'a> Mlp<'a> {
         if !in_panel {
             // An odd number of layers left the result in `tmp`.
             crate::slices::copy(next, cur);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Activation;
+
+    const ALL: [Activation; 14] = [
+        Activation::Identity,
+        Activation::Relu,
+        Activation::Tanh,
+        Activation::Sigmoid,
+        Activation::HardTanh,
+        Activation::LeakyRelu { slope: 0.01 },
+        Activation::LeakyRelu { slope: -0.3 },
+        Activation::Elu { alpha: 1.0 },
+        Activation::Elu { alpha: 0.25 },
+        Activation::Selu,
+        Activation::Silu,
+        Activation::Gelu,
+        Activation::GeluTanh,
+        Activation::Softplus { beta: 1.5, threshold: 4.0 },
+    ];
+
+    /// `Display` reads back to the same value, and PyTorch's class names parse to its defaults.
+    #[test]
+    fn names_read_back() {
+        for a in ALL {
+            let s = std::format!("{a}");
+            assert_eq!(Activation::from_name(&s), Some(a), "{s}");
+            assert_eq!(Activation::from_name(&s.to_uppercase()), Some(a), "{s}");
+        }
+        for (torch, want) in [
+            ("LeakyReLU", Activation::LeakyRelu { slope: 0.01 }),
+            ("ELU", Activation::Elu { alpha: 1.0 }),
+            ("SELU", Activation::Selu),
+            ("SiLU", Activation::Silu),
+            ("GELU", Activation::Gelu),
+            ("gelu(tanh)", Activation::GeluTanh),
+            ("Softplus", Activation::Softplus { beta: 1.0, threshold: 20.0 }),
+            ("softplus(2)", Activation::Softplus { beta: 2.0, threshold: 20.0 }),
+            ("Hardtanh", Activation::HardTanh),
+            ("leaky-relu( 0.2 )", Activation::LeakyRelu { slope: 0.2 }),
+        ] {
+            assert_eq!(Activation::from_name(torch), Some(want), "{torch}");
+        }
+        for bad in [
+            "softplus(0)",
+            "softplus(-1)",
+            "leaky_relu(nan)",
+            "elu(inf)",
+            "elu(1,2)",
+            "tanh(1)",
+            "gelu(fast)",
+            "relu(",
+            "swish2",
+            "averyveryverylongname",
+        ] {
+            assert_eq!(Activation::from_name(bad), None, "{bad}");
+        }
+    }
+
+    /// Each derivative agrees with a central difference of the function in f64 steps (away from
+    /// the kinks), and PyTorch's conventions hold at the kinks.
+    #[test]
+    fn derivatives_match_differences() {
+        for a in ALL {
+            for i in -80..=80 {
+                let z = i as f32 * 0.1 + 0.013;
+                let h = 1e-2f32;
+                let fd = (f64::from(a.apply(z + h)) - f64::from(a.apply(z - h))) / (2.0 * f64::from(h));
+                let d = f64::from(a.derivative(z, a.apply(z)));
+                let kink = matches!(a, Activation::HardTanh) && (z.abs() - 1.0).abs() < 0.02
+                    || matches!(a, Activation::Softplus { .. }) && (z * 1.5 - 4.0).abs() < 0.05;
+                if !kink && z.abs() > 0.02 {
+                    assert!((fd - d).abs() < 2e-3 * (1.0 + d.abs()), "{a} at {z}: {d} vs {fd}");
+                }
+            }
+        }
+        assert_eq!(Activation::LeakyRelu { slope: 0.2 }.derivative(0.0, 0.0), 0.2);
+        assert_eq!(Activation::Elu { alpha: 0.5 }.derivative(0.0, 0.0), 0.5);
+        assert_eq!(Activation::Relu.derivative(0.0, 0.0), 0.0);
+    }
+
+    /// Values where they are known exactly, and NaN in, NaN out (but for ReLU).
+    #[test]
+    fn known_values() {
+        assert_eq!(Activation::Gelu.apply(0.0), 0.0);
+        assert_eq!(Activation::Silu.apply(0.0), 0.0);
+        assert_eq!(Activation::Selu.apply(1.0), super::SELU_SCALE);
+        assert_eq!(Activation::Softplus { beta: 1.0, threshold: 20.0 }.apply(30.0), 30.0);
+        assert!(
+            (Activation::Softplus { beta: 1.0, threshold: 20.0 }.apply(0.0) - core::f32::consts::LN_2).abs()
+                < 1e-7
+        );
+        assert!((Activation::Elu { alpha: 1.0 }.apply(-50.0) + 1.0).abs() < 1e-7);
+        // ReLU maps NaN to 0 (its comparison fails); inputs are checked finite before a pass.
+        for a in ALL.into_iter().filter(|a| *a != Activation::Relu) {
+            assert!(a.apply(f32::NAN).is_nan(), "{a}");
         }
     }
 }

@@ -10,7 +10,7 @@
 //! every tiling a target uses (the Cortex-M's, AVX2's and AVX-512's) to the plain sum on
 //! whatever machine runs them.
 
-use super::{Activation, Layer, TILE_ROWS, axpy};
+use super::{Layer, TILE_ROWS, axpy};
 #[cfg(doc)]
 use super::{NARROW_COLS, NARROW_PANEL, PANEL_ROWS, WIDE_COLS, WIDE_PANEL};
 use crate::slices::{proven, proven_mut};
@@ -91,7 +91,7 @@ impl<const PANEL: usize, const COLS: usize, const CHUNK: usize, const LEAN: bool
                 }
             }
         }
-        if matches!(layer.activation, Activation::Relu | Activation::HardTanh) {
+        if layer.activation.has_dead_zone() {
             Self::backward_listed(layer, g, width, out);
         } else {
             Self::backward_every(layer, g, width, 0, n_out, out);
@@ -291,7 +291,7 @@ impl Tile {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Mlp, NARROW_COLS, NARROW_PANEL};
+    use super::super::{Activation, Mlp, NARROW_COLS, NARROW_PANEL};
     use super::*;
     use crate::background::SplitMix64;
     use std::vec;
