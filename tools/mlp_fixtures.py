@@ -47,6 +47,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 import numpy as np
+import scipy.special
 import torch
 import torch.nn as nn
 
@@ -109,6 +110,32 @@ ACTIVATIONS = {
     "sigmoid": (nn.Sigmoid, lambda z: 1.0 / (1.0 + np.exp(-z))),
     "identity": (nn.Identity, lambda z: z),
 }
+
+# The activations beyond the four above, each as (torch module, numpy float64 function written
+# from PyTorch's definition, the spelling embex reads from the safetensors metadata).
+SELU_ALPHA, SELU_SCALE = 1.6732632423543772848170429916717, 1.0507009873554804934193349852946
+MORE_ACTIVATIONS = {
+    "leaky_relu": (lambda: nn.LeakyReLU(0.1), lambda z: np.where(z > 0, z, 0.1 * z), "leaky_relu(0.1)"),
+    "elu": (lambda: nn.ELU(0.8), lambda z: np.where(z > 0, z, 0.8 * np.expm1(np.minimum(z, 0))), "elu(0.8)"),
+    "selu": (nn.SELU, lambda z: SELU_SCALE * np.where(z > 0, z, SELU_ALPHA * np.expm1(np.minimum(z, 0))), "selu"),
+    "silu": (nn.SiLU, lambda z: z / (1.0 + np.exp(-z)), "silu"),
+    "gelu": (nn.GELU, lambda z: 0.5 * z * (1.0 + scipy.special.erf(z / np.sqrt(2.0))), "gelu"),
+    "gelu_tanh": (
+        lambda: nn.GELU(approximate="tanh"),
+        lambda z: 0.5 * z * (1.0 + np.tanh(np.sqrt(2.0 / np.pi) * (z + 0.044715 * z**3))),
+        "gelu_tanh",
+    ),
+    "softplus": (
+        lambda: nn.Softplus(beta=1.5, threshold=3.0),
+        lambda z: np.where(1.5 * z > 3.0, z, np.log1p(np.exp(np.minimum(1.5 * z, 3.0))) / 1.5),
+        "softplus(1.5, 3)",
+    ),
+    "hardtanh": (nn.Hardtanh, lambda z: np.clip(z, -1.0, 1.0), "hardtanh"),
+}
+# shap 0.51's DeepExplainer lists no handler for these modules (it would warn and pass the
+# plain gradient through); the fixtures register shap's own `nonlinear_1d`, the rescale rule it
+# applies to every elementwise function it lists, and say so in meta.json.
+SHAP_UNLISTED = ("SiLU", "Hardtanh")
 
 
 class FixtureError(RuntimeError):
@@ -225,6 +252,14 @@ def run_deepshap(seq: nn.Sequential, bg: np.ndarray, x: np.ndarray, notes: dict)
     seq = copy.deepcopy(seq).eval()
     bg_t = torch.tensor(bg)
     x_t = torch.tensor(x)
+    from shap.explainers._deep import deep_pytorch
+
+    present = {type(m).__name__ for m in seq.modules()}
+    registered = [n for n in SHAP_UNLISTED if n in present and n not in deep_pytorch.op_handler]
+    for n in registered:
+        deep_pytorch.op_handler[n] = deep_pytorch.nonlinear_1d
+    if registered:
+        notes["deepshap_registered_handlers"] = {n: "shap.explainers._deep.deep_pytorch.nonlinear_1d" for n in registered}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         explainer = shap.DeepExplainer(seq, bg_t)
@@ -275,7 +310,7 @@ def count_rescale_fallbacks(seq: nn.Sequential, bg: np.ndarray, x: np.ndarray) -
         hx = torch.tensor(x)
         hb = torch.tensor(bg)
         for m in seq:
-            if type(m).__name__ in ("ReLU", "Tanh", "Sigmoid"):
+            if type(m).__name__ in ("ReLU", "Tanh", "Sigmoid", "LeakyReLU", "ELU", "SELU", "SiLU", "GELU", "Softplus", "Hardtanh"):
                 d = (hx[:, None, :] - hb[None, :, :]).abs() < 1e-6
                 hits += int(d.sum())
                 total += d.numel()
@@ -424,6 +459,7 @@ def write_case(
     output_names: list[str],
     extra_meta: dict,
     methods=("deepshap", "ig", "grad", "exact"),
+    f_np=None,
 ):
     t0 = time.time()
     d = out_root / case
@@ -445,7 +481,8 @@ def write_case(
     write_matrix_csv(d / "inputs.csv", feature_names, x)
 
     # cross-check the float64 numpy forward against the float32 torch model
-    f_np = numpy_forward_f64(f64_layers(seq), ACTIVATIONS[activation][1])
+    if f_np is None:
+        f_np = numpy_forward_f64(f64_layers(seq), ACTIVATIONS[activation][1])
     with torch.no_grad():
         y32 = seq(torch.tensor(x)).double().numpy()
     fwd_diff = float(np.abs(f_np(x) - y32).max())
@@ -962,6 +999,133 @@ def case_random(out_root: Path, name: str):
     )
 
 
+def numpy_forward_modules(seq: nn.Sequential):
+    """Float64 numpy forward pass of every module of ``seq`` (Linear, eval-mode BatchNorm1d,
+    the activations of MORE_ACTIVATIONS and ReLU), written from PyTorch's definitions."""
+    by_class = {type(MORE_ACTIVATIONS[k][0]()).__name__: MORE_ACTIVATIONS[k][1] for k in MORE_ACTIVATIONS}
+    by_class["ReLU"] = ACTIVATIONS["relu"][1]
+    steps = []
+    for m in seq:
+        name = type(m).__name__
+        if name == "Linear":
+            w, b = m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()
+            steps.append(lambda h, w=w, b=b: h @ w.T + b)
+        elif name == "BatchNorm1d":
+            mean, var = m.running_mean.double().numpy().copy(), m.running_var.double().numpy().copy()
+            g, beta = m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()
+            steps.append(lambda h, mean=mean, var=var, g=g, beta=beta, eps=m.eps: (h - mean) / np.sqrt(var + eps) * g + beta)
+        elif name == "GELU":
+            steps.append(MORE_ACTIVATIONS["gelu_tanh" if m.approximate == "tanh" else "gelu"][1])
+        else:
+            steps.append(by_class[name])
+
+    def f(x):
+        h = np.asarray(x, dtype=np.float64)
+        for step in steps:
+            h = step(h)
+        return h
+
+    return f
+
+
+MORE_CASES = {
+    # name: (seed, sizes, activation key of MORE_ACTIVATIONS)
+    "random_leaky_relu": (111, [6, 24, 16, 3], "leaky_relu"),
+    "random_elu": (112, [5, 20, 20, 2], "elu"),
+    "random_selu": (113, [5, 16, 16, 2], "selu"),
+    "random_silu": (114, [6, 20, 12, 2], "silu"),
+    "random_gelu": (115, [5, 24, 12, 3], "gelu"),
+    "random_gelu_tanh": (116, [5, 24, 12, 3], "gelu_tanh"),
+    "random_softplus": (117, [6, 16, 16, 2], "softplus"),
+    "random_hardtanh": (118, [5, 16, 16, 2], "hardtanh"),
+}
+
+
+def case_more(out_root: Path, name: str):
+    seed, sizes, key = MORE_CASES[name]
+    make, _, spelling = MORE_ACTIVATIONS[key]
+    torch.manual_seed(seed)
+    mods: list[nn.Module] = []
+    for k in range(len(sizes) - 1):
+        mods.append(nn.Linear(sizes[k], sizes[k + 1]))
+        if k + 2 < len(sizes):
+            mods.append(make())
+    seq = nn.Sequential(*mods).eval()
+    rng = np.random.default_rng(seed)
+    bg = rng.standard_normal((30, sizes[0])).astype(np.float32)
+    x = (rng.standard_normal((12, sizes[0])) * 1.5).astype(np.float32)
+    # Exact zeros and a repeated background row: units at the kinks, references equal to inputs.
+    x[0, :2] = 0.0
+    x[1] = bg[3]
+    return write_case(
+        out_root,
+        name,
+        description=f"Random nn.Sequential MLP {'-'.join(map(str, sizes))} ({mods[1]!r}), torch default init "
+        f"after torch.manual_seed({seed}); background = 30 rows N(0,1), inputs = 12 rows N(0,1)*1.5 "
+        f"(numpy default_rng({seed})), input 0 with two zeros, input 1 equal to background row 3.",
+        state_dict=seq.state_dict(),
+        st_metadata={"activation": spelling},
+        seq=seq,
+        activation=spelling,
+        dtype="float32",
+        bg=bg,
+        x=x,
+        feature_names=[f"f{i}" for i in range(sizes[0])],
+        output_names=[f"y{i}" for i in range(sizes[-1])],
+        extra_meta={"torch_seed": seed, "data_seed": seed, "exact_forward": "numpy_forward_modules (float64)"},
+        f_np=numpy_forward_modules(seq),
+    )
+
+
+def case_batchnorm(out_root: Path):
+    """BatchNorm1d in all three places a policy has one: on the raw input, right after a Linear
+    (before its activation) and after an activation; eval mode, running statistics set."""
+    seed = 119
+    torch.manual_seed(seed)
+    seq = nn.Sequential(
+        nn.BatchNorm1d(6),
+        nn.Linear(6, 16),
+        nn.BatchNorm1d(16),
+        nn.ReLU(),
+        nn.Linear(16, 12),
+        nn.ReLU(),
+        nn.BatchNorm1d(12),
+        nn.Linear(12, 3),
+    )
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for m in seq:
+            if isinstance(m, nn.BatchNorm1d):
+                n = m.num_features
+                m.running_mean.copy_(torch.randn(n, generator=gen) * 0.7)
+                m.running_var.copy_(torch.rand(n, generator=gen) * 1.5 + 0.25)
+                m.weight.copy_(torch.rand(n, generator=gen) + 0.5)
+                m.bias.copy_(torch.randn(n, generator=gen) * 0.3)
+                m.num_batches_tracked.fill_(100)
+    seq.eval()
+    rng = np.random.default_rng(seed)
+    bg = rng.standard_normal((30, 6)).astype(np.float32)
+    x = (rng.standard_normal((12, 6)) * 1.5).astype(np.float32)
+    return write_case(
+        out_root,
+        "random_batchnorm",
+        description="nn.Sequential BatchNorm1d(6), Linear(6,16), BatchNorm1d(16), ReLU, Linear(16,12), ReLU, "
+        f"BatchNorm1d(12), Linear(12,3) in eval mode; torch.manual_seed({seed}) init, running statistics and affine "
+        "parameters drawn from torch.Generator(seed); background 30 rows N(0,1), inputs 12 rows N(0,1)*1.5.",
+        state_dict=seq.state_dict(),
+        st_metadata={"activation": "relu"},
+        seq=seq,
+        activation="relu",
+        dtype="float32",
+        bg=bg,
+        x=x,
+        feature_names=[f"f{i}" for i in range(6)],
+        output_names=[f"y{i}" for i in range(3)],
+        extra_meta={"torch_seed": seed, "data_seed": seed, "batch_norm_eps": 1e-5, "exact_forward": "numpy_forward_modules (float64)"},
+        f_np=numpy_forward_modules(seq),
+    )
+
+
 DTYPE_VARIANTS = {
     "random_tanh_f64": torch.float64,
     "random_tanh_f16": torch.float16,
@@ -1010,6 +1174,8 @@ ALL_CASES = (
     ["cartpole_ppo", "cartpole_ppo_small", "lunarlander_dqn", "lunarlander_dqn_trained"]
     + list(RANDOM_CASES)
     + list(DTYPE_VARIANTS)
+    + list(MORE_CASES)
+    + ["random_batchnorm"]
 )
 
 
@@ -1034,6 +1200,10 @@ def main(argv=None):
             case_lunarlander_dqn_trained(args.out)
         elif c in RANDOM_CASES:
             case_random(args.out, c)
+        elif c in MORE_CASES:
+            case_more(args.out, c)
+        elif c == "random_batchnorm":
+            case_batchnorm(args.out)
         else:
             case_dtype_variant(args.out, c)
     log(f"done in {time.time() - t0:.0f}s")

@@ -112,6 +112,10 @@ const NAMES: [(&str, Activation); 14] = [
 ];
 
 impl Activation {
+    /// What [`Activation::from_name`] reads, for messages.
+    pub const SPELLINGS: &'static str = "identity, relu, tanh, sigmoid, hardtanh, leaky_relu(slope), elu(alpha), \
+        selu, silu, gelu, gelu_tanh, softplus(beta, threshold)";
+
     /// Applies the activation to a pre-activation value.
     #[inline]
     pub fn apply(self, z: f32) -> f32 {

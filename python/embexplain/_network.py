@@ -8,8 +8,51 @@ import numpy as np
 
 from . import _embex
 
-# torch module class name -> embex activation (applied to the preceding Linear's output).
-_ACTIVATIONS = {"ReLU": "relu", "Tanh": "tanh", "Sigmoid": "sigmoid", "Identity": "identity"}
+# torch module class name -> embex activation (applied to the preceding Linear's output), from
+# the module's own parameters: the spelling embex-core's Activation::from_name reads.
+_ACTIVATIONS = {
+    "ReLU": lambda m: "relu",
+    "Tanh": lambda m: "tanh",
+    "Sigmoid": lambda m: "sigmoid",
+    "Identity": lambda m: "identity",
+    "LeakyReLU": lambda m: f"leaky_relu({float(m.negative_slope)!r})",
+    "ELU": lambda m: f"elu({float(m.alpha)!r})",
+    "SELU": lambda m: "selu",
+    "SiLU": lambda m: "silu",
+    "GELU": lambda m: {"none": "gelu", "tanh": "gelu_tanh"}.get(getattr(m, "approximate", "none")),
+    "Softplus": lambda m: f"softplus({float(m.beta)!r}, {float(m.threshold)!r})",
+    "Hardtanh": lambda m: "hardtanh" if (float(m.min_val), float(m.max_val)) == (-1.0, 1.0) else None,
+}
+_SUPPORTED = "Linear, BatchNorm1d, Dropout, Flatten, " + ", ".join(_ACTIVATIONS)
+
+
+def _activation(m, label, i):
+    """The embex spelling of activation module ``m`` (module ``i`` of ``label``)."""
+    name = type(m).__name__
+    spec = _ACTIVATIONS[name](m)
+    if spec is None:
+        detail = {
+            "GELU": f"approximate={getattr(m, 'approximate', None)!r}",
+            "Hardtanh": f"min_val={m.min_val}, max_val={m.max_val}",
+        }.get(name, "")
+        raise ValueError(f"{label}: module {i} ({name}, {detail}) is not supported (the defaults are)")
+    return spec
+
+
+def _batch_norm(m, label, i):
+    """``(scale, shift)`` of an eval-mode ``BatchNorm1d`` (``y = scale * x + shift``), in f64."""
+    if not getattr(m, "track_running_stats", True) or m.running_mean is None:
+        raise ValueError(f"{label}: module {i} (BatchNorm1d) keeps no running statistics; eval mode needs them")
+    mean = _numpy(m.running_mean).astype(np.float64)
+    var = _numpy(m.running_var).astype(np.float64)
+    scale = 1.0 / np.sqrt(var + float(m.eps))
+    shift = -mean * scale
+    if m.weight is not None:
+        gamma = _numpy(m.weight).astype(np.float64)
+        scale, shift = scale * gamma, shift * gamma
+    if m.bias is not None:
+        shift = shift + _numpy(m.bias).astype(np.float64)
+    return scale, shift
 # Modules that do nothing at inference on flat float inputs.
 _PASS = {"Dropout", "Flatten"}
 
@@ -40,32 +83,57 @@ def _numpy(t):
 
 def sequential_layers(seq, label):
     """``(weight, bias, activation)`` per Linear of a ``torch.nn.Sequential``: every activation
-    module applies to the Linear before it; anything else is refused with one line."""
+    module applies to the Linear before it; a ``BatchNorm1d`` (as in eval mode) is folded into
+    the Linear before it when no activation comes between, else into the Linear after it;
+    anything else is refused with one line."""
     layers = []
-    for i, m in enumerate(seq):
+    pending = None  # a BatchNorm1d waiting for the next Linear: (scale, shift, module index)
+    for i, m in _flat_modules(seq):
         name = type(m).__name__
         if name == "Linear":
-            w = _numpy(m.weight)
-            b = _numpy(m.bias) if m.bias is not None else np.zeros(w.shape[0], dtype=np.float32)
-            layers.append([w, b, "identity"])
+            w = _numpy(m.weight).astype(np.float64)
+            b = _numpy(m.bias).astype(np.float64) if m.bias is not None else np.zeros(w.shape[0])
+            if pending is not None:
+                scale, shift, j = pending
+                if scale.shape[0] != w.shape[1]:
+                    raise ValueError(f"{label}: module {j} (BatchNorm1d) has {scale.shape[0]} features, module {i} takes {w.shape[1]}")
+                w, b, pending = w * scale[None, :], b + w @ shift, None
+            layers.append([w, b, "identity", False])
         elif name in _ACTIVATIONS:
-            if not layers or layers[-1][2] != "identity":
+            if not layers or layers[-1][3] or pending is not None:
                 raise ValueError(f"{label}: module {i} ({name}) does not follow a Linear layer")
-            layers[-1][2] = _ACTIVATIONS[name]
-        elif name == "Sequential":
-            inner = sequential_layers(m, f"{label}[{i}]")
-            layers.extend(inner)
+            layers[-1][2] = _activation(m, label, i)
+            layers[-1][3] = True
+        elif name == "BatchNorm1d":
+            scale, shift = _batch_norm(m, label, i)
+            if pending is not None:
+                raise ValueError(f"{label}: module {i} (BatchNorm1d) follows another BatchNorm1d")
+            if layers and not layers[-1][3]:
+                w, b = layers[-1][0], layers[-1][1]
+                if scale.shape[0] != w.shape[0]:
+                    raise ValueError(f"{label}: module {i} (BatchNorm1d) has {scale.shape[0]} features, the Linear before it {w.shape[0]}")
+                layers[-1][0], layers[-1][1] = w * scale[:, None], b * scale + shift
+            else:
+                pending = (scale, shift, i)
         elif name in _PASS:
             if name == "Flatten" and layers:
                 raise ValueError(f"{label}: module {i} (Flatten) after a Linear layer is not supported")
         else:
-            raise ValueError(
-                f"{label}: module {i} ({name}) is not supported; embex explains Sequentials of "
-                "Linear, ReLU, Tanh, Sigmoid and Identity layers"
-            )
+            raise ValueError(f"{label}: module {i} ({name}) is not supported; embex explains Sequentials of {_SUPPORTED}")
+    if pending is not None:
+        raise ValueError(f"{label}: module {pending[2]} (BatchNorm1d) is not followed by a Linear layer")
     if not layers:
         raise ValueError(f"{label}: no Linear layers")
-    return [tuple(layer) for layer in layers]
+    return [(np.ascontiguousarray(w, dtype=np.float32), np.ascontiguousarray(b, dtype=np.float32), act) for w, b, act, _ in layers]
+
+
+def _flat_modules(seq, prefix=""):
+    """``(index, module)`` of a Sequential with nested Sequentials flattened (``"2.1"``)."""
+    for i, m in enumerate(seq):
+        if type(m).__name__ == "Sequential":
+            yield from _flat_modules(m, f"{prefix}{i}.")
+        else:
+            yield f"{prefix}{i}", m
 
 
 def _space(space, label, what):
@@ -114,10 +182,10 @@ def _sb3_network(model, label):
     for m in net:
         n = type(m).__name__
         if n in _ACTIVATIONS:
-            activation = _ACTIVATIONS[n]
+            activation = _activation(m, label, n)
             break
         if n not in ("Linear",) and n not in _PASS:
-            raise ValueError(f"{label}: activation {n} is not supported (identity, relu, tanh, sigmoid)")
+            raise ValueError(f"{label}: activation {n} is not supported ({', '.join(_ACTIVATIONS)})")
     tensors, skipped = {}, []
     for k, v in policy.state_dict().items():
         if v.is_floating_point():

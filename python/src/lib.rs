@@ -89,7 +89,7 @@ fn flatten(rows: &[AttributionRow], outputs: usize, features: usize) -> (Vec<f32
 }
 
 /// A layer for pickling: weight, bias, activation name.
-type LayerArrays<'py> = (Bound<'py, numpy::PyArray2<f32>>, Bound<'py, PyArray1<f32>>, &'static str);
+type LayerArrays<'py> = (Bound<'py, numpy::PyArray2<f32>>, Bound<'py, PyArray1<f32>>, String);
 /// Tree attributions and the warnings of the input grid.
 type TreeExplained<'py> =
     (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>, Vec<String>);
@@ -103,7 +103,7 @@ fn to_numpy<'py>(py: Python<'py>, (phi, base, pred): (Vec<f32>, Vec<f32>, Vec<f3
 fn activation(name: Option<&str>) -> PyResult<Option<Activation>> {
     name.map(|s| {
         Activation::from_name(s).ok_or_else(|| {
-            PyValueError::new_err(format!("'{s}' is not one of identity, relu, tanh, sigmoid"))
+            PyValueError::new_err(format!("'{s}' is not one of {}", Activation::SPELLINGS))
         })
     })
     .transpose()
@@ -262,8 +262,8 @@ impl Network {
     }
 
     /// The layers as `(name, inputs, outputs, activation)`.
-    fn layers(&self) -> Vec<(String, usize, usize, &'static str)> {
-        self.model.layers.iter().map(|l| (l.name.clone(), l.inputs, l.outputs, l.activation.name())).collect()
+    fn layers(&self) -> Vec<(String, usize, usize, String)> {
+        self.model.layers.iter().map(|l| (l.name.clone(), l.inputs, l.outputs, l.activation.to_string())).collect()
     }
 
     /// The layers as `(weight [outputs, inputs], bias, activation)`, what
@@ -274,7 +274,7 @@ impl Network {
             .iter()
             .map(|l| {
                 let w = l.weights.clone().into_pyarray(py).reshape([l.outputs, l.inputs])?;
-                Ok((w, l.bias.clone().into_pyarray(py), l.activation.name()))
+                Ok((w, l.bias.clone().into_pyarray(py), l.activation.to_string()))
             })
             .collect()
     }

@@ -41,7 +41,7 @@ pub fn algorithm_arg() -> impl TypedValueParser<Value = TreeAlgorithm> {
 /// `--activation`: a hidden activation by name.
 pub fn parse_activation(s: &str) -> std::result::Result<embex_core::mlp::Activation, String> {
     embex_core::mlp::Activation::from_name(s)
-        .ok_or_else(|| format!("'{s}' is not one of identity, relu, tanh, sigmoid"))
+        .ok_or_else(|| format!("'{s}' is not one of {}", embex_core::mlp::Activation::SPELLINGS))
 }
 
 /// The kind of figure of `embex plot`, listed in `--help`.

@@ -28,6 +28,14 @@ pub(crate) struct Layout {
     pub hidden: Activation,
     /// The activation after the last layer (identity, or tanh for squashed actors).
     pub last: Activation,
+    /// `nn.Sequential` only: the module indices of the Linear layers (one per prefix) and of
+    /// the `BatchNorm1d` modules (`<i>.running_mean`, ...), folded into a Linear by
+    /// [`Layout::layers`].
+    pub batch_norms: Vec<(usize, String, bool)>,
+    /// The module index of each prefix (empty outside `nn.Sequential`).
+    pub indices: Vec<usize>,
+    /// `BatchNorm1d`'s epsilon (not part of a state dict: PyTorch's default, or metadata).
+    pub batch_norm_eps: f64,
 }
 
 /// The PPO/A2C policy's tensors (actor, critic, shared or separate features extractors).
@@ -47,6 +55,17 @@ const DQN_NAMES: &[&str] =
 const ACTOR_NAMES: &[&str] = &["actor.", "actor_target.", "critic.", "critic_target."];
 
 impl Layout {
+    /// The fields most layouts leave empty.
+    const EMPTY: Layout = Layout {
+        name: "",
+        prefixes: Vec::new(),
+        hidden: Activation::Identity,
+        last: Activation::Identity,
+        batch_norms: Vec::new(),
+        indices: Vec::new(),
+        batch_norm_eps: DEFAULT_BATCH_NORM_EPS,
+    };
+
     /// Recognises the layout (PPO, DQN, else `nn.Sequential`) and its layers; `activation` (the
     /// caller's or the metadata's) overrides the layout's default, which `nn.Sequential` lacks.
     pub fn detect(path: &Path, names: &[String], activation: Option<Activation>) -> Result<Layout> {
@@ -55,14 +74,15 @@ impl Layout {
         } else if names.iter().any(|n| n.starts_with("q_net.q_net.")) {
             Layout::dqn(path, names, activation)
         } else {
-            let prefixes = indexed_prefixes(path, names, "")?;
+            let (indices, batch_norms) = sequential_modules(path, names)?;
+            let prefixes = indices.iter().map(usize::to_string).collect();
             let hidden = activation.ok_or_else(|| {
                 Error::file(
                     path,
                     "no hidden activation: pass --activation or set the metadata key 'activation'",
                 )
             })?;
-            Ok(Layout { name: "nn.Sequential", prefixes, hidden, last: Activation::Identity })
+            Ok(Layout { name: "nn.Sequential", prefixes, hidden, indices, batch_norms, ..Layout::EMPTY })
         }
     }
 
@@ -77,7 +97,7 @@ impl Layout {
         let mut prefixes = indexed_prefixes(path, names, "mlp_extractor.policy_net.")?;
         prefixes.push("action_net".to_string());
         let hidden = activation.unwrap_or(Activation::Tanh);
-        Ok(Layout { name, prefixes, hidden, last: Activation::Identity })
+        Ok(Layout { name, prefixes, hidden, last: Activation::Identity, ..Layout::EMPTY })
     }
 
     /// DQN: `q_net.q_net.<i>` (relu unless told otherwise); the target network is ignored.
@@ -85,7 +105,13 @@ impl Layout {
         check_known(path, names, DQN_NAMES)?;
         let prefixes = indexed_prefixes(path, names, "q_net.q_net.")?;
         let hidden = activation.unwrap_or(Activation::Relu);
-        Ok(Layout { name: "stable-baselines3 DQN", prefixes, hidden, last: Activation::Identity })
+        Ok(Layout {
+            name: "stable-baselines3 DQN",
+            prefixes,
+            hidden,
+            last: Activation::Identity,
+            ..Layout::EMPTY
+        })
     }
 
     /// SAC: `actor.latent_pi.<i>` + `actor.mu`, then tanh (relu unless told otherwise).
@@ -94,7 +120,13 @@ impl Layout {
         let mut prefixes = indexed_prefixes(path, names, "actor.latent_pi.")?;
         prefixes.push("actor.mu".to_string());
         let hidden = activation.unwrap_or(Activation::Relu);
-        Ok(Layout { name: "stable-baselines3 SAC", prefixes, hidden, last: Activation::Tanh })
+        Ok(Layout {
+            name: "stable-baselines3 SAC",
+            prefixes,
+            hidden,
+            last: Activation::Tanh,
+            ..Layout::EMPTY
+        })
     }
 
     /// TD3: `actor.mu.<i>`, the last followed by tanh (relu unless told otherwise).
@@ -102,7 +134,13 @@ impl Layout {
         check_known(path, names, ACTOR_NAMES)?;
         let prefixes = indexed_prefixes(path, names, "actor.mu.")?;
         let hidden = activation.unwrap_or(Activation::Relu);
-        Ok(Layout { name: "stable-baselines3 TD3", prefixes, hidden, last: Activation::Tanh })
+        Ok(Layout {
+            name: "stable-baselines3 TD3",
+            prefixes,
+            hidden,
+            last: Activation::Tanh,
+            ..Layout::EMPTY
+        })
     }
 
     /// The layers, reading each tensor with `read` (name -> shape and f32 values).
@@ -115,13 +153,34 @@ impl Layout {
             return Err(Error::file(path, "no layers found"));
         }
         let last = self.prefixes.len() - 1;
-        self.prefixes
+        let mut layers = self
+            .prefixes
             .iter()
             .enumerate()
             .map(|(i, prefix)| {
                 read_layer(path, &mut read, prefix, if i == last { self.last } else { self.hidden })
             })
-            .collect()
+            .collect::<Result<Vec<_>>>()?;
+        for (index, prefix, affine) in &self.batch_norms {
+            let (scale, shift) = batch_norm(path, &mut read, prefix, *affine, self.batch_norm_eps)?;
+            // Right after a Linear (index + 1): before its activation, so into its outputs;
+            // elsewhere (after an activation, or first) into the next Linear's inputs.
+            let before = self.indices.iter().position(|&i| i + 1 == *index);
+            let after = self.indices.iter().position(|&i| i > *index);
+            match (before, after) {
+                (Some(l), _) => fold_outputs(path, prefix, layers.get_mut(l), &scale, &shift)?,
+                (None, Some(l)) => fold_inputs(path, prefix, layers.get_mut(l), &scale, &shift)?,
+                (None, None) => {
+                    return Err(Error::file(
+                        path,
+                        format!(
+                            "BatchNorm1d {prefix} follows the last Linear after its activation: it cannot be folded"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(layers)
     }
 }
 
@@ -199,6 +258,132 @@ fn read_layer(
         return Err(Error::file(path, format!("tensor {bname} has shape {bshape:?}, expected [{outputs}]")));
     }
     Ok(DenseParams { name: wname, inputs, outputs, weights, bias, activation: act })
+}
+
+/// PyTorch's `BatchNorm1d` epsilon, which a state dict does not record (metadata key
+/// `batch_norm_eps` overrides it).
+pub const DEFAULT_BATCH_NORM_EPS: f64 = 1e-5;
+
+/// An eval-mode `BatchNorm1d` at `prefix` as `y = scale * x + shift`, computed in f64 from
+/// `running_mean`, `running_var` and, if present (`affine=True`), `weight` and `bias`.
+fn batch_norm(
+    path: &Path,
+    read: &mut impl FnMut(&str) -> Result<(Vec<usize>, Vec<f32>)>,
+    prefix: &str,
+    affine: bool,
+    eps: f64,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let vector =
+        |read: &mut dyn FnMut(&str) -> Result<(Vec<usize>, Vec<f32>)>, kind: &str, n: Option<usize>| {
+            let name = format!("{prefix}.{kind}");
+            let (shape, v) = read(&name)?;
+            match (&shape[..], n) {
+                ([_], None) => Ok(v),
+                ([k], Some(n)) if *k == n => Ok(v),
+                _ => Err(Error::file(
+                    path,
+                    format!("tensor {name} has shape {shape:?}, expected one value per feature"),
+                )),
+            }
+        };
+    let mean = vector(read, "running_mean", None)?;
+    let n = mean.len();
+    let var = vector(read, "running_var", Some(n))?;
+    let mut scale: Vec<f64> = var.iter().map(|&v| 1.0 / (f64::from(v) + eps).sqrt()).collect();
+    if let Some(bad) = scale.iter().position(|s| !s.is_finite()) {
+        return Err(Error::file(
+            path,
+            format!("tensor {prefix}.running_var: value {bad} is {} (with eps {eps})", var[bad]),
+        ));
+    }
+    let mut shift: Vec<f64> = mean.iter().zip(&scale).map(|(&m, s)| -f64::from(m) * s).collect();
+    if affine {
+        let gamma = vector(read, "weight", Some(n))?;
+        let beta = vector(read, "bias", Some(n))?;
+        for ((s, t), (g, b)) in scale.iter_mut().zip(&mut shift).zip(gamma.iter().zip(&beta)) {
+            *s *= f64::from(*g);
+            *t = *t * f64::from(*g) + f64::from(*b);
+        }
+    }
+    Ok((scale, shift))
+}
+
+/// Folds `y = scale * z + shift` after `layer` into its weights and bias.
+fn fold_outputs(
+    path: &Path,
+    prefix: &str,
+    layer: Option<&mut DenseParams>,
+    scale: &[f64],
+    shift: &[f64],
+) -> Result<()> {
+    let layer = layer.filter(|l| l.outputs == scale.len()).ok_or_else(|| {
+        Error::file(
+            path,
+            format!("BatchNorm1d {prefix} has {} features, unlike the Linear before it", scale.len()),
+        )
+    })?;
+    let inputs = layer.inputs;
+    for (j, (row, b)) in layer.weights.chunks_exact_mut(inputs).zip(&mut layer.bias).enumerate() {
+        let (s, t) = (scale[j], shift[j]);
+        row.iter_mut().for_each(|w| *w = (f64::from(*w) * s) as f32);
+        *b = (f64::from(*b) * s + t) as f32;
+    }
+    Ok(())
+}
+
+/// Folds `x = scale * u + shift` before `layer` into its weights and bias.
+fn fold_inputs(
+    path: &Path,
+    prefix: &str,
+    layer: Option<&mut DenseParams>,
+    scale: &[f64],
+    shift: &[f64],
+) -> Result<()> {
+    let layer = layer.filter(|l| l.inputs == scale.len()).ok_or_else(|| {
+        Error::file(
+            path,
+            format!("BatchNorm1d {prefix} has {} features, unlike the Linear after it", scale.len()),
+        )
+    })?;
+    let inputs = layer.inputs;
+    for (row, b) in layer.weights.chunks_exact_mut(inputs).zip(&mut layer.bias) {
+        let mut bias = f64::from(*b);
+        for ((w, s), t) in row.iter_mut().zip(scale).zip(shift) {
+            bias += f64::from(*w) * t;
+            *w = (f64::from(*w) * s) as f32;
+        }
+        *b = bias as f32;
+    }
+    Ok(())
+}
+
+/// The module indices of an `nn.Sequential` state dict: Linear layers (`<i>.weight`,
+/// `<i>.bias`) and `BatchNorm1d` modules (`<i>.running_mean`, `<i>.running_var`,
+/// `<i>.num_batches_tracked`, and `weight`/`bias` when affine), in index order.
+fn sequential_modules(path: &Path, names: &[String]) -> Result<(Vec<usize>, Vec<(usize, String, bool)>)> {
+    let norms: std::collections::BTreeSet<usize> =
+        names.iter().filter_map(|n| n.strip_suffix(".running_mean").and_then(|i| i.parse().ok())).collect();
+    let linear: Vec<String> = names
+        .iter()
+        .filter(|n| {
+            let index = n.split_once('.').and_then(|(i, _)| i.parse::<usize>().ok());
+            match index {
+                Some(i) if norms.contains(&i) => {
+                    !n.ends_with(".running_var")
+                        && !n.ends_with(".num_batches_tracked")
+                        && !n.ends_with(".running_mean")
+                        && !n.ends_with(".weight")
+                        && !n.ends_with(".bias")
+                }
+                _ => true,
+            }
+        })
+        .cloned()
+        .collect();
+    let prefixes = indexed_prefixes(path, &linear, "")?;
+    let indices = prefixes.iter().filter_map(|p| p.parse().ok()).collect();
+    let affine = |i: usize| names.iter().any(|n| *n == format!("{i}.weight"));
+    Ok((indices, norms.into_iter().map(|i| (i, i.to_string(), affine(i))).collect()))
 }
 
 /// Rejects names outside the allowed prefixes.

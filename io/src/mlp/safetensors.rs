@@ -39,7 +39,13 @@ pub fn parse_mlp(path: &Path, bytes: &[u8], activation: Option<Activation>) -> R
         return Err(Error::file(path, "contains no tensors"));
     }
     let activation = activation.or(metadata_activation(path, &metadata)?);
-    let layout = Layout::detect(path, &names, activation)?;
+    let mut layout = Layout::detect(path, &names, activation)?;
+    if let Some(eps) = metadata.get("batch_norm_eps") {
+        layout.batch_norm_eps =
+            eps.parse().ok().filter(|e: &f64| e.is_finite() && *e >= 0.0).ok_or_else(|| {
+                Error::file(path, format!("metadata batch_norm_eps '{eps}' is not a non-negative number"))
+            })?;
+    }
     let layers = layout.layers(path, |name| read_f32(path, &tensors, name))?;
     MlpModel::new(path, layout.name, layers)
 }
@@ -79,10 +85,7 @@ fn sorted_names(tensors: &SafeTensors<'_>) -> Vec<String> {
 fn metadata_activation(path: &Path, metadata: &HashMap<String, String>) -> Result<Option<Activation>> {
     match metadata.get("activation") {
         Some(name) => Ok(Some(Activation::from_name(name).ok_or_else(|| {
-            Error::file(
-                path,
-                format!("metadata activation '{name}' is not one of identity, relu, tanh, sigmoid"),
-            )
+            Error::file(path, format!("metadata activation '{name}' is not one of {}", Activation::SPELLINGS))
         })?)),
         None => Ok(None),
     }

@@ -20,7 +20,7 @@
 //! before clipping. Hidden activations default to SB3's (tanh for PPO/A2C, relu otherwise).
 //! Rejected, each with one line: CNN and multi-input policies, image (non-flat) or `Dict`
 //! observations, `MultiDiscrete`/`MultiBinary` actions, features extractors other than
-//! `FlattenExtractor`, activations other than identity/relu/tanh/sigmoid, squashed PPO
+//! `FlattenExtractor`, activations other than those of [`TORCH_ACTIVATIONS`], squashed PPO
 //! outputs, other algorithms, and missing or misshapen tensors.
 
 use super::MlpModel;
@@ -323,31 +323,43 @@ fn policy_activation(label: &Path, json: &serde_json::Value) -> Result<Option<Ac
     match kw.get("activation_fn") {
         None => Ok(None),
         Some(Value::Global { module, name }) if module.starts_with("torch.nn") => {
-            let a = match name.as_str() {
-                "ReLU" => Activation::Relu,
-                "Tanh" => Activation::Tanh,
-                "Sigmoid" => Activation::Sigmoid,
-                "Identity" => Activation::Identity,
-                _ => {
-                    return Err(Error::file(
-                        label,
-                        format!(
-                            "policy_kwargs activation_fn {module}.{name} is not supported (ReLU, Tanh, Sigmoid, Identity)"
-                        ),
-                    ));
-                }
-            };
-            Ok(Some(a))
+            // A class, so PyTorch's default parameters (LeakyReLU's 0.01, ELU's 1, ...).
+            match TORCH_ACTIVATIONS.iter().find(|n| *n == name) {
+                Some(n) => Ok(Activation::from_name(n)),
+                None => Err(Error::file(
+                    label,
+                    format!(
+                        "policy_kwargs activation_fn {module}.{name} is not supported ({})",
+                        TORCH_ACTIVATIONS.join(", ")
+                    ),
+                )),
+            }
         }
         Some(other) => Err(Error::file(
             label,
             format!(
-                "policy_kwargs activation_fn {} is not supported (ReLU, Tanh, Sigmoid, Identity)",
-                global_name(other)
+                "policy_kwargs activation_fn {} is not supported ({})",
+                global_name(other),
+                TORCH_ACTIVATIONS.join(", ")
             ),
         )),
     }
 }
+
+/// The `torch.nn` activation classes an SB3 `activation_fn` may name.
+const TORCH_ACTIVATIONS: [&str; 11] = [
+    "ReLU",
+    "Tanh",
+    "Sigmoid",
+    "Identity",
+    "LeakyReLU",
+    "ELU",
+    "SELU",
+    "SiLU",
+    "GELU",
+    "Softplus",
+    "Hardtanh",
+];
 
 fn global_name(v: &Value) -> String {
     match v {
