@@ -169,7 +169,17 @@ def ort_outputs(path: Path, x: np.ndarray, softmax_at_end: bool):
     return outs[0], probs
 
 
+# shap 0.51 lists no DeepExplainer handler for these modules; its own rescale rule for
+# elementwise functions (nonlinear_1d) is registered for them, as tools/mlp_fixtures.py does.
+SHAP_UNLISTED = ("SiLU", "Hardtanh")
+
+
 def deepshap(net: nn.Module, bg: np.ndarray, x: np.ndarray):
+    from shap.explainers._deep import deep_pytorch
+
+    for m in net.modules():
+        if type(m).__name__ in SHAP_UNLISTED:
+            deep_pytorch.op_handler.setdefault(type(m).__name__, deep_pytorch.nonlinear_1d)
     net = copy.deepcopy(net).eval()
     bg_t, x_t = torch.tensor(bg), torch.tensor(x)
     with warnings.catch_warnings():
@@ -361,16 +371,54 @@ def case_gemm_attrs(out: Path):
     )
 
 
+MIXED_CASES = {
+    # name: (seed, exporter is dynamo, hidden modules)
+    "mixed_leaky_silu_gelu_hardtanh": (21, True, lambda: [nn.LeakyReLU(0.1), nn.SiLU(), nn.GELU(), nn.Hardtanh()]),
+    "mixed_elu_selu_gelu_tanh_softplus": (
+        22, True, lambda: [nn.ELU(0.8), nn.SELU(), nn.GELU(approximate="tanh"), nn.Softplus()]),
+    "mixed_torchscript": (23, False, lambda: [nn.LeakyReLU(0.2), nn.Softplus(), nn.SiLU(), nn.ELU()]),
+}
+
+
+def case_mixed(out: Path, case: str):
+    """A 6-16-16-12-8-3 network with a different activation after each hidden layer."""
+    seed, dynamo, acts = MIXED_CASES[case]
+    torch.manual_seed(seed)
+    sizes = [6, 16, 16, 12, 8, 3]
+    mods = []
+    for k, act in enumerate(acts()):
+        mods += [nn.Linear(sizes[k], sizes[k + 1]), act]
+    net = nn.Sequential(*mods, nn.Linear(sizes[-2], sizes[-1])).eval()
+    rng = np.random.default_rng(seed)
+    bg = rng.standard_normal((30, 6)).astype(np.float32)
+    x = (rng.standard_normal((12, 6)) * 1.5).astype(np.float32)
+    x[1] = bg[4]  # a reference equal to an input: shap's gradient fallback
+    write_case(
+        out, case, net=net, explained=net, bg=bg, x=x, names=[f"f{i}" for i in range(6)], dynamo=dynamo,
+        description=f"nn.Sequential {'-'.join(map(str, sizes))}, hidden activations "
+        f"{', '.join(repr(a) for a in acts())} (torch.manual_seed({seed})), exported with the "
+        f"{'dynamo' if dynamo else 'TorchScript'} exporter; background 30 rows N(0,1), inputs 12 rows N(0,1)*1.5 "
+        f"(default_rng({seed})), input 1 equal to background row 4. DeepSHAP: shap registers no handler for "
+        f"{', '.join(SHAP_UNLISTED)}; its nonlinear_1d rescale rule is registered for them.",
+    )
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=REPO / "fixtures" / "onnx")
+    cases = {
+        "cartpole_ppo": lambda: case_policy(args.out, "cartpole_ppo", dynamo=True),
+        "lunarlander_dqn": lambda: case_policy(args.out, "lunarlander_dqn", dynamo=False),
+        "softmax_sigmoid": lambda: case_softmax_sigmoid(args.out),
+        "flatten_relu": lambda: case_flatten(args.out),
+        "gemm_attrs": lambda: case_gemm_attrs(args.out),
+        **{c: (lambda c=c: case_mixed(args.out, c)) for c in MIXED_CASES},
+    }
+    ap.add_argument("--only", nargs="*", choices=list(cases), help="only these cases")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    case_policy(args.out, "cartpole_ppo", dynamo=True)
-    case_policy(args.out, "lunarlander_dqn", dynamo=False)
-    case_softmax_sigmoid(args.out)
-    case_flatten(args.out)
-    case_gemm_attrs(args.out)
+    for c in args.only or cases:
+        cases[c]()
 
 
 if __name__ == "__main__":

@@ -102,9 +102,8 @@ fn to_numpy<'py>(py: Python<'py>, (phi, base, pred): (Vec<f32>, Vec<f32>, Vec<f3
 
 fn activation(name: Option<&str>) -> PyResult<Option<Activation>> {
     name.map(|s| {
-        Activation::from_name(s).ok_or_else(|| {
-            PyValueError::new_err(format!("'{s}' is not one of {}", Activation::SPELLINGS))
-        })
+        Activation::from_name(s)
+            .ok_or_else(|| PyValueError::new_err(format!("'{s}' is not one of {}", Activation::SPELLINGS)))
     })
     .transpose()
 }
@@ -263,7 +262,11 @@ impl Network {
 
     /// The layers as `(name, inputs, outputs, activation)`.
     fn layers(&self) -> Vec<(String, usize, usize, String)> {
-        self.model.layers.iter().map(|l| (l.name.clone(), l.inputs, l.outputs, l.activation.to_string())).collect()
+        self.model
+            .layers
+            .iter()
+            .map(|l| (l.name.clone(), l.inputs, l.outputs, l.activation.to_string()))
+            .collect()
     }
 
     /// The layers as `(weight [outputs, inputs], bias, activation)`, what

@@ -101,6 +101,70 @@ def test_deepshap_on_torch_sequential_equals_shap_live(sizes, act, seed):
     np.testing.assert_array_equal(embexplain.DeepExplainer(net, bg.numpy()).shap_values(x.numpy()), got)
 
 
+def _bn(n, g):
+    """An eval-mode BatchNorm1d with running statistics and affine parameters drawn from ``g``."""
+    m = torch.nn.BatchNorm1d(n)
+    with torch.no_grad():
+        m.running_mean.copy_(torch.randn(n, generator=g) * 0.5)
+        m.running_var.copy_(torch.rand(n, generator=g) + 0.5)
+        m.weight.copy_(torch.rand(n, generator=g) + 0.5)
+        m.bias.copy_(torch.randn(n, generator=g) * 0.2)
+    return m
+
+
+@pytest.mark.parametrize(
+    "modules,seed",
+    [
+        (lambda g: [torch.nn.Linear(5, 16), torch.nn.LeakyReLU(0.05), torch.nn.Linear(16, 8), torch.nn.ELU(0.7), torch.nn.Linear(8, 2)], 10),
+        (lambda g: [torch.nn.Linear(5, 16), torch.nn.SELU(), torch.nn.Linear(16, 8), torch.nn.GELU(), torch.nn.Linear(8, 3)], 11),
+        (lambda g: [torch.nn.Linear(5, 16), torch.nn.GELU(approximate="tanh"), torch.nn.Linear(16, 8), torch.nn.Softplus(2.0, 4.0), torch.nn.Linear(8, 2)], 12),
+        (lambda g: [_bn(5, g), torch.nn.Linear(5, 16), _bn(16, g), torch.nn.SiLU(), torch.nn.Linear(16, 8), torch.nn.Hardtanh(), _bn(8, g), torch.nn.Linear(8, 2)], 13),
+    ],
+)
+def test_more_layers_on_torch_sequential_equal_shap_live(modules, seed):
+    """LeakyReLU, ELU, SELU, GELU (both forms), Softplus, SiLU, Hardtanh and folded BatchNorm1d
+    from the torch object, against shap on the same object. shap lists no handler for SiLU and
+    Hardtanh: its own rescale rule (nonlinear_1d) is registered for them, as the fixtures do."""
+    from shap.explainers._deep import deep_pytorch
+
+    for name in ("SiLU", "Hardtanh"):
+        deep_pytorch.op_handler.setdefault(name, deep_pytorch.nonlinear_1d)
+    torch.manual_seed(seed)
+    g = torch.Generator().manual_seed(200 + seed)
+    net = torch.nn.Sequential(*modules(g)).eval()
+    bg = torch.randn(30, 5, generator=g)
+    x = torch.randn(10, 5, generator=g) * 1.5
+    want = shap.DeepExplainer(net, bg).shap_values(x)
+    mine = embexplain.DeepExplainer(net, bg)
+    got = mine.shap_values(x)
+    assert got.shape == want.shape
+    assert_close_to_reference(got, want, f"seed {seed}")
+    with torch.no_grad():
+        pred = net(x).numpy()
+    # additivity against torch's own forward pass (the folded BatchNorm changes only roundings)
+    np.testing.assert_allclose(mine.expected_value + got.sum(axis=1), pred, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "module,message",
+    [
+        (torch.nn.Hardtanh(-2.0, 2.0), "module 1 (Hardtanh, min_val=-2.0, max_val=2.0) is not supported (the defaults are)"),
+        (torch.nn.Softmax(dim=1), "module 1 (Softmax) is not supported"),
+        (torch.nn.PReLU(), "module 1 (PReLU) is not supported"),
+    ],
+)
+def test_unsupported_modules_are_named(module, message):
+    net = torch.nn.Sequential(torch.nn.Linear(3, 4), module, torch.nn.Linear(4, 1))
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)").replace(".", r"\.")):
+        embexplain.DeepExplainer(net, np.zeros((2, 3), dtype=np.float32))
+
+
+def test_batch_norm_at_the_end_is_refused():
+    net = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.ReLU(), torch.nn.BatchNorm1d(4))
+    with pytest.raises(ValueError, match=r"module 2 \(BatchNorm1d\) is not followed by a Linear layer"):
+        embexplain.DeepExplainer(net.eval(), np.zeros((2, 3), dtype=np.float32))
+
+
 def test_integrated_gradients_default_baseline_is_zeros_like_captum():
     from captum.attr import IntegratedGradients as CaptumIG
 

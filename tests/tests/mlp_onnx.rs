@@ -65,13 +65,7 @@ fn forward_f64(model: &MlpModel, x: &[f32]) -> Vec<f64> {
                 let row = &l.weights[o * l.inputs..(o + 1) * l.inputs];
                 let z =
                     f64::from(l.bias[o]) + row.iter().zip(&h).map(|(&w, &v)| f64::from(w) * v).sum::<f64>();
-                match l.activation {
-                    Activation::Identity => z,
-                    Activation::Relu => z.max(0.0),
-                    Activation::Tanh => z.tanh(),
-                    Activation::Sigmoid => 1.0 / (1.0 + (-z).exp()),
-                    Activation::HardTanh => z.clamp(-1.0, 1.0),
-                }
+                embex_tests::act64(l.activation, z)
             })
             .collect();
     }
@@ -163,6 +157,20 @@ macro_rules! onnx_cases {
 }
 
 onnx_cases!(cartpole_ppo, lunarlander_dqn, softmax_sigmoid, flatten_relu, gemm_attrs);
+
+/// Networks with a different activation after each hidden layer (LeakyReLU, SiLU as Sigmoid
+/// then Mul, GELU, Clip to [-1, 1]; ELU, SELU, GELU tanh, Softplus as dynamo's
+/// Softplus-Greater-Where; the TorchScript exporter's single Softplus): no safetensors twin, a
+/// state dict names one hidden activation.
+mod mixed {
+    macro_rules! mixed_cases {
+        ($($case:ident),* $(,)?) => {
+            mod deepshap { $(#[test] fn $case() { super::super::deepshap(stringify!($case)); })* }
+            mod predictions { $(#[test] fn $case() { super::super::predictions(stringify!($case)); })* }
+        };
+    }
+    mixed_cases!(mixed_leaky_silu_gelu_hardtanh, mixed_elu_selu_gelu_tanh_softplus, mixed_torchscript);
+}
 
 #[test]
 fn softmax_is_dropped_and_said() {

@@ -47,40 +47,9 @@ impl Net {
             for o in 0..n_out {
                 z[o] = f64::from(b[o]) + (0..n_in).map(|k| f64::from(w[o * n_in + k]) * a[k]).sum::<f64>();
             }
-            a = if i == last { z } else { z.iter().map(|&v| act64(self.hidden, v)).collect() };
+            a = if i == last { z } else { z.iter().map(|&v| embex_tests::act64(self.hidden, v)).collect() };
         }
         a
-    }
-}
-
-/// Each activation in f64, written from PyTorch's definitions (not embex-core's code).
-fn act64(act: Activation, v: f64) -> f64 {
-    let elu = |alpha: f64| if v > 0.0 { v } else { alpha * v.exp_m1() };
-    let erf = |x: f64| libm::erf(x);
-    match act {
-        Activation::Identity => v,
-        Activation::Relu => v.max(0.0),
-        Activation::Tanh => v.tanh(),
-        Activation::Sigmoid => 1.0 / (1.0 + (-v).exp()),
-        Activation::HardTanh => v.clamp(-1.0, 1.0),
-        Activation::LeakyRelu { slope } => {
-            if v > 0.0 {
-                v
-            } else {
-                f64::from(slope) * v
-            }
-        }
-        Activation::Elu { alpha } => elu(f64::from(alpha)),
-        Activation::Selu => 1.050_700_987_355_480_5 * elu(1.673_263_242_354_377_3),
-        Activation::Silu => v / (1.0 + (-v).exp()),
-        Activation::Gelu => 0.5 * v * (1.0 + erf(v / std::f64::consts::SQRT_2)),
-        Activation::GeluTanh => {
-            0.5 * v * (1.0 + ((2.0 / std::f64::consts::PI).sqrt() * (v + 0.044715 * v.powi(3))).tanh())
-        }
-        Activation::Softplus { beta, threshold } => {
-            let (b, t) = (f64::from(beta), f64::from(threshold));
-            if b * v > t { v } else { (b * v).exp().ln_1p() / b }
-        }
     }
 }
 

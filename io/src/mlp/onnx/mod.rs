@@ -5,7 +5,10 @@
 //! - dense layers: `Gemm` (`alpha`, `beta` and `transB` honoured; `transA = 1` is rejected; `C`
 //!   absent, a scalar, `[outputs]` or `[1, outputs]`), or `MatMul` by a `[inputs, outputs]`
 //!   initializer, optionally followed by `Add` of a bias initializer (on either side);
-//! - one of `Relu`, `Tanh`, `Sigmoid` after a dense layer (none means identity);
+//! - one activation after a dense layer (none means identity): `Relu`, `Tanh`, `Sigmoid`,
+//!   `LeakyRelu`, `Elu`, `Selu` (PyTorch's constants), `Gelu` (opset 20, either `approximate`),
+//!   `Softplus`, `Clip` to [-1, 1] (`nn.Hardtanh`), and `Sigmoid` then `Mul` of the value and
+//!   the sigmoid (`nn.SiLU` as both of torch's exporters write it);
 //! - `Identity` and `Flatten` (axis 1: a no-op on a `[batch, features]` value) anywhere;
 //! - `Softmax` over the last axis, only as the last operator. The explained outputs are then the
 //!   **softmax's inputs** (the logits): the network read is the graph without its final softmax,
@@ -41,7 +44,7 @@ mod proto;
 use super::{DenseParams, MlpModel};
 use crate::dtype::StoredFloat;
 use crate::error::{Error, Result};
-use embex_core::mlp::Activation;
+use embex_core::mlp::{Activation, SELU_ALPHA, SELU_SCALE};
 use prost::Message as _;
 use proto::{AttributeProto, GraphProto, NodeProto, TensorProto, ValueInfoProto, data_type};
 use std::collections::HashMap;
@@ -56,10 +59,30 @@ pub const MAX_BYTES: usize = 256 << 20;
 pub const MAX_EXPANSION: usize = 4;
 
 /// The operators accepted.
-const OPS: [&str; 9] = ["Gemm", "MatMul", "Add", "Relu", "Tanh", "Sigmoid", "Identity", "Flatten", "Softmax"];
+const OPS: [&str; 15] = [
+    "Gemm",
+    "MatMul",
+    "Add",
+    "Relu",
+    "Tanh",
+    "Sigmoid",
+    "LeakyRelu",
+    "Elu",
+    "Selu",
+    "Gelu",
+    "Softplus",
+    "Clip",
+    "Identity",
+    "Flatten",
+    "Softmax",
+];
+
+/// The activation operators (one input, one output, after a dense layer).
+const ACTIVATIONS: [&str; 9] =
+    ["Relu", "Tanh", "Sigmoid", "LeakyRelu", "Elu", "Selu", "Gelu", "Softplus", "Clip"];
 
 /// The operators accepted, as the rejection message lists them.
-const SUPPORTED: &str = "Gemm, MatMul+Add, Relu, Tanh, Sigmoid, Identity, Flatten, Softmax at the end";
+const SUPPORTED: &str = "Gemm, MatMul+Add, Relu, Tanh, Sigmoid, LeakyRelu, Elu, Selu, Gelu, Softplus, Clip(-1, 1), Sigmoid+Mul (SiLU), Identity, Flatten, Softmax at the end";
 
 /// Reads a network from the ONNX file `path`.
 pub fn load_mlp(path: &Path, activation: Option<Activation>) -> Result<MlpModel> {
@@ -193,7 +216,14 @@ impl<'g> Chain<'g> {
         let mut value = value_name(self.input);
         let mut after = After::Input;
         let mut layers: Vec<DenseParams> = Vec::new();
+        let mut skip = 0usize;
         for (k, node) in self.graph.node.iter().enumerate() {
+            if skip > 0 {
+                // The rest of a SiLU or a thresholded Softplus, read with its first node.
+                skip -= 1;
+                value = node.output.first().map_or("", String::as_str);
+                continue;
+            }
             let n = NodeRef { path: self.path, node, index: k };
             let op = n.op()?;
             if !OPS.contains(&op) {
@@ -201,7 +231,7 @@ impl<'g> Chain<'g> {
             }
             n.single_output()?;
             let data = n.data_input(op, value, &self.inits)?;
-            if matches!(op, "Relu" | "Tanh" | "Sigmoid" | "Identity" | "Flatten" | "Softmax")
+            if (matches!(op, "Identity" | "Flatten" | "Softmax") || ACTIVATIONS.contains(&op) && op != "Clip")
                 && node.input.len() != 1
             {
                 return Err(n.err(format!("op {op} has {} inputs; expected 1", node.input.len())));
@@ -235,13 +265,24 @@ impl<'g> Chain<'g> {
                     self.add_bias(&n, value, layer)?;
                     after = After::Gemm;
                 }
-                "Relu" | "Tanh" | "Sigmoid" => {
-                    n.attributes(&[])?;
-                    let act = match op {
-                        "Relu" => Activation::Relu,
-                        "Tanh" => Activation::Tanh,
-                        _ => Activation::Sigmoid,
-                    };
+                _ if ACTIVATIONS.contains(&op) => {
+                    let mut act = self.activation(&n, op, data)?;
+                    let out = node.output.first().map_or("", String::as_str);
+                    let next = |i: usize| self.graph.node.get(k + i);
+                    if op == "Sigmoid"
+                        && let Some(mul) = next(1)
+                        && silu_mul(mul, value, out)
+                    {
+                        NodeRef { path: self.path, node: mul, index: k + 1 }.attributes(&[])?;
+                        act = Activation::Silu;
+                        skip = 1;
+                    } else if op == "Softplus"
+                        && let (Some(greater), Some(pick)) = (next(1), next(2))
+                        && let Some(threshold) = self.softplus_threshold(greater, pick, value, out)?
+                    {
+                        act = Activation::Softplus { beta: 1.0, threshold };
+                        skip = 2;
+                    }
                     match (layers.last_mut(), after) {
                         (Some(layer), After::Gemm | After::MatMul) => layer.activation = act,
                         (None, _) => {
@@ -420,6 +461,113 @@ impl<'g> Chain<'g> {
     }
 
     /// `Add(Y, b)` or `Add(b, Y)` after a MatMul: `b` becomes the layer's bias.
+    /// The activation of node `n` (op `op`, reading `data`), with its attributes checked.
+    fn activation(&self, n: &NodeRef<'_>, op: &str, data: &str) -> Result<Activation> {
+        let plain = |a| n.attributes(&[]).map(|()| a);
+        match op {
+            "Relu" => plain(Activation::Relu),
+            "Tanh" => plain(Activation::Tanh),
+            "Sigmoid" => plain(Activation::Sigmoid),
+            // ONNX's Softplus has no threshold; past 20, ln(1 + e^z) is z to f32 precision.
+            "Softplus" => plain(Activation::Softplus { beta: 1.0, threshold: 20.0 }),
+            "LeakyRelu" => {
+                n.attributes(&["alpha"])?;
+                Ok(Activation::LeakyRelu { slope: n.float("alpha", 0.01)? })
+            }
+            "Elu" => {
+                n.attributes(&["alpha"])?;
+                Ok(Activation::Elu { alpha: n.float("alpha", 1.0)? })
+            }
+            "Selu" => {
+                n.attributes(&["alpha", "gamma"])?;
+                let (alpha, gamma) = (n.float("alpha", SELU_ALPHA)?, n.float("gamma", SELU_SCALE)?);
+                let near = |a: f32, b: f32| (a - b).abs() <= 1e-6 * b;
+                if !(near(alpha, SELU_ALPHA) && near(gamma, SELU_SCALE)) {
+                    return Err(n.err(format!(
+                        "Selu with alpha {alpha} and gamma {gamma} is not supported (PyTorch's constants only)"
+                    )));
+                }
+                Ok(Activation::Selu)
+            }
+            "Gelu" => {
+                n.attributes(&["approximate"])?;
+                match n.string("approximate", "none")? {
+                    "none" => Ok(Activation::Gelu),
+                    "tanh" => Ok(Activation::GeluTanh),
+                    other => {
+                        Err(n.err(format!("Gelu approximate '{}' is not supported", other.escape_debug())))
+                    }
+                }
+            }
+            "Clip" => {
+                // opset 11 on: min and max are inputs; before: attributes.
+                n.attributes(&["min", "max"])?;
+                let bound = |slot: usize, attr: &str, default: f32| -> Result<f32> {
+                    match n.node.input.get(slot).filter(|s| !s.is_empty()) {
+                        Some(name) => {
+                            let t = self.inits.get(name.as_str()).ok_or_else(|| {
+                                n.err(format!(
+                                    "Clip's {attr} '{}' is not an initializer",
+                                    name.escape_debug()
+                                ))
+                            })?;
+                            match read_tensor(n, name, t)? {
+                                (shape, v) if shape.iter().product::<usize>() == 1 => Ok(v[0]),
+                                (shape, _) => {
+                                    Err(n
+                                        .err(format!("Clip's {attr} has shape {shape:?}, expected a scalar")))
+                                }
+                            }
+                        }
+                        None => n.float(attr, default),
+                    }
+                };
+                if n.node.input.first().map(String::as_str) != Some(data) {
+                    return Err(n.err("Clip must take the running value as its first input"));
+                }
+                let (lo, hi) = (bound(1, "min", f32::MIN)?, bound(2, "max", f32::MAX)?);
+                if (lo, hi) != (-1.0, 1.0) {
+                    return Err(
+                        n.err(format!("Clip to [{lo}, {hi}] is not supported (only [-1, 1], nn.Hardtanh)"))
+                    );
+                }
+                Ok(Activation::HardTanh)
+            }
+            other => Err(n.err(format!("op {other} is not supported ({SUPPORTED})"))),
+        }
+    }
+
+    /// The threshold of a Softplus as torch's dynamo exporter writes it:
+    /// `Where(Greater(z, threshold), z, Softplus(z))`, `softplus` the Softplus output; `None`
+    /// when `greater` and `pick` are not that pattern.
+    fn softplus_threshold(
+        &self,
+        greater: &NodeProto,
+        pick: &NodeProto,
+        z: &str,
+        softplus: &str,
+    ) -> Result<Option<f32>> {
+        fn ins(n: &NodeProto) -> Vec<&str> {
+            n.input.iter().map(String::as_str).collect()
+        }
+        let [gz, t] = ins(greater)[..] else { return Ok(None) };
+        let [Some(g_out)] = [greater.output.first()] else { return Ok(None) };
+        if greater.op_type.as_deref() != Some("Greater")
+            || gz != z
+            || pick.op_type.as_deref() != Some("Where")
+            || ins(pick) != [g_out.as_str(), z, softplus]
+            || pick.output.len() != 1
+        {
+            return Ok(None);
+        }
+        let Some(init) = self.inits.get(t) else { return Ok(None) };
+        let n = NodeRef { path: self.path, node: greater, index: 0 };
+        match read_tensor(&n, t, init)? {
+            (shape, v) if shape.iter().product::<usize>() == 1 && v[0].is_finite() => Ok(Some(v[0])),
+            _ => Ok(None),
+        }
+    }
+
     fn add_bias(&self, n: &NodeRef<'_>, data: &str, layer: &mut DenseParams) -> Result<()> {
         let [a, b] = &n.node.input[..] else {
             return Err(n.err(format!("Add has {} inputs; expected 2", n.node.input.len())));
@@ -500,6 +648,18 @@ impl NodeRef<'_> {
         Ok(value)
     }
 
+    /// A string attribute, `default` when absent.
+    fn string<'s>(&'s self, name: &str, default: &'s str) -> Result<&'s str> {
+        let Some(a) = self.node.attribute.iter().find(|a| a.name.as_deref() == Some(name)) else {
+            return Ok(default);
+        };
+        if a.ref_attr_name.is_some() || a.r#type.is_some_and(|t| t != proto::ATTRIBUTE_STRING) {
+            return Err(self.err(format!("attribute '{name}' is not a string")));
+        }
+        std::str::from_utf8(a.s.as_deref().unwrap_or_default())
+            .map_err(|_| self.err(format!("attribute '{name}' is not UTF-8")))
+    }
+
     /// Rejects attributes other than `allowed`.
     fn attributes(&self, allowed: &[&str]) -> Result<()> {
         let op = self.node.op_type.as_deref().unwrap_or("");
@@ -537,6 +697,15 @@ impl NodeRef<'_> {
         }
         Ok(v)
     }
+}
+
+/// Whether `node` is the `Mul` of a SiLU: `value * sigmoid(value)`, `sigmoid` the output of
+/// the `Sigmoid` before it.
+fn silu_mul(node: &NodeProto, value: &str, sigmoid: &str) -> bool {
+    let ins: Vec<&str> = node.input.iter().map(String::as_str).collect();
+    node.op_type.as_deref() == Some("Mul")
+        && node.output.len() == 1
+        && (ins == [value, sigmoid] || ins == [sigmoid, value])
 }
 
 /// The dense layer's input count agrees with the value it reads.

@@ -80,6 +80,9 @@ pub struct AttributeProto {
     /// `i = 3`.
     #[prost(int64, optional, tag = "3")]
     pub i: Option<i64>,
+    /// `s = 4` (a string attribute, e.g. `Gelu`'s `approximate`).
+    #[prost(bytes = "vec", optional, tag = "4")]
+    pub s: Option<Vec<u8>>,
     /// `type = 20` (`AttributeType`: 1 FLOAT, 2 INT, ...).
     #[prost(int32, optional, tag = "20")]
     pub r#type: Option<i32>,
@@ -92,6 +95,8 @@ pub struct AttributeProto {
 pub const ATTRIBUTE_FLOAT: i32 = 1;
 /// `AttributeProto.AttributeType.INT`.
 pub const ATTRIBUTE_INT: i32 = 2;
+/// `AttributeProto.AttributeType.STRING`.
+pub const ATTRIBUTE_STRING: i32 = 3;
 
 /// `TensorProto`: a constant tensor (an initializer).
 #[derive(Clone, PartialEq, prost::Message)]
