@@ -146,6 +146,12 @@ pub fn ln_f64(x: f64) -> f64 {
     libm::log(x)
 }
 
+/// `ln(1 + x)` in f64.
+#[inline]
+pub fn log1p_f64(x: f64) -> f64 {
+    libm::log1p(x)
+}
+
 /// Cosine in f64.
 #[inline]
 pub fn cos_f64(x: f64) -> f64 {

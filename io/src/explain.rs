@@ -24,7 +24,7 @@ use embex_core::shap::{self, Attribution, deep::References};
 use embex_core::trees::Ensemble;
 use embex_core::trees::shap::{
     BATCH, TreeShap, TreeShapError, explain_classic, explain_leaves, interventional,
-    interventional_probability,
+    interventional_log_loss, interventional_probability,
 };
 use embex_levels::dispatch;
 use std::fmt;
@@ -328,6 +328,9 @@ pub struct TreeJob {
     pub algorithm: TreeAlgorithm,
     /// Interventional attributions in probability space ([`TreeJob::in_probability`]).
     probability: bool,
+    /// Interventional attributions of the log loss against these labels, one per row of
+    /// `data` ([`TreeJob::in_log_loss`]).
+    labels: Option<Vec<f32>>,
     shap: TreeShap,
 }
 
@@ -353,7 +356,7 @@ impl TreeJob {
             }
         }
         model.view()?;
-        Ok(TreeJob { model, data, background, algorithm, probability: false, shap: TreeShap::new() })
+        Ok(TreeJob { model, data, background, algorithm, probability: false, labels: None, shap: TreeShap::new() })
     }
 
     /// Explains in probability space (`model_output="probability"` in shap): interventional
@@ -377,6 +380,32 @@ impl TreeJob {
         }
         self.probability = true;
         Ok(self)
+    }
+
+    /// Explains the log loss of each row's prediction against its label (`model_output=
+    /// "log_loss"` in shap): interventional only, for a model with one logistic output, one
+    /// label in [0, 1] per row of `data`
+    /// ([`embex_core::trees::shap::interventional_log_loss`]); the base values are then each
+    /// row's mean loss over the background.
+    pub fn in_log_loss(self, labels: Vec<f32>) -> Result<TreeJob> {
+        let mut job = self.in_probability().map_err(|e| {
+            Error::usage(e.to_string().replace("probability output", "log-loss output"))
+        })?;
+        job.probability = false;
+        if labels.len() != job.data.rows() {
+            return Err(Error::file(
+                &job.data.path,
+                format!("{} labels for {} rows", labels.len(), job.data.rows()),
+            ));
+        }
+        if let Some((i, y)) = labels.iter().enumerate().find(|(_, y)| !(0.0..=1.0).contains(*y)) {
+            return Err(Error::file(
+                &job.data.path,
+                format!("label {i} is {y}: log loss needs labels in [0, 1] (binary cross-entropy)"),
+            ));
+        }
+        job.labels = Some(labels);
+        Ok(job)
     }
 
     /// Checks a further table of rows to explain (a later chunk of the input, on the model's
@@ -519,6 +548,11 @@ impl TreeJob {
             (Some(b), _) if self.probability => {
                 let mut scratch = vec![0.0; f];
                 interventional_probability(m, x, &b.values, &mut scratch, &mut out)
+            }
+            (Some(b), _) if self.labels.is_some() => {
+                let mut scratch = vec![0.0; f];
+                let y = self.labels.as_ref().and_then(|l| l.get(row)).copied().unwrap_or(f32::NAN);
+                interventional_log_loss(m, x, y, &b.values, &mut scratch, &mut out)
             }
             (Some(b), _) => interventional(m, x, &b.values, &mut out),
         };

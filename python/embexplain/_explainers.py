@@ -431,7 +431,10 @@ class TreeExplainer(Explainer):
     model, or a path to a saved model (``format`` as ``embex explain-trees --format``). Values
     are in the raw output space (margins; class probabilities for scikit-learn classifier
     forests); missing values (NaN) follow each library's rule, and inputs are compared with
-    thresholds as the training library compares them. ``model_output="probability"`` (with
+    thresholds as the training library compares them. ``model_output="log_loss"`` (with
+    ``data``; labels ``y`` to ``shap_values(X, y)``) explains each row's binary cross-entropy
+    ``ln(1 + e^m) - y m`` the same way, its ``expected_value(y)`` the mean loss over ``data``, as
+    in shap; ``explainer(X, y)``'s base values are each row's. ``model_output="probability"`` (with
     ``data``) explains the probability of a model with one logistic output as shap does: per
     background row, the margin attributions scaled by ``(sigmoid(m_x) - sigmoid(m_z)) / (m_x -
     m_z)``, so they sum to the probability; scikit-learn classifier trees and forests are
@@ -444,8 +447,8 @@ class TreeExplainer(Explainer):
     output_names = None
 
     def __init__(self, model, data=None, model_output="raw", feature_perturbation="auto", feature_names=None, *, n_threads=None, format=None):
-        if model_output not in ("raw", "probability"):
-            raise ValueError(f"model_output={model_output!r}: embex explains model_output='raw' or 'probability'")
+        if model_output not in ("raw", "probability", "log_loss"):
+            raise ValueError(f"model_output={model_output!r}: embex explains model_output='raw', 'probability' or 'log_loss'")
         self.model = model
         self.trees, self.library = to_trees(model, format)
         self.n_threads = _threads(n_threads)
@@ -479,19 +482,52 @@ class TreeExplainer(Explainer):
                     "model_output='probability': this model's raw output is neither log-odds nor a probability"
                 )
             self._probability = self.trees.link != "identity"
+        self._log_loss = model_output == "log_loss"
+        if self._log_loss:
+            if data is None:
+                raise ValueError("model_output='log_loss' needs data (a background): it is interventional only, as in shap")
+            if self.trees.link != "logistic" or self.trees.outputs != 1:
+                raise ValueError(
+                    "model_output='log_loss': embex explains the log loss of one logistic output (binary cross-entropy); "
+                    f"this model has {self.trees.outputs} output(s) with link {self.trees.link}"
+                )
         self.feature_perturbation = "interventional" if data is not None else "tree_path_dependent"
         self.data = None if data is None else _rows(data, self.trees.features, "data", np.float64, self.trees.label)
         if self.data is not None and self.data.shape[0] == 0:
             raise ValueError("data: no rows")
         self.warnings = []
         probe = self.data[:1] if self.data is not None else np.zeros((1, self.trees.features))
-        base = self._explain(probe)[1][0]
-        self.expected_value = self._expected(base)
+        if self._log_loss:
+            # As shap's: a function of the labels, each row's mean loss over the background.
+            self.expected_value = self._expected_loss
+        else:
+            base = self._explain(probe)[1][0]
+            self.expected_value = self._expected(base)
 
-    def _explain(self, x, n_threads=None, names=None):
+    def _expected_loss(self, y):
+        """The mean log loss over ``data`` with label ``y`` (a number, or one per row: then an
+        array), as shap's ``expected_value(y)`` for ``model_output="log_loss"``."""
+        y = np.asarray(y, dtype=np.float64)
+        labels, inverse = np.unique(y.reshape(-1), return_inverse=True)
+        probe = np.repeat(self.data[:1], len(labels), axis=0)
+        base = self._explain(probe, labels=labels)[1][:, 0]
+        out = base[inverse]
+        return out.reshape(y.shape) if y.ndim else float(out[0])
+
+    def _explain(self, x, n_threads=None, names=None, labels=None):
         n, f, o = x.shape[0], self.trees.features, self.trees.outputs
         threads = self.n_threads if n_threads is None else _threads(n_threads)
-        phi, base, pred, warnings = self.trees.explain(x, self.data, "fast", threads, names, getattr(self, "_probability", False))
+        if getattr(self, "_log_loss", False) and labels is None:
+            raise ExplainerError(
+                'Both samples and labels must be provided when model_output = "log_loss" (i.e. `explainer.shap_values(X, y)`)!'
+            )
+        if labels is not None:
+            labels = [float(v) for v in np.asarray(labels, dtype=np.float64).reshape(-1)]
+            if len(labels) != n:
+                raise ValueError(f"The number of labels ({len(labels)}) does not match the number of samples to explain ({n})!")
+        phi, base, pred, warnings = self.trees.explain(
+            x, self.data, "fast", threads, names, getattr(self, "_probability", False), labels
+        )
         self.warnings = warnings
         for w in warnings:
             import warnings as _w
@@ -517,9 +553,16 @@ class TreeExplainer(Explainer):
             return [dt(b) for b in base]
         return np.asarray(base, dtype=np.float64)
 
-    def _model_output(self, x, pred):
+    def _model_output(self, x, pred, y=None):
         if getattr(self, "_probability", False):
             return self._probability_output(x, pred)
+        if getattr(self, "_log_loss", False):
+            # The loss of the library's own margin, ln(1 + e^m) - y m; the core's if it refuses.
+            m = self._raw_output(x, np.full(pred.shape, np.nan))
+            if np.isnan(m).all():
+                return pred
+            y = np.asarray(y, dtype=np.float64).reshape(pred.shape)
+            return np.logaddexp(0.0, m) - y * m
         return self._raw_output(x, pred)
 
     def _probability_output(self, x, pred):
@@ -575,29 +618,32 @@ class TreeExplainer(Explainer):
             return pred
         return np.asarray(out, dtype=np.float64).reshape(pred.shape)
 
-    def _checked(self, X, tree_limit, approximate, check_additivity, n_threads):
-        """phi ``(rows, features, outputs)``, base and prediction of ``X``, after refusing
-        what embex does not compute and checking additivity as shap does."""
+    def _checked(self, X, tree_limit, approximate, check_additivity, n_threads, y=None):
+        """``(x, phi, base)``: phi ``(rows, features, outputs)`` and base values of ``X``
+        (with labels ``y`` for the log loss), after refusing what embex does not compute and
+        checking additivity as shap does."""
         if approximate:
             raise ValueError("approximate=True: embex computes exact TreeSHAP only (Saabas values are not available)")
         if tree_limit is not None and tree_limit != -1:
             raise ValueError(f"tree_limit={tree_limit!r}: embex explains every tree of the model (tree_limit=None)")
         x = _rows(X, self.trees.features, "X", np.float64, self.trees.label)
-        phi, base, pred = self._explain(x, n_threads, _feature_names(X))
+        if y is not None:
+            y = np.asarray(y, dtype=np.float64).reshape(-1)
+        phi, base, pred = self._explain(x, n_threads, _feature_names(X), y if getattr(self, "_log_loss", False) else None)
         if check_additivity:
             hint = "" if self.data is not None else " Consider retrying with the feature_perturbation='interventional' option."
-            _check_additivity(base, phi, self._model_output(x, pred), "TreeExplainer", hint)
-        return x, phi
+            _check_additivity(base, phi, self._model_output(x, pred, y), "TreeExplainer", hint)
+        return x, phi, base
 
     def shap_values(self, X, y=None, tree_limit=None, approximate=False, check_additivity=True, *, n_threads=None):
         """shap's ``TreeExplainer.shap_values``: ``(rows, features)`` for a single-output
         model, ``(rows, features, outputs)`` otherwise, float32 for XGBoost's path-dependent
-        values and float64 else (as shap); no rows axis for a single row (1-D ``X``). ``y`` is
-        unused, as in shap for the raw output. ``tree_limit`` other than None, or
+        values and float64 else (as shap); no rows axis for a single row (1-D ``X``). ``y``:
+        the labels for ``model_output="log_loss"`` (required there, as in shap), else unused. ``tree_limit`` other than None, or
         ``approximate=True``, raises ``ValueError``. ``check_additivity``: base value plus
         attributions must be the library's own output (within shap's 1e-2), else
         ``ExplainerError``."""
-        _, phi = self._checked(X, tree_limit, approximate, check_additivity, n_threads)
+        _, phi, _ = self._checked(X, tree_limit, approximate, check_additivity, n_threads, y)
         if self.trees.outputs == 1:
             phi = phi[:, :, 0]
         phi = np.array(phi, dtype=self._dtype())
@@ -652,11 +698,13 @@ class TreeExplainer(Explainer):
                 one_row=one,
                 interactions=True,
             )
-        x, phi = self._checked(X, None, approximate, check_additivity, n_threads)
+        x, phi, base = self._checked(X, None, approximate, check_additivity, n_threads, y)
         if self.trees.outputs == 1:
             phi = phi[:, :, 0]
         values = np.array(phi, dtype=self._dtype())
-        bases = _tiled(self.expected_value, x.shape[0])
+        # The log loss's base value depends on each row's label: the core's per row (shap tiles
+        # its expected_value function instead, which leaves no number there).
+        bases = base[:, 0].astype(np.float64) if getattr(self, "_log_loss", False) else _tiled(self.expected_value, x.shape[0])
         one = _one_row(X)
         return explanation(
             values[0] if one else values,
@@ -679,6 +727,8 @@ class TreeExplainer(Explainer):
         # library's object: a Dask or Spark worker needs only embex installed.
         state = dict(self.__dict__)
         trees = state.pop("trees")
+        if state.get("_log_loss"):
+            state.pop("expected_value", None)  # the bound method, made again on unpickling
         state["model"] = None
         state["_blob"] = (trees.label, trees.to_blob())
         return state
@@ -687,6 +737,8 @@ class TreeExplainer(Explainer):
         label, blob = state.pop("_blob")
         self.__dict__.update(state)
         self.trees = _embex.Trees.parse(label, blob, "embex")
+        if state.get("_log_loss"):
+            self.expected_value = self._expected_loss
 
     def __repr__(self):
         return (

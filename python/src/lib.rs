@@ -458,8 +458,9 @@ impl Trees {
     /// outputs)`, and one warning line per feature whose values no float32 routes as the
     /// training library does.
     /// Feature names (for the warnings) are `feature_names`, else the model's, else `x<i>`.
-    /// `probability`: interventional values in probability space (one logistic output).
-    #[pyo3(signature = (x, background=None, algorithm="fast", n_threads=0, feature_names=None, probability=false))]
+    /// `probability`: interventional values in probability space (one logistic output);
+    /// `labels`: interventional values of each row's log loss against its label (one per row).
+    #[pyo3(signature = (x, background=None, algorithm="fast", n_threads=0, feature_names=None, probability=false, labels=None))]
     #[allow(clippy::too_many_arguments)]
     fn explain<'py>(
         &self,
@@ -470,6 +471,7 @@ impl Trees {
         n_threads: usize,
         feature_names: Option<Vec<String>>,
         probability: bool,
+        labels: Option<Vec<f64>>,
     ) -> PyResult<TreeExplained<'py>> {
         let algorithm: TreeAlgorithm = algorithm.parse().map_err(value_error)?;
         let f = self.model.features;
@@ -489,6 +491,10 @@ impl Trees {
         let bg = background.as_ref().map(|b| table("data", b)).transpose()?;
         let job = TreeJob::new(self.model.clone(), data, bg, algorithm).map_err(value_error)?;
         let job = if probability { job.in_probability().map_err(value_error)? } else { job };
+        let job = match labels {
+            Some(y) => job.in_log_loss(y.into_iter().map(|v| v as f32).collect()).map_err(value_error)?,
+            None => job,
+        };
         let pool = pool(n_threads)?;
         let rows = py.detach(|| -> embex_io::Result<Vec<AttributionRow>> {
             if n_threads == 1 {

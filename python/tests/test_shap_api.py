@@ -192,6 +192,72 @@ def test_tree_probability_of_lightgbm_is_the_exact_rescaled_value():
         embexplain.TreeExplainer(dict(TREES)["DecisionTreeRegressor"], bg, model_output="probability")
 
 
+def test_tree_log_loss_is_shaps():
+    """model_output="log_loss" on a binary XGBoost model: shap's values and its expected_value(y)
+    (a function of the labels), base values per row in explainer(X, y) where shap leaves its
+    function, and base + sum equal to the loss of XGBoost's own margin."""
+    model = dict(TREES)["XGBClassifier binary"]
+    _, _, yb, _ = _data()
+    bg, x, y = X[200:240], X[:30], yb[:30]
+    mine = embexplain.TreeExplainer(model, bg, model_output="log_loss")
+    theirs = shap.TreeExplainer(model, bg, model_output="log_loss")
+    got, want = mine.shap_values(x, y), theirs.shap_values(x, y)
+    assert got.shape == want.shape and got.dtype == want.dtype, (got.shape, want.shape)
+    assert_close_to_reference(got, want, "XGBoost log loss")
+    # shap's expected_value takes one label; embex's also one per row.
+    np.testing.assert_allclose(mine.expected_value(y), [theirs.expected_value(v) for v in y], rtol=1e-5, atol=1e-6)
+    for v in (0, 1):
+        np.testing.assert_allclose(mine.expected_value(v), theirs.expected_value(v), rtol=1e-5)
+    m = model.get_booster().predict(__import__("xgboost").DMatrix(x), output_margin=True).astype(np.float64)
+    loss = np.logaddexp(0.0, m) - y * m
+    np.testing.assert_allclose(mine.expected_value(y) + got.sum(axis=1), loss, rtol=1e-4, atol=1e-5)
+    e = mine(x, y)
+    assert type(e) is shap.Explanation and e.values.shape == got.shape
+    np.testing.assert_allclose(e.base_values, mine.expected_value(y), rtol=1e-6)
+    one = mine.shap_values(x[3], y[3:4])
+    np.testing.assert_allclose(one, got[3], rtol=1e-6)
+    again = pickle.loads(pickle.dumps(mine))
+    np.testing.assert_array_equal(again.shap_values(x, y), got)
+
+
+def test_tree_log_loss_of_lightgbm_is_the_exact_rescaled_value():
+    """LightGBM's own rule differs from shap's at thresholds (see the probability test): the
+    reference is the exact interventional value of each reference, rescaled by the loss."""
+    import tree_reference as ref
+
+    model = dict(TREES)["LGBMClassifier binary"]
+    _, _, yb, _ = _data()
+    bg, x, y = X[200:240], X[:30], yb[:30].astype(np.float64)
+    got = embexplain.TreeExplainer(model, bg, model_output="log_loss").shap_values(x, y)
+    ens = ref.lightgbm(model.booster_)
+    margin = lambda a: model.booster_.predict(a, raw_score=True)
+    loss = lambda m: np.logaddexp(0.0, m) - y * m
+    mx = margin(x)
+    want = np.zeros_like(got)
+    for j in range(bg.shape[0]):
+        phi = ref.interventional(ens, x, bg[j : j + 1])[:, :, 0]
+        mz = np.full_like(mx, margin(bg[j : j + 1])[0])
+        scale = np.where(mx == mz, 1.0, (loss(mx) - loss(mz)) / np.where(mx == mz, 1.0, mx - mz))
+        want += phi * scale[:, None] / bg.shape[0]
+    assert_close_to_reference(got, want, "LightGBM log loss")
+
+
+@pytest.mark.parametrize(
+    "make,message",
+    [
+        (lambda bg: embexplain.TreeExplainer(dict(TREES)["XGBClassifier binary"], model_output="log_loss"), "model_output='log_loss' needs data"),
+        (lambda bg: embexplain.TreeExplainer(dict(TREES)["XGBRegressor"], bg, model_output="log_loss"), "one logistic output"),
+        (lambda bg: embexplain.TreeExplainer(dict(TREES)["XGBClassifier multi"], bg, model_output="log_loss"), "one logistic output"),
+        (lambda bg: embexplain.TreeExplainer(dict(TREES)["XGBClassifier binary"], bg, model_output="log_loss").shap_values(X[:3]), "labels must be provided"),
+        (lambda bg: embexplain.TreeExplainer(dict(TREES)["XGBClassifier binary"], bg, model_output="log_loss").shap_values(X[:3], [0, 1]), r"number of labels \(2\)"),
+        (lambda bg: embexplain.TreeExplainer(dict(TREES)["XGBClassifier binary"], bg, model_output="log_loss").shap_values(X[:2], [0, 2]), r"label 1 is 2: log loss needs labels in \[0, 1\]"),
+    ],
+)
+def test_tree_log_loss_refusals(make, message):
+    with pytest.raises(ValueError, match=message):
+        make(X[200:240])
+
+
 def test_tree_feature_names_as_shap():
     _, model = TREES[0]
     want = shap.TreeExplainer(model, feature_names=NAMES)(X[:5])

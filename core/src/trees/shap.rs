@@ -105,6 +105,8 @@ pub enum TreeShapError {
         /// Its outputs.
         outputs: usize,
     },
+    /// A log-loss label outside [0, 1] (or NaN).
+    Label,
     /// The background is empty or not whole rows of the model's features.
     Background {
         /// The model's features.
@@ -130,6 +132,7 @@ impl fmt::Display for TreeShapError {
             TreeShapError::Background { features, found } => {
                 write!(f, "background has {found} values, not one or more rows of {features} features")
             }
+            TreeShapError::Label => write!(f, "the label is not in [0, 1] (binary cross-entropy)"),
         }
     }
 }
@@ -907,6 +910,71 @@ pub fn interventional_probability(
     scratch: &mut [f32],
     out: &mut Attribution<'_>,
 ) -> Result<(), TreeShapError> {
+    interventional_transformed(model, x, background, scratch, out, |m| 1.0 / (1.0 + crate::math::exp_f64(-m)))
+}
+
+/// Interventional TreeSHAP of the log loss of `x`'s prediction against its label `y`, as
+/// `shap.TreeExplainer(model, data, model_output="log_loss").shap_values(X, y)` gives it for
+/// a model with one logistic output: the loss `ln(1 + e^m) - y m` of the margin `m` (binary
+/// cross-entropy, `y` in [0, 1]) takes the place of [`interventional_probability`]'s sigmoid,
+/// so the attributions sum to the loss at `x` less `base`, the mean loss over the background
+/// with the same label. `prediction` is the loss at `x`. A label outside [0, 1] is
+/// `Err(Label)`; another link or several outputs `Err(Probability)`.
+///
+/// ```
+/// use embex_core::shap::Attribution;
+/// use embex_core::trees::{flags, shap::interventional_log_loss, Ensemble, Link, Parts, Source};
+/// // x0 < 0.5 ? -1 : 2, in log-odds.
+/// let model = Ensemble::new_checked(Parts {
+///     features: 1, groups: 1, source: Source::Xgboost, link: Link::Logistic,
+///     base: &[0.0], tree_scale: 1.0,
+///     tree_start: &[0, 3], tree_group: &[0], tree_depth: &[1],
+///     feature: &[0, 0, 0], value: &[0.5, -1.0, 2.0], cover: &[4.0, 1.0, 3.0],
+///     right: &[2, 0, 0], flags: &[flags::DEFAULT_LEFT, 0, 0],
+///     cat_nodes: &[], cat_bounds: &[0], cat_words: &[],
+/// })?;
+/// let (mut phi, mut base, mut pred, mut scratch) = ([0.0; 1], [0.0], [0.0], [0.0; 1]);
+/// let mut out = Attribution::new(1, 1, &mut phi, &mut base, &mut pred)?;
+/// // Label 1 at x (margin 2) against a reference at margin -1.
+/// interventional_log_loss(&model, &[0.9], 1.0, &[0.1], &mut scratch, &mut out)?;
+/// let loss = |m: f64| (1.0 + (-m).exp()).ln(); // -ln(sigmoid(m))
+/// assert!((f64::from(out.prediction()[0]) - loss(2.0)).abs() < 1e-6);
+/// assert!((f64::from(out.base()[0]) - loss(-1.0)).abs() < 1e-6);
+/// assert!((f64::from(out.phi(0)[0]) - (loss(2.0) - loss(-1.0))).abs() < 1e-6);
+/// # Ok::<(), Box<dyn core::error::Error>>(())
+/// ```
+pub fn interventional_log_loss(
+    model: &Ensemble<'_>,
+    x: &[f32],
+    y: f32,
+    background: &[f32],
+    scratch: &mut [f32],
+    out: &mut Attribution<'_>,
+) -> Result<(), TreeShapError> {
+    if !(0.0..=1.0).contains(&y) {
+        return Err(TreeShapError::Label);
+    }
+    let y = f64::from(y);
+    // ln(1 + e^m) without overflow: m + ln(1 + e^-m) above 0.
+    let softplus = |m: f64| {
+        use crate::math::{exp_f64, log1p_f64};
+        if m > 0.0 { m + log1p_f64(exp_f64(-m)) } else { log1p_f64(exp_f64(m)) }
+    };
+    interventional_transformed(model, x, background, scratch, out, |m| softplus(m) - y * m)
+}
+
+/// [`interventional`] of `transform(margin)` for a model with one logistic output: per
+/// background row `z` the margin attributions are scaled by `(t(m_x) - t(m_z)) / (m_x - m_z)`
+/// (1 where the margins are equal), then averaged; `base` is the mean of `t(m_z)` and
+/// `prediction` is `t(m_x)`.
+fn interventional_transformed(
+    model: &Ensemble<'_>,
+    x: &[f32],
+    background: &[f32],
+    scratch: &mut [f32],
+    out: &mut Attribution<'_>,
+    transform: impl Fn(f64) -> f64,
+) -> Result<(), TreeShapError> {
     let (f, g) = (model.features(), model.groups());
     out.check(g, f)?;
     if g != 1 || model.parts().link != super::Link::Logistic {
@@ -931,8 +999,8 @@ pub fn interventional_probability(
             .sum();
         offset + tree_scale * sum
     };
-    let sigmoid = |m: f64| 1.0 / (1.0 + crate::math::exp_f64(-m));
     let m_x = margin(x);
+    let t_x = transform(m_x);
     let mut mean_base = 0.0f64;
     for z in rows(background, f) {
         scratch.fill(0.0);
@@ -941,17 +1009,18 @@ pub fn interventional_probability(
             interventional_tree(model, start, x, z, tree_scale, scratch);
         }
         let m_z = margin(z);
-        let rescale = if m_x == m_z { 1.0 } else { (sigmoid(m_x) - sigmoid(m_z)) / (m_x - m_z) };
+        let t_z = transform(m_z);
+        let rescale = if m_x == m_z { 1.0 } else { (t_x - t_z) / (m_x - m_z) };
         for (p, s) in phi.iter_mut().zip(scratch.iter()) {
             *p += (f64::from(*s) * rescale / n_refs as f64) as f32;
         }
-        mean_base += sigmoid(m_z) / n_refs as f64;
+        mean_base += t_z / n_refs as f64;
     }
     if let Some(b) = base.first_mut() {
         *b = mean_base as f32;
     }
     if let Some(p) = prediction.first_mut() {
-        *p = sigmoid(m_x) as f32;
+        *p = t_x as f32;
     }
     Ok(())
 }
