@@ -1,7 +1,7 @@
 //! Gives each application in `src/bin/` its linker `memory.x`, written into its own folder of
 //! OUT_DIR and put on that binary's link search path alone: on the Cortex-M4F
 //! `memory-cartpole.x`, `memory-triage.x`, `memory-lunar.x` (the `lunarlander` image) and
-//! `memory-explore.x`, each the flash budget of its application; every image for
+//! `memory-explore.x` (and `memory-lunar.x` for `layers`), each the flash budget of its application; every image for
 //! `thumbv6m-none-eabi` (QEMU microbit) gets `memory-m0.x` and for RISC-V (QEMU virt)
 //! `memory-riscv.x`. (No `memory.x` sits in the package root: the linker would find that one
 //! first; and none on the package's search path, which crates depending on the library, the
@@ -12,11 +12,13 @@
 use std::{env, fs, path::PathBuf};
 
 /// Each binary and its Cortex-M4F layout.
-const M4F_LAYOUTS: [(&str, &[u8]); 4] = [
+const M4F_LAYOUTS: [(&str, &[u8]); 5] = [
     ("cartpole", include_bytes!("memory-cartpole.x")),
     ("triage", include_bytes!("memory-triage.x")),
     ("lunarlander", include_bytes!("memory-lunar.x")),
     ("explore", include_bytes!("memory-explore.x")),
+    // The activations check has the LunarLander image's part (its reference buffers, 28 KiB).
+    ("layers", include_bytes!("memory-lunar.x")),
 ];
 
 fn main() {

@@ -54,25 +54,32 @@ pub enum Activation {
     /// (-1, 1) and 0 elsewhere, as PyTorch takes it. It clips a folded-in observation
     /// normalization (stable-baselines3's `VecNormalize` with `clip_obs`).
     HardTanh,
+    #[cfg(feature = "more-activations")]
     /// `a = z` for `z > 0`, else `slope * z` (`nn.LeakyReLU`, default slope 0.01); the
     /// derivative at 0 is `slope`, as PyTorch takes it.
     LeakyRelu {
         /// The negative slope.
         slope: f32,
     },
+    #[cfg(feature = "more-activations")]
     /// `a = z` for `z > 0`, else `alpha * (e^z - 1)` (`nn.ELU`, default alpha 1).
     Elu {
         /// The negative saturation value.
         alpha: f32,
     },
+    #[cfg(feature = "more-activations")]
     /// `a = SCALE * elu(z, ALPHA)` with PyTorch's constants (`nn.SELU`).
     Selu,
+    #[cfg(feature = "more-activations")]
     /// `a = z * sigmoid(z)` (`nn.SiLU`, also called swish).
     Silu,
+    #[cfg(feature = "more-activations")]
     /// `a = z * Phi(z) = 0.5 z (1 + erf(z / sqrt 2))` (`nn.GELU()`, the exact form).
     Gelu,
+    #[cfg(feature = "more-activations")]
     /// `a = 0.5 z (1 + tanh(sqrt(2 / pi) (z + 0.044715 z^3)))` (`nn.GELU(approximate="tanh")`).
     GeluTanh,
+    #[cfg(feature = "more-activations")]
     /// `a = ln(1 + e^(beta z)) / beta`, or `z` where `beta z > threshold` (`nn.Softplus`,
     /// defaults 1 and 20).
     Softplus {
@@ -83,24 +90,32 @@ pub enum Activation {
     },
 }
 
+#[cfg(feature = "more-activations")]
 /// `nn.SELU`'s scale (PyTorch's constant, rounded to f32).
 pub const SELU_SCALE: f32 = 1.050_700_987_355_480_5;
+#[cfg(feature = "more-activations")]
 /// `nn.SELU`'s alpha (PyTorch's constant, rounded to f32).
 pub const SELU_ALPHA: f32 = 1.673_263_242_354_377_3;
+#[cfg(feature = "more-activations")]
 /// `sqrt(2 / pi)`, GELU's tanh form.
 const GELU_TANH_SCALE: f32 = 0.797_884_560_802_865_4;
+#[cfg(feature = "more-activations")]
 /// `1 / sqrt(2 pi)`, the standard normal density's factor.
 const INV_SQRT_2PI: f32 = 0.398_942_280_401_432_7;
 
 /// The spellings [`Activation::parse`] accepts, lower case without `_` or `-`, and what each
 /// names before its parameters (PyTorch's class names included: `LeakyReLU`, `SiLU`, ...).
-const NAMES: [(&str, Activation); 14] = [
+const NAMES: [(&str, Activation); 6] = [
     ("identity", Activation::Identity),
     ("linear", Activation::Identity),
     ("relu", Activation::Relu),
     ("tanh", Activation::Tanh),
     ("sigmoid", Activation::Sigmoid),
     ("hardtanh", Activation::HardTanh),
+];
+/// The spellings of the activations of the `more-activations` feature.
+#[cfg(feature = "more-activations")]
+const MORE_NAMES: [(&str, Activation); 8] = [
     ("leakyrelu", Activation::LeakyRelu { slope: 0.01 }),
     ("elu", Activation::Elu { alpha: 1.0 }),
     ("selu", Activation::Selu),
@@ -133,6 +148,7 @@ impl Activation {
             Activation::Sigmoid => math::sigmoid(z),
             // NaN stays NaN (a fault the control loop reports), as in PyTorch.
             Activation::HardTanh => z.clamp(-1.0, 1.0),
+            #[cfg(feature = "more-activations")]
             Activation::LeakyRelu { slope } => {
                 if z > 0.0 {
                     z
@@ -140,6 +156,7 @@ impl Activation {
                     z * slope
                 }
             }
+            #[cfg(feature = "more-activations")]
             Activation::Elu { alpha } => {
                 if z > 0.0 {
                     z
@@ -147,6 +164,7 @@ impl Activation {
                     alpha * math::expm1(z)
                 }
             }
+            #[cfg(feature = "more-activations")]
             Activation::Selu => {
                 if z > 0.0 {
                     SELU_SCALE * z
@@ -154,12 +172,16 @@ impl Activation {
                     SELU_SCALE * (SELU_ALPHA * math::expm1(z))
                 }
             }
+            #[cfg(feature = "more-activations")]
             Activation::Silu => z * math::sigmoid(z),
+            #[cfg(feature = "more-activations")]
             Activation::Gelu => 0.5 * z * (1.0 + math::erf(z * core::f32::consts::FRAC_1_SQRT_2)),
+            #[cfg(feature = "more-activations")]
             Activation::GeluTanh => {
                 let inner = GELU_TANH_SCALE * (z + 0.044_715 * z * z * z);
                 0.5 * z * (1.0 + math::tanh(inner))
             }
+            #[cfg(feature = "more-activations")]
             Activation::Softplus { beta, threshold } => {
                 let bz = z * beta;
                 if bz > threshold { z } else { math::log1p(math::exp(bz)) / beta }
@@ -186,6 +208,7 @@ impl Activation {
             }
             Activation::Sigmoid => v.iter_mut().for_each(|x| *x = crate::math::sigmoid(*x)),
             Activation::HardTanh => v.iter_mut().for_each(|x| *x = Activation::HardTanh.apply(*x)),
+            #[cfg(feature = "more-activations")]
             other => v.iter_mut().for_each(|x| *x = other.apply(*x)),
         }
     }
@@ -193,6 +216,7 @@ impl Activation {
     /// The derivative at `z`, given `a = apply(z)` (so tanh and sigmoid need no second call).
     #[inline]
     pub fn derivative(self, z: f32, a: f32) -> f32 {
+        #[cfg(feature = "more-activations")]
         use crate::math;
         match self {
             Activation::Identity => 1.0,
@@ -206,6 +230,7 @@ impl Activation {
             Activation::Tanh => 1.0 - a * a,
             Activation::Sigmoid => a * (1.0 - a),
             Activation::HardTanh => hardtanh_slope(z),
+            #[cfg(feature = "more-activations")]
             Activation::LeakyRelu { slope } => {
                 if z > 0.0 {
                     1.0
@@ -213,6 +238,7 @@ impl Activation {
                     slope
                 }
             }
+            #[cfg(feature = "more-activations")]
             Activation::Elu { alpha } => {
                 if z > 0.0 {
                     1.0
@@ -220,6 +246,7 @@ impl Activation {
                     alpha * math::exp(z)
                 }
             }
+            #[cfg(feature = "more-activations")]
             Activation::Selu => {
                 if z > 0.0 {
                     SELU_SCALE
@@ -227,19 +254,23 @@ impl Activation {
                     SELU_SCALE * (SELU_ALPHA * math::exp(z))
                 }
             }
+            #[cfg(feature = "more-activations")]
             Activation::Silu => {
                 let s = math::sigmoid(z);
                 s * (1.0 + z * (1.0 - s))
             }
+            #[cfg(feature = "more-activations")]
             Activation::Gelu => {
                 let cdf = 0.5 * (1.0 + math::erf(z * core::f32::consts::FRAC_1_SQRT_2));
                 cdf + z * (INV_SQRT_2PI * math::exp(-0.5 * z * z))
             }
+            #[cfg(feature = "more-activations")]
             Activation::GeluTanh => {
                 let z2 = z * z;
                 let t = math::tanh(GELU_TANH_SCALE * (z + 0.044_715 * z2 * z));
                 0.5 * (1.0 + t) + 0.5 * z * (1.0 - t * t) * (GELU_TANH_SCALE * (1.0 + 3.0 * 0.044_715 * z2))
             }
+            #[cfg(feature = "more-activations")]
             Activation::Softplus { beta, threshold } => {
                 if z * beta > threshold {
                     1.0
@@ -259,12 +290,19 @@ impl Activation {
             Activation::Tanh => "tanh",
             Activation::Sigmoid => "sigmoid",
             Activation::HardTanh => "hardtanh",
+            #[cfg(feature = "more-activations")]
             Activation::LeakyRelu { .. } => "leaky_relu",
+            #[cfg(feature = "more-activations")]
             Activation::Elu { .. } => "elu",
+            #[cfg(feature = "more-activations")]
             Activation::Selu => "selu",
+            #[cfg(feature = "more-activations")]
             Activation::Silu => "silu",
+            #[cfg(feature = "more-activations")]
             Activation::Gelu => "gelu",
+            #[cfg(feature = "more-activations")]
             Activation::GeluTanh => "gelu_tanh",
+            #[cfg(feature = "more-activations")]
             Activation::Softplus { .. } => "softplus",
         }
     }
@@ -287,8 +325,22 @@ impl Activation {
             n += 1;
         }
         let key = core::str::from_utf8(key.get(..n)?).ok()?;
-        let base = NAMES.iter().find(|(k, _)| *k == key)?.1;
-        let Some(args) = args else { return Some(base) };
+        #[cfg(feature = "more-activations")]
+        let names = NAMES.iter().chain(&MORE_NAMES);
+        #[cfg(not(feature = "more-activations"))]
+        let names = NAMES.iter();
+        let base = names.into_iter().find(|(k, _)| *k == key)?.1;
+        match args {
+            None => Some(base),
+            Some(args) if args.trim().is_empty() => Some(base),
+            Some(args) => base.with_parameters(args),
+        }
+    }
+
+    /// `self` (a family with PyTorch's defaults) with the parameters `args` (`0.2`, `2, 20`,
+    /// `tanh`) read as [`Activation::from_name`] does.
+    #[cfg(feature = "more-activations")]
+    fn with_parameters(self, args: &str) -> Option<Self> {
         let mut it = args.split(',').map(str::trim);
         let mut num = || -> Option<Option<f32>> {
             match it.next() {
@@ -296,7 +348,7 @@ impl Activation {
                 Some(s) => s.parse::<f32>().ok().filter(|v| v.is_finite()).map(Some),
             }
         };
-        let parsed = match base {
+        let parsed = match self {
             Activation::LeakyRelu { slope } => Activation::LeakyRelu { slope: num()?.unwrap_or(slope) },
             Activation::Elu { alpha } => Activation::Elu { alpha: num()?.unwrap_or(alpha) },
             Activation::Softplus { beta, threshold } => {
@@ -305,20 +357,28 @@ impl Activation {
             }
             Activation::Gelu => match args.trim() {
                 a if a.eq_ignore_ascii_case("tanh") => return Some(Activation::GeluTanh),
-                a if a.eq_ignore_ascii_case("none") || a.is_empty() => return Some(Activation::Gelu),
+                a if a.eq_ignore_ascii_case("none") => return Some(Activation::Gelu),
                 _ => return None,
             },
-            other if args.trim().is_empty() => return Some(other),
             _ => return None,
         };
         (it.next().is_none() && parsed.parameters_valid()).then_some(parsed)
     }
 
+    /// Without the `more-activations` feature no family takes parameters.
+    #[cfg(not(feature = "more-activations"))]
+    fn with_parameters(self, _args: &str) -> Option<Self> {
+        None
+    }
+
     /// Whether the parameters are usable: finite, and `beta` positive for softplus.
     pub fn parameters_valid(self) -> bool {
         match self {
+            #[cfg(feature = "more-activations")]
             Activation::LeakyRelu { slope } => slope.is_finite(),
+            #[cfg(feature = "more-activations")]
             Activation::Elu { alpha } => alpha.is_finite(),
+            #[cfg(feature = "more-activations")]
             Activation::Softplus { beta, threshold } => {
                 beta.is_finite() && beta > 0.0 && threshold.is_finite()
             }
@@ -337,8 +397,11 @@ impl fmt::Display for Activation {
     /// The spelling [`Activation::from_name`] reads back to the same value.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
+            #[cfg(feature = "more-activations")]
             Activation::LeakyRelu { slope } => write!(f, "leaky_relu({slope})"),
+            #[cfg(feature = "more-activations")]
             Activation::Elu { alpha } => write!(f, "elu({alpha})"),
+            #[cfg(feature = "more-activations")]
             Activation::Softplus { beta, threshold } => write!(f, "softplus({beta}, {threshold})"),
             other => f.write_str(other.name()),
         }
@@ -1041,7 +1104,7 @@ impl<'a> Mlp<'a> {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "more-activations"))]
 mod tests {
     use super::Activation;
 

@@ -35,7 +35,7 @@ pub fn mlp_to_rust(model: &MlpModel, source: &str) -> String {
     let _ = writeln!(s, "pub const TRACE_LEN: usize = embex_core::mlp::trace_len(&LAYER_OUTPUTS);");
     for (i, l) in model.layers.iter().enumerate() {
         let _ = writeln!(s);
-        let _ = writeln!(s, "/// Layer {i} ({}, from tensor `{}`).", l.activation.name(), l.name);
+        let _ = writeln!(s, "/// Layer {i} ({}, from tensor `{}`).", l.activation, l.name);
         let _ = writeln!(s, "pub static L{i}: Dense<{}, {}> = Dense::new(", l.inputs, l.outputs);
         let _ = writeln!(s, "    [");
         for row in l.weights.chunks_exact(l.inputs) {

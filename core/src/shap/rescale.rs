@@ -39,8 +39,10 @@ pub(super) fn rescale(act: Activation, m: &mut [f32], z: &[f32], a: &[f32], zr: 
         Activation::Tanh => each(m, z, a, zr, ar, |_, ar| 1.0 - ar * ar),
         Activation::Sigmoid => each(m, z, a, zr, ar, |_, ar| ar * (1.0 - ar)),
         Activation::HardTanh => each(m, z, a, zr, ar, |zr, _| crate::mlp::hardtanh_slope(zr)),
+        #[cfg(feature = "more-activations")]
         Activation::LeakyRelu { slope } => each(m, z, a, zr, ar, |zr, _| if zr > 0.0 { 1.0 } else { slope }),
         // The smooth ones: their derivatives need the input (and exp), taken at the reference.
+        #[cfg(feature = "more-activations")]
         other => each(m, z, a, zr, ar, |zr, ar| other.derivative(zr, ar)),
     }
 }

@@ -8,11 +8,20 @@
 //! | [`next_victim`] | the triage XGBoost model of `models/triage/next_victim` | `triage` |
 //! | [`knowledge`] | the triage XGBoost model of `models/triage/knowledge` | `triage` |
 //! | [`lunar`] | the LunarLander DQN (`fixtures/mlp/lunarlander_dqn_trained`) | `lunarlander` |
+//! | [`layers_a`] | LeakyReLU, SiLU, GELU, Hardtanh (`fixtures/onnx/mixed_leaky_silu_gelu_hardtanh`) | `layers` |
+//! | [`layers_b`] | ELU, SELU, GELU tanh, Softplus (`fixtures/onnx/mixed_elu_selu_gelu_tanh_softplus`) | `layers` |
 
 #[rustfmt::skip]
 pub mod danger;
 #[rustfmt::skip]
 pub mod knowledge;
+// The activations application's networks need the core's `more-activations`.
+#[cfg(feature = "more-activations")]
+#[rustfmt::skip]
+pub mod layers_a;
+#[cfg(feature = "more-activations")]
+#[rustfmt::skip]
+pub mod layers_b;
 #[rustfmt::skip]
 pub mod lunar;
 #[rustfmt::skip]

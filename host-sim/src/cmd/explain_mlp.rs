@@ -41,8 +41,9 @@ pub struct ExplainMlpArgs {
     /// Quadrature points for integrated gradients.
     #[arg(long, default_value_t = shap::gradient::DEFAULT_STEPS)]
     pub steps: usize,
-    /// Hidden activation, overriding a safetensors file's metadata (identity, relu, tanh,
-    /// sigmoid); not for .onnx files, whose graph names its activations.
+    /// Hidden activation, overriding a safetensors file's metadata: identity, relu, tanh,
+    /// sigmoid, hardtanh, leaky_relu(slope), elu(alpha), selu, silu, gelu, gelu_tanh,
+    /// softplus(beta, threshold); not for .onnx files, whose graph names its activations.
     #[arg(long, value_parser = parse_activation)]
     pub activation: Option<Activation>,
     /// stable-baselines3 `VecNormalize` statistics (`vec_normalize.pkl`) the policy was trained

@@ -32,6 +32,13 @@ pub struct CheckArgs {
     /// generated from.
     #[arg(long, default_value_os_t = repo().join("fixtures/mlp/lunarlander_dqn_trained/model.safetensors"))]
     pub lunar_policy: PathBuf,
+    /// The two networks the firmware's `src/generated/layers_a.rs` and `layers_b.rs` (the
+    /// activations application) were generated from.
+    #[arg(long, num_args = 2, value_names = ["A", "B"], default_values_os_t = [
+        repo().join("fixtures/onnx/mixed_leaky_silu_gelu_hardtanh/model.onnx"),
+        repo().join("fixtures/onnx/mixed_elu_selu_gelu_tanh_softplus/model.onnx"),
+    ])]
+    pub layers: Vec<PathBuf>,
     /// Give up on QEMU after this many seconds.
     #[arg(long, default_value_t = 600)]
     pub timeout: u64,
@@ -55,6 +62,7 @@ pub fn run(cmd: &FirmwareCommand) -> Result<()> {
             policy: args.policy.clone(),
             tree: args.tree.clone(),
             lunar_policy: args.lunar_policy.clone(),
+            layers: [args.layers[0].clone(), args.layers[1].clone()],
             timeout: args.timeout,
             keep: args.keep.clone(),
             targets: args.targets.clone(),

@@ -28,7 +28,8 @@ pub struct TrainArgs {
     /// Hidden layer widths, comma separated (default 32,32; the fourrooms scorer's are fixed).
     #[arg(long, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
-    /// Hidden activation (identity, relu, tanh, sigmoid; default tanh, fixed for fourrooms).
+    /// Hidden activation (any of `--activation`'s spellings: relu, tanh, leaky_relu(0.1), gelu,
+    /// ...; default tanh, fixed for fourrooms).
     #[arg(long, value_parser = crate::cmd::parse_activation)]
     pub activation: Option<Activation>,
     /// Clutter density of the fourrooms maps: the chance that a free cell is blocked (in [0, 1);
@@ -149,7 +150,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let seconds = start.elapsed().as_secs_f64();
     let test = pool.install(|| train::evaluate(&task, &trained.model, TEST_SEED, EVAL_EPISODES))?;
     let metadata = [
-        ("activation", activation.name().to_string()),
+        ("activation", activation.to_string()),
         ("env", env.name().to_string()),
         ("trainer", "embex train (cross-entropy method)".to_string()),
         ("seed", args.seed.to_string()),

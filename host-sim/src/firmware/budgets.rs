@@ -10,7 +10,7 @@ use super::{App, Target};
 /// Instruction budgets assume a 168 MHz core at one instruction per cycle. The Cortex-M0 and
 /// RISC-V images have none: soft-float explanation does not fit a 50 Hz loop there
 /// (`docs/firmware.md` says how far it is).
-pub const BUDGETS: [(App, Target, Budget); 6] = [
+pub const BUDGETS: [(App, Target, Budget); 8] = [
     // CartPole on a small Cortex-M4F part (64 KiB flash, 40 KiB RAM: 32 KiB of static data and
     // an 8 KiB stack; `memory-cartpole.x`). The whole explained step (act, DeepSHAP, exact
     // Shapley, TreeSHAP, sentence and frames) fits CartPole's 50 Hz loop: 3,360,000
@@ -102,6 +102,38 @@ pub const BUDGETS: [(App, Target, Budget); 6] = [
             stack: 16 * 1024,
             insn: 1_680_000,
             insn_what: "worst decision",
+            step: None,
+        },
+    ),
+    // The activations check on the LunarLander image's part (`memory-lunar.x`): two networks'
+    // reference buffers and exact Shapley scratch in 96 KiB of static data, a 16 KiB stack. It
+    // has no loop rate: each input is acted on and explained by both networks with DeepSHAP
+    // and exact Shapley values (2 x 64 coalitions x 30 references of 719-parameter networks,
+    // soft libm erf/expm1/log1p on every unit), 21.5 M instructions measured; the budget, 10%
+    // above that, catches a regression.
+    (
+        App::Layers,
+        Target::M4f,
+        Budget {
+            flash: 512 * 1024,
+            ram: 96 * 1024,
+            stack: 16 * 1024,
+            insn: 23_600_000,
+            insn_what: "worst input (both networks, DeepSHAP and exact Shapley)",
+            step: None,
+        },
+    ),
+    // The activations check on RISC-V (soft float), in `memory-riscv.x`'s regions as CartPole's
+    // image; no instruction budget (soft float), as CartPole's there.
+    (
+        App::Layers,
+        Target::Riscv32,
+        Budget {
+            flash: 256 * 1024,
+            ram: 64 * 1024,
+            stack: 16 * 1024,
+            insn: u64::MAX,
+            insn_what: "worst input (both networks, DeepSHAP and exact Shapley)",
             step: None,
         },
     ),

@@ -24,13 +24,13 @@
 //! max=<n>` (the whole explained step, mean and worst) and `budget app=cartpole ...` (the
 //! limits, among them the 50 Hz loop's); then the same four lines for each other target, as
 //! `app=cartpole target=<triple> ...`; then the other applications on the M4F (`app=triage`,
-//! `app=lunarlander`, `app=explore`), and DeepSHAP's cost per buffer size (on stderr).
+//! `app=lunarlander`, `app=explore`, `app=layers`), and DeepSHAP's cost per buffer size (on stderr).
 //!
 //! | module | what it holds |
 //! |---|---|
 //! | [`budgets`] | every image's budgets, one table |
 //! | [`runner`] | cargo, QEMU, the ELF's sizes, the defmt log, the files the firmware writes |
-//! | [`checks`] | one check per application (`cartpole`, `triage`, `lunarlander`, `explore`) |
+//! | [`checks`] | one check per application (`cartpole`, `triage`, `lunarlander`, `explore`, `layers`) |
 //! | [`triples`] | the target triples, also read by `cargo xtask` |
 
 pub mod budgets;
@@ -55,6 +55,9 @@ pub struct Check {
     pub tree: PathBuf,
     /// The LunarLander policy `src/generated/lunar.rs` was generated from.
     pub lunar_policy: PathBuf,
+    /// The networks `src/generated/layers_a.rs` and `layers_b.rs` were generated from (the
+    /// activations application; the first one's folder also holds its references and inputs).
+    pub layers: [PathBuf; 2],
     /// Seconds before QEMU is given up on.
     pub timeout: u64,
     /// Where QEMU's outputs (defmt log, frames) are kept; a temporary folder if `None`.
@@ -131,6 +134,8 @@ pub enum App {
     Lunarlander,
     /// Nearest-frontier exploration of FourRooms maps with clutter.
     Explore,
+    /// Two networks with every activation beyond ReLU and tanh, explaining recorded inputs.
+    Layers,
 }
 
 impl App {
@@ -141,15 +146,17 @@ impl App {
             App::Triage => "triage",
             App::Lunarlander => "lunarlander",
             App::Explore => "explore",
+            App::Layers => "layers",
         }
     }
 
     /// The firmware features the binary needs (`required-features` in `firmware/Cargo.toml`,
     /// beside the default `qemu`): the ReLU DQN takes DeepSHAP's shared-pattern path, as the
-    /// host does.
+    /// host does; the activations application needs the core's `more-activations`.
     pub fn features(self) -> &'static [&'static str] {
         match self {
             App::Lunarlander => &["shared-pattern"],
+            App::Layers => &["more-activations"],
             App::Cartpole | App::Triage | App::Explore => &[],
         }
     }
@@ -173,7 +180,9 @@ pub fn check(check: &Check) -> Result<()> {
 
     let mut failures = checks::cartpole::check(check, &targets, &work)?;
     if targets.contains(&Target::M4f) {
-        for app in [checks::triage::check, checks::lunarlander::check, checks::explore::check] {
+        for app in
+            [checks::triage::check, checks::lunarlander::check, checks::explore::check, checks::layers::check]
+        {
             if let Err(e) = app(check, &work) {
                 failures.push(e);
             }

@@ -61,6 +61,10 @@ pub const CARTPOLE_CHECK_SMALL: CheckRun = CheckRun { refs: 8, ..CARTPOLE_CHECK 
 /// ([`super::Controller::act_explain_deep`]). LunarLander-v3 truncates at 1000 steps.
 pub const LUNAR_CHECK: CheckRun = CheckRun { max_steps: 1000, ..CARTPOLE_CHECK };
 
+/// The activations check's parameters (the `layers` application): the host's recorded
+/// references fill a buffer of [`CARTPOLE_CHECK`]'s 32, then each recorded input is explained.
+pub const LAYERS_CHECK: CheckRun = CARTPOLE_CHECK;
+
 /// What a [`CheckRun`] tells its caller as it goes; every method but [`CheckObserver::explained`]
 /// does nothing unless the caller wants it.
 pub trait CheckObserver {

@@ -23,7 +23,7 @@ pub mod sim;
 
 pub use check::{
     CALIBRATION_INSTRUCTIONS, CARTPOLE_CHECK, CARTPOLE_CHECK_SMALL, CheckError, CheckObserver, CheckRun,
-    LUNAR_CHECK,
+    LAYERS_CHECK, LUNAR_CHECK,
 };
 
 use core::fmt;

@@ -3,6 +3,7 @@
 
 pub mod cartpole;
 pub mod explore;
+pub mod layers;
 #[cfg(feature = "lunarlander")]
 pub mod lunarlander;
 pub mod triage;
