@@ -23,8 +23,8 @@ use embex_core::mlp::Mlp;
 use embex_core::shap::{self, Attribution, deep::References};
 use embex_core::trees::Ensemble;
 use embex_core::trees::shap::{
-    BATCH, TreeShap, TreeShapError, explain_classic, explain_leaves, interventional,
-    interventional_log_loss, interventional_probability,
+    BATCH, TreeShap, TreeShapError, explain_classic, explain_leaves, interventional, interventional_log_loss,
+    interventional_probability,
 };
 use embex_levels::dispatch;
 use std::fmt;
@@ -356,7 +356,15 @@ impl TreeJob {
             }
         }
         model.view()?;
-        Ok(TreeJob { model, data, background, algorithm, probability: false, labels: None, shap: TreeShap::new() })
+        Ok(TreeJob {
+            model,
+            data,
+            background,
+            algorithm,
+            probability: false,
+            labels: None,
+            shap: TreeShap::new(),
+        })
     }
 
     /// Explains in probability space (`model_output="probability"` in shap): interventional
@@ -388,9 +396,9 @@ impl TreeJob {
     /// ([`embex_core::trees::shap::interventional_log_loss`]); the base values are then each
     /// row's mean loss over the background.
     pub fn in_log_loss(self, labels: Vec<f32>) -> Result<TreeJob> {
-        let mut job = self.in_probability().map_err(|e| {
-            Error::usage(e.to_string().replace("probability output", "log-loss output"))
-        })?;
+        let mut job = self
+            .in_probability()
+            .map_err(|e| Error::usage(e.to_string().replace("probability output", "log-loss output")))?;
         job.probability = false;
         if labels.len() != job.data.rows() {
             return Err(Error::file(
