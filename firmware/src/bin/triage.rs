@@ -8,8 +8,12 @@
 //! models (`generated::next_victim`, `generated::knowledge`, written by `embex convert` from
 //! `models/triage/<label>/xgboost/model.json`), explains each prediction with TreeSHAP, writes
 //! the concise sentence line to the defmt log and the record (attributions per Table A.7
-//! feature) as a frame to `embex-triage-frames.bin`. The figures go to
-//! `embex-triage-stats.txt`; `embex firmware check` compares every record with the host's.
+//! feature) as a frame to `embex-triage-frames.bin`. Every [`INTERACTION_EVERY`]th second it
+//! also computes the next-victim model's TreeSHAP interaction values (46 x 46 f32, path-dependent,
+//! f64 sums: `TreeShap::interactions`) and writes them, with the base value and the margin, to
+//! `embex-triage-interactions.bin` as little-endian f32. The figures go to
+//! `embex-triage-stats.txt`; `embex firmware check` compares every record and every interaction
+//! matrix with the host's, bit for bit.
 
 #![no_std]
 #![no_main]
@@ -36,15 +40,23 @@ const W: usize = COLUMNS.len();
 /// start-up.
 static TREE_SHAP: Mutex<RefCell<TreeShap>> = Mutex::new(RefCell::new(TreeShap::empty()));
 
+/// The mission seconds whose next-victim interaction values are computed: every 60th.
+const INTERACTION_EVERY: u32 = 60;
+
+/// One interaction matrix of the next-victim model (one output: 46 x 46 f32, 8.3 KiB in `.bss`).
+static INTERACTIONS: Mutex<RefCell<[f32; W * W]>> = Mutex::new(RefCell::new([0.0; W * W]));
+
 #[cfg_attr(target_arch = "arm", cortex_m_rt::entry)]
 #[cfg_attr(target_arch = "riscv32", riscv_rt::entry)]
 fn main() -> ! {
-    board::run_once(|cs| match TREE_SHAP.borrow(cs).try_borrow_mut() {
-        Ok(mut tree_shap) => {
-            tree_shap.compute();
-            run(&tree_shap)
+    board::run_once(|cs| {
+        match (TREE_SHAP.borrow(cs).try_borrow_mut(), INTERACTIONS.borrow(cs).try_borrow_mut()) {
+            (Ok(mut tree_shap), Ok(mut matrix)) => {
+                tree_shap.compute();
+                run(&tree_shap, &mut matrix)
+            }
+            _ => false,
         }
-        _ => false,
     })
 }
 
@@ -56,10 +68,13 @@ struct Stats {
     seconds: u32,
     second_sum: u64,
     second_max: u32,
+    interactions: u32,
+    interaction_sum: u64,
+    interaction_max: u32,
 }
 
 /// Runs the mission; `true` when every record was written.
-fn run(tree_shap: &TreeShap) -> bool {
+fn run(tree_shap: &TreeShap, matrix: &mut [f32; W * W]) -> bool {
     if !board::start_clock() {
         return false;
     }
@@ -70,6 +85,7 @@ fn run(tree_shap: &TreeShap) -> bool {
         return false;
     };
     let mut frames = HostFile::create(b"embex-triage-frames.bin\0");
+    let mut interactions = HostFile::create(b"embex-triage-interactions.bin\0");
     let mut stats = Stats::default();
     let mut bytes = [0u8; W * 4];
     let mut x = [0f32; W];
@@ -89,6 +105,17 @@ fn run(tree_shap: &TreeShap) -> bool {
             stats.records += 1;
         }
         let insn = insn_since(start);
+        if stats.seconds % INTERACTION_EVERY == 0 {
+            let start = board::now();
+            let Ok(model) = &models[0].1 else { return false };
+            if !interact(model, tree_shap, &x, matrix, &mut interactions) {
+                stats.dropped += 1;
+            }
+            let insn = insn_since(start);
+            stats.interactions += 1;
+            stats.interaction_sum += u64::from(insn);
+            stats.interaction_max = stats.interaction_max.max(insn);
+        }
         stats.seconds += 1;
         stats.second_sum += u64::from(insn);
         stats.second_max = stats.second_max.max(insn);
@@ -135,6 +162,23 @@ fn explain(
     }
 }
 
+/// The next-victim model's interaction values at `x` into `matrix`, written with its base value
+/// and margin to `out`; false if they could not be computed or written.
+fn interact(
+    model: &Ensemble<'_>,
+    tree_shap: &TreeShap,
+    x: &[f32; W],
+    matrix: &mut [f32; W * W],
+    out: &mut Option<HostFile>,
+) -> bool {
+    let (mut base, mut margin) = ([0f32; 1], [0f32; 1]);
+    if tree_shap.interactions(model, x, matrix, &mut base, &mut margin).is_err() {
+        return false;
+    }
+    let Some(out) = out.as_mut() else { return false };
+    matrix.iter().chain(&base).chain(&margin).all(|v| out.write_all(&v.to_le_bytes()))
+}
+
 /// The closing line, also written to `embex-triage-stats.txt` for `embex firmware check`.
 fn report(stats: &Stats) {
     let mean = stats.second_sum / u64::from(stats.seconds.max(1));
@@ -150,6 +194,9 @@ fn report(stats: &Stats) {
                 (b"insn_per_step", mean),
                 (b"insn_step_max", u64::from(stats.second_max)),
                 (b"insn_per_prediction", per_prediction),
+                (b"interactions", u64::from(stats.interactions)),
+                (b"insn_per_interactions", stats.interaction_sum / u64::from(stats.interactions.max(1))),
+                (b"insn_interactions_max", u64::from(stats.interaction_max)),
             ],
         )
     });

@@ -19,15 +19,17 @@
 //! where the libraries run the whole SHAP walk twice per feature.
 //!
 //! The walk is depth first with an explicit stack (one pending node per level and the path's
-//! edges); a leaf's sums are kept for the deepest path allowed, `MAX_DEPTH^2` f64 for the pairs,
-//! so a call takes about 11 KiB of stack (8 KiB of it the pair table) whatever the model. Sums
-//! are in f64 per leaf and f32 in `phi`, in a fixed order, so every target computes the same
-//! bits.
+//! edges); a leaf's sums are kept for the deepest path the build allows
+//! ([`super::SUPPORTED_DEPTH`]), its square in f64 for the pairs: a call takes about 11 KiB of
+//! stack (8 KiB of it the pair table) whatever the model; in a `small-trees` build (depth 6) the
+//! pair table is 288 bytes, and the triage firmware's whole stack stays under 5 KiB. Sums are in f64 per leaf and f32 in `phi`, in a fixed order,
+//! so every target computes the same bits.
 
+use super::SUPPORTED_DEPTH as DEPTH;
 use super::{TreeShap, TreeShapError};
 use crate::shap::ShapError;
-use crate::slices::proven;
-use crate::trees::{Ensemble, MAX_DEPTH};
+use crate::slices::{proven, proven_mut};
+use crate::trees::Ensemble;
 
 /// One edge of the current path: its split feature, cover fraction and whether `x` follows it.
 #[derive(Debug, Clone, Copy)]
@@ -117,8 +119,8 @@ impl TreeShap {
         scale: f64,
         matrix: &mut [f32],
     ) -> f64 {
-        let mut stack = [Pending { node: 0, depth: 0, edge: NO_EDGE }; MAX_DEPTH + 2];
-        let mut path = [NO_EDGE; MAX_DEPTH];
+        let mut stack = [Pending { node: 0, depth: 0, edge: NO_EDGE }; DEPTH + 2];
+        let mut path = [NO_EDGE; DEPTH];
         let mut top = 0usize;
         if let Some(root) = stack.first_mut() {
             root.node = start as u32;
@@ -143,7 +145,7 @@ impl TreeShap {
             let hot_left = m.goes_left(node, x);
             let feature = m.feature(node) as u32;
             let parent = f64::from(m.cover(node));
-            // Validation proved the depth below MAX_DEPTH, so both children have slots.
+            // `ready` proved the depth at most DEPTH, so both children have slots.
             for (child, hot) in [(right, !hot_left), (node + 1, hot_left)] {
                 if let Some(s) = stack.get_mut(top) {
                     let ratio = f64::from(m.cover(child)) / parent;
@@ -162,7 +164,7 @@ impl TreeShap {
     /// Credits a leaf (value times scale: `sv`) reached by `edges` to the features of its path.
     fn credit_pairs(&self, edges: &[Edge], sv: f64, matrix: &mut [f32], f: usize) {
         // The distinct features of the path: (feature, p, o).
-        let mut uniq = [(0u32, 1.0f64, 1.0f64); MAX_DEPTH];
+        let mut uniq = [(0u32, 1.0f64, 1.0f64); DEPTH];
         let mut d = 0usize;
         for e in edges {
             let o = if e.hot { 1.0 } else { 0.0 };
@@ -189,23 +191,25 @@ impl TreeShap {
         let q = d.div_ceil(2);
         let (Some(nodes), Some(weights)) = (self.nodes.get(q - 1), self.weights.get(q - 1)) else { return };
         // Per distinct feature: its SHAP integral; per pair (i < j): the pair's integral.
-        let mut single = [0.0f64; MAX_DEPTH];
-        let mut pair = [[0.0f64; MAX_DEPTH]; MAX_DEPTH];
+        let mut single = [0.0f64; DEPTH];
+        let mut pair = [[0.0f64; DEPTH]; DEPTH];
         for (&t, &w) in nodes.iter().zip(weights).take(q) {
-            let mut fac = [0.0f64; MAX_DEPTH];
+            let mut fac = [0.0f64; DEPTH];
             for (fk, u) in fac.iter_mut().zip(uniq) {
                 *fk = u.1 + (u.2 - u.1) * t;
             }
             let fac = proven(&fac, ..d);
             // pre[k] = prod_{l < k} f_l, suf[k] = prod_{l > k} f_l.
-            let (mut pre, mut suf) = ([1.0f64; MAX_DEPTH], [1.0f64; MAX_DEPTH]);
+            let (mut pre, mut suf) = ([1.0f64; DEPTH], [1.0f64; DEPTH]);
             let mut acc = 1.0;
             for (p, &fk) in pre.iter_mut().zip(fac) {
                 *p = acc;
                 acc *= fk;
             }
             acc = 1.0;
-            for (s, &fk) in suf.iter_mut().take(d).zip(fac).rev() {
+            // Both reversed on their own (a reversed zip keeps an unreachable branch the
+            // device's release link check refuses).
+            for (s, &fk) in proven_mut(&mut suf, ..d).iter_mut().rev().zip(fac.iter().rev()) {
                 *s = acc;
                 acc *= fk;
             }

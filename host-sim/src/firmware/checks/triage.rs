@@ -1,6 +1,6 @@
 //! The triage application (`firmware/src/bin/triage.rs`): the chapter-4 XGBoost models
 //! (`generated/next_victim.rs`, `generated/knowledge.rs`) explaining a recorded mission, every
-//! record compared with the host's.
+//! record and every 60th second's next-victim interaction matrix compared with the host's.
 
 use crate::firmware::{App, Check, Target, budget, check_generated, compare_records, generated, runner};
 use embex_io::error::{Error, Result};
@@ -45,6 +45,24 @@ pub fn check(args: &Check, work: &Path) -> Result<()> {
         }
     }
     let (identical, first_difference) = compare_records(&host, &device);
+    // The next-victim model's interaction values every 60th second, as the device writes them:
+    // 46 x 46 values, the base value and the margin, little-endian f32.
+    let view = &views[0];
+    let f = view.features();
+    let mut expected = Vec::new();
+    let mut seconds = 0usize;
+    for row in rows.iter().step_by(60) {
+        let (mut phi, mut base, mut margin) = (vec![0f32; f * f], [0f32; 1], [0f32; 1]);
+        shap.interactions(view, &row.x, &mut phi, &mut base, &mut margin)
+            .map_err(|e| Error::file(&models.primary(0).tree.path, e))?;
+        expected.extend(phi.iter().chain(&base).chain(&margin).flat_map(|v| v.to_le_bytes()));
+        seconds += 1;
+    }
+    let inter_path = dir.join("embex-triage-interactions.bin");
+    let got =
+        std::fs::read(&inter_path).map_err(|e| Error::file(&inter_path, format!("not readable: {e}")))?;
+    let matrix_bytes = (f * f + 2) * 4;
+    let same = got.chunks(matrix_bytes).zip(expected.chunks(matrix_bytes)).filter(|(a, b)| a == b).count();
     let stack = field("stack")?;
     let (per_step, step_max, per_prediction) =
         (field("insn_per_step")?, field("insn_step_max")?, field("insn_per_prediction")?);
@@ -53,6 +71,11 @@ pub fn check(args: &Check, work: &Path) -> Result<()> {
         host.len()
     );
     println!("budget app=triage {}", budget.line());
+    println!(
+        "interactions app=triage model=next_victim features={f} seconds={seconds} identical={same} insn_per_matrix={} insn_max={}",
+        field("insn_per_interactions")?,
+        field("insn_interactions_max")?
+    );
     eprintln!(
         "triage: {} mission seconds, 2 predictions each; instructions per prediction (predict + TreeSHAP + sentence + frame) {per_prediction}, worst second {step_max}",
         rows.len()
@@ -61,6 +84,16 @@ pub fn check(args: &Check, work: &Path) -> Result<()> {
         return Err(Error::file(
             &frames_path,
             format!("triage record {first} differs between the device and the host"),
+        ));
+    }
+    if got != expected {
+        return Err(Error::file(
+            &inter_path,
+            format!(
+                "{same} of {seconds} interaction matrices are identical to the host's ({} bytes, {} expected)",
+                got.len(),
+                expected.len()
+            ),
         ));
     }
     let over = budget.over(flash, ram, stack, step_max, (per_step, step_max));
