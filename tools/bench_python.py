@@ -6,13 +6,16 @@ Run (in a venv with python/requirements-test.txt and `pip install ./python`):
 
 Cases (the issue's): `embexplain.DeepExplainer` vs `shap.DeepExplainer` on the CartPole PPO policy
 of fixtures/sb3/ppo_cartpole (stable-baselines3, trained to a return of 500; background 100
-rollout states, 100 rows), and `embexplain.TreeExplainer` vs `shap.TreeExplainer` on a 500-tree
+rollout states, 100 rows) and on the trained LunarLander DQN of
+fixtures/mlp/lunarlander_dqn_trained (8-128-64-32-4 ReLU, its 200 references and 150 rows), and `embexplain.TreeExplainer` vs `shap.TreeExplainer` on a 500-tree
 depth-7 XGBoost random forest (num_parallel_tree=500, as tools/bench_trees.py trains it) and
 a 200-tree depth-10 XGBoost regression, 200 rows. Both sides get the same model object and
 the same rows; torch runs on one thread and embex with n_threads=1. Passes alternate (embex,
 shap, embex, shap, ...), so a slow period of the machine hits both; each side's median is
 reported with the ratio of medians, and the agreement of the values (max |difference| / max
-|shap value|). Construction (shap's and embex's model conversion) is timed apart.
+|shap value|). Construction (shap's and embex's model conversion) is timed apart. The cost of
+the `shap.Explanation` (`explainer(X)` against `explainer.shap_values(X)`, both embex's, passes
+alternating) is reported per case as a fraction of the `shap_values` call.
 """
 
 import argparse
@@ -74,7 +77,40 @@ def deep_case(passes):
     c_shap, ref = timed(lambda: shap.DeepExplainer(seq, bg_t))
     c_embex, mine = timed(lambda: embexplain.DeepExplainer(seq, bg, n_threads=1))
     te, ts, ve, vs = alternate(passes, lambda: mine.shap_values(x), lambda: ref.shap_values(x_t))
-    return ("DeepExplainer, SB3 PPO CartPole (4-64-64-2 tanh), background 100, 100 rows", te, ts, c_embex, c_shap, rel_err(ve, vs), len(x))
+    wrap = wrapping(passes, mine, x)
+    return ("DeepExplainer, SB3 PPO CartPole (4-64-64-2 tanh), background 100, 100 rows", te, ts, c_embex, c_shap, rel_err(ve, vs), len(x), wrap)
+
+
+def wrapping(passes, explainer, x):
+    """The Explanation's share: median explainer(x) over median shap_values(x), minus one."""
+    call, values, _, _ = alternate(passes, lambda: explainer(x), lambda: explainer.shap_values(x))
+    return call / values - 1.0
+
+
+def dqn_case(passes):
+    """The trained LunarLander DQN, rebuilt as a torch Sequential from its safetensors file."""
+    from safetensors.torch import load_file
+
+    d = REPO / "fixtures" / "mlp" / "lunarlander_dqn_trained"
+    sd = load_file(str(d / "model.safetensors"))
+    mods = []
+    prefixes = ["q_net.q_net.0", "q_net.q_net.2", "q_net.q_net.4", "q_net.q_net.6"]
+    for i, p in enumerate(prefixes):
+        w, b = sd[p + ".weight"].float(), sd[p + ".bias"].float()
+        lin = torch.nn.Linear(w.shape[1], w.shape[0])
+        with torch.no_grad():
+            lin.weight.copy_(w)
+            lin.bias.copy_(b)
+        mods += [lin] + ([torch.nn.ReLU()] if i + 1 < len(prefixes) else [])
+    seq = torch.nn.Sequential(*mods).eval()
+    bg = read_csv(d / "background.csv").astype(np.float32)
+    x = read_csv(d / "inputs.csv").astype(np.float32)
+    bg_t, x_t = torch.from_numpy(bg), torch.from_numpy(x)
+    c_shap, ref = timed(lambda: shap.DeepExplainer(seq, bg_t))
+    c_embex, mine = timed(lambda: embexplain.DeepExplainer(seq, bg, n_threads=1))
+    te, ts, ve, vs = alternate(passes, lambda: mine.shap_values(x), lambda: ref.shap_values(x_t))
+    wrap = wrapping(passes, mine, x)
+    return ("DeepExplainer, trained DQN LunarLander (8-128-64-32-4 relu), background 200, 150 rows", te, ts, c_embex, c_shap, rel_err(ve, vs), len(x), wrap)
 
 
 def tree_cases(passes, rows):
@@ -97,7 +133,7 @@ def tree_cases(passes, rows):
         c_shap, ref = timed(lambda: shap.TreeExplainer(bst))
         c_embex, mine = timed(lambda: embexplain.TreeExplainer(bst, n_threads=1))
         te, ts, ve, vs = alternate(passes, lambda: mine.shap_values(x), lambda: ref.shap_values(x))
-        out.append((f"{name}, {rows} rows", te, ts, c_embex, c_shap, rel_err(ve, vs), rows))
+        out.append((f"{name}, {rows} rows", te, ts, c_embex, c_shap, rel_err(ve, vs), rows, wrapping(passes, mine, x)))
     return out
 
 
@@ -108,14 +144,14 @@ def main(argv=None):
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     warnings.simplefilter("ignore")
-    results = [deep_case(args.passes)] + tree_cases(args.passes, args.rows)
+    results = [deep_case(args.passes), dqn_case(args.passes)] + tree_cases(args.passes, args.rows)
     print(f"embex {embexplain.__version__}, shap {shap.__version__}, torch {torch.__version__}, Python {sys.version.split()[0]}; "
           f"{args.passes} alternating passes, medians, one thread")
     print()
-    print("| case | embex shap_values (ms) | shap shap_values (ms) | shap / embex | construction embex / shap (ms) | max error vs shap |")
-    print("|---|---:|---:|---:|---:|---:|")
-    for name, te, ts, ce, cs, err, _ in results:
-        print(f"| {name} | {te * 1e3:.2f} | {ts * 1e3:.1f} | {ts / te:.0f}x | {ce * 1e3:.1f} / {cs * 1e3:.1f} | {err:.1e} |")
+    print("| case | embex shap_values (ms) | shap shap_values (ms) | shap / embex | construction embex / shap (ms) | max error vs shap | Explanation's cost |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for name, te, ts, ce, cs, err, _, wrap in results:
+        print(f"| {name} | {te * 1e3:.2f} | {ts * 1e3:.1f} | {ts / te:.0f}x | {ce * 1e3:.1f} / {cs * 1e3:.1f} | {err:.1e} | {wrap * 100:+.1f}% |")
 
 
 if __name__ == "__main__":

@@ -92,16 +92,16 @@ pub enum Activation {
 
 #[cfg(feature = "more-activations")]
 /// `nn.SELU`'s scale (PyTorch's constant, rounded to f32).
-pub const SELU_SCALE: f32 = 1.050_700_987_355_480_5;
+pub const SELU_SCALE: f32 = 1.050_701;
 #[cfg(feature = "more-activations")]
 /// `nn.SELU`'s alpha (PyTorch's constant, rounded to f32).
-pub const SELU_ALPHA: f32 = 1.673_263_242_354_377_3;
+pub const SELU_ALPHA: f32 = 1.673_263_2;
 #[cfg(feature = "more-activations")]
 /// `sqrt(2 / pi)`, GELU's tanh form.
-const GELU_TANH_SCALE: f32 = 0.797_884_560_802_865_4;
+const GELU_TANH_SCALE: f32 = 0.797_884_6;
 #[cfg(feature = "more-activations")]
 /// `1 / sqrt(2 pi)`, the standard normal density's factor.
-const INV_SQRT_2PI: f32 = 0.398_942_280_401_432_7;
+const INV_SQRT_2PI: f32 = 0.398_942_3;
 
 /// The spellings [`Activation::parse`] accepts, lower case without `_` or `-`, and what each
 /// names before its parameters (PyTorch's class names included: `LeakyReLU`, `SiLU`, ...).

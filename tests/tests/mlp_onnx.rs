@@ -6,7 +6,6 @@
 //! with a final Softmax the logits and the probabilities), and the network read from ONNX equal, bit for
 //! bit, to the one read from the same weights in safetensors.
 
-use embex_core::mlp::Activation;
 use embex_io::explain::{MlpJob, MlpMethod};
 use embex_io::mlp::{self, MlpModel};
 use embex_io::table::Table;

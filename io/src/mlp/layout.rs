@@ -31,7 +31,7 @@ pub(crate) struct Layout {
     /// `nn.Sequential` only: the module indices of the Linear layers (one per prefix) and of
     /// the `BatchNorm1d` modules (`<i>.running_mean`, ...), folded into a Linear by
     /// [`Layout::layers`].
-    pub batch_norms: Vec<(usize, String, bool)>,
+    pub batch_norms: Vec<BatchNorm>,
     /// The module index of each prefix (empty outside `nn.Sequential`).
     pub indices: Vec<usize>,
     /// `BatchNorm1d`'s epsilon (not part of a state dict: PyTorch's default, or metadata).
@@ -260,6 +260,13 @@ fn read_layer(
     Ok(DenseParams { name: wname, inputs, outputs, weights, bias, activation: act })
 }
 
+/// A tensor's shape and values.
+type Tensor = (Vec<usize>, Vec<f32>);
+
+/// A `BatchNorm1d` of an `nn.Sequential`: its module index, tensor prefix and whether it is
+/// affine (has `weight` and `bias`).
+pub(crate) type BatchNorm = (usize, String, bool);
+
 /// PyTorch's `BatchNorm1d` epsilon, which a state dict does not record (metadata key
 /// `batch_norm_eps` overrides it).
 pub const DEFAULT_BATCH_NORM_EPS: f64 = 1e-5;
@@ -273,19 +280,18 @@ fn batch_norm(
     affine: bool,
     eps: f64,
 ) -> Result<(Vec<f64>, Vec<f64>)> {
-    let vector =
-        |read: &mut dyn FnMut(&str) -> Result<(Vec<usize>, Vec<f32>)>, kind: &str, n: Option<usize>| {
-            let name = format!("{prefix}.{kind}");
-            let (shape, v) = read(&name)?;
-            match (&shape[..], n) {
-                ([_], None) => Ok(v),
-                ([k], Some(n)) if *k == n => Ok(v),
-                _ => Err(Error::file(
-                    path,
-                    format!("tensor {name} has shape {shape:?}, expected one value per feature"),
-                )),
-            }
-        };
+    let vector = |read: &mut dyn FnMut(&str) -> Result<Tensor>, kind: &str, n: Option<usize>| {
+        let name = format!("{prefix}.{kind}");
+        let (shape, v) = read(&name)?;
+        match (&shape[..], n) {
+            ([_], None) => Ok(v),
+            ([k], Some(n)) if *k == n => Ok(v),
+            _ => Err(Error::file(
+                path,
+                format!("tensor {name} has shape {shape:?}, expected one value per feature"),
+            )),
+        }
+    };
     let mean = vector(read, "running_mean", None)?;
     let n = mean.len();
     let var = vector(read, "running_var", Some(n))?;
@@ -360,7 +366,7 @@ fn fold_inputs(
 /// The module indices of an `nn.Sequential` state dict: Linear layers (`<i>.weight`,
 /// `<i>.bias`) and `BatchNorm1d` modules (`<i>.running_mean`, `<i>.running_var`,
 /// `<i>.num_batches_tracked`, and `weight`/`bias` when affine), in index order.
-fn sequential_modules(path: &Path, names: &[String]) -> Result<(Vec<usize>, Vec<(usize, String, bool)>)> {
+fn sequential_modules(path: &Path, names: &[String]) -> Result<(Vec<usize>, Vec<BatchNorm>)> {
     let norms: std::collections::BTreeSet<usize> =
         names.iter().filter_map(|n| n.strip_suffix(".running_mean").and_then(|i| i.parse().ok())).collect();
     let linear: Vec<String> = names

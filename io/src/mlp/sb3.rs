@@ -20,7 +20,8 @@
 //! before clipping. Hidden activations default to SB3's (tanh for PPO/A2C, relu otherwise).
 //! Rejected, each with one line: CNN and multi-input policies, image (non-flat) or `Dict`
 //! observations, `MultiDiscrete`/`MultiBinary` actions, features extractors other than
-//! `FlattenExtractor`, activations other than those of [`TORCH_ACTIVATIONS`], squashed PPO
+//! `FlattenExtractor`, activations other than the eleven `torch.nn` classes embex computes
+//! (ReLU, Tanh, Sigmoid, Identity, LeakyReLU, ELU, SELU, SiLU, GELU, Softplus, Hardtanh), squashed PPO
 //! outputs, other algorithms, and missing or misshapen tensors.
 
 use super::MlpModel;
