@@ -577,7 +577,7 @@ fn cases() -> Vec<Case> {
             "onnx unknown op",
             vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Conv", "Conv_3", &["h"], "a", &[])))],
             "m.onnx",
-            "node 'Conv_3': op Conv is not supported (Gemm, MatMul+Add, Relu, Tanh, Sigmoid, Identity, Flatten, Softmax at the end)",
+            "node 'Conv_3': op Conv is not supported (Gemm, MatMul+Add, Relu, Tanh, Sigmoid, LeakyRelu, Elu, Selu, Gelu, Softplus, Clip(-1, 1), Sigmoid+Mul (SiLU), Identity, Flatten, Softmax at the end)",
         ),
         mlp(
             "onnx external data",
@@ -631,6 +631,84 @@ fn cases() -> Vec<Case> {
             vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Relu", "r", &["obs"], "a", &[])))],
             "m.onnx",
             "node 'r': op Relu reads 'obs', which is neither the value before it ('h') nor an initializer: the graph is not a single chain",
+        ),
+        mlp(
+            "onnx clip to another range",
+            vec![(
+                "m.onnx",
+                onnx_net(|n, t| {
+                    n[1] = onnx_node("Clip", "c", &["h", "lo", "hi"], "a", &[]);
+                    t.push(("lo", vec![], 1, false));
+                    t.push(("hi", vec![], 1, false));
+                }),
+            )],
+            "m.onnx",
+            "node 'c': Clip to [",
+        ),
+        mlp(
+            "onnx selu with other constants",
+            vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Selu", "s", &["h"], "a", &[OnnxAttr::Float("alpha", 2.0)])))],
+            "m.onnx",
+            "node 's': Selu with alpha 2 and gamma 1.050701 is not supported (PyTorch's constants only)",
+        ),
+        mlp(
+            "onnx leaky relu with a nan slope",
+            vec![(
+                "m.onnx",
+                onnx_net(|n, _| n[1] = onnx_node("LeakyRelu", "l", &["h"], "a", &[OnnxAttr::Float("alpha", f32::NAN)])),
+            )],
+            "m.onnx",
+            "node 'l': attribute 'alpha' is NaN",
+        ),
+        mlp(
+            "onnx elu with an unknown attribute",
+            vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Elu", "e", &["h"], "a", &[OnnxAttr::Int("beta", 1)])))],
+            "m.onnx",
+            "node 'e': attribute 'beta' of Elu is not supported",
+        ),
+        mlp(
+            "metadata activation with a bad parameter",
+            vec![("m.safetensors", safetensors(&[("0.weight", "F32", &[1, 2], f32s(2)), ("0.bias", "F32", &[1], f32s(1))], Some("softplus(0)"), None))],
+            "m.safetensors",
+            "metadata activation 'softplus(0)' is not one of identity, relu, tanh, sigmoid, hardtanh, leaky_relu(slope)",
+        ),
+        mlp(
+            "batch norm with a negative variance",
+            vec![(
+                "m.safetensors",
+                safetensors(
+                    &[
+                        ("0.weight", "F32", &[2, 2], f32s(4)),
+                        ("0.bias", "F32", &[2], f32s(2)),
+                        ("1.running_mean", "F32", &[2], f32s(2)),
+                        ("1.running_var", "F32", &[2], [1.0f32, -1.0].iter().flat_map(|v| v.to_le_bytes()).collect()),
+                        ("3.weight", "F32", &[1, 2], f32s(2)),
+                        ("3.bias", "F32", &[1], f32s(1)),
+                    ],
+                    Some("relu"),
+                    None,
+                ),
+            )],
+            "m.safetensors",
+            "tensor 1.running_var: value 1 is -1 (with eps 0.00001)",
+        ),
+        mlp(
+            "batch norm after the last linear's activation",
+            vec![(
+                "m.safetensors",
+                safetensors(
+                    &[
+                        ("0.weight", "F32", &[2, 2], f32s(4)),
+                        ("0.bias", "F32", &[2], f32s(2)),
+                        ("2.running_mean", "F32", &[2], f32s(2)),
+                        ("2.running_var", "F32", &[2], [1.0f32, 2.0].iter().flat_map(|v| v.to_le_bytes()).collect()),
+                    ],
+                    Some("relu"),
+                    None,
+                ),
+            )],
+            "m.safetensors",
+            "BatchNorm1d 2 follows the last Linear after its activation: it cannot be folded",
         ),
         mlp(
             "onnx two activations",

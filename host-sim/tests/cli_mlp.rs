@@ -206,8 +206,8 @@ fn unsupported_dtype_and_missing_activation_are_rejected() {
         None,
     );
     c.fails_with("m.safetensors", "no hidden activation", &[]);
-    c.write_model(&[("0.weight", Dtype::F32, vec![1, 2]), ("0.bias", Dtype::F32, vec![1])], Some("swish"));
-    c.fails_with("m.safetensors", "metadata activation 'swish'", &[]);
+    c.write_model(&[("0.weight", Dtype::F32, vec![1, 2]), ("0.bias", Dtype::F32, vec![1])], Some("mish"));
+    c.fails_with("m.safetensors", "metadata activation 'mish' is not one of", &[]);
 }
 
 #[test]
