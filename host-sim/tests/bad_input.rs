@@ -647,7 +647,10 @@ fn cases() -> Vec<Case> {
         ),
         mlp(
             "onnx selu with other constants",
-            vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Selu", "s", &["h"], "a", &[OnnxAttr::Float("alpha", 2.0)])))],
+            vec![(
+                "m.onnx",
+                onnx_net(|n, _| n[1] = onnx_node("Selu", "s", &["h"], "a", &[OnnxAttr::Float("alpha", 2.0)])),
+            )],
             "m.onnx",
             "node 's': Selu with alpha 2 and gamma 1.050701 is not supported (PyTorch's constants only)",
         ),
@@ -655,20 +658,32 @@ fn cases() -> Vec<Case> {
             "onnx leaky relu with a nan slope",
             vec![(
                 "m.onnx",
-                onnx_net(|n, _| n[1] = onnx_node("LeakyRelu", "l", &["h"], "a", &[OnnxAttr::Float("alpha", f32::NAN)])),
+                onnx_net(|n, _| {
+                    n[1] = onnx_node("LeakyRelu", "l", &["h"], "a", &[OnnxAttr::Float("alpha", f32::NAN)])
+                }),
             )],
             "m.onnx",
             "node 'l': attribute 'alpha' is NaN",
         ),
         mlp(
             "onnx elu with an unknown attribute",
-            vec![("m.onnx", onnx_net(|n, _| n[1] = onnx_node("Elu", "e", &["h"], "a", &[OnnxAttr::Int("beta", 1)])))],
+            vec![(
+                "m.onnx",
+                onnx_net(|n, _| n[1] = onnx_node("Elu", "e", &["h"], "a", &[OnnxAttr::Int("beta", 1)])),
+            )],
             "m.onnx",
             "node 'e': attribute 'beta' of Elu is not supported",
         ),
         mlp(
             "metadata activation with a bad parameter",
-            vec![("m.safetensors", safetensors(&[("0.weight", "F32", &[1, 2], f32s(2)), ("0.bias", "F32", &[1], f32s(1))], Some("softplus(0)"), None))],
+            vec![(
+                "m.safetensors",
+                safetensors(
+                    &[("0.weight", "F32", &[1, 2], f32s(2)), ("0.bias", "F32", &[1], f32s(1))],
+                    Some("softplus(0)"),
+                    None,
+                ),
+            )],
             "m.safetensors",
             "metadata activation 'softplus(0)' is not one of identity, relu, tanh, sigmoid, hardtanh, leaky_relu(slope)",
         ),
@@ -681,7 +696,12 @@ fn cases() -> Vec<Case> {
                         ("0.weight", "F32", &[2, 2], f32s(4)),
                         ("0.bias", "F32", &[2], f32s(2)),
                         ("1.running_mean", "F32", &[2], f32s(2)),
-                        ("1.running_var", "F32", &[2], [1.0f32, -1.0].iter().flat_map(|v| v.to_le_bytes()).collect()),
+                        (
+                            "1.running_var",
+                            "F32",
+                            &[2],
+                            [1.0f32, -1.0].iter().flat_map(|v| v.to_le_bytes()).collect(),
+                        ),
                         ("3.weight", "F32", &[1, 2], f32s(2)),
                         ("3.bias", "F32", &[1], f32s(1)),
                     ],
@@ -701,7 +721,12 @@ fn cases() -> Vec<Case> {
                         ("0.weight", "F32", &[2, 2], f32s(4)),
                         ("0.bias", "F32", &[2], f32s(2)),
                         ("2.running_mean", "F32", &[2], f32s(2)),
-                        ("2.running_var", "F32", &[2], [1.0f32, 2.0].iter().flat_map(|v| v.to_le_bytes()).collect()),
+                        (
+                            "2.running_var",
+                            "F32",
+                            &[2],
+                            [1.0f32, 2.0].iter().flat_map(|v| v.to_le_bytes()).collect(),
+                        ),
                     ],
                     Some("relu"),
                     None,
