@@ -41,7 +41,8 @@
 pub fn exp(x: f32) -> f32 {
     #[cfg(feature = "micromath")]
     {
-        micromath::F32Ext::exp(x)
+        // micromath's exp gives +inf for NaN; NaN stays NaN here, as the module promises.
+        if x.is_nan() { x } else { micromath::F32Ext::exp(x) }
     }
     #[cfg(not(feature = "micromath"))]
     {
@@ -177,6 +178,7 @@ mod tests {
         assert_eq!(sigmoid(-1e30), 0.0);
         assert!(sigmoid(f32::NAN).is_nan());
         assert!(tanh(f32::NAN).is_nan());
+        assert!(exp(f32::NAN).is_nan());
     }
 
     /// The rational tanh's bound of the module doc, on every 61st f32 in `[0, 9]` (about 18

@@ -1164,7 +1164,10 @@ mod tests {
     }
 
     /// Each derivative agrees with a central difference of the function in f64 steps (away from
-    /// the kinks), and PyTorch's conventions hold at the kinks.
+    /// the kinks), and PyTorch's conventions hold at the kinks. Not with the micromath backend:
+    /// its approximations (errors of 1e-3, `math`'s own test) make differences over a 0.02
+    /// step meaningless.
+    #[cfg(not(feature = "micromath"))]
     #[test]
     fn derivatives_match_differences() {
         for a in ALL {
